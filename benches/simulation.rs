@@ -41,6 +41,27 @@ pub fn generated(n: usize, (k1, k2, eps): (f64, f64, f64)) -> String {
     s
 }
 
+/// The criterion filters given on the command line (`cargo bench --bench simulation
+/// -- scaling_robot_steps/Explicit`): the timed runs outside criterion honour them too,
+/// so one group can be measured without the ≈ 4 min of the others.
+fn filters() -> Vec<String> {
+    // Criterion's flags without a value; every other `--flag` takes the next argument.
+    const SWITCHES: [&str; 7] =
+        ["--bench", "--exact", "--quiet", "--verbose", "--list", "--noplot", "--ignored"];
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let takes_value = |a: &str| a.starts_with("--") && !a.contains('=') && !SWITCHES.contains(&a);
+    (0..args.len())
+        .filter(|&i| !args[i].starts_with('-') && (i == 0 || !takes_value(&args[i - 1])))
+        .map(|i| args[i].clone())
+        .collect()
+}
+
+/// Is a benchmark with this id selected (every id when no filter is given)?
+fn wanted(id: &str) -> bool {
+    let f = filters();
+    f.is_empty() || f.iter().any(|f| id.contains(f.as_str()))
+}
+
 fn compile(name: &str, src: &str) -> formation_dsl::Compiled {
     formation_dsl::compile(name, src).unwrap_or_else(|e| panic!("{name}: {e:?}"))
 }
@@ -69,7 +90,14 @@ fn describe(label: &str, n: usize, st: &RunStats, secs: f64) {
         st.implicit.jacobians,
         st.implicit.factorisations,
         st.implicit.newton_iterations,
-        st.probe.map_or(String::new(), |p| format!(", probe {} steps {} rhs", p.steps.accepted, p.steps.rhs_evaluations)),
+        match (st.probe, st.switched_at) {
+            (Some(p), Some(t)) => format!(
+                ", Dormand–Prince until t = {t:.4} ({} steps, {} rhs, counted above), then Radau IIA",
+                p.steps.accepted, p.steps.rhs_evaluations
+            ),
+            (Some(p), None) => format!(", watched {} steps: not stiff", p.steps.accepted),
+            _ => String::new(),
+        },
         secs * 1e3,
         robot_steps / secs,
         secs * 1e9 / robot_steps,
@@ -91,6 +119,9 @@ fn timed(f: &Formation, s: &SimulationSettings, reps: usize) -> (RunStats, f64) 
 }
 
 fn bench_fig4(c: &mut Criterion) {
+    if !wanted("fig4_end_to_end/auto") {
+        return;
+    }
     let fig4 = compile("fig4.formation", FIG4);
     let (st, secs) = timed(&fig4.formation, &fig4.simulate, 5);
     describe("fig4 end-to-end (auto, 30 s, 3001 samples)", 3, &st, secs);
@@ -111,6 +142,9 @@ fn bench_methods(c: &mut Criterion) {
     ];
     for (name, n, c) in &cases {
         for method in [Method::Explicit, Method::Implicit, Method::Auto] {
+            if !wanted(&format!("methods/{name}/{method:?}")) {
+                continue;
+            }
             let s = with_method(c.simulate, method);
             let (st, secs) = timed(&c.formation, &s, 3);
             describe(&format!("methods {name} {method:?}"), *n, &st, secs);
@@ -127,8 +161,15 @@ fn bench_scaling(c: &mut Criterion) {
     let mut g = c.benchmark_group("scaling_robot_steps");
     g.sample_size(10).measurement_time(Duration::from_secs(3)).warm_up_time(Duration::from_secs(1));
     for n in [10usize, 100, 1000, 10_000] {
+        let selected = |method: Method| wanted(&format!("scaling_robot_steps/{method:?}/{n}"));
+        if !selected(Method::Explicit) && !selected(Method::Implicit) {
+            continue;
+        }
         let comp = compile("generated", &generated(n, PRINTED));
         for method in [Method::Explicit, Method::Implicit] {
+            if !selected(method) {
+                continue;
+            }
             let s = with_method(comp.simulate, method);
             let reps = if n >= 10_000 { 1 } else { 3 };
             let (st, secs) = timed(&comp.formation, &s, reps);

@@ -9,7 +9,8 @@ use nalgebra::Vector2;
 
 use crate::controller::{kinematic_command, phi, KinematicCommand};
 use crate::errors::NumericalFailure;
-use crate::formation::{Formation, Pose};
+use crate::formation::{Formation, KinematicGains, Pose};
+use crate::path::Path;
 use crate::quantities::PathQuantities;
 use crate::tracking::TrackingError;
 
@@ -82,10 +83,31 @@ pub struct SharedEval {
     pub s0_dot: f64,
 }
 
+/// A robot's path packed for the hot loop: 32 bytes instead of the robot's whole
+/// record (at N = 10,000 the loop streams its per-robot data from memory), and a
+/// path shared by robots at constant offsets ([`Path::split_offset`]) is one hot
+/// object instead of one per robot.
+#[derive(Clone, Copy, Debug)]
+struct Slot<'a> {
+    path: &'a dyn Path,
+    /// Added to order 0 (`-0.0`, the exact additive identity, when none).
+    offset: Vector2<f64>,
+}
+
+/// The robots' gains: one copy when they are all equal (the usual case), so the
+/// second pass reads no per-robot gains.
+#[derive(Clone, Debug)]
+enum Gains {
+    Uniform(KinematicGains),
+    PerRobot(Vec<KinematicGains>),
+}
+
 /// The closed-loop formation with its scratch space (no allocation per evaluation).
 #[derive(Debug)]
 pub struct ClosedLoop<'a> {
     formation: &'a Formation,
+    slots: Vec<Slot<'a>>,
+    gains: Gains,
     robots: Vec<RobotEval>,
     shared: SharedEval,
     evaluations: u64,
@@ -94,8 +116,25 @@ pub struct ClosedLoop<'a> {
 impl<'a> ClosedLoop<'a> {
     /// A closed loop over `formation`.
     pub fn new(formation: &'a Formation) -> Self {
+        let slots = formation
+            .robots
+            .iter()
+            .map(|r| {
+                let (path, offset) =
+                    r.path.split_offset().unwrap_or((r.path.as_ref(), Vector2::new(-0.0, -0.0)));
+                Slot { path, offset }
+            })
+            .collect();
+        let gains = match formation.robots.first() {
+            Some(first) if formation.robots.iter().all(|r| r.gains == first.gains) => {
+                Gains::Uniform(first.gains)
+            }
+            _ => Gains::PerRobot(formation.robots.iter().map(|r| r.gains).collect()),
+        };
         ClosedLoop {
             formation,
+            slots,
+            gains,
             robots: vec![RobotEval::default(); formation.robots.len()],
             shared: SharedEval::default(),
             evaluations: 0,
@@ -125,7 +164,7 @@ impl<'a> ClosedLoop<'a> {
     /// Evaluates every quantity of the loop at `(t, y)`; read them with
     /// [`ClosedLoop::robots`] and [`ClosedLoop::shared`].
     pub fn evaluate(&mut self, t: f64, y: &[f64]) -> Result<(), NumericalFailure> {
-        self.evaluate_impl(t, y, None)
+        self.evaluate_impl(t, y, None, None, None)
     }
 
     /// Like [`ClosedLoop::evaluate`], but with the centre rate ṡ₀ = ϖ of (20) frozen
@@ -138,7 +177,7 @@ impl<'a> ClosedLoop<'a> {
         y: &[f64],
         s0_dot: f64,
     ) -> Result<(), NumericalFailure> {
-        self.evaluate_impl(t, y, Some(s0_dot))
+        self.evaluate_impl(t, y, Some(s0_dot), None, None)
     }
 
     /// The vector field with ṡ₀ frozen at `s0_dot` ([`ClosedLoop::evaluate_with_centre_rate`]);
@@ -150,7 +189,23 @@ impl<'a> ClosedLoop<'a> {
         s0_dot: f64,
         dy: &mut [f64],
     ) -> Result<(), NumericalFailure> {
-        self.evaluate_impl(t, y, Some(s0_dot))?;
+        self.evaluate_impl(t, y, Some(s0_dot), None, None)?;
+        self.write_rates(y, dy);
+        Ok(())
+    }
+
+    /// [`ClosedLoop::rhs`] with each robot's path derivatives `[ξᵢ, ξᵢ', ξᵢ'']` at its
+    /// sᵢ in `y` given (`paths[i]`, as [`crate::path::Path::eval_into`] writes them)
+    /// instead of evaluated here: for a caller that already has them (verify's sampled
+    /// claims). Everything downstream of the path values is computed as in `rhs`.
+    pub fn rhs_with_path_derivatives(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        paths: &[[Vector2<f64>; 3]],
+        dy: &mut [f64],
+    ) -> Result<(), NumericalFailure> {
+        self.evaluate_impl(t, y, None, Some(paths), None)?;
         self.write_rates(y, dy);
         Ok(())
     }
@@ -160,6 +215,8 @@ impl<'a> ClosedLoop<'a> {
         t: f64,
         y: &[f64],
         frozen_s0_dot: Option<f64>,
+        given_paths: Option<&[[Vector2<f64>; 3]]>,
+        mut rates: Option<&mut [f64]>,
     ) -> Result<(), NumericalFailure> {
         let f = self.formation;
         debug_assert_eq!(y.len(), state_len(f.robots.len()));
@@ -168,9 +225,15 @@ impl<'a> ClosedLoop<'a> {
         let w = f.sync.weights;
         let mut d = [Vector2::zeros(); 3];
         let mut quadratic_form = 0.0;
-        for (i, (robot, ev)) in f.robots.iter().zip(self.robots.iter_mut()).enumerate() {
+        for (i, (slot, ev)) in self.slots.iter().zip(self.robots.iter_mut()).enumerate() {
             let s = s_param(y, i);
-            robot.path.eval_into(s, &mut d);
+            match given_paths {
+                Some(paths) => d = paths[i],
+                None => {
+                    slot.path.eval_into(s, &mut d);
+                    d[0] += slot.offset;
+                }
+            }
             let q = PathQuantities::from_derivatives(&d);
             let e = TrackingError::new(&pose(y, i), q.position, q.theta_d);
             quadratic_form += w.gx * e.xe * e.xe + w.gy * e.ye * e.ye + w.gtheta * e.thetae * e.thetae;
@@ -186,12 +249,29 @@ impl<'a> ClosedLoop<'a> {
             return Err(self.diagnose(t));
         }
         let mut all_finite = true;
-        for (robot, ev) in f.robots.iter().zip(self.robots.iter_mut()) {
-            let g = &robot.gains;
+        for (i, ev) in self.robots.iter_mut().enumerate() {
+            let g = match &self.gains {
+                Gains::Uniform(g) => g,
+                Gains::PerRobot(v) => &v[i],
+            };
             ev.command = kinematic_command(&ev.error, &ev.quantities, g, s0_dot); // (12), (18)
             ev.phi = phi(&ev.error, &ev.quantities, g.gamma, ev.sigma); // (18)
             ev.s_dot = f.sync.path_rate(ev.phi, s0_dot); // (22)
             all_finite &= (ev.command.v + ev.command.omega + ev.s_dot).is_finite();
+            // The rates here rather than in a third pass over every robot (what
+            // `write_rates` computes, with the same roundings).
+            if let Some(dy) = rates.as_deref_mut() {
+                let b = ROBOT_STATES * i;
+                let (sn, cs) = y[b + 2].sin_cos();
+                dy[b] = ev.command.v * cs;
+                dy[b + 1] = ev.command.v * sn;
+                dy[b + 2] = ev.command.omega;
+                dy[b + 3] = ev.s_dot;
+            }
+        }
+        if let Some(dy) = rates {
+            let last = dy.len() - 1;
+            dy[last] = s0_dot;
         }
         if all_finite {
             Ok(())
@@ -243,11 +323,9 @@ impl<'a> ClosedLoop<'a> {
     }
 
     /// The closed-loop vector field: writes `dy/dt` at `(t, y)` into `dy`.
-    /// (1) for the poses, (22) for sᵢ, (20) for s₀.
+    /// (1) for the poses, (22) for sᵢ, (20) for s₀. After an error `dy` is unspecified.
     pub fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> Result<(), NumericalFailure> {
-        self.evaluate(t, y)?;
-        self.write_rates(y, dy);
-        Ok(())
+        self.evaluate_impl(t, y, None, None, Some(dy))
     }
 
     /// Writes (1), (22), (20) from the last evaluation into `dy`.

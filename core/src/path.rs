@@ -27,6 +27,15 @@ pub trait Path: Send + Sync + Debug {
     /// otherwise (a programming error, never a consequence of user input).
     fn eval_into(&self, s: f64, out: &mut [Vector2<f64>]);
 
+    /// `Some((base, c))` if this path is `base(s) + c` for a constant `c` and `base`
+    /// may be shared by many paths (e.g. robots at constant world-frame offsets on
+    /// one centre): a caller evaluating many paths runs the shared base, hot in
+    /// cache, and adds `c` to order 0 itself. Evaluating `base` and adding `c` must
+    /// give exactly what [`Path::eval_into`] gives.
+    fn split_offset(&self) -> Option<(&dyn Path, Vector2<f64>)> {
+        None
+    }
+
     /// `ξ⁽ᵏ⁾(s)` for `k = 0 ..= order`, allocated (for tests and reports, not hot loops).
     fn derivatives(&self, s: f64, order: usize) -> Vec<Vector2<f64>> {
         let mut out = vec![Vector2::zeros(); order + 1];
@@ -163,6 +172,9 @@ impl<P: Path + ?Sized> Path for &P {
     fn eval_into(&self, s: f64, out: &mut [Vector2<f64>]) {
         (**self).eval_into(s, out)
     }
+    fn split_offset(&self) -> Option<(&dyn Path, Vector2<f64>)> {
+        (**self).split_offset()
+    }
 }
 
 impl<P: Path + ?Sized> Path for std::sync::Arc<P> {
@@ -172,6 +184,9 @@ impl<P: Path + ?Sized> Path for std::sync::Arc<P> {
     fn eval_into(&self, s: f64, out: &mut [Vector2<f64>]) {
         (**self).eval_into(s, out)
     }
+    fn split_offset(&self) -> Option<(&dyn Path, Vector2<f64>)> {
+        (**self).split_offset()
+    }
 }
 
 impl<P: Path + ?Sized> Path for Box<P> {
@@ -180,6 +195,9 @@ impl<P: Path + ?Sized> Path for Box<P> {
     }
     fn eval_into(&self, s: f64, out: &mut [Vector2<f64>]) {
         (**self).eval_into(s, out)
+    }
+    fn split_offset(&self) -> Option<(&dyn Path, Vector2<f64>)> {
+        (**self).split_offset()
     }
 }
 

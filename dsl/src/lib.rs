@@ -52,5 +52,5 @@ pub use compile::{
 pub use errors::{Diagnostic, Diagnostics, ErrorKind};
 pub use formation_core::interval::Interval;
 pub use graph::{Graph, NodeId, Var};
-pub use program::{Code, CompiledPath, CompiledScalar, Program};
+pub use program::{Code, CompiledPath, CompiledScalar, Outputs, PathCode, PathNodes, Program};
 pub use scalar::Scalar;

@@ -5,9 +5,17 @@
 //! `0..=k` form a prefix: evaluating up to order k runs exactly that prefix. Each
 //! instruction writes the register with its own index (SSA), so common
 //! subexpressions are computed once.
+//!
+//! The f64 hot path ([`Code::with_f64`], [`CompiledPath`]) runs a second lowering of
+//! the same list, [`Fast`]: constants become immediates (no register loads), the
+//! register file is a fixed-size array indexed by masked indices (no bounds checks),
+//! and a product used once is fused into the sum that consumes it. Every fast
+//! instruction rounds exactly like the generic ones it replaces, so both give the
+//! same f64 bits; intervals always run the generic list.
 
 use std::cell::RefCell;
 use std::collections::HashMap;
+use std::sync::Arc;
 
 use crate::graph::{Const, Func, Graph, Node, NodeId, Var};
 use crate::scalar::Scalar;
@@ -76,12 +84,13 @@ fn step<S: Scalar>(op: Op, r: impl Fn(u32) -> S) -> S {
 pub struct Code {
     ops: Vec<Op>,
     consts: Vec<Const>,
-    const_values: Vec<f64>,
     /// `prefix[k]`: instructions to run for groups `0..=k`.
     prefix: Vec<usize>,
     /// Output registers of each group.
     outputs: Vec<Vec<u32>>,
     input: Var,
+    /// The f64 lowering.
+    fast: Fast,
 }
 
 impl Code {
@@ -162,8 +171,9 @@ impl Code {
             prefix.push(ops.len());
             outputs.push(group.iter().map(|id| reg[id]).collect());
         }
-        let const_values = consts.iter().map(|c| c.value).collect();
-        Code { ops, consts, const_values, prefix, outputs, input }
+        let const_values: Vec<f64> = consts.iter().map(|c| c.value).collect();
+        let fast = Fast::lower(&ops, &const_values, &prefix, &outputs);
+        Code { ops, consts, prefix, outputs, input, fast }
     }
 
     /// The variable this code is a function of.
@@ -224,27 +234,6 @@ impl Code {
         }
     }
 
-    /// The f64 hot path on a fixed-size register file: indices are masked to the
-    /// power-of-two size, so there are no bounds checks (they are in range anyway).
-    #[inline]
-    fn run_fixed<const N: usize>(&self, x: f64, group: usize, regs: &mut [f64; N]) {
-        let base = 1 + self.consts.len();
-        let n = self.prefix[group];
-        regs[0] = x;
-        regs[1..base].copy_from_slice(&self.const_values);
-        for (i, &op) in self.ops[..n].iter().enumerate() {
-            match op {
-                Op::SinCos(a) => {
-                    let (sn, cs) = regs[a as usize & (N - 1)].sin_cos();
-                    regs[(base + i) & (N - 1)] = sn;
-                    regs[(base + i + 1) & (N - 1)] = cs;
-                }
-                Op::Nop => {}
-                _ => regs[(base + i) & (N - 1)] = step(op, |a| regs[a as usize & (N - 1)]),
-            }
-        }
-    }
-
     /// Evaluates groups `0..=group` at `x` and returns their outputs (allocates:
     /// for interval evaluation and tests; the f64 hot path is [`Code::with_f64`]).
     pub fn eval<S: Scalar>(&self, x: S, group: usize) -> Vec<Vec<S>> {
@@ -253,39 +242,574 @@ impl Code {
         (0..=group).map(|g| self.outputs[g].iter().map(|&r| regs[r as usize]).collect()).collect()
     }
 
-    /// Runs groups `0..=group` at `x` on a scratch register file without
-    /// allocating, then hands the registers to `f`.
+    /// Runs groups `0..=group` at `x` in f64 without allocating, then hands the
+    /// outputs to `f`.
     #[inline]
-    pub fn with_f64<R>(&self, x: f64, group: usize, f: impl FnOnce(&[f64]) -> R) -> R {
-        let n = self.registers_for(group);
-        if n <= 32 {
+    pub fn with_f64<R>(&self, x: f64, group: usize, f: impl FnOnce(&Outputs<'_>) -> R) -> R {
+        let fast = &self.fast;
+        fast.run(x, group, |regs| f(&Outputs { regs, fast }))
+    }
+
+    /// Number of f64 instructions ([`Code::with_f64`]) run for groups `0..=group`.
+    pub fn fast_len_for(&self, group: usize) -> usize {
+        self.fast.prefix[group]
+    }
+
+    /// `[out[2k], out[2k + 1]]` = the two outputs of group k, `k = 0 .. out.len()`,
+    /// in f64: the evaluation of a path.
+    #[inline(always)]
+    pub fn eval_pairs(&self, x: f64, out: &mut [nalgebra::Vector2<f64>]) {
+        let Some(group) = out.len().checked_sub(1) else {
+            return;
+        };
+        let fast = &self.fast;
+        // Panics (out of bounds) if `out` asks for more groups than there are.
+        let pairs = &fast.outputs[..2 * out.len()];
+        fast.run(x, group, |regs| {
+            for (o, p) in out.iter_mut().zip(pairs.chunks_exact(2)) {
+                *o = nalgebra::Vector2::new(p[0].read(regs), p[1].read(regs));
+            }
+        })
+    }
+}
+
+/// The outputs of one f64 run of a [`Code`].
+pub struct Outputs<'a> {
+    regs: &'a [f64],
+    fast: &'a Fast,
+}
+
+impl Outputs<'_> {
+    /// Output `j` of group `group`.
+    #[inline]
+    pub fn get(&self, group: usize, j: usize) -> f64 {
+        self.fast.outputs[self.fast.out_start[group] + j].read(self.regs)
+    }
+}
+
+/// One f64 instruction; it writes register `1 + its index` (register 0 is the input).
+#[derive(Clone, Copy, Debug)]
+enum F {
+    Add(u32, u32),
+    Sub(u32, u32),
+    Mul(u32, u32),
+    Div(u32, u32),
+    Neg(u32),
+    /// `a + c`; also `a − c` as `a + (−c)`, which rounds the same.
+    AddC(u32, f64),
+    /// `c − a`.
+    CSub(f64, u32),
+    /// `c · a`.
+    MulC(u32, f64),
+    /// `a / c`.
+    DivC(u32, f64),
+    /// `c / a`.
+    CDiv(f64, u32),
+    /// `a · b + c`, two roundings like the `Mul` and `Add` it replaces.
+    MulAdd(u32, u32, u32),
+    /// `a · b − c`.
+    MulSub(u32, u32, u32),
+    /// `c − a · b`, as `(c, a, b)`.
+    SubMul(u32, u32, u32),
+    /// `a²` (what `powi(a, 2)` computes).
+    Sq(u32),
+    Powi(u32, i32),
+    Sqrt(u32),
+    /// sin a here and cos a in register `c` (one of those after the instructions').
+    SinCos(u32, u32),
+    Call(u32, fn(f64) -> f64),
+    Call2(u32, u32, fn(f64, f64) -> f64),
+    /// A constant output.
+    Load(f64),
+}
+
+impl F {
+    /// Applies `f` to every register the instruction reads or writes explicitly.
+    fn for_each_reg(&mut self, mut f: impl FnMut(&mut u32)) {
+        match self {
+            F::Add(a, b)
+            | F::Sub(a, b)
+            | F::Mul(a, b)
+            | F::Div(a, b)
+            | F::SinCos(a, b)
+            | F::Call2(a, b, _) => {
+                f(a);
+                f(b)
+            }
+            F::MulAdd(a, b, c) | F::MulSub(a, b, c) | F::SubMul(a, b, c) => {
+                f(a);
+                f(b);
+                f(c)
+            }
+            F::Neg(a)
+            | F::AddC(a, _)
+            | F::CSub(_, a)
+            | F::MulC(a, _)
+            | F::DivC(a, _)
+            | F::CDiv(_, a)
+            | F::Sq(a)
+            | F::Powi(a, _)
+            | F::Sqrt(a)
+            | F::Call(a, _) => f(a),
+            F::Load(_) => {}
+        }
+    }
+}
+
+/// Where a value of the generic list lives in the f64 lowering.
+#[derive(Clone, Copy)]
+enum Val {
+    Reg(u32),
+    Const(f64),
+    /// A product used once, not yet emitted: fused into its consumer if possible.
+    Prod(u32, u32),
+    /// `r · m + a`, only an output, not yet emitted: computed when the output is read.
+    Affine(u32, f64, f64),
+}
+
+/// An output: `regs[reg] · m + a`. A plain register is `m = 1, a = −0.0` (exact);
+/// a product by a constant, a sum with one or a negation whose only use is this
+/// output is folded in, with the same rounding, so it costs no instruction.
+#[derive(Clone, Copy, Debug)]
+struct Out {
+    reg: u32,
+    m: f64,
+    a: f64,
+}
+
+impl Out {
+    /// `regs.len()` is a power of two ([`Fast::run`]), so the masked index needs no
+    /// bounds check.
+    #[inline(always)]
+    fn read(self, regs: &[f64]) -> f64 {
+        regs[self.reg as usize & (regs.len() - 1)] * self.m + self.a
+    }
+}
+
+/// Placeholder for the zero register (after the instructions' and the cosines'),
+/// patched at the end; placeholders of cosine registers count down from it.
+const ZERO: u32 = u32::MAX;
+
+/// Placeholders from here up are patched once the instruction count is known.
+const PATCHED: u32 = u32::MAX / 2;
+
+/// The f64 lowering of a [`Code`]: same groups and prefixes, its own registers.
+#[derive(Clone, Debug)]
+struct Fast {
+    ops: Vec<F>,
+    /// `prefix[k]`: instructions to run for groups `0..=k`.
+    prefix: Vec<usize>,
+    /// Outputs of every group, flattened; group k starts at `out_start[k]`.
+    outputs: Vec<Out>,
+    out_start: Vec<usize>,
+    /// Registers of a run: the input, one per instruction, one per `SinCos` and a
+    /// zero register.
+    registers: usize,
+    cosines: u32,
+    /// Set when the code has the shape of [`Trig`]; `outputs` then index its registers.
+    trig: Option<Trig>,
+}
+
+/// The common shape of lines, sinusoids and circles, run without the interpreter:
+/// at most two `sin_cos` of arguments `c·s + d`, every output `r·m + a` of a
+/// register of `[s, arg₁, sin₁, cos₁, arg₂, sin₂, cos₂, 0]`. Same roundings as the
+/// instructions it replaces (`c·s` then `+ d`; `d = −0.0` when there is none).
+#[derive(Clone, Copy, Debug)]
+struct Trig {
+    count: usize,
+    args: [(f64, f64); 2],
+}
+
+impl Trig {
+    const ZERO: u32 = 7;
+
+    /// Detects the shape in lowered, patched `ops` and remaps `outputs` to its registers.
+    fn detect(ops: &[F], outputs: &mut [Out], zero: u32) -> Option<Trig> {
+        // The input itself is `1·s + (−0.0)`, exactly s.
+        let mut affine: HashMap<u32, (f64, f64)> = HashMap::from([(0, (1.0, -0.0))]);
+        let mut map: HashMap<u32, u32> = HashMap::from([(0, 0), (zero, Trig::ZERO)]);
+        let mut trig = Trig { count: 0, args: [(0.0, 0.0); 2] };
+        for (i, &op) in ops.iter().enumerate() {
+            let dst = i as u32 + 1;
+            match op {
+                F::MulC(0, c) => {
+                    affine.insert(dst, (c, -0.0));
+                }
+                F::AddC(0, d) => {
+                    affine.insert(dst, (1.0, d));
+                }
+                F::AddC(r, d) => match affine.get(&r) {
+                    Some(&(c, z)) if z.to_bits() == (-0.0f64).to_bits() => {
+                        affine.insert(dst, (c, d));
+                    }
+                    _ => return None,
+                },
+                F::SinCos(a, cos) => {
+                    let &arg = affine.get(&a)?;
+                    if trig.count == 2 || map.contains_key(&a) {
+                        return None;
+                    }
+                    let base = 1 + 3 * trig.count as u32;
+                    map.insert(a, base);
+                    map.insert(dst, base + 1);
+                    map.insert(cos, base + 2);
+                    trig.args[trig.count] = arg;
+                    trig.count += 1;
+                }
+                _ => return None,
+            }
+        }
+        let remapped: Option<Vec<u32>> = outputs.iter().map(|o| map.get(&o.reg).copied()).collect();
+        for (o, r) in outputs.iter_mut().zip(remapped?) {
+            o.reg = r;
+        }
+        Some(trig)
+    }
+}
+
+impl Fast {
+    fn lower(ops: &[Op], consts: &[f64], prefix: &[usize], outputs: &[Vec<u32>]) -> Fast {
+        let base = 1 + consts.len();
+        // Uses of each generic register (outputs count as uses that forbid fusion).
+        let mut uses = vec![0u32; base + ops.len()];
+        let mut is_output = vec![false; base + ops.len()];
+        for &op in ops {
+            let (a, b) = operands(op);
+            for r in a.into_iter().chain(b) {
+                uses[r as usize] += 1;
+            }
+        }
+        for &r in outputs.iter().flatten() {
+            is_output[r as usize] = true;
+        }
+        let mut val: Vec<Val> = Vec::with_capacity(base + ops.len());
+        val.push(Val::Reg(0));
+        val.extend(consts.iter().map(|&c| Val::Const(c)));
+        let mut fast = Fast {
+            ops: Vec::new(),
+            prefix: Vec::new(),
+            outputs: Vec::new(),
+            out_start: Vec::new(),
+            registers: 0,
+            cosines: 0,
+            trig: None,
+        };
+        let mut start = 0;
+        for (group, &end) in prefix.iter().enumerate() {
+            #[allow(clippy::needless_range_loop)] // `i` also numbers the registers
+            for i in start..end {
+                let r = base + i;
+                if val.len() > r {
+                    continue; // the cosine half of a SinCos
+                }
+                let v = match ops[i] {
+                    Op::SinCos(a) => {
+                        let a = fast.reg(val[a as usize]);
+                        let cos = ZERO - 1 - fast.cosines;
+                        fast.cosines += 1;
+                        let sin = fast.push(F::SinCos(a, cos));
+                        val.push(Val::Reg(sin));
+                        Val::Reg(cos)
+                    }
+                    Op::Nop => unreachable!("follows a SinCos"),
+                    Op::Mul(a, b)
+                        if uses[r] == 1
+                            && !is_output[r]
+                            && matches!((val[a as usize], val[b as usize]), (Val::Reg(_), Val::Reg(_))) =>
+                    {
+                        let (Val::Reg(a), Val::Reg(b)) = (val[a as usize], val[b as usize]) else {
+                            unreachable!("matched above")
+                        };
+                        Val::Prod(a, b)
+                    }
+                    // A product by a constant used once: kept pending, so that a sum
+                    // with a constant consuming it becomes one `r·m + a` output.
+                    Op::Mul(..) if uses[r] == 1 && !is_output[r] && affine(ops[i], &val).is_some() => {
+                        affine(ops[i], &val).expect("checked")
+                    }
+                    op if uses[r] == 0 => affine(op, &val).unwrap_or_else(|| fast.emit(op, &val)),
+                    op => fast.emit(op, &val),
+                };
+                val.push(v);
+            }
+            start = end;
+            for &o in &outputs[group] {
+                let out = match val[o as usize] {
+                    Val::Const(c) => Out { reg: ZERO, m: 1.0, a: c },
+                    Val::Affine(reg, m, a) => Out { reg, m, a },
+                    v => Out { reg: fast.reg(v), m: 1.0, a: -0.0 },
+                };
+                fast.outputs.push(out);
+            }
+            fast.prefix.push(fast.ops.len());
+            fast.out_start.push(fast.outputs.len() - outputs[group].len());
+        }
+        // Cosines after the instructions' registers, then the zero register.
+        let first_cos = fast.ops.len() as u32 + 1;
+        let zero = first_cos + fast.cosines;
+        let patch = |r: &mut u32| {
+            if *r == ZERO {
+                *r = zero;
+            } else if *r >= PATCHED {
+                *r = first_cos + (ZERO - 1 - *r);
+            }
+        };
+        for op in &mut fast.ops {
+            op.for_each_reg(patch);
+        }
+        for o in &mut fast.outputs {
+            patch(&mut o.reg);
+        }
+        fast.registers = zero as usize + 1;
+        fast.trig = Trig::detect(&fast.ops, &mut fast.outputs, zero);
+        fast
+    }
+
+    /// Appends an instruction and returns the register it writes.
+    fn push(&mut self, op: F) -> u32 {
+        self.ops.push(op);
+        self.ops.len() as u32
+    }
+
+    /// The register holding `v`, emitting it if it is a constant or a pending product.
+    fn reg(&mut self, v: Val) -> u32 {
+        match v {
+            Val::Reg(r) => r,
+            Val::Const(c) => self.push(F::Load(c)),
+            Val::Prod(a, b) => self.push(F::Mul(a, b)),
+            Val::Affine(r, m, a) => {
+                // r·1 and x + (−0.0) are exact: skip them.
+                let p = if m == 1.0 { r } else { self.push(F::MulC(r, m)) };
+                if a.to_bits() == (-0.0f64).to_bits() {
+                    p
+                } else {
+                    self.push(F::AddC(p, a))
+                }
+            }
+        }
+    }
+
+    /// Lowers one generic instruction whose operands are `val`.
+    fn emit(&mut self, op: Op, val: &[Val]) -> Val {
+        use Val::{Const as C, Prod as P, Reg as R};
+        let v = |a: u32| val[a as usize];
+        let f = match op {
+            Op::Add(a, b) => match (v(a), v(b)) {
+                (C(c), x) | (x, C(c)) => F::AddC(self.reg(x), c),
+                (P(p, q), R(r)) | (R(r), P(p, q)) => F::MulAdd(p, q, r),
+                (x, y) => F::Add(self.reg(x), self.reg(y)),
+            },
+            Op::Sub(a, b) => match (v(a), v(b)) {
+                (x, C(c)) => F::AddC(self.reg(x), -c),
+                (C(c), y) => F::CSub(c, self.reg(y)),
+                (P(p, q), R(r)) => F::MulSub(p, q, r),
+                (R(r), P(p, q)) => F::SubMul(r, p, q),
+                (x, y) => F::Sub(self.reg(x), self.reg(y)),
+            },
+            Op::Mul(a, b) => match (v(a), v(b)) {
+                (C(c), x) | (x, C(c)) => F::MulC(self.reg(x), c),
+                (x, y) => F::Mul(self.reg(x), self.reg(y)),
+            },
+            Op::Div(a, b) => match (v(a), v(b)) {
+                (x, C(c)) => F::DivC(self.reg(x), c),
+                (C(c), y) => F::CDiv(c, self.reg(y)),
+                (x, y) => F::Div(self.reg(x), self.reg(y)),
+            },
+            Op::Neg(a) => F::Neg(self.reg(v(a))),
+            Op::Powi(a, 2) => F::Sq(self.reg(v(a))),
+            Op::Powi(a, n) => F::Powi(self.reg(v(a)), n),
+            Op::Pow(a, b) => {
+                let (a, b) = (self.reg(v(a)), self.reg(v(b)));
+                F::Call2(a, b, <f64 as Scalar>::powf)
+            }
+            Op::Atan2(y, x) => {
+                let (y, x) = (self.reg(v(y)), self.reg(v(x)));
+                F::Call2(y, x, <f64 as Scalar>::atan2)
+            }
+            Op::Sqrt(a) => F::Sqrt(self.reg(v(a))),
+            Op::Sin(a) => F::Call(self.reg(v(a)), <f64 as Scalar>::sin),
+            Op::Cos(a) => F::Call(self.reg(v(a)), <f64 as Scalar>::cos),
+            Op::Tan(a) => F::Call(self.reg(v(a)), <f64 as Scalar>::tan),
+            Op::Asin(a) => F::Call(self.reg(v(a)), <f64 as Scalar>::asin),
+            Op::Acos(a) => F::Call(self.reg(v(a)), <f64 as Scalar>::acos),
+            Op::Atan(a) => F::Call(self.reg(v(a)), <f64 as Scalar>::atan),
+            Op::Sinh(a) => F::Call(self.reg(v(a)), <f64 as Scalar>::sinh),
+            Op::Cosh(a) => F::Call(self.reg(v(a)), <f64 as Scalar>::cosh),
+            Op::Tanh(a) => F::Call(self.reg(v(a)), <f64 as Scalar>::tanh),
+            Op::Exp(a) => F::Call(self.reg(v(a)), <f64 as Scalar>::exp),
+            Op::Ln(a) => F::Call(self.reg(v(a)), <f64 as Scalar>::ln),
+            Op::SinCos(_) | Op::Nop => unreachable!("handled by the caller"),
+        };
+        R(self.push(f))
+    }
+
+    /// Runs groups `0..=group` at `x` and hands the registers to `f`: on the stack
+    /// for up to 128 registers, else on a reused thread-local buffer.
+    #[inline(always)]
+    fn run<R>(&self, x: f64, group: usize, f: impl FnOnce(&[f64]) -> R) -> R {
+        if let Some(t) = &self.trig {
+            let mut regs = [0.0f64; 8];
+            regs[0] = x;
+            for (j, &(c, d)) in t.args[..t.count].iter().enumerate() {
+                // `+ (−0.0)` is exact: skip it, it sits in front of the sin_cos.
+                let a = if d.to_bits() == (-0.0f64).to_bits() { c * x } else { c * x + d };
+                let (sn, cs) = a.sin_cos();
+                regs[1 + 3 * j] = a;
+                regs[2 + 3 * j] = sn;
+                regs[3 + 3 * j] = cs;
+            }
+            return f(&regs);
+        }
+        self.interpret(x, group, f)
+    }
+
+    /// [`Fast::run`] through the interpreter, kept out of line so that the
+    /// specialised shapes inline into their callers.
+    #[inline(never)]
+    fn interpret<R>(&self, x: f64, group: usize, f: impl FnOnce(&[f64]) -> R) -> R {
+        let ops = &self.ops[..self.prefix[group]];
+        let n = self.registers;
+        if n <= 16 {
+            let mut regs = [0.0f64; 16];
+            exec(ops, x, &mut regs, 15);
+            f(&regs)
+        } else if n <= 32 {
             let mut regs = [0.0f64; 32];
-            self.run_fixed(x, group, &mut regs);
+            exec(ops, x, &mut regs, 31);
             f(&regs)
         } else if n <= 128 {
             let mut regs = [0.0f64; 128];
-            self.run_fixed(x, group, &mut regs);
+            exec(ops, x, &mut regs, 127);
             f(&regs)
         } else {
             thread_local! {
                 static SCRATCH: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
             }
+            // A power-of-two length, for the masked reads of the outputs.
+            let zero = n - 1;
+            let n = n.next_power_of_two();
+            let heap = |regs: &mut Vec<f64>| {
+                if regs.len() != n {
+                    regs.clear();
+                    regs.resize(n, 0.0);
+                }
+                // A reused buffer holds another run's values.
+                regs[zero] = 0.0;
+                exec(ops, x, regs, n - 1);
+            };
             SCRATCH.with(|cell| match cell.try_borrow_mut() {
                 Ok(mut regs) => {
-                    if regs.len() < n {
-                        regs.resize(n, 0.0);
-                    }
-                    self.run(x, group, &mut regs);
+                    heap(&mut regs);
                     f(&regs)
                 }
                 // Re-entered from inside `f`: fall back to a fresh buffer.
                 Err(_) => {
-                    let mut regs = vec![0.0; n];
-                    self.run(x, group, &mut regs);
+                    let mut regs = Vec::new();
+                    heap(&mut regs);
                     f(&regs)
                 }
             })
         }
+    }
+}
+
+/// `op` as `r · m + a` if it is a product by a constant, a sum with one, a
+/// difference with one or a negation of a register (each rounds the same that way).
+fn affine(op: Op, val: &[Val]) -> Option<Val> {
+    use Val::{Affine as A, Const as C, Reg as R};
+    let v = |a: u32| val[a as usize];
+    // A pending `r·m` (no constant added yet) consumed by a sum with a constant.
+    let no_add = |a: f64| a.to_bits() == (-0.0f64).to_bits();
+    Some(match op {
+        Op::Add(a, b) => match (v(a), v(b)) {
+            (C(c), R(r)) | (R(r), C(c)) => Val::Affine(r, 1.0, c),
+            (C(c), A(r, m, z)) | (A(r, m, z), C(c)) if no_add(z) => Val::Affine(r, m, c),
+            _ => return None,
+        },
+        Op::Sub(a, b) => match (v(a), v(b)) {
+            (R(r), C(c)) => Val::Affine(r, 1.0, -c),
+            (C(c), R(r)) => Val::Affine(r, -1.0, c),
+            (A(r, m, z), C(c)) if no_add(z) => Val::Affine(r, m, -c),
+            (C(c), A(r, m, z)) if no_add(z) => Val::Affine(r, -m, c),
+            _ => return None,
+        },
+        Op::Neg(a) => match v(a) {
+            R(r) => Val::Affine(r, -1.0, -0.0),
+            A(r, m, z) if no_add(z) => Val::Affine(r, -m, -0.0),
+            _ => return None,
+        },
+        Op::Mul(a, b) => match (v(a), v(b)) {
+            (C(c), R(r)) | (R(r), C(c)) => Val::Affine(r, c, -0.0),
+            _ => return None,
+        },
+        _ => return None,
+    })
+}
+
+/// The registers an instruction reads.
+fn operands(op: Op) -> (Option<u32>, Option<u32>) {
+    match op {
+        Op::Add(a, b) | Op::Sub(a, b) | Op::Mul(a, b) | Op::Div(a, b) | Op::Pow(a, b) | Op::Atan2(a, b) => {
+            (Some(a), Some(b))
+        }
+        Op::Neg(a)
+        | Op::Powi(a, _)
+        | Op::Sin(a)
+        | Op::Cos(a)
+        | Op::Tan(a)
+        | Op::Asin(a)
+        | Op::Acos(a)
+        | Op::Atan(a)
+        | Op::Sinh(a)
+        | Op::Cosh(a)
+        | Op::Tanh(a)
+        | Op::Exp(a)
+        | Op::Ln(a)
+        | Op::Sqrt(a)
+        | Op::SinCos(a) => (Some(a), None),
+        Op::Nop => (None, None),
+    }
+}
+
+/// The f64 interpreter. Register indices are masked with `mask` (the array size
+/// minus one, a power of two, when inlined into [`Fast::run`]), so the compiler
+/// proves them in range and drops the bounds checks; they are in range anyway.
+#[inline(always)]
+fn exec(ops: &[F], x: f64, regs: &mut [f64], mask: usize) {
+    regs[0] = x;
+    for (i, &op) in ops.iter().enumerate() {
+        macro_rules! r {
+            ($a:expr) => {
+                regs[$a as usize & mask]
+            };
+        }
+        let v = match op {
+            F::Add(a, b) => r!(a) + r!(b),
+            F::Sub(a, b) => r!(a) - r!(b),
+            F::Mul(a, b) => r!(a) * r!(b),
+            F::Div(a, b) => r!(a) / r!(b),
+            F::Neg(a) => -r!(a),
+            F::AddC(a, c) => r!(a) + c,
+            F::CSub(c, a) => c - r!(a),
+            F::MulC(a, c) => c * r!(a),
+            F::DivC(a, c) => r!(a) / c,
+            F::CDiv(c, a) => c / r!(a),
+            F::MulAdd(a, b, c) => r!(a) * r!(b) + r!(c),
+            F::MulSub(a, b, c) => r!(a) * r!(b) - r!(c),
+            F::SubMul(c, a, b) => r!(c) - r!(a) * r!(b),
+            F::Sq(a) => r!(a) * r!(a),
+            F::Powi(a, n) => r!(a).powi(n),
+            F::Sqrt(a) => r!(a).sqrt(),
+            F::SinCos(a, c) => {
+                let (sn, cs) = r!(a).sin_cos();
+                regs[c as usize & mask] = cs;
+                sn
+            }
+            F::Call(a, f) => f(r!(a)),
+            F::Call2(a, b, f) => f(r!(a), r!(b)),
+            F::Load(c) => c,
+        };
+        regs[(i + 1) & mask] = v;
     }
 }
 
@@ -307,25 +831,198 @@ mod tests {
         assert!((out[0][0] - 0.3f64.sin()).abs() < 1e-15);
         assert!((out[1][0] - 0.3f64.cos()).abs() < 1e-15);
         assert!((out[2][0] + 0.3f64.sin()).abs() < 1e-15);
-        let v = code.with_f64(0.3, 1, |r| r[code.outputs(1)[0] as usize]);
+        let v = code.with_f64(0.3, 1, |r| r.get(1, 0));
         assert_eq!(v, out[1][0]);
+    }
+
+    /// Sinusoids take the [`Trig`] shape (no interpreter), others do not; both give
+    /// the generic interpreter's bits.
+    #[test]
+    fn trig_shape_is_detected_and_exact() {
+        let mut g = Graph::default();
+        let s = g.var(Var::S);
+        let w = g.constant(Const::literal("0.1", 0.1));
+        let ws = g.mul(w, s);
+        let three = g.num(3.5);
+        let x0 = g.sub(ws, three);
+        let c = g.call(Func::Cos, ws);
+        let half = g.num(0.5);
+        let y0 = g.mul(half, c);
+        let e = g.call(Func::Exp, s);
+        let mut groups = vec![vec![x0, y0]];
+        let mut other = vec![vec![x0, e]];
+        for k in 1..=4 {
+            let (x, y) = (groups[k - 1][0], groups[k - 1][1]);
+            let (dx, dy) = (g.derivative(x, Var::S), g.derivative(y, Var::S));
+            groups.push(vec![dx, dy]);
+            other.push(vec![dx, e]);
+        }
+        let trig = Code::new(&g, Var::S, &groups);
+        let interp = Code::new(&g, Var::S, &other);
+        assert!(trig.fast.trig.is_some());
+        assert!(interp.fast.trig.is_none());
+        for code in [&trig, &interp] {
+            for i in 0..50 {
+                let x = -20.0 + 0.83 * i as f64;
+                let generic = code.eval(x, 4);
+                let mut out = [nalgebra::Vector2::zeros(); 5];
+                code.eval_pairs(x, &mut out);
+                for k in 0..=4 {
+                    assert_eq!(out[k].x.to_bits(), generic[k][0].to_bits());
+                    assert_eq!(out[k].y.to_bits(), generic[k][1].to_bits());
+                }
+            }
+        }
     }
 }
 
+/// A centre `(x₀, y₀)` and offset `(lx, ly)` of a body-frame path, as graph nodes.
+pub type BodyFrame = ((NodeId, NodeId), (NodeId, NodeId));
+
+/// A robot path to compile: its derivatives `x[k]`, `y[k]` (one group per order)
+/// and, for a body-frame offset `ξ₀ + R(θ₀) l`, the centre and offset it came from.
+#[derive(Clone, Debug)]
+pub struct PathNodes {
+    /// `x⁽ᵏ⁾`, `k = 0 ..`.
+    pub x: Vec<NodeId>,
+    /// `y⁽ᵏ⁾`, as many as `x`.
+    pub y: Vec<NodeId>,
+    /// `Some((ξ₀, l))` for `centre + body(lx, ly)`: `(x₀, y₀)` and `(lx, ly)`.
+    pub body: Option<BodyFrame>,
+}
+
+/// How the f64 hot path evaluates a robot path.
+#[derive(Clone, Copy, Debug)]
+enum Hot {
+    /// The shared code plus the peeled order-0 offset (`-0.0`, the additive
+    /// identity of f64, where there is none).
+    Direct { code: usize, offset: [f64; 2] },
+    /// `ξ₀ + R(θ₀) l` by Taylor jets on the centre's derivatives
+    /// ([`formation_core::jet::body_offset_into`]): far fewer operations than the
+    /// symbolic derivatives of the quotient. `centre` has one order more than the path.
+    Body { centre: usize, offset: BodyOffset },
+}
+
+/// The offset `l` of a body-frame path on the hot path.
+#[derive(Clone, Copy, Debug)]
+enum BodyOffset {
+    Const([f64; 2]),
+    Code(usize),
+}
+
+/// One robot's path in a [`Program`].
+#[derive(Clone, Debug)]
+struct RobotPath {
+    /// `codes[code]`: the path without `offset`, one group `[x⁽ᵏ⁾, y⁽ᵏ⁾]` per order.
+    code: usize,
+    /// Constants added to x and y at order 0. They are peeled off so that robots
+    /// whose paths differ only by a constant world-frame offset share one code.
+    offset: [Option<Const>; 2],
+    hot: Hot,
+}
+
 /// The shared expression graph of one file with the instruction lists of every
-/// robot path and of ω₀.
+/// robot path and of ω₀. Identical path codes are compiled once and shared.
 #[derive(Clone, Debug)]
 pub struct Program {
     graph: Graph,
-    paths: Vec<Code>,
+    codes: Vec<Arc<PathCode>>,
+    paths: Vec<RobotPath>,
     omega0: Code,
 }
 
+/// `(base, c)` if `id` is `c + base` or `base − c` (as `base + (−c)`) for a constant c.
+fn peel(graph: &Graph, id: NodeId) -> (NodeId, Option<Const>) {
+    match *graph.node(id) {
+        Node::Add(a, b) => match graph.as_const(a) {
+            Some(c) => (b, Some(c)),
+            None => (id, None),
+        },
+        Node::Sub(a, b) => match graph.as_const(b) {
+            Some(c) => (a, Some(Const { value: -c.value, lo: -c.hi, hi: -c.lo })),
+            None => (id, None),
+        },
+        _ => (id, None),
+    }
+}
+
+/// Codes by their groups, so that identical ones are compiled once.
+struct Codes<'g> {
+    graph: &'g Graph,
+    codes: Vec<Arc<PathCode>>,
+    index: HashMap<Vec<Vec<NodeId>>, usize>,
+}
+
+impl Codes<'_> {
+    fn get(&mut self, groups: Vec<Vec<NodeId>>) -> usize {
+        if let Some(&i) = self.index.get(&groups) {
+            return i;
+        }
+        self.codes.push(Arc::new(PathCode(Code::new(self.graph, Var::S, &groups))));
+        self.index.insert(groups, self.codes.len() - 1);
+        self.codes.len() - 1
+    }
+}
+
 impl Program {
-    /// Assembles a program; `paths[i]` has one group per derivative order with
-    /// outputs `[x⁽ᵏ⁾, y⁽ᵏ⁾]`, `omega0` one group per order with one output.
-    pub fn new(graph: Graph, paths: Vec<Code>, omega0: Code) -> Program {
-        Program { graph, paths, omega0 }
+    /// Assembles a program: compiles each robot path (one group per derivative
+    /// order, outputs `[x⁽ᵏ⁾, y⁽ᵏ⁾]`), sharing identical codes; `omega0` has one
+    /// group per order with one output.
+    pub fn new(mut graph: Graph, paths: &[PathNodes], omega0: Code) -> Program {
+        // The centres and offsets of body-frame paths need their own derivatives
+        // (the centre one order more); if the graph has no room, those robots run
+        // their symbolic code.
+        let body_parts: Vec<Option<[Vec<NodeId>; 4]>> = paths
+            .iter()
+            .map(|p| {
+                let ((x0, y0), (lx, ly)) = p.body?;
+                let n = p.x.len();
+                let mut chain = |root: NodeId, len: usize| {
+                    let mut d = vec![root];
+                    for k in 1..len {
+                        let next = graph.derivative(d[k - 1], Var::S);
+                        d.push(next);
+                    }
+                    d
+                };
+                let parts = [chain(x0, n + 1), chain(y0, n + 1), chain(lx, n), chain(ly, n)];
+                (!graph.overflowed()).then_some(parts)
+            })
+            .collect();
+        let mut codes = Codes { graph: &graph, codes: Vec::new(), index: HashMap::new() };
+        let pairs = |x: &[NodeId], y: &[NodeId]| -> Vec<Vec<NodeId>> {
+            x.iter().zip(y).map(|(&a, &b)| vec![a, b]).collect()
+        };
+        let mut robots = Vec::with_capacity(paths.len());
+        for (p, parts) in paths.iter().zip(&body_parts) {
+            let (bx, ox) = peel(codes.graph, p.x[0]);
+            let (by, oy) = peel(codes.graph, p.y[0]);
+            let mut groups = pairs(&p.x, &p.y);
+            groups[0] = vec![bx, by];
+            let code = codes.get(groups);
+            let offset = [ox, oy];
+            let hot = match parts {
+                Some([cx, cy, lx, ly]) => {
+                    let centre = codes.get(pairs(cx, cy));
+                    let constant = |d: &[NodeId]| {
+                        d[1..]
+                            .iter()
+                            .all(|&n| codes.graph.as_const(n).is_some_and(|c| c.value == 0.0))
+                            .then(|| codes.graph.as_const(d[0]).map(|c| c.value))
+                            .flatten()
+                    };
+                    let offset = match (constant(lx), constant(ly)) {
+                        (Some(a), Some(b)) => BodyOffset::Const([a, b]),
+                        _ => BodyOffset::Code(codes.get(pairs(lx, ly))),
+                    };
+                    Hot::Body { centre, offset }
+                }
+                None => Hot::Direct { code, offset: offset.map(|o| o.map_or(-0.0, |c| c.value)) },
+            };
+            robots.push(RobotPath { code, offset, hot });
+        }
+        let codes = codes.codes;
+        Program { graph, codes, paths: robots, omega0 }
     }
 
     /// The expression graph (for printing and for compiling further nodes).
@@ -333,9 +1030,21 @@ impl Program {
         &self.graph
     }
 
-    /// The instruction list of robot `robot`'s path.
+    /// The instruction list of robot `robot`'s path, less the constants that
+    /// [`Program::path_offset`] adds at order 0 (so robots whose paths differ only
+    /// by those share it).
     pub fn path_code(&self, robot: usize) -> &Code {
-        &self.paths[robot]
+        &self.codes[self.paths[robot].code].0
+    }
+
+    /// The constants added to `x` and `y` at order 0 of robot `robot`'s path, if any.
+    pub fn path_offset(&self, robot: usize) -> [Option<Const>; 2] {
+        self.paths[robot].offset
+    }
+
+    /// Number of distinct compiled path codes (robots share identical ones).
+    pub fn code_count(&self) -> usize {
+        self.codes.len()
     }
 
     /// The instruction list of ω₀.
@@ -354,9 +1063,19 @@ impl Program {
     }
 
     /// `[x⁽ᵏ⁾(s), y⁽ᵏ⁾(s)]` for `k = 0 ..= order` of robot `robot`, over any
-    /// [`Scalar`] (allocates).
+    /// [`Scalar`] (allocates). This runs the symbolic derivatives, for every kind
+    /// of path; over intervals it is the rigorous enclosure.
     pub fn eval_path<S: Scalar>(&self, robot: usize, s: S, order: usize) -> Vec<[S; 2]> {
-        self.paths[robot].eval(s, order).into_iter().map(|g| [g[0], g[1]]).collect()
+        let p = &self.paths[robot];
+        let mut out: Vec<[S; 2]> =
+            self.codes[p.code].0.eval(s, order).into_iter().map(|g| [g[0], g[1]]).collect();
+        // The same operation, operand order aside, as the `c + base` node peeled off.
+        for (v, c) in out[0].iter_mut().zip(&p.offset) {
+            if let Some(c) = c {
+                *v = S::from_const(c) + *v;
+            }
+        }
+        out
     }
 
     /// `ω₀⁽ᵏ⁾(t)` for `k = 0 ..= order` (order ≤ 2), over any [`Scalar`].
@@ -369,19 +1088,41 @@ impl Program {
 /// shared [`Program`].
 #[derive(Clone)]
 pub struct CompiledPath {
-    program: std::sync::Arc<Program>,
+    program: Arc<Program>,
     robot: usize,
+    hot: HotPath,
+    max_order: usize,
+}
+
+/// [`Hot`] with the codes themselves: one pointer less to chase per evaluation.
+#[derive(Clone, Debug)]
+enum HotPath {
+    Direct { code: Arc<PathCode>, offset: [f64; 2] },
+    Body { centre: Arc<PathCode>, offset: Result<Arc<PathCode>, [f64; 2]> },
 }
 
 impl CompiledPath {
     /// Robot `robot`'s path in `program`.
-    pub fn new(program: std::sync::Arc<Program>, robot: usize) -> CompiledPath {
+    pub fn new(program: Arc<Program>, robot: usize) -> CompiledPath {
         assert!(robot < program.paths.len(), "no robot {robot}");
-        CompiledPath { program, robot }
+        let p = &program.paths[robot];
+        let code = |i: usize| program.codes[i].clone();
+        let hot = match p.hot {
+            Hot::Direct { code: c, offset } => HotPath::Direct { code: code(c), offset },
+            Hot::Body { centre, offset } => HotPath::Body {
+                centre: code(centre),
+                offset: match offset {
+                    BodyOffset::Code(i) => Ok(code(i)),
+                    BodyOffset::Const(l) => Err(l),
+                },
+            },
+        };
+        let max_order = program.codes[p.code].0.groups() - 1;
+        CompiledPath { program, robot, hot, max_order }
     }
 
     /// The program it evaluates.
-    pub fn program(&self) -> &std::sync::Arc<Program> {
+    pub fn program(&self) -> &Arc<Program> {
         &self.program
     }
 
@@ -395,41 +1136,77 @@ impl std::fmt::Debug for CompiledPath {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("CompiledPath")
             .field("robot", &self.robot)
-            .field("instructions", &self.program.paths[self.robot].len())
+            .field("instructions", &self.program.path_code(self.robot).len())
             .finish()
     }
 }
 
 impl formation_core::Path for CompiledPath {
     fn max_order(&self) -> usize {
-        self.program.paths[self.robot].groups() - 1
+        self.max_order
     }
 
     #[inline]
     fn eval_into(&self, s: f64, out: &mut [nalgebra::Vector2<f64>]) {
-        let Some(order) = out.len().checked_sub(1) else {
-            return;
-        };
-        let code = &self.program.paths[self.robot];
-        assert!(order < code.groups(), "order {order} above max_order");
-        code.with_f64(s, order, |regs| {
-            for (k, o) in out.iter_mut().enumerate() {
-                let r = code.outputs(k);
-                *o = nalgebra::Vector2::new(regs[r[0] as usize], regs[r[1] as usize]);
+        let n = out.len();
+        assert!(n <= self.max_order + 1, "order {} above max_order", n - 1);
+        match &self.hot {
+            HotPath::Direct { code, offset } => {
+                code.0.eval_pairs(s, out);
+                if let Some(o) = out.first_mut() {
+                    o.x += offset[0];
+                    o.y += offset[1];
+                }
             }
-        })
+            HotPath::Body { centre, offset } => {
+                const LEN: usize = formation_core::path::MAX_ORDER + 2;
+                let mut c = [nalgebra::Vector2::zeros(); LEN];
+                let mut l = [nalgebra::Vector2::zeros(); LEN];
+                centre.0.eval_pairs(s, &mut c[..n + 1]);
+                match offset {
+                    Err([x, y]) => l[0] = nalgebra::Vector2::new(*x, *y),
+                    Ok(code) => code.0.eval_pairs(s, &mut l[..n]),
+                }
+                formation_core::jet::body_offset_into(&c[..n + 1], &l[..n], out);
+            }
+        }
+    }
+
+    fn split_offset(&self) -> Option<(&dyn formation_core::Path, nalgebra::Vector2<f64>)> {
+        match &self.hot {
+            HotPath::Direct { code, offset } => {
+                Some((code.as_ref(), nalgebra::Vector2::new(offset[0], offset[1])))
+            }
+            HotPath::Body { .. } => None,
+        }
+    }
+}
+
+/// A path code shared by robots: groups `[x⁽ᵏ⁾, y⁽ᵏ⁾]`, evaluated as a
+/// [`formation_core::Path`] (the base of [`CompiledPath`]'s `split_offset`).
+#[derive(Clone, Debug)]
+pub struct PathCode(Code);
+
+impl formation_core::Path for PathCode {
+    fn max_order(&self) -> usize {
+        self.0.groups() - 1
+    }
+
+    #[inline]
+    fn eval_into(&self, s: f64, out: &mut [nalgebra::Vector2<f64>]) {
+        self.0.eval_pairs(s, out)
     }
 }
 
 /// ω₀(t) compiled: a [`formation_core::ScalarFunction`] with derivatives to order 2.
 #[derive(Clone)]
 pub struct CompiledScalar {
-    program: std::sync::Arc<Program>,
+    program: Arc<Program>,
 }
 
 impl CompiledScalar {
     /// ω₀ of `program`.
-    pub fn new(program: std::sync::Arc<Program>) -> CompiledScalar {
+    pub fn new(program: Arc<Program>) -> CompiledScalar {
         CompiledScalar { program }
     }
 }
@@ -452,9 +1229,9 @@ impl formation_core::ScalarFunction for CompiledScalar {
         };
         let code = &self.program.omega0;
         assert!(order < code.groups(), "order {order} above max_order");
-        code.with_f64(t, order, |regs| {
+        code.with_f64(t, order, |r| {
             for (k, o) in out.iter_mut().enumerate() {
-                *o = regs[code.outputs(k)[0] as usize];
+                *o = r.get(k, 0);
             }
         })
     }

@@ -16,7 +16,7 @@ use crate::compile::{
 use crate::errors::{Diagnostic, ErrorKind, Source};
 use crate::graph::{Const, Func, Graph, NodeId, Var};
 use crate::print::number;
-use crate::program::{Code, CompiledPath, CompiledScalar, Program};
+use crate::program::{BodyFrame, Code, CompiledPath, CompiledScalar, PathNodes, Program};
 
 mod dynamic;
 
@@ -140,6 +140,9 @@ struct Resolver {
     env: HashMap<String, Binding>,
     fns: Vec<FnDef>,
     call_memo: HashMap<(usize, Vec<NodeId>), NodeId>,
+    /// Robot paths `centre + body(lx, ly)` by their `(x, y)` nodes: the centre and
+    /// offset, so the hot path can evaluate them by jets.
+    body_frames: HashMap<(NodeId, NodeId), BodyFrame>,
 }
 
 /// The most robots one file may declare (the simulator is benchmarked to 10,000).
@@ -160,6 +163,7 @@ pub fn resolve(file: &File, errors: Vec<ErrorKind>, source: Source) -> Result<Co
         env: HashMap::new(),
         fns: Vec::new(),
         call_memo: HashMap::new(),
+        body_frames: HashMap::new(),
     };
     r.file(file, source)
 }
@@ -981,11 +985,12 @@ impl Resolver {
             return Err(std::mem::take(&mut self.errors));
         }
 
-        let path_codes: Vec<Code> = robot_paths
+        let path_nodes: Vec<PathNodes> = robot_paths
             .iter()
-            .map(|p| {
-                let groups: Vec<Vec<NodeId>> = (0..=PATH_ORDER).map(|k| vec![p.x[k], p.y[k]]).collect();
-                Code::new(&self.graph, Var::S, &groups)
+            .map(|p| PathNodes {
+                x: p.x.to_vec(),
+                y: p.y.to_vec(),
+                body: self.body_frames.get(&(p.x[0], p.y[0])).copied(),
             })
             .collect();
         let omega0_groups: Vec<Vec<NodeId>> = f.iter().map(|&n| vec![n]).collect();
@@ -998,7 +1003,7 @@ impl Resolver {
         let mut sup = f64::NEG_INFINITY;
         for i in 0..n {
             let t = t_end * i as f64 / (n - 1) as f64;
-            let w = omega0_code.with_f64(t, 0, |r| r[omega0_code.outputs(0)[0] as usize]);
+            let w = omega0_code.with_f64(t, 0, |r| r.get(0, 0));
             if w.is_nan() || w <= 0.0 || !w.is_finite() {
                 self.invalid(
                     omega0_span,
@@ -1056,7 +1061,7 @@ impl Resolver {
 
         // ---- assemble ----
         let graph = std::mem::take(&mut self.graph);
-        let program = Arc::new(Program::new(graph, path_codes, omega0_code));
+        let program = Arc::new(Program::new(graph, &path_nodes, omega0_code));
         let omega0_fn = Arc::new(CompiledScalar::new(program.clone()));
         let mut formation_robots = Vec::new();
         let mut spans = Vec::new();
@@ -1237,7 +1242,9 @@ impl Resolver {
                     let ry = g.add(c, d);
                     let ox = g.div(rx, norm);
                     let oy = g.div(ry, norm);
-                    Some((g.add(x0, ox), g.add(y0, oy)))
+                    let xy = (g.add(x0, ox), g.add(y0, oy));
+                    self.body_frames.insert(xy, ((x0, y0), (lx, ly)));
+                    Some(xy)
                 }
             }
             _ => self.bad_robot_path(e),

@@ -203,6 +203,22 @@ proptest! {
         }
     }
 
+    /// The f64 hot path (constants as immediates, fused products, outputs folded
+    /// into `r·m + a`, a peeled order-0 constant) rounds exactly like the generic
+    /// interpreter: the same bits, orders 0 to 4.
+    #[test]
+    fn fast_f64_evaluation_equals_the_generic_interpreter(e in expression(), f in expression(), s in parameter()) {
+        let c = ok(&file_with_path(&e.src(), &format!("{} - 0.5", f.src())));
+        let fast = c.formation.robots[0].path.derivatives(s, 4);
+        let generic = c.program.eval_path::<f64>(0, s, 4);
+        for k in 0..=4 {
+            for (a, b) in [(fast[k].x, generic[k][0]), (fast[k].y, generic[k][1])] {
+                prop_assert!(a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                    "order {k} of ({}, {}) at s = {s}: fast {a:e} vs generic {b:e}", e.src(), f.src());
+            }
+        }
+    }
+
     #[test]
     fn interval_evaluation_encloses_the_f64_values(e in expression(), s in parameter()) {
         use formation_core::interval::Interval;
