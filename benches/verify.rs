@@ -35,7 +35,7 @@ fn bench_verify(c: &mut Criterion) {
             for _ in 0..BATCH {
                 case.draw(&mut rng, &domain);
                 sc.fill(f, &case);
-                if lp.rhs(case.t, &sc.y, &mut sc.dy).is_ok() {
+                if lp.rhs_with_path_derivatives(case.t, &sc.y, &sc.derivs, &mut sc.dy).is_ok() {
                     worst = worst.max(lyapunov_rate(f, &sc).residual());
                 }
             }

@@ -48,14 +48,18 @@ pub enum Command {
         #[arg(long, allow_negative_numbers = true)]
         atol: Option<f64>,
         /// Run once per value of a setting, e.g. `delay=0:0.3:0.01`, and report
-        /// which values converge (instead of writing a trajectory).
+        /// which values converge (instead of writing a trajectory). The points run in
+        /// parallel on FORMATION_THREADS threads (default: every core), with the same
+        /// output whatever the count.
         #[arg(long, value_name = "NAME=START:STOP:STEP")]
         sweep: Option<crate::sweep::Sweep>,
     },
     /// Check every claim of the paper on the file's paths and gains.
     ///
     /// Exit status 0 if no `toolkit` claim is refuted or inconclusive, 1 otherwise,
-    /// 2 on an input error, 3 on a numerical failure.
+    /// 2 on an input error, 3 on a numerical failure. The sampled claims run on
+    /// FORMATION_THREADS threads (a positive integer; default: every core), with the
+    /// same report whatever the count.
     Verify {
         /// The .formation file.
         file: PathBuf,

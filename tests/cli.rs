@@ -433,6 +433,47 @@ fn the_etsro_delay_sweep_finds_the_largest_tolerable_delay() {
 }
 
 #[test]
+fn sweep_output_does_not_depend_on_formation_threads() {
+    let dir = temp_dir("sweep-threads");
+    let run = |threads: &str, format: &str| {
+        let out = dir.join(format!("sweep-{threads}.{format}"));
+        let o = Command::new(env!("CARGO_BIN_EXE_formation"))
+            .args(["simulate", "examples/fig4-tuned.formation", "--sweep", "k1=0.5:4:0.5", "--t-end", "4"])
+            .args(["--output-step", "0.1", "--format", format, "--out", out.to_str().unwrap()])
+            .env("FORMATION_THREADS", threads)
+            .current_dir(root())
+            .output()
+            .expect("run formation");
+        assert_eq!(o.status.code(), Some(0), "FORMATION_THREADS={threads}: {}", stderr(&o));
+        (std::fs::read(&out).unwrap(), o.stderr)
+    };
+    for format in ["csv", "json"] {
+        let (serial, serial_err) = run("1", format);
+        let text = String::from_utf8_lossy(&serial).into_owned();
+        if format == "csv" {
+            assert_eq!(text.lines().count(), 9, "{text}");
+        } else {
+            let doc: serde_json::Value = serde_json::from_str(&text).unwrap();
+            assert_eq!(doc["points"].as_array().unwrap().len(), 8, "{text}");
+        }
+        for threads in ["2", "3", "8"] {
+            let (parallel, parallel_err) = run(threads, format);
+            assert_eq!(parallel, serial, "{format}, FORMATION_THREADS={threads}");
+            assert_eq!(parallel_err, serial_err, "{format}, FORMATION_THREADS={threads}");
+        }
+    }
+    let o = Command::new(env!("CARGO_BIN_EXE_formation"))
+        .args(["simulate", "examples/fig4-tuned.formation", "--sweep", "k1=1:2:1"])
+        .env("FORMATION_THREADS", "-1")
+        .current_dir(root())
+        .output()
+        .expect("run formation");
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("FORMATION_THREADS = `-1`"), "{}", stderr(&o));
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
 fn sweep_input_errors_are_exit_2() {
     let o = formation(&["simulate", "examples/fig4.formation", "--sweep", "colour=0:1:1"]);
     assert_eq!(o.status.code(), Some(2));

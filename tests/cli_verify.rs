@@ -47,6 +47,18 @@ fn fig4_passes_with_every_claim_listed() {
     assert!(out.contains("1.4774"), "{out}");
 }
 
+/// Removes the timings (`elapsed_ms`) from a JSON report.
+fn strip(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Object(m) => {
+            m.remove("elapsed_ms");
+            m.values_mut().for_each(strip);
+        }
+        serde_json::Value::Array(a) => a.iter_mut().for_each(strip),
+        _ => {}
+    }
+}
+
 #[test]
 fn json_report_follows_the_schema_and_is_deterministic() {
     let (code, doc) = json_report(&["examples/fig5.formation", "--samples", "2000", "--seed", "7"]);
@@ -60,16 +72,6 @@ fn json_report_follows_the_schema_and_is_deterministic() {
     }
     // Same seed, same report apart from elapsed_ms.
     let (_, again) = json_report(&["examples/fig5.formation", "--samples", "2000", "--seed", "7"]);
-    fn strip(v: &mut serde_json::Value) {
-        match v {
-            serde_json::Value::Object(m) => {
-                m.remove("elapsed_ms");
-                m.values_mut().for_each(strip);
-            }
-            serde_json::Value::Array(a) => a.iter_mut().for_each(strip),
-            _ => {}
-        }
-    }
     let (mut a, mut b) = (doc, again);
     strip(&mut a);
     strip(&mut b);
@@ -141,4 +143,49 @@ fn etsro_files_pass_with_the_dynamic_claims_and_eq37_refuted() {
     // Kinematic files: the dynamic claims do not apply.
     let (_, doc) = json_report(&["examples/fig4.formation", "--samples", "500"]);
     assert_eq!(status_of(&doc, "eq36.v2_decrease"), "not_applicable");
+}
+
+#[test]
+fn formation_threads_does_not_change_the_report_and_is_validated() {
+    let run = |threads: &str| {
+        let o = Command::new(env!("CARGO_BIN_EXE_formation"))
+            .args([
+                "verify",
+                "--json",
+                "tests/verify/eps-too-large.formation",
+                "--samples",
+                "6200",
+                "--seed",
+                "3",
+            ])
+            .args(["--only", "eq19.lyapunov,eq22.s_rate"])
+            .env("FORMATION_THREADS", threads)
+            .current_dir(PathBuf::from(env!("CARGO_MANIFEST_DIR")))
+            .output()
+            .expect("run formation");
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    let untimed = |text: &str| {
+        let mut v: serde_json::Value = serde_json::from_str(text).expect("JSON report");
+        strip(&mut v);
+        v
+    };
+    let (code, serial, _) = run("1");
+    assert_eq!(code, Some(1));
+    let serial = untimed(&serial);
+    assert_eq!(status_of(&serial, "eq22.s_rate"), "refuted");
+    for threads in ["2", "3"] {
+        let (code, parallel, _) = run(threads);
+        assert_eq!(code, Some(1));
+        assert_eq!(untimed(&parallel), serial, "FORMATION_THREADS={threads}");
+    }
+    for bad in ["0", "many"] {
+        let (code, _, err) = run(bad);
+        assert_eq!(code, Some(2), "FORMATION_THREADS={bad}: {err}");
+        assert!(err.contains("FORMATION_THREADS") && err.contains("positive number of threads"), "{err}");
+    }
 }

@@ -9,7 +9,8 @@ pub struct Xoshiro256 {
     spare: Option<u64>,
 }
 
-fn splitmix64(x: &mut u64) -> u64 {
+/// SplitMix64 (Steele, Lea, Flood 2014): advances `x` and returns the next 64 bits.
+pub fn splitmix64(x: &mut u64) -> u64 {
     *x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
     let mut z = *x;
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -27,7 +28,14 @@ impl Xoshiro256 {
         }
     }
 
+    /// The generator with state `s` (not all zero), e.g. from a seeding scheme of
+    /// the caller's own.
+    pub fn from_state(s: [u64; 4]) -> Self {
+        Xoshiro256 { s, spare: None }
+    }
+
     /// The next 64 random bits.
+    #[inline]
     pub fn next_u64(&mut self) -> u64 {
         let s = &mut self.s;
         let result = s[1].wrapping_mul(5).rotate_left(7).wrapping_mul(9);

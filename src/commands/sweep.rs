@@ -3,6 +3,9 @@
 use std::path::Path;
 
 use formation_core::simulate::validate_settings;
+use formation_core::SimulationSettings;
+use formation_dsl::Compiled;
+use formation_verify::sampling;
 use serde::Serialize;
 
 use super::simulate::{plant_options, run_loop};
@@ -54,54 +57,27 @@ pub fn run(
         }
         cases.push((v, c, settings));
     }
+    if let Err(e) = sampling::threads_from_env() {
+        diagnostics::error(e);
+        return exit::INPUT;
+    }
     let progress = Progress::new(format!("sweep {}", sweep.name), cases.len() as u64);
-    // Points run on all cores; each result lands in its own slot, so the report does
-    // not depend on the thread count.
-    let mut points: Vec<Option<Point>> = vec![None; cases.len()];
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(cases.len().max(1));
-    std::thread::scope(|scope| {
-        for (worker, chunk) in points.chunks_mut(cases.len().div_ceil(threads).max(1)).enumerate() {
-            let first = worker * cases.len().div_ceil(threads).max(1);
-            let cases = &cases;
-            let progress = &progress;
-            scope.spawn(move || {
-                for (k, slot) in chunk.iter_mut().enumerate() {
-                    let (value, c, settings) = &cases[first + k];
-                    let mut tail = Tail::new(settings.t_end);
-                    let options = plant_options(c);
-                    let result = run_loop(c, settings, &options, |s| {
-                        tail.record(s);
-                        Ok(())
-                    });
-                    *slot = Some(match result {
-                        Ok(run) => Point {
-                            value: *value,
-                            converged: tail.max < CONVERGED,
-                            tail_error: tail.max,
-                            final_errors: run
-                                .stats
-                                .last
-                                .robots
-                                .iter()
-                                .map(|r| [r.xe, r.ye, r.thetae])
-                                .collect(),
-                            failure: None,
-                        },
-                        Err(e) => Point {
-                            value: *value,
-                            converged: false,
-                            tail_error: f64::INFINITY,
-                            final_errors: Vec::new(),
-                            failure: Some(e.to_string()),
-                        },
-                    });
-                    progress.tick();
-                }
-            });
-        }
-    });
+    // Points run on `threads` threads (FORMATION_THREADS; default: all cores), one at
+    // a time as threads come free; each result lands in its own slot, so the report
+    // does not depend on the thread count.
+    let threads = sampling::thread_count(cases.len());
+    let points = sampling::parallel_map(
+        cases.len(),
+        threads,
+        || (),
+        |_, k| {
+            let (value, c, settings) = &cases[k];
+            let point = run_point(*value, c, settings);
+            progress.tick();
+            point
+        },
+    );
     progress.finish();
-    let points: Vec<Point> = points.into_iter().flatten().collect();
     let largest = largest_converging(&points);
     let names: Vec<&str> = compiled.formation.robots.iter().map(|r| r.name.as_str()).collect();
     let text = match format {
@@ -152,4 +128,30 @@ pub fn run(
         None => eprintln!("no value converged (every error below {CONVERGED} over the last 10 % of the run)"),
     }
     exit::OK
+}
+
+/// Simulates one point of the sweep.
+fn run_point(value: f64, c: &Compiled, settings: &SimulationSettings) -> Point {
+    let mut tail = Tail::new(settings.t_end);
+    let options = plant_options(c);
+    let result = run_loop(c, settings, &options, |s| {
+        tail.record(s);
+        Ok(())
+    });
+    match result {
+        Ok(run) => Point {
+            value,
+            converged: tail.max < CONVERGED,
+            tail_error: tail.max,
+            final_errors: run.stats.last.robots.iter().map(|r| [r.xe, r.ye, r.thetae]).collect(),
+            failure: None,
+        },
+        Err(e) => Point {
+            value,
+            converged: false,
+            tail_error: f64::INFINITY,
+            final_errors: Vec::new(),
+            failure: Some(e.to_string()),
+        },
+    }
 }

@@ -152,6 +152,8 @@ pub struct Scratch {
     pub dy: Vec<f64>,
     /// `[ξ, ξ', ξ'']` of each robot at its sᵢ.
     pub derivs: Vec<[Vector2<f64>; 3]>,
+    /// θ_d = atan2(ξ') of each robot at its sᵢ.
+    pub theta_d: Vec<f64>,
 }
 
 impl Scratch {
@@ -161,14 +163,18 @@ impl Scratch {
             y: vec![0.0; state_len(n)],
             dy: vec![0.0; state_len(n)],
             derivs: vec![[Vector2::zeros(); 3]; n],
+            theta_d: vec![0.0; n],
         }
     }
 
-    /// Evaluates the paths at the case's sᵢ and writes the state into `self.y`.
+    /// Evaluates the paths at the case's sᵢ (into `derivs` and `theta_d`) and writes
+    /// the state into `self.y`.
     pub fn fill(&mut self, f: &Formation, case: &Case) {
-        for (i, ((robot, rc), d)) in f.robots.iter().zip(&case.robots).zip(&mut self.derivs).enumerate() {
+        let robots = f.robots.iter().zip(&case.robots).zip(self.derivs.iter_mut().zip(&mut self.theta_d));
+        for (i, ((robot, rc), (d, theta_d))) in robots.enumerate() {
             robot.path.eval_into(rc.s, d);
-            let theta_d = d[1].y.atan2(d[1].x);
+            *theta_d = d[1].y.atan2(d[1].x);
+            let theta_d = *theta_d;
             let b = ROBOT_STATES * i;
             self.y[b] = d[0].x + rc.dx;
             self.y[b + 1] = d[0].y + rc.dy;

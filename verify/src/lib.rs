@@ -21,12 +21,13 @@
 //! | `eq37.printed` | (37) as printed (origin `paper`) | algebra: true but vacuous |
 //! | `eq37.intended` | (37)–(38) as intended (origin `paper`) | search for a violating state, then a trajectory |
 //! | `cert.bounds` | section 8 B: bounds along the run from `c = V(t₀)` (start boxes), horizon T* | interval arithmetic; the |ω| bound an SOCP (Clarabel) re-checked by weak duality |
-//! | `cert.gains` | section 8 G: gains meeting `limits` and (21) (`not_applicable` without limits) | SOCP (Clarabel), re-checked; infeasibility explained from the dual ray |
+//! | `cert.gains` | section 8 G: gains meeting `limits` and (21) (`not_applicable` without limits); dynamic: K1 with \|τ\| ≤ tau_max | SOCP (dynamic: LP over diag(K1)) with Clarabel, re-checked; infeasibility explained from the dual ray |
 //! | `cert.local_rate` | section 8 U: local rate α and ultimate bound (linearisation) | polytopic LMI with SDD blocks (Clarabel), interval-Cholesky re-check, sampled decay |
 //!
 //! The sampled claims draw their cases from a seeded, platform-independent
 //! generator ([`sampling`]) in batches across threads, with results independent of
-//! the thread count; a failing case is shrunk to a readable counterexample.
+//! the thread count (`FORMATION_THREADS`, or [`sampling::with_threads`]; default:
+//! the machine's parallelism); a failing case is shrunk to a readable counterexample.
 //! The [`Report`] serialises to the JSON of `verify/schema/report.schema.json`.
 #![warn(missing_docs)]
 
@@ -56,7 +57,7 @@ use std::time::Instant;
 
 use thiserror::Error;
 
-pub use certificates::tune::{tune, write_gains, TuneError, TuneOutcome, TunedGains};
+pub use certificates::tune::{tune, write_gains, write_k1, TuneError, TuneOutcome, TunedGains, TunedK1};
 pub use claims::{claim_ids, ClaimInfo, Tolerances, CLAIMS};
 pub use problem::{
     DynamicVectorField, ImplementedDynamicField, ImplementedField, ImplementedProjection, IntervalFunction,
@@ -111,6 +112,9 @@ pub enum VerifyError {
         /// The start parameter outside it.
         start: f64,
     },
+    /// `FORMATION_THREADS` is set but not a positive integer (input error, exit 2).
+    #[error("{0}")]
+    InvalidThreads(String),
     /// A quantity every claim needs is not finite (numerical failure, exit 3).
     #[error("numerical failure: {what}")]
     Numerical {
@@ -214,6 +218,7 @@ pub fn verify_with_progress(
     on_claim: &mut dyn FnMut(usize, usize, &str),
 ) -> Result<Report, VerifyError> {
     let start = Instant::now();
+    sampling::threads_from_env().map_err(VerifyError::InvalidThreads)?;
     let claims = selected(&options.only)?;
     let (cx, warnings) = context(problem, options)?;
     let (seed, samples, s_range, t_range) = (cx.seed, cx.samples, cx.s_range, cx.t_range);

@@ -39,8 +39,10 @@ impl LyapunovRate {
 /// ```
 ///
 /// (∂x_e/∂θ = y_e and ∂y_e/∂θ = −x_e cancel in ∂V/∂θ; θ_d' = ω̄_d.)
+///
+/// θ_d of each robot is the one [`Scratch::fill`] computed from the same ξ'.
 pub fn lyapunov_rate(f: &Formation, scratch: &Scratch) -> LyapunovRate {
-    lyapunov_rate_in(f, &scratch.y, &scratch.dy, &scratch.derivs, ROBOT_STATES)
+    rate(f, &scratch.y, &scratch.dy, &scratch.derivs, ROBOT_STATES, |i, _| scratch.theta_d[i])
 }
 
 /// [`lyapunov_rate`] for a state with `stride` entries per robot, the first four of
@@ -52,6 +54,19 @@ pub fn lyapunov_rate_in<const K: usize>(
     dy: &[f64],
     derivs: &[[Vector2<f64>; K]],
     stride: usize,
+) -> LyapunovRate {
+    rate(f, y, dy, derivs, stride, |_, d| d[1].y.atan2(d[1].x))
+}
+
+/// [`lyapunov_rate_in`] with θ_d of robot i given by `theta_d(i, derivs[i])`.
+#[inline]
+fn rate<const K: usize>(
+    f: &Formation,
+    y: &[f64],
+    dy: &[f64],
+    derivs: &[[Vector2<f64>; K]],
+    stride: usize,
+    theta_d: impl Fn(usize, &[Vector2<f64>; K]) -> f64,
 ) -> LyapunovRate {
     let s0 = y[y.len() - 1];
     let eps = f.sync.eps_omega;
@@ -65,7 +80,7 @@ pub fn lyapunov_rate_in<const K: usize>(
         let speed2 = d1.x * d1.x + d1.y * d1.y;
         let v_bar = speed2.sqrt();
         let omega_bar = (d1.x * d2.y - d2.x * d1.y) / speed2;
-        let theta_d = d1.y.atan2(d1.x);
+        let theta_d = theta_d(i, d);
         let (sn, cs) = theta.sin_cos();
         let (ex, ey) = (x - d0.x, yy - d0.y);
         // (7)
@@ -99,13 +114,14 @@ pub fn lyapunov_rate_in<const K: usize>(
         // φ of (18) and the robot's term of (19).
         let (st, ct) = te.sin_cos();
         let phi = -v_bar * ct * xe + ye * v_bar * st - te * omega_bar + g.gamma * sigma;
-        let terms = [g.k1 * xe * xe, g.k2 * te * te, eps * phi * phi.tanh()];
+        let tanh_phi = phi.tanh();
+        let terms = [g.k1 * xe * xe, g.k2 * te * te, eps * phi * tanh_phi];
         let phi_abs = (v_bar * ct * xe).abs()
             + (ye * v_bar * st).abs()
             + (te * omega_bar).abs()
             + (g.gamma * sigma).abs();
         rhs19 -= terms[0] + terms[1] + terms[2];
-        scale += terms[0] + terms[1] + eps * phi_abs * phi.tanh().abs();
+        scale += terms[0] + terms[1] + eps * phi_abs * tanh_phi.abs();
     }
     let s0_dot = dy[dy.len() - 1];
     v_dot += ds0_coeff * s0_dot;
@@ -136,7 +152,16 @@ mod tests {
         let mut sc = Scratch::new(3);
         sc.fill(&f, &case);
         lp.rhs(case.t, &sc.y, &mut sc.dy).unwrap();
+        // The loop fed with fill's path values computes the same field, bit for bit.
+        let mut dy = vec![0.0; sc.dy.len()];
+        lp.rhs_with_path_derivatives(case.t, &sc.y, &sc.derivs, &mut dy).unwrap();
+        assert_eq!(
+            dy.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            sc.dy.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
         let rate = lyapunov_rate(&f, &sc);
+        // fill's θ_d gives the same rate as recomputing it from ξ'.
+        assert_eq!(rate, lyapunov_rate_in(&f, &sc.y, &sc.dy, &sc.derivs, ROBOT_STATES));
         assert!(rate.residual() < 1e-13, "{rate:?}");
         let core = lp.lyapunov_rate_rhs19();
         assert!((rate.rhs19 - core).abs() < 1e-12 * (1.0 + core.abs()));

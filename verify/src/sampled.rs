@@ -61,7 +61,9 @@ impl<C: Clone> SampleRun<C> {
                         self.first_failure = Some((k, case.clone()));
                     }
                 }
-                if self.worst.as_ref().is_none_or(|(w, _)| j.metric > *w) {
+                // NaN never becomes the worst: then the worst of merged batches is the
+                // worst of the serial run (the first on ties), whatever the split.
+                if !j.metric.is_nan() && self.worst.as_ref().is_none_or(|(w, _)| j.metric > *w) {
                     self.worst = Some((j.metric, case.clone()));
                 }
             }
@@ -103,7 +105,7 @@ fn evaluate(
 ) -> Result<Judged, NumericalFailure> {
     let f = &cx.problem.formation;
     sc.fill(f, case);
-    cx.problem.field.rhs(lp, case.t, &sc.y, &mut sc.dy)?;
+    cx.problem.field.rhs_with_path_derivatives(lp, case.t, &sc.y, &sc.derivs, &mut sc.dy)?;
     if let Some(i) = sc.dy.iter().position(|v| !v.is_finite()) {
         return Err(NumericalFailure::NonFinite {
             robot: f.robots.get(i / ROBOT_STATES).map_or("formation".into(), |r| r.name.clone()),

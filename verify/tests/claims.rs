@@ -10,6 +10,9 @@ use formation_verify::fixtures::{cusp_problem, fig4_problem, fig5_paths, fig5_pr
 use formation_verify::{verify, Problem, Report, Status, VectorField, VerifyError, VerifyOptions};
 use serde_json::Value;
 
+mod common;
+use common::strip;
+
 fn options(samples: u64) -> VerifyOptions {
     VerifyOptions { file: "test.formation".into(), samples: Some(samples), seed: None, only: None }
 }
@@ -170,21 +173,6 @@ fn planted_sign_error_is_caught_with_a_shrunk_counterexample() {
 
 #[test]
 fn same_seed_same_report_apart_from_timings() {
-    let strip = |r: &Report| {
-        let mut v = serde_json::to_value(r).unwrap();
-        fn walk(v: &mut Value) {
-            match v {
-                Value::Object(m) => {
-                    m.remove("elapsed_ms");
-                    m.values_mut().for_each(walk);
-                }
-                Value::Array(a) => a.iter_mut().for_each(walk),
-                _ => {}
-            }
-        }
-        walk(&mut v);
-        v
-    };
     let mut o = options(5000);
     o.seed = Some(42);
     let a = verify(&fig4_problem(), &o).unwrap();
@@ -193,6 +181,64 @@ fn same_seed_same_report_apart_from_timings() {
     o.seed = Some(43);
     let c = verify(&fig4_problem(), &o).unwrap();
     assert_ne!(strip(&a)["claims"][2]["evidence"], strip(&c)["claims"][2]["evidence"]);
+}
+
+/// The implemented loop with an error planted in ω late in the run only (t > 29.97 of
+/// Fig. 4's 30 s): a rare failure, so the first one falls in a later batch.
+#[derive(Debug)]
+struct LateError;
+
+impl VectorField for LateError {
+    fn rhs(
+        &self,
+        lp: &mut ClosedLoop<'_>,
+        t: f64,
+        y: &[f64],
+        dy: &mut [f64],
+    ) -> Result<(), NumericalFailure> {
+        lp.rhs(t, y, dy)?;
+        if t > 29.97 {
+            dy[2] += 1.0;
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn reports_do_not_depend_on_the_thread_count() {
+    use formation_verify::sampling::{with_threads, BATCH};
+    // Four batches, so that 2 and 3 threads really split them.
+    let mut o = options(3 * BATCH + 11);
+    o.only = Some(vec!["eq19.lyapunov".into(), "eq22.s_rate".into()]);
+    o.seed = Some(13);
+    let eps_too_large =
+        paper_problem("eps-too-large", formation_verify::fixtures::fig4_paths(), 150.0, 70.0, 1.3);
+    let problems = [
+        ("fig4", fig4_problem()),
+        ("late error", fig4_problem().with_field(Arc::new(LateError))),
+        ("sign error", fig4_problem().with_field(Arc::new(SignError))),
+        ("eps too large", eps_too_large),
+    ];
+    for (what, p) in problems {
+        let serial = with_threads(1, || verify(&p, &o).unwrap());
+        let statuses: Vec<Status> = serial.claims.iter().map(|c| c.status).collect();
+        match what {
+            "fig4" => assert_eq!(statuses, [Status::Held, Status::Held]),
+            "eps too large" => assert_eq!(statuses[1], Status::Refuted),
+            _ => assert_eq!(statuses[0], Status::Refuted),
+        }
+        if what == "late error" {
+            // The rare failure really is found first in a later batch.
+            let ce = serial.claims[0].counterexample.as_ref().unwrap();
+            let k = ce["case_index"].as_u64().unwrap();
+            assert!(k >= BATCH, "first failure in case {k}");
+            assert!(serial.claims[0].evidence["failures"].as_u64().unwrap() >= 3);
+        }
+        for threads in [2, 3] {
+            let parallel = with_threads(threads, || verify(&p, &o).unwrap());
+            assert_eq!(strip(&parallel), strip(&serial), "{what}: {threads} threads");
+        }
+    }
 }
 
 #[test]

@@ -16,6 +16,9 @@ use formation_verify::{
 use nalgebra::Vector2;
 use serde_json::Value;
 
+mod common;
+use common::strip;
+
 const DYNAMIC: [&str; 8] = [
     "model.structure",
     "projection.a",
@@ -286,22 +289,6 @@ fn planted_loop_errors_are_caught_by_the_claim_they_break() {
     schema_ok(&r);
 }
 
-fn strip(r: &Report) -> Value {
-    fn walk(v: &mut Value) {
-        match v {
-            Value::Object(m) => {
-                m.remove("elapsed_ms");
-                m.values_mut().for_each(walk);
-            }
-            Value::Array(a) => a.iter_mut().for_each(walk),
-            _ => {}
-        }
-    }
-    let mut v = serde_json::to_value(r).unwrap();
-    walk(&mut v);
-    v
-}
-
 #[test]
 fn same_seed_same_dynamic_report() {
     let mut o = options(1500);
@@ -314,6 +301,41 @@ fn same_seed_same_dynamic_report() {
     let c = verify(&p, &o).unwrap();
     let i = CLAIMS.iter().position(|c| c.id == "eq36.v2_decrease").unwrap();
     assert_ne!(strip(&a)["claims"][i]["evidence"], strip(&c)["claims"][i]["evidence"]);
+}
+
+#[test]
+fn dynamic_reports_do_not_depend_on_the_thread_count() {
+    use formation_verify::sampling::{with_threads, BATCH};
+    let ids = [
+        "eq19.lyapunov",
+        "projection.b",
+        "projection.c",
+        "projection.d",
+        "eq36.v2_decrease",
+        "eq37.intended",
+    ];
+    // Four batches, so that 2 and 3 threads really split them.
+    let mut o = only(3 * BATCH + 11, &ids);
+    o.seed = Some(5);
+    let problems = [
+        ("etsro", etsro_problem()),
+        ("torque sign error", etsro_problem().with_dynamic_field(Arc::new(TorqueSignError))),
+        ("hard cutoff", etsro_problem().with_projection(Arc::new(Planted::HardCutoff))),
+    ];
+    for (what, p) in problems {
+        let serial = with_threads(1, || verify(&p, &o).unwrap());
+        let refuted = |id| claim(&serial, id).status == Status::Refuted;
+        assert!(refuted("eq37.intended"), "{what}: {}", serial.render_human());
+        match what {
+            "torque sign error" => assert!(refuted("eq36.v2_decrease")),
+            "hard cutoff" => assert!(refuted("projection.b")),
+            _ => assert!(!refuted("eq36.v2_decrease") && !refuted("projection.b")),
+        }
+        for threads in [2, 3] {
+            let parallel = with_threads(threads, || verify(&p, &o).unwrap());
+            assert_eq!(strip(&parallel), strip(&serial), "{what}: {threads} threads");
+        }
+    }
 }
 
 #[test]
