@@ -1,9 +1,10 @@
 //! `formation tune FILE [--json] [--write PATH]`: certificates G and U of spec
-//! section 8 choose the gains; the fragment (or JSON) goes to standard output.
+//! section 8 choose the gains (on a dynamic file: K1 from the LP of G, with k1, k2,
+//! ε_ω kept); the fragment (or JSON) goes to standard output.
 
 use std::path::Path;
 
-use formation_verify::{tune, write_gains, TuneOutcome};
+use formation_verify::{tune, write_gains, write_k1, TuneOutcome};
 
 use super::{print_warnings, report_config_error, write_text};
 use crate::config;
@@ -31,8 +32,13 @@ pub fn run(file: &Path, json: bool, write: Option<&Path>) -> u8 {
     if let Err(status) = write_text(None, &text) {
         return status;
     }
-    if let (Some(path), TuneOutcome::Found(g)) = (write, &outcome) {
-        let copy = match write_gains(&compiled, &source, g) {
+    if let Some(path) = write {
+        let copy = match &outcome {
+            TuneOutcome::Found(g) => write_gains(&compiled, &source, g),
+            TuneOutcome::Dynamic(g) => write_k1(&compiled, &source, g),
+            TuneOutcome::Infeasible(_) => return outcome.exit_status(),
+        };
+        let copy = match copy {
             Ok(c) => c,
             Err(e) => {
                 diagnostics::error(&e);

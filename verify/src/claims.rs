@@ -120,7 +120,7 @@ pub const CLAIMS: [ClaimInfo; 17] = [
     ),
     toolkit(
         "cert.gains",
-        "G: the file's gains satisfy (21) with margin and keep |vᵢ| ≤ v_max, |ωᵢ| ≤ ω_max for t ≤ T* (with the feasible gain set)",
+        "G: the file's gains satisfy (21) with margin and keep |vᵢ| ≤ v_max, |ωᵢ| ≤ ω_max for t ≤ T* (with the feasible gain set); dynamic: K1 keeps every wheel torque |τ| ≤ tau_max (LP over diag(K1), k1, k2, ε_ω fixed)",
         "section 8 (G)",
     ),
     toolkit(

@@ -38,6 +38,12 @@ impl IntervalFunction for CompiledOmega0 {
     fn eval_interval(&self, t: Interval) -> Interval {
         self.program.eval_omega0_interval(t, 0).first().copied().unwrap_or(Interval::NAI)
     }
+
+    fn eval_derivative_interval(&self, t: Interval, order: usize) -> Option<Interval> {
+        (order <= formation_dsl::OMEGA0_ORDER)
+            .then(|| self.program.eval_omega0_interval(t, order).get(order).copied())
+            .flatten()
+    }
 }
 
 impl Problem {

@@ -9,6 +9,7 @@ use formation_core::dynamic_loop::{DynamicLoop, RobotDynamics};
 use formation_core::interval::Interval;
 use formation_core::projection::ProjectionBounds;
 use formation_core::{Formation, NumericalFailure, SimulationSettings};
+use nalgebra::Vector2;
 
 /// Encloses a robot path and its s-derivatives over an interval of s (spec section 9).
 pub trait IntervalPath: Send + Sync + Debug {
@@ -21,6 +22,12 @@ pub trait IntervalPath: Send + Sync + Debug {
 pub trait IntervalFunction: Send + Sync + Debug {
     /// An enclosure of `f(t)` over every t in `t`.
     fn eval_interval(&self, t: Interval) -> Interval;
+
+    /// An enclosure of the derivative `f⁽ᵏ⁾(t)` over `t` (`order` = k ≤ 2), if known
+    /// (the dynamic G certificate needs ω₀' for s̈₀); `None` by default.
+    fn eval_derivative_interval(&self, _t: Interval, _order: usize) -> Option<Interval> {
+        None
+    }
 }
 
 /// The closed-loop vector field whose Lyapunov identity (19) and rate (22) the
@@ -30,6 +37,20 @@ pub trait VectorField: Send + Sync + Debug {
     /// scratch closed loop over the same formation, free to use.
     fn rhs(&self, lp: &mut ClosedLoop<'_>, t: f64, y: &[f64], dy: &mut [f64])
         -> Result<(), NumericalFailure>;
+
+    /// [`VectorField::rhs`] when the caller already has each robot's path derivatives
+    /// `[ξᵢ, ξᵢ', ξᵢ'']` at its sᵢ in `y` (`paths[i]`); a field may use them instead of
+    /// evaluating the paths again. The default ignores them.
+    fn rhs_with_path_derivatives(
+        &self,
+        lp: &mut ClosedLoop<'_>,
+        t: f64,
+        y: &[f64],
+        _paths: &[[Vector2<f64>; 3]],
+        dy: &mut [f64],
+    ) -> Result<(), NumericalFailure> {
+        self.rhs(lp, t, y, dy)
+    }
 }
 
 /// The toolkit's own closed loop, [`ClosedLoop::rhs`]: (1), (12), (18), (20), (22).
@@ -45,6 +66,17 @@ impl VectorField for ImplementedField {
         dy: &mut [f64],
     ) -> Result<(), NumericalFailure> {
         lp.rhs(t, y, dy)
+    }
+
+    fn rhs_with_path_derivatives(
+        &self,
+        lp: &mut ClosedLoop<'_>,
+        t: f64,
+        y: &[f64],
+        paths: &[[Vector2<f64>; 3]],
+        dy: &mut [f64],
+    ) -> Result<(), NumericalFailure> {
+        lp.rhs_with_path_derivatives(t, y, paths, dy)
     }
 }
 

@@ -75,6 +75,7 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
     let t_end = cx.t_range.1;
     let mut robots = Vec::new();
     let mut failure: Option<String> = None;
+    let mut gamma_warnings = Vec::new();
     let w_hi = common.w_hi;
     for (i, robot) in f.robots.iter().enumerate() {
         let g = robot.gains;
@@ -137,10 +138,18 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
                     json!([(Interval::point(b.centre) - w).lo(), (Interval::point(b.centre) + w).hi()])
                 })
                 .collect();
+            // Projection (a) bounds Θ̂ only for a diagonal Γ (section 5).
+            let diagonal = (0..6).all(|a| (0..6).all(|b| a == b || d.gain[(a, b)] == 0.0));
+            if !diagonal {
+                gamma_warnings.push(format!(
+                    "the adaptation gain Γ of {} is not diagonal: projection (a) may fail, so Θ̂ has no certified box (theta_hat is null)",
+                    robot.name
+                ));
+            }
             let obj = entry.as_object_mut().expect("object");
             obj.insert("nu_ev".into(), json!(finite(nb(m11))));
             obj.insert("nu_eomega".into(), json!(finite(nb(m22))));
-            obj.insert("theta_hat".into(), Value::Array(theta_hat));
+            obj.insert("theta_hat".into(), if diagonal { Value::Array(theta_hat) } else { Value::Null });
         }
         robots.push(entry);
     }
@@ -199,6 +208,7 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         out.warnings
             .push("dynamic controller: ν_e(t₀) is a float evaluation with a relative margin of 1e-9".into());
     }
+    out.warnings.extend(gamma_warnings);
     out
 }
 

@@ -4,7 +4,7 @@
 //! `k1ᵢ r + V̄ᵢW̄ ≤ v_max` (12) and `r ‖(k2ᵢ, V̄ᵢW̄)‖₂ + Ω̄ᵢW̄ ≤ ω_max` (18), an SOC.
 //! Solved by Clarabel (the point nearest the file's gains); the answer is re-checked
 //! in interval arithmetic, and an infeasibility certificate (dual ray) is translated
-//! into the limit that cannot be met and by how much.
+//! into the limit that cannot be met and by how much. Dynamic files: `torque`.
 
 use serde_json::{json, Value};
 
@@ -385,13 +385,14 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         out
     };
     if p.dynamics.is_some() {
-        return na("dynamic controller: the LP over diag(K1) with tau_max is not implemented yet");
+        return super::torque::run(cx, common);
     }
     let Some(g) = GainProblem::of(cx, common) else {
         return na("no limits { v_max, omega_max } in the file");
     };
     let mut evidence = json!({
         "section": "8 (G)",
+        "controller": "kinematic",
         "radius": finite(g.r),
         "w_hi": finite(g.w_hi),
         "limit21": finite(g.limit21),

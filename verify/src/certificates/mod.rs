@@ -1,7 +1,8 @@
 //! The certificates of spec section 8 (issue 8), computed with Clarabel and then
 //! re-checked independently of the solver: `cert.bounds` (B, bounds along the run),
 //! `cert.gains` (G, gain feasibility under actuator limits) and `cert.local_rate`
-//! (U, local exponential rate and ultimate bound). Also the search of `formation tune`.
+//! (U, local exponential rate and ultimate bound); for a dynamic controller G is the
+//! LP over diag(K1) of `torque`. Also the search of `formation tune`.
 //!
 //! The common inputs of section 8 — `c = V(t₀)` (or V₂), the path bounds V̄ᵢ, Ω̄ᵢ,
 //! the q-box of U and W̲, W̄ — are computed once per run ([`Common`]) with interval
@@ -12,6 +13,7 @@ pub(crate) mod cholesky;
 pub(crate) mod gains;
 pub(crate) mod local_rate;
 pub(crate) mod socp;
+pub(crate) mod torque;
 pub mod tune;
 
 use formation_core::dynamic_loop::DynamicLoop;

@@ -3,7 +3,9 @@
 //! (erratum 8). α is flat over large regions (capped by the slowest mode), so among
 //! gains within 5 % of the best α the ones nearest the file's own are chosen. The
 //! search ranks a grid by the vertex eigenvalue bound (cheap, an upper bound on α),
-//! then certifies candidates with U.
+//! then certifies candidates with U. On a dynamic file: k1, k2, ε_ω by U on the
+//! kinematic part, then K1 by the LP of the dynamic G (`torque`) with those gains
+//! (c₂ and the Φ bound recomputed); the file's k1, k2, ε_ω if they leave no K1.
 
 use serde_json::{json, Value};
 use thiserror::Error;
@@ -13,6 +15,7 @@ use formation_dsl::Compiled;
 
 use super::gains::{GainAnswer, GainProblem, Objective, EPS_LO, K_BOX, MARGIN};
 use super::local_rate::{certify, Linearisation, Rate};
+use super::torque::{self, TorqueAnswer};
 use super::Common;
 use crate::claims::Context;
 use crate::problem::Problem;
@@ -91,11 +94,37 @@ pub struct TunedGains {
     pub boxes: [(f64, f64); 3],
 }
 
+/// K1 chosen by `tune` on a dynamic file (certificate G's LP, spec section 8).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TunedK1 {
+    /// The chosen diag(K1), the same for every robot: the smallest of the robots'
+    /// largest certified min diag(K1), rounded down (the feasible sets are down-closed).
+    pub k1_diag: [f64; 2],
+    /// Per robot: name, largest certified min diag(K1) (`None` without tau_max), file's diag(K1).
+    pub robots: Vec<(String, Option<f64>, [f64; 2])>,
+    /// The kept kinematic gains of the first robot: k1, k2, and ε_ω.
+    pub kinematic: (f64, f64, f64),
+    /// B: c₂ and sqrt(2c₂).
+    pub c2: f64,
+    /// `sqrt(2c₂)`.
+    pub radius: f64,
+    /// T*.
+    pub t_star: f64,
+    /// The limits that bound K1, in words.
+    pub limits: Vec<String>,
+    /// The K1 box.
+    pub k1_box: (f64, f64),
+    /// k1, k2, ε_ω chosen by U on the kinematic part (`None`: the file's are kept).
+    pub tuned: Option<TunedGains>,
+}
+
 /// `tune`'s answer.
 #[derive(Clone, Debug, PartialEq)]
 pub enum TuneOutcome {
     /// Gains found (exit 0).
     Found(TunedGains),
+    /// Dynamic file: K1 found, k1, k2, ε_ω kept (exit 0).
+    Dynamic(TunedK1),
     /// The limits cannot be met (exit 1), with the explanations.
     Infeasible(Vec<String>),
 }
@@ -104,7 +133,7 @@ impl TuneOutcome {
     /// 0 when gains were found, 1 when infeasible.
     pub fn exit_status(&self) -> u8 {
         match self {
-            TuneOutcome::Found(_) => 0,
+            TuneOutcome::Found(_) | TuneOutcome::Dynamic(_) => 0,
             TuneOutcome::Infeasible(_) => 1,
         }
     }
@@ -127,6 +156,24 @@ impl TuneOutcome {
                 "horizon_t_star": g.t_star,
                 "limits": g.limits,
                 "boxes": { "k1": [g.boxes[0].0, g.boxes[0].1], "k2": [g.boxes[1].0, g.boxes[1].1], "eps_omega": [g.boxes[2].0, g.boxes[2].1] },
+            }),
+            TuneOutcome::Dynamic(g) => json!({
+                "tool": "formation tune",
+                "controller": "dynamic",
+                "feasible": true,
+                "K1": g.k1_diag,
+                "robots": g.robots.iter().map(|(n, t, f)| json!({ "robot": n, "largest_min_K1": t, "file_K1": f })).collect::<Vec<_>>(),
+                "k1": g.kinematic.0,
+                "k2": g.kinematic.1,
+                "eps_omega": g.kinematic.2,
+                "c2": g.c2,
+                "radius": g.radius,
+                "horizon_t_star": g.t_star,
+                "limits": g.limits,
+                "boxes": { "K1": [g.k1_box.0, g.k1_box.1] },
+                "kinematic_tuned": g.tuned.is_some(),
+                "alpha": g.tuned.as_ref().map(|t| t.alpha),
+                "alpha_file": g.tuned.as_ref().and_then(|t| t.alpha_file),
             }),
             TuneOutcome::Infeasible(why) => {
                 json!({ "tool": "formation tune", "feasible": false, "explanation": why })
@@ -169,6 +216,33 @@ impl TuneOutcome {
                     fmt(g.k2)
                 );
                 s += &format!("// in sync {{ ... }}:\n//   eps_omega = {}\n", fmt(g.eps_omega));
+                s
+            }
+            TuneOutcome::Dynamic(g) => {
+                let mut s = "// formation tune (dynamic controller): K1 from the LP of certificate G (spec section 8)\n".to_string();
+                match &g.tuned {
+                    Some(t) => {
+                        s += &format!(
+                            "// k1, k2, ε_ω: certified local rate α = {:.6} of U on the kinematic part (local, linearisation, ν_e = 0)\n",
+                            t.alpha
+                        );
+                        if let Some(a) = t.alpha_file {
+                            s += &format!("// with the file's gains α = {a:.6}\n");
+                        }
+                    }
+                    None => s += "// k1, k2, ε_ω are the file's\n",
+                }
+                s += &format!(
+                    "// bounds (B): V₂(t₀) ≤ c₂ = {:.6}, so |x_e|, |y_e| ≤ {:.4}, for t ≤ T* = {:.2}\n",
+                    g.c2, g.radius, g.t_star
+                );
+                for l in &g.limits {
+                    s += &format!("// {l}\n");
+                }
+                s += "// in controller dynamic { ... }:\n";
+                s += &format!("k1 = {}; k2 = {}\n", fmt(g.kinematic.0), fmt(g.kinematic.1));
+                s += &format!("K1 = diag({}, {})\n", fmt(g.k1_diag[0]), fmt(g.k1_diag[1]));
+                s += &format!("// in sync {{ ... }}:\n//   eps_omega = {}\n", fmt(g.kinematic.2));
                 s
             }
             TuneOutcome::Infeasible(why) => {
@@ -215,7 +289,59 @@ pub fn tune(compiled: &Compiled) -> Result<TuneOutcome, TuneError> {
     let problem = Problem::from_compiled(compiled);
     let options = VerifyOptions { file: compiled.source.file_name.clone(), ..VerifyOptions::default() };
     let (cx, _) = crate::context(&problem, &options)?;
-    tune_in(&cx)
+    if problem.dynamics.is_none() {
+        return tune_in(&cx);
+    }
+    // Dynamic: k1, k2, ε_ω by U on the kinematic part, then K1 by the LP of G with
+    // those gains (c₂ and the Φ bound recomputed); the file's if they leave no K1.
+    let common = cx.common();
+    if let Some(m) = &common.missing {
+        return Err(TuneError::Uncertified { what: m.clone() });
+    }
+    let mut note = None;
+    let kinematic = tune_in(&cx);
+    match &kinematic {
+        Ok(TuneOutcome::Found(_)) => {}
+        Ok(TuneOutcome::Infeasible(why)) => {
+            note = Some(format!(
+                "the kinematic search found no gains ({}): the file's k1, k2, ε_ω are kept",
+                why.join("; ")
+            ))
+        }
+        Ok(TuneOutcome::Dynamic(_)) => {}
+        Err(e) => {
+            note = Some(format!("the kinematic search found no gains ({e}): the file's k1, k2, ε_ω are kept"))
+        }
+    }
+    if let Ok(TuneOutcome::Found(g)) = kinematic {
+        let mut p2 = problem.clone();
+        for r in &mut p2.formation.robots {
+            r.gains.k1 = g.k1;
+            r.gains.k2 = g.k2;
+        }
+        p2.formation.sync.eps_omega = g.eps_omega;
+        let (cx2, _) = crate::context(&p2, &options)?;
+        let why = match tune_dynamic(&cx2, cx2.common()) {
+            Ok(TuneOutcome::Dynamic(mut k)) => {
+                k.tuned = Some(g);
+                return Ok(TuneOutcome::Dynamic(k));
+            }
+            Ok(TuneOutcome::Infeasible(why)) => why.join("; "),
+            Ok(TuneOutcome::Found(_)) => String::new(),
+            Err(e) => e.to_string(),
+        };
+        note = Some(format!(
+            "with the kinematic gains of the best local rate (k1 = {}, k2 = {}, ε_ω = {}, α = {:.6}) there is no certified K1 either: {why}; the file's k1, k2, ε_ω are kept",
+            g.k1, g.k2, g.eps_omega, g.alpha
+        ));
+    }
+    let mut out = tune_dynamic(&cx, common)?;
+    match (&mut out, note) {
+        (TuneOutcome::Dynamic(k), Some(n)) => k.limits.push(n),
+        (TuneOutcome::Infeasible(why), Some(n)) => why.push(n),
+        _ => {}
+    }
+    Ok(out)
 }
 
 fn tune_in(cx: &Context<'_>) -> Result<TuneOutcome, TuneError> {
@@ -234,7 +360,8 @@ fn tune_in(cx: &Context<'_>) -> Result<TuneOutcome, TuneError> {
     let mut eps_box = p.tune.eps_omega.unwrap_or((EPS_LO, eps_hi));
     eps_box.1 = eps_box.1.min(eps_hi);
     let mut limits = Vec::new();
-    if let Some(g) = GainProblem::of(cx, common) {
+    // Dynamic: the v and ω limits need |α| + |ν_e| and c₂ of the new gains (`tune` re-checks).
+    if let Some(g) = GainProblem::of(cx, common).filter(|_| p.dynamics.is_none()) {
         match g.solve(Objective::NearestFile) {
             Ok(GainAnswer::Infeasible(cs)) => {
                 return Ok(TuneOutcome::Infeasible(cs.into_iter().map(|c| c.message).collect()))
@@ -263,6 +390,8 @@ fn tune_in(cx: &Context<'_>) -> Result<TuneOutcome, TuneError> {
             }
             Err(e) => return Err(TuneError::NoCertificate { what: e.to_string() }),
         }
+    } else if p.dynamics.is_some() {
+        limits.push("dynamic controller: k1, k2, ε_ω inside the tune boxes and (21); v, ω and τ checked by G with them".into());
     } else {
         limits.push(
             "no limits { v_max, omega_max } in the file: only the tune boxes and (21) bound the gains".into(),
@@ -382,9 +511,146 @@ fn tune_in(cx: &Context<'_>) -> Result<TuneOutcome, TuneError> {
     }))
 }
 
+/// K1 for a dynamic file with its k1, k2, ε_ω as they are in `cx` (the dynamic G of
+/// section 8 fixes them; c₂ and the bound on Φ depend on them): the LP's largest
+/// min diag(K1) (`torque`); without tau_max nothing bounds K1 and the file's is kept.
+fn tune_dynamic(cx: &Context<'_>, common: &Common) -> Result<TuneOutcome, TuneError> {
+    let f = &cx.problem.formation;
+    let inp = torque::inputs(cx, common).map_err(|what| TuneError::Uncertified { what })?;
+    let speed = torque::speed_conflicts(&inp);
+    let answer = inp.lp.solve().map_err(|e| TuneError::NoCertificate { what: e.to_string() })?;
+    let choices = match answer {
+        TorqueAnswer::Infeasible(cs) => {
+            return Ok(TuneOutcome::Infeasible(speed.into_iter().chain(cs).map(|c| c.message).collect()))
+        }
+        TorqueAnswer::Feasible(c) if speed.is_empty() => c,
+        TorqueAnswer::Feasible(_) => {
+            return Ok(TuneOutcome::Infeasible(speed.into_iter().map(|c| c.message).collect()))
+        }
+    };
+    let lp = &inp.lp;
+    let mut limits = Vec::new();
+    let mut robots = Vec::new();
+    let mut k = f64::INFINITY;
+    for ((rb, ex), c) in lp.robots.iter().zip(&inp.extras).zip(&choices) {
+        robots.push((rb.name.clone(), rb.tau_max.map(|_| c.t_star), rb.file_k1));
+        if let Some(t) = rb.tau_max {
+            k = k.min(c.chosen[0]);
+            let a = rb.coef(0);
+            limits.push(format!(
+                "{}: tau_max = {t} N·m: |τ| ≤ |B̄⁻¹|(K1|ν_e| + |ΦΘ̂| + |(x_e, θ_e)|) ≤ {:.6} K1_v + {:.6} K1_ω + {:.4} caps min diag(K1) at {:.4} (G)",
+                rb.name, a[0], a[1], rb.constant(0), c.t_star
+            ));
+        }
+        if let Some(v) = ex.v_max {
+            limits.push(format!(
+                "{}: v_max = {v}: |v| ≤ |α_v| + |ν_ev| ≤ {:.4}, whatever K1 (G)",
+                rb.name, ex.v_bound
+            ));
+        }
+        if let Some(w) = ex.omega_max {
+            limits.push(format!(
+                "{}: omega_max = {w}: |ω| ≤ |α_ω| + |ν_eω| ≤ {:.4}, whatever K1 (G)",
+                rb.name, ex.omega_bound
+            ));
+        }
+    }
+    let k1_diag = if k.is_finite() {
+        if !lp.robots.iter().all(|r| r.holds([k, k])) {
+            return Err(TuneError::NoCertificate {
+                what: format!("K1 = diag({k}, {k}) failed the re-check"),
+            });
+        }
+        [k, k]
+    } else {
+        limits.push("no tau_max in the file: nothing bounds K1, the file's is kept".into());
+        lp.robots.first().map_or([1.0, 1.0], |r| r.file_k1)
+    };
+    let first = f.robots.first().map_or((0.0, 0.0), |r| (r.gains.k1, r.gains.k2));
+    Ok(TuneOutcome::Dynamic(TunedK1 {
+        k1_diag,
+        robots,
+        kinematic: (first.0, first.1, f.sync.eps_omega),
+        c2: common.c(),
+        radius: common.radius(),
+        t_star: common.t_star,
+        limits,
+        k1_box: lp.k1_box,
+        tuned: None,
+    }))
+}
+
+/// The byte range `(open, close)` of the first `{ ... }` block at or after `from`.
+fn block_at(source: &str, from: usize) -> Option<(usize, usize)> {
+    let open = source.get(from..)?.find('{')? + from;
+    let mut depth = 0usize;
+    for (i, ch) in source[open..].char_indices() {
+        match ch {
+            '{' => depth += 1,
+            '}' => {
+                depth -= 1;
+                if depth == 0 {
+                    return Some((open, open + i));
+                }
+            }
+            _ => {}
+        }
+    }
+    None
+}
+
+/// A copy of `source` with only the gain values replaced: `K1 = diag(..)` in the
+/// `controller` block and in every robot block that sets its own, and k1, k2, ε_ω
+/// when `tune` chose them.
+pub fn write_k1(compiled: &Compiled, source: &str, g: &TunedK1) -> Result<String, TuneError> {
+    let info = &compiled.source;
+    let err = |what: &str| TuneError::Write { what: what.into() };
+    let value = format!("diag({}, {})", fmt(g.k1_diag[0]), fmt(g.k1_diag[1]));
+    let mut edits = match &g.tuned {
+        Some(t) => gain_edits(compiled, source, t)?,
+        None => Vec::new(),
+    };
+    // Without tau_max the file's K1 is kept: leave every `K1 = ` as it is.
+    if g.robots.iter().all(|r| r.1.is_none()) {
+        return Ok(apply(source, edits));
+    }
+    let ctrl = info.controller.ok_or_else(|| err("no controller block"))?;
+    let (open, close) = block_at(source, ctrl.start).ok_or_else(|| err("unbalanced controller block"))?;
+    let (s, e) =
+        find_value(&source[open..close], "K1").ok_or_else(|| err("no `K1 = ` in the controller block"))?;
+    edits.push((open + s, open + e, value.clone()));
+    for r in &info.robots {
+        if let Some((open, close)) = block_at(source, r.name.end) {
+            if let Some((s, e)) = find_value(&source[open..close], "K1") {
+                edits.push((open + s, open + e, value.clone()));
+            }
+        }
+    }
+    Ok(apply(source, edits))
+}
+
 /// A copy of `source` with only the gain values replaced: `k1`, `k2` inside the
 /// `controller` block and `eps_omega` at its span.
 pub fn write_gains(compiled: &Compiled, source: &str, g: &TunedGains) -> Result<String, TuneError> {
+    Ok(apply(source, gain_edits(compiled, source, g)?))
+}
+
+/// Applies `(start, end, replacement)` edits from the back, so earlier spans stay valid.
+fn apply(source: &str, mut edits: Vec<(usize, usize, String)>) -> String {
+    edits.sort_by_key(|e| std::cmp::Reverse(e.0));
+    let mut out = source.to_string();
+    for (s, e, r) in edits {
+        out.replace_range(s..e, &r);
+    }
+    out
+}
+
+/// The edits of [`write_gains`].
+fn gain_edits(
+    compiled: &Compiled,
+    source: &str,
+    g: &TunedGains,
+) -> Result<Vec<(usize, usize, String)>, TuneError> {
     let info = &compiled.source;
     let err = |what: &str| TuneError::Write { what: what.into() };
     let ctrl = info.controller.ok_or_else(|| err("no controller block"))?;
@@ -415,12 +681,7 @@ pub fn write_gains(compiled: &Compiled, source: &str, g: &TunedGains) -> Result<
             .ok_or_else(|| err(&format!("no `{name} = ` in the controller block")))?;
         edits.push((open + s, open + e, fmt(value)));
     }
-    edits.sort_by_key(|e| std::cmp::Reverse(e.0));
-    let mut out = source.to_string();
-    for (s, e, r) in edits {
-        out.replace_range(s..e, &r);
-    }
-    Ok(out)
+    Ok(edits)
 }
 
 /// The byte range of the value of `name = value` in `block` (a whole-word, case-sensitive
