@@ -161,6 +161,19 @@ def main():
     results["formation_process"] = {"median_s": med, "times_s": times, "command": " ".join(cmd)}
     print(f"formation simulate (whole process, csv to /dev/null): median of 7 {med * 1e3:.2f} ms")
 
+    # Context: what a process costs before any work, and the run without the CSV.
+    context = {
+        "spawn_true": ["/bin/true"],
+        "formation_version": [args.formation, "--version"],
+        "formation_no_csv": cmd[:-4] + ["--output-step", "30", "--format", "csv", "--out", "/dev/null"],
+    }
+    for name, c in context.items():
+        m, ts, _ = median_time(lambda: subprocess.run(c, check=True, stdout=subprocess.DEVNULL,
+                                                      stderr=subprocess.DEVNULL), 21)
+        results[name] = {"median_s": m, "times_s": ts, "command": " ".join(c)}
+        print(f"  context, median of 21: {' '.join(os.path.basename(x) if x == args.formation else x for x in c)}"
+              f": {m * 1e3:.2f} ms")
+
     cv, sp = results["cvodes"]["median_s"], results["scipy_dop853"]["median_s"]
     print(f"ratios: CVODES / formation = {cv / med:.2f} (goal > 1); SciPy DOP853 / formation = {sp / med:.0f} (goal >= 300)")
     results["ratios"] = {"cvodes_over_formation": cv / med, "scipy_over_formation": sp / med}

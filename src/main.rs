@@ -5,6 +5,7 @@
 mod args;
 pub mod commands;
 mod config;
+mod decimal;
 mod diagnostics;
 mod output;
 mod plot;

@@ -4,9 +4,12 @@
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::mpsc;
 
 use formation_core::simulate::Sample;
 use serde::Serialize;
+
+use crate::decimal::push_f64;
 
 /// Standard output, or a file written atomically.
 pub struct Output {
@@ -115,30 +118,141 @@ pub fn write_csv_header(w: &mut impl Write, robots: &[String], columns: Columns)
     writeln!(w)
 }
 
-/// Writes one CSV row (shortest round-trip decimal for every value).
-pub fn write_csv_row(w: &mut impl Write, s: &Sample, columns: Columns) -> io::Result<()> {
-    write!(w, "{},{},{}", s.t, s.s0, s.lyapunov)?;
+/// Appends the values of one CSV row to `out`, in the column order of
+/// [`write_csv_header`].
+pub fn row_values(out: &mut Vec<f64>, s: &Sample, columns: Columns) {
+    out.extend([s.t, s.s0, s.lyapunov]);
     for r in &s.robots {
-        write!(w, ",{},{},{},{},{},{},{},{},{}", r.x, r.y, r.theta, r.s, r.xe, r.ye, r.thetae, r.v, r.omega)?;
+        out.extend([r.x, r.y, r.theta, r.s, r.xe, r.ye, r.thetae, r.v, r.omega]);
     }
     if columns.dynamic {
-        write!(w, ",{}", s.lyapunov2.unwrap_or(f64::NAN))?;
+        out.push(s.lyapunov2.unwrap_or(f64::NAN));
         for d in &s.dynamic {
-            write!(w, ",{},{}", d.tau_r, d.tau_l)?;
-            for th in d.theta_hat {
-                write!(w, ",{th}")?;
-            }
+            out.extend([d.tau_r, d.tau_l]);
+            out.extend(d.theta_hat);
         }
     }
     if columns.commanded {
         for (i, r) in s.robots.iter().enumerate() {
-            write!(w, ",{},{}", r.v_cmd, r.omega_cmd)?;
+            out.extend([r.v_cmd, r.omega_cmd]);
             if let Some(d) = s.dynamic.get(i).filter(|_| columns.dynamic) {
-                write!(w, ",{},{}", d.tau_r_cmd, d.tau_l_cmd)?;
+                out.extend([d.tau_r_cmd, d.tau_l_cmd]);
             }
         }
     }
-    writeln!(w)
+}
+
+/// Formats rows of `width` values each: the shortest round-trip decimal of every
+/// value, exactly as `Display` prints it, comma-separated, one row per line.
+pub fn push_csv_rows(out: &mut Vec<u8>, values: &[f64], width: usize) {
+    for row in values.chunks(width.max(1)) {
+        for (k, &x) in row.iter().enumerate() {
+            if k > 0 {
+                out.push(b',');
+            }
+            push_f64(out, x);
+        }
+        out.push(b'\n');
+    }
+}
+
+/// CSV rows, formatted on a second thread while the simulation runs.
+///
+/// Formatting the decimals costs about as much as integrating (Fig. 4: 3001 × 30
+/// values), so the samples' values go in blocks to a formatter thread and the
+/// formatted blocks come back, in order, to be written here — the writer (standard
+/// output's lock, a file) never leaves this thread.
+pub struct CsvRows {
+    columns: Columns,
+    width: Option<usize>,
+    block: Vec<f64>,
+    to_formatter: Option<mpsc::SyncSender<(Vec<f64>, usize)>>,
+    formatted: mpsc::Receiver<Vec<u8>>,
+    formatter: Option<std::thread::JoinHandle<()>>,
+}
+
+impl CsvRows {
+    /// Rows per block handed to the formatter.
+    const BLOCK_ROWS: usize = 128;
+
+    /// A writer of rows with `columns`; starts the formatter thread.
+    pub fn new(columns: Columns) -> Self {
+        let (to_formatter, blocks) = mpsc::sync_channel::<(Vec<f64>, usize)>(8);
+        let (done, formatted) = mpsc::channel();
+        let formatter = std::thread::Builder::new()
+            .name("csv".into())
+            .spawn(move || {
+                for (values, width) in blocks {
+                    let mut out = Vec::with_capacity(20 * values.len());
+                    push_csv_rows(&mut out, &values, width);
+                    if done.send(out).is_err() {
+                        return;
+                    }
+                }
+            })
+            .ok();
+        CsvRows {
+            columns,
+            width: None,
+            block: Vec::new(),
+            to_formatter: formatter.as_ref().map(|_| to_formatter),
+            formatted,
+            formatter,
+        }
+    }
+
+    /// Adds one sample; hands a full block to the formatter and writes whatever
+    /// blocks are already formatted.
+    pub fn push(&mut self, w: &mut impl Write, s: &Sample) -> io::Result<()> {
+        let before = self.block.len();
+        row_values(&mut self.block, s, self.columns);
+        let width = *self.width.get_or_insert(self.block.len() - before);
+        if self.block.len() >= Self::BLOCK_ROWS * width {
+            self.send(w)?;
+            while let Ok(out) = self.formatted.try_recv() {
+                w.write_all(&out)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn send(&mut self, w: &mut impl Write) -> io::Result<()> {
+        let width = self.width.unwrap_or(1);
+        let block = std::mem::take(&mut self.block);
+        match &self.to_formatter {
+            Some(tx) => {
+                if let Err(mpsc::SendError((block, width))) = tx.send((block, width)) {
+                    // The formatter is gone (it cannot fail short of a panic): format here.
+                    self.to_formatter = None;
+                    let mut out = Vec::new();
+                    push_csv_rows(&mut out, &block, width);
+                    w.write_all(&out)?;
+                }
+            }
+            None => {
+                let mut out = Vec::new();
+                push_csv_rows(&mut out, &block, width);
+                w.write_all(&out)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Formats and writes everything left, in order.
+    pub fn finish(mut self, w: &mut impl Write) -> io::Result<()> {
+        if !self.block.is_empty() {
+            self.send(w)?;
+        }
+        // Closing the channel ends the formatter once it has sent every block.
+        self.to_formatter = None;
+        for out in self.formatted.iter() {
+            w.write_all(&out)?;
+        }
+        if let Some(handle) = self.formatter.take() {
+            let _ = handle.join();
+        }
+        Ok(())
+    }
 }
 
 /// Robots above this count skip the O(N²) pairwise distances.
@@ -288,7 +402,9 @@ pub struct Summary<'a> {
     pub min_s_dot: f64,
     /// The method that ran (`auto` resolved).
     pub method: formation_core::Method,
-    /// Integrator counters and sample count.
+    /// When `auto` handed over from Dormand–Prince to Radau IIA (stiffness detected).
+    pub switched_at: Option<f64>,
+    /// Integrator counters (both methods, when `auto` switched) and sample count.
     pub steps: formation_core::integrator::StepStats,
     /// Samples written.
     pub samples: u64,
@@ -343,6 +459,7 @@ impl<'a> Summary<'a> {
             max_v_increase: stats.max_v_increase,
             min_s_dot: stats.min_s_dot,
             method: stats.method,
+            switched_at: stats.switched_at,
             steps: stats.steps,
             samples: stats.samples,
             saturated_samples: run.saturated.as_ref().map(|c| {
@@ -404,6 +521,9 @@ impl<'a> Summary<'a> {
                 _ => "explicit (Dormand–Prince)",
             }
         );
+        if let Some(t) = self.switched_at {
+            let _ = write!(s, " from t = {t:.4} (Dormand–Prince before it, until stiffness was detected)");
+        }
         s
     }
 }

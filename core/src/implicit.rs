@@ -235,6 +235,8 @@ pub struct Radau5 {
     dense: Vec<f64>,
     /// Test hook: a fixed step size, every step accepted (order tests).
     fixed_step: Option<f64>,
+    /// The first step to try, when the caller knows a good one (else HINIT's guess).
+    initial_step: Option<f64>,
 }
 
 impl Radau5 {
@@ -252,6 +254,7 @@ impl Radau5 {
             err: v(),
             dense: v(),
             fixed_step: None,
+            initial_step: None,
         }
     }
 
@@ -260,6 +263,12 @@ impl Radau5 {
     pub fn with_fixed_step(mut self, h: f64) -> Self {
         self.fixed_step = Some(h);
         self
+    }
+
+    /// Starts the next [`Radau5::integrate`] with step `h` instead of HINIT's guess
+    /// (`method = auto` hands over the step Dormand–Prince had reached).
+    pub fn set_initial_step(&mut self, h: Option<f64>) {
+        self.initial_step = h.filter(|h| h.is_finite() && *h > 0.0);
     }
 
     fn update_scale(&mut self, rtol: f64, atol: f64) {
@@ -321,7 +330,7 @@ impl Radau5 {
         sys.rhs(t, &self.y, &mut self.f0)?;
         stats.rhs_evaluations += 1;
         self.update_scale(rtol, atol);
-        let mut h = match self.fixed_step {
+        let mut h = match self.fixed_step.or(self.initial_step) {
             Some(h) => h,
             None => {
                 // HINIT's first guess, 0.01 ‖y‖/‖f‖ in the scaled norm.

@@ -73,6 +73,31 @@ pub struct StiffnessProbe {
     pub h_lambda: f64,
 }
 
+/// How [`Dopri5::integrate_watching`] watches for stiffness.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StiffnessWatch {
+    /// Accepted steps watched (the test runs on these only).
+    pub steps: u64,
+    /// Stop when the watch ends, stiff or not (a probe); else integrate on to
+    /// `t_end` unless the test fires.
+    pub stop_after: bool,
+}
+
+/// Where [`Dopri5::integrate_watching`] stopped.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WatchedRun {
+    /// The time reached (`t_end` when finished).
+    pub t: f64,
+    /// The next step size the controller proposed there.
+    pub h: f64,
+    /// Counters.
+    pub stats: StepStats,
+    /// The stiffness test's record, when watching.
+    pub probe: Option<StiffnessProbe>,
+    /// Whether `t_end` was reached.
+    pub finished: bool,
+}
+
 // Dormand–Prince 5(4) coefficients.
 const C2: f64 = 1.0 / 5.0;
 const C3: f64 = 3.0 / 10.0;
@@ -222,12 +247,39 @@ impl Dopri5 {
         t_end: f64,
         tol: &Tolerances,
         outputs: impl IntoIterator<Item = f64>,
-        mut on_output: impl FnMut(&mut S, f64, &[f64]) -> Result<(), E>,
+        on_output: impl FnMut(&mut S, f64, &[f64]) -> Result<(), E>,
     ) -> Result<(Vec<f64>, StepStats), E> {
-        let mut stats = StepStats::default();
         let mut outputs = outputs.into_iter().peekable();
+        let run = self.integrate_watching(sys, t0, y0, t_end, tol, &mut outputs, None, on_output)?;
+        Ok((self.y.clone(), run.stats))
+    }
+
+    /// [`Dopri5::integrate`], watching the first `watch.steps` accepted steps for
+    /// stiffness as [`Dopri5::detect_stiffness`] does. When the test fires the run
+    /// stops at the end of that step — every output up to it delivered, the rest
+    /// left in `outputs` — so that an implicit method can continue from
+    /// [`Dopri5::state`] instead of repeating the work (`method = auto`); with
+    /// `watch.stop_after` it also stops when the watch ends without firing.
+    #[allow(clippy::too_many_arguments)] // Dopri5::integrate plus the watch
+    pub fn integrate_watching<S: OdeSystem, E: From<NumericalFailure>, I: Iterator<Item = f64>>(
+        &mut self,
+        sys: &mut S,
+        t0: f64,
+        y0: &[f64],
+        t_end: f64,
+        tol: &Tolerances,
+        outputs: &mut std::iter::Peekable<I>,
+        watch: Option<StiffnessWatch>,
+        mut on_output: impl FnMut(&mut S, f64, &[f64]) -> Result<(), E>,
+    ) -> Result<WatchedRun, E> {
         self.y.copy_from_slice(y0);
-        let t = t0;
+        let mut run = WatchedRun {
+            t: t0,
+            h: 0.0,
+            stats: StepStats::default(),
+            probe: watch.map(|_| StiffnessProbe { t: t0, ..StiffnessProbe::default() }),
+            finished: true,
+        };
         // Outputs at the start need no step.
         while let Some(&to) = outputs.peek() {
             if to > t0 {
@@ -237,35 +289,73 @@ impl Dopri5 {
             outputs.next();
         }
         if t_end <= t0 {
-            return Ok((self.y.clone(), stats));
+            return Ok(run);
         }
-        sys.rhs(t, &self.y, &mut self.k[0])?;
-        stats.rhs_evaluations += 1;
-        let h = self.initial_step(sys, t0, t_end, tol, &mut stats)?;
-        let mut c = StepControl { t, h, fac_old: 1e-4, last_rejected: false, stats };
+        sys.rhs(t0, &self.y, &mut self.k[0])?;
+        run.stats.rhs_evaluations += 1;
+        let h = self.initial_step(sys, t0, t_end, tol, &mut run.stats)?;
+        let mut c = StepControl { t: t0, h, fac_old: 1e-4, last_rejected: false, stats: run.stats };
+        let (mut stiff_count, mut non_stiff_count) = (0u32, 0u32);
         loop {
-            let Attempt::Accepted { h, last, .. } = self.attempt(sys, &mut c, t0, t_end, tol, false)? else {
+            let watching = watch.filter(|w| c.stats.accepted < w.steps);
+            let Attempt::Accepted { h, last, h_lambda } =
+                self.attempt(sys, &mut c, t0, t_end, tol, watching.is_some())?
+            else {
                 continue;
             };
-            self.prepare_dense(h);
-            let t_new = if last { t_end } else { c.t + h };
-            while let Some(&to) = outputs.peek() {
-                if to > t_new {
-                    break;
+            if watch.is_none_or(|w| !w.stop_after) {
+                self.prepare_dense(h);
+                let t_new = if last { t_end } else { c.t + h };
+                while let Some(&to) = outputs.peek() {
+                    if to > t_new {
+                        break;
+                    }
+                    if to >= t_end {
+                        on_output(sys, t_end, &self.y_new)?;
+                    } else {
+                        self.interpolate((to - c.t) / h);
+                        on_output(sys, to, &self.dense)?;
+                    }
+                    outputs.next();
                 }
-                if to >= t_end {
-                    on_output(sys, t_end, &self.y_new)?;
-                } else {
-                    self.interpolate((to - c.t) / h);
-                    on_output(sys, to, &self.dense)?;
-                }
-                outputs.next();
             }
+            let t_new = if last { t_end } else { c.t + h };
             self.advance(&mut c, t_new);
-            if last {
-                return Ok((self.y.clone(), c.stats));
+            let mut stop = last;
+            if let (Some(w), Some(probe)) = (watching, run.probe.as_mut()) {
+                probe.h_lambda = probe.h_lambda.max(h_lambda);
+                if h_lambda > STIFF_H_LAMBDA {
+                    non_stiff_count = 0;
+                    stiff_count += 1;
+                    if stiff_count >= STIFF_STEPS {
+                        probe.stiff = true;
+                        stop = true;
+                    }
+                } else {
+                    non_stiff_count += 1;
+                    if non_stiff_count >= 6 {
+                        stiff_count = 0;
+                    }
+                }
+                if c.stats.accepted >= w.steps {
+                    stop |= w.stop_after;
+                }
+                probe.t = c.t;
+                probe.steps = c.stats;
+            }
+            if stop {
+                run.t = c.t;
+                run.h = c.h;
+                run.stats = c.stats;
+                run.finished = last;
+                return Ok(run);
             }
         }
+    }
+
+    /// The current state: after [`Dopri5::integrate_watching`], the state at its `t`.
+    pub fn state(&self) -> &[f64] {
+        &self.y
     }
 
     /// One attempted step from `c.t` with `c.h` (Hairer's DOPRI5 step and PI step-size
@@ -367,47 +457,12 @@ impl Dopri5 {
         tol: &Tolerances,
         max_accepted: u64,
     ) -> Result<StiffnessProbe, NumericalFailure> {
-        let mut stats = StepStats::default();
-        self.y.copy_from_slice(y0);
-        let t = t0;
-        let mut probe = StiffnessProbe { stiff: false, t, steps: stats, h_lambda: 0.0 };
-        if t_end <= t0 {
-            return Ok(probe);
-        }
-        sys.rhs(t, &self.y, &mut self.k[0])?;
-        stats.rhs_evaluations += 1;
-        let h = self.initial_step(sys, t0, t_end, tol, &mut stats)?;
-        let mut c = StepControl { t, h, fac_old: 1e-4, last_rejected: false, stats };
-        let (mut stiff_count, mut non_stiff_count) = (0u32, 0u32);
-        while c.stats.accepted < max_accepted && c.stats.accepted + c.stats.rejected < tol.max_steps as u64 {
-            let Attempt::Accepted { h, last, h_lambda } = self.attempt(sys, &mut c, t0, t_end, tol, true)?
-            else {
-                continue;
-            };
-            let t_new = if last { t_end } else { c.t + h };
-            self.advance(&mut c, t_new);
-            probe.h_lambda = probe.h_lambda.max(h_lambda);
-            if h_lambda > STIFF_H_LAMBDA {
-                non_stiff_count = 0;
-                stiff_count += 1;
-                if stiff_count >= STIFF_STEPS {
-                    probe.stiff = true;
-                    break;
-                }
-            } else {
-                non_stiff_count += 1;
-                if non_stiff_count >= 6 {
-                    stiff_count = 0;
-                }
-            }
-            if last {
-                break;
-            }
-        }
-        let (t, stats) = (c.t, c.stats);
-        probe.t = t;
-        probe.steps = stats;
-        Ok(probe)
+        let watch = StiffnessWatch { steps: max_accepted, stop_after: true };
+        let mut none = std::iter::empty().peekable();
+        let run = self.integrate_watching(sys, t0, y0, t_end, tol, &mut none, Some(watch), |_, _, _| {
+            Ok::<(), NumericalFailure>(())
+        })?;
+        Ok(run.probe.unwrap_or_default())
     }
 
     /// Stages 2–7 from k₁ = f(t, y); y_new is the fifth-order solution, k₇ = f(t+h, y_new).

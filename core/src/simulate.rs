@@ -8,7 +8,7 @@ use crate::dynamic_loop::{dynamic_pose, DynamicLoop, DYNAMIC_ROBOT_STATES};
 use crate::errors::{CoreError, NumericalFailure};
 use crate::formation::{Formation, Method, SimulationSettings};
 use crate::implicit::{ImplicitStats, NewtonSolver, Radau5};
-use crate::integrator::{Dopri5, OdeSystem, StepStats, StiffnessProbe, Tolerances};
+use crate::integrator::{Dopri5, OdeSystem, StepStats, StiffnessProbe, StiffnessWatch, Tolerances};
 use crate::stiffness::FormationNewton;
 
 /// One robot at one output time.
@@ -206,8 +206,11 @@ pub struct RunStats {
     pub method: Method,
     /// Newton counters of the implicit method (zero for explicit runs).
     pub implicit: ImplicitStats,
-    /// The stiffness probe `auto` ran first, if any (its work is not in `steps`).
+    /// The stiffness test `auto` ran on the first Dormand–Prince steps, if it ran
+    /// (those steps are part of the run and of `steps`).
     pub probe: Option<StiffnessProbe>,
+    /// When `auto` switched from Dormand–Prince to Radau IIA, the time it did.
+    pub switched_at: Option<f64>,
 }
 
 /// Checks the settings of a run; the language validates them too, this guards the library.
@@ -270,12 +273,9 @@ pub fn choose_method<L: SimulatedLoop, N: NewtonSolver<L> + ?Sized>(
         }),
         (Method::Auto, None) => Ok(explicit),
         (Method::Auto, Some(newton)) => {
-            let mut f0 = vec![0.0; y0.len()];
-            lp.rhs(0.0, y0, &mut f0)?;
-            newton.jacobian(lp, 0.0, y0, &f0)?;
-            let rho = newton.spectral_radius();
+            let (rho, cheap) = stability_bound(lp, newton, y0, settings)?;
             let mut choice = MethodChoice { spectral_radius: Some(rho), ..explicit };
-            if rho * settings.t_end / 3.3 < STIFFNESS_PROBE_STEPS as f64 {
+            if cheap {
                 return Ok(choice);
             }
             let tol = Tolerances::new(settings.rtol, settings.atol);
@@ -294,6 +294,22 @@ pub fn choose_method<L: SimulatedLoop, N: NewtonSolver<L> + ?Sized>(
             Ok(choice)
         }
     }
+}
+
+/// Stage (1) of `auto` ([`choose_method`]): ρ, the largest spectral radius of the
+/// per-robot Jacobian blocks at t = 0, and whether stability can cost
+/// Dormand–Prince at most [`STIFFNESS_PROBE_STEPS`] steps (ρ t_end / 3.3 below it).
+fn stability_bound<L: SimulatedLoop, N: NewtonSolver<L> + ?Sized>(
+    lp: &mut L,
+    newton: &mut N,
+    y0: &[f64],
+    settings: &SimulationSettings,
+) -> Result<(f64, bool), CoreError> {
+    let mut f0 = vec![0.0; y0.len()];
+    lp.rhs(0.0, y0, &mut f0)?;
+    newton.jacobian(lp, 0.0, y0, &f0)?;
+    let rho = newton.spectral_radius();
+    Ok((rho, rho * settings.t_end / 3.3 < STIFFNESS_PROBE_STEPS as f64))
 }
 
 /// Runs the kinematic closed loop of `formation` from its initial state to
@@ -317,11 +333,22 @@ pub fn simulate_loop<L: SimulatedLoop>(
     let y0 = lp.initial_state();
     let tol = Tolerances::new(settings.rtol, settings.atol);
     let mut newton = lp.newton_solver();
-    let choice = choose_method(&mut lp, newton.as_deref_mut(), &y0, settings)?;
+    // `auto` with a Newton solver and a loop stiff enough to matter: Dormand–Prince
+    // runs with stiffness detection (stage 2 of `choose_method`) and hands over to
+    // Radau IIA where it fires, so the probe's steps are part of the run.
+    let mut handover = None;
+    let choice = match (settings.method, newton.as_deref_mut()) {
+        (Method::Auto, Some(nw)) => {
+            let (rho, cheap) = stability_bound(&mut lp, nw, &y0, settings)?;
+            let method = if cheap { Method::Explicit } else { Method::Auto };
+            MethodChoice { method, spectral_radius: Some(rho), probe: None }
+        }
+        _ => choose_method(&mut lp, newton.as_deref_mut(), &y0, settings)?,
+    };
     let mut sample = Sample::default();
     let mut stats = RunStats { min_s_dot: f64::INFINITY, ..RunStats::default() };
     let mut prev_v: Option<f64> = None;
-    let on_output = |lp: &mut L, t: f64, y: &[f64]| -> Result<(), SimulationError> {
+    let mut on_output = |lp: &mut L, t: f64, y: &[f64]| -> Result<(), SimulationError> {
         lp.sample(t, y, &mut sample)?;
         // The loop's own Lyapunov function: V (14), or V₂ (33) for dynamic loops.
         let v = sample.lyapunov2.unwrap_or(sample.lyapunov);
@@ -336,25 +363,46 @@ pub fn simulate_loop<L: SimulatedLoop>(
         sink(&sample)?;
         Ok(())
     };
-    let grid = output_grid(settings.t_end, settings.output_step);
-    let (steps, implicit) = match (choice.method, newton.as_deref_mut()) {
-        (Method::Implicit, Some(nw)) => {
-            let mut work = Radau5::new(y0.len());
-            let (_, steps, implicit) =
-                work.integrate(&mut lp, nw, 0.0, &y0, settings.t_end, &tol, grid, on_output)?;
-            (steps, implicit)
+    let mut grid = output_grid(settings.t_end, settings.output_step).peekable();
+    let mut method = choice.method;
+    let mut probe = choice.probe;
+    let (mut t0, mut y) = (0.0, y0);
+    let mut steps = StepStats::default();
+    if method != Method::Implicit {
+        let mut work = Dopri5::new(y.len());
+        let watch = (method == Method::Auto)
+            .then_some(StiffnessWatch { steps: STIFFNESS_PROBE_STEPS, stop_after: false });
+        let run =
+            work.integrate_watching(&mut lp, t0, &y, settings.t_end, &tol, &mut grid, watch, &mut on_output)?;
+        steps = run.stats;
+        probe = run.probe.or(probe);
+        method = Method::Explicit;
+        if !run.finished {
+            (t0, method) = (run.t, Method::Implicit);
+            y.copy_from_slice(work.state());
+            handover = Some((run.t, run.h));
         }
-        _ => {
-            let mut work = Dopri5::new(y0.len());
-            let (_, steps) = work.integrate(&mut lp, 0.0, &y0, settings.t_end, &tol, grid, on_output)?;
-            (steps, ImplicitStats::default())
-        }
-    };
+    }
+    let mut implicit = ImplicitStats::default();
+    if method == Method::Implicit {
+        let nw = newton.as_deref_mut().ok_or(CoreError::Unsupported {
+            what: "method = implicit for this loop (the dynamic loop has no structured Newton solver yet; use auto or explicit)",
+        })?;
+        let mut work = Radau5::new(y.len());
+        work.set_initial_step(handover.map(|(_, h)| h));
+        let (_, radau, newton_stats) =
+            work.integrate(&mut lp, nw, t0, &y, settings.t_end, &tol, &mut grid, &mut on_output)?;
+        steps.accepted += radau.accepted;
+        steps.rejected += radau.rejected;
+        steps.rhs_evaluations += radau.rhs_evaluations;
+        implicit = newton_stats;
+    }
     stats.steps = steps;
     stats.last = sample;
-    stats.method = if choice.method == Method::Implicit { Method::Implicit } else { Method::Explicit };
+    stats.method = method;
     stats.implicit = implicit;
-    stats.probe = choice.probe;
+    stats.probe = probe;
+    stats.switched_at = handover.map(|(t, _)| t);
     Ok(stats)
 }
 

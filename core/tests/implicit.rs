@@ -70,6 +70,32 @@ fn auto_picks_implicit_for_the_printed_gains_and_explicit_for_the_tuned() {
     assert_eq!(s.method, Method::Implicit, "{:?}", s.probe);
     let probe = s.probe.expect("the printed gains need the probe");
     assert!(probe.stiff && probe.steps.accepted <= 150, "{probe:?}");
+    // The probe is not thrown away: Radau IIA continues from where it fired.
+    let switched = s.switched_at.expect("auto hands over to Radau IIA");
+    assert_eq!(switched, probe.t);
+    assert!(switched > 0.0 && switched < 30.0, "{switched}");
+    let (imp, is) = simulate_to_vec(&printed, &settings(Method::Implicit)).unwrap();
+    assert!(
+        s.steps.rhs_evaluations < is.steps.rhs_evaluations + probe.steps.rhs_evaluations,
+        "auto {:?} vs implicit {:?} plus probe {:?}",
+        s.steps,
+        is.steps,
+        probe.steps
+    );
+    // Same trajectory, on the same grid, across the handover.
+    let (auto, _) = simulate_to_vec(&printed, &settings(Method::Auto)).unwrap();
+    assert_eq!(auto.len(), imp.len());
+    let mut max_diff: f64 = 0.0;
+    for (a, b) in auto.iter().zip(&imp) {
+        assert_eq!(a.t, b.t);
+        for (ra, rb) in a.robots.iter().zip(&b.robots) {
+            for (x, y) in [(ra.x, rb.x), (ra.y, rb.y), (ra.theta, rb.theta), (ra.s, rb.s), (ra.ye, rb.ye)] {
+                max_diff = max_diff.max((x - y).abs());
+            }
+        }
+    }
+    assert!(max_diff < 1e-4, "auto and implicit differ by {max_diff}");
+    assert!(s.max_v_increase < 1e-6, "V increased by {} across the handover", s.max_v_increase);
 
     let tuned = fig4(2.0, 1.0, 0.5);
     let mut lp = ClosedLoop::new(&tuned);
@@ -81,6 +107,7 @@ fn auto_picks_implicit_for_the_printed_gains_and_explicit_for_the_tuned() {
     assert!(choice.probe.is_none() && choice.spectral_radius.unwrap() < 11.0, "{choice:?}");
     let (_, s) = simulate_to_vec(&tuned, &settings(Method::Auto)).unwrap();
     assert_eq!(s.method, Method::Explicit);
+    assert_eq!(s.switched_at, None);
 }
 
 /// Fig. 4's centre path, poisoned beyond s = 20: a NaN position.

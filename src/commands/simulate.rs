@@ -51,12 +51,18 @@ pub fn run(file: &Path, out: Option<&Path>, format: Format, overrides: Simulatio
     let result = match format {
         Format::Csv => {
             let w = dest.writer();
+            let mut rows = output::CsvRows::new(columns);
             output::write_csv_header(w, &names, columns).map_err(SimulationError::from).and_then(|()| {
-                run_loop(&compiled, &settings, &options, |s| {
+                let run = run_loop(&compiled, &settings, &options, |s| {
                     distances.record(s);
                     progress.tick();
-                    output::write_csv_row(w, s, columns)
-                })
+                    rows.push(w, s)
+                });
+                // Also after a failure: the samples before it are written.
+                let written = rows.finish(w);
+                let run = run?;
+                written?;
+                Ok(run)
             })
         }
         Format::Json => {
