@@ -156,33 +156,38 @@ pub fn push_csv_rows(out: &mut Vec<u8>, values: &[f64], width: usize) {
     }
 }
 
-/// CSV rows, formatted on a second thread while the simulation runs.
+/// CSV rows, formatted on other threads while the simulation runs.
 ///
 /// Formatting the decimals costs about as much as integrating (Fig. 4: 3001 × 30
-/// values), so the samples' values go in blocks to a formatter thread and the
-/// formatted blocks come back, in order, to be written here — the writer (standard
-/// output's lock, a file) never leaves this thread.
+/// values), so the samples' values go in blocks, round robin, to
+/// [`CsvRows::FORMATTERS`] formatter thread(s), and the formatted blocks come back to
+/// be written here in block order — the writer (standard output's lock, a file)
+/// never leaves this thread.
 pub struct CsvRows {
     columns: Columns,
     width: Option<usize>,
     block: Vec<f64>,
-    to_formatter: Option<mpsc::SyncSender<(Vec<f64>, usize)>>,
-    formatted: mpsc::Receiver<Vec<u8>>,
-    formatter: Option<std::thread::JoinHandle<()>>,
+    formatters: Vec<Formatter>,
+    /// Blocks handed out, and blocks written (in order: block k went to formatter k mod n).
+    sent: usize,
+    written: usize,
 }
 
-impl CsvRows {
-    /// Rows per block handed to the formatter.
-    const BLOCK_ROWS: usize = 128;
+/// One formatter thread and its two channels.
+struct Formatter {
+    blocks: Option<mpsc::SyncSender<(Vec<f64>, usize)>>,
+    formatted: mpsc::Receiver<Vec<u8>>,
+    thread: std::thread::JoinHandle<()>,
+}
 
-    /// A writer of rows with `columns`; starts the formatter thread.
-    pub fn new(columns: Columns) -> Self {
-        let (to_formatter, blocks) = mpsc::sync_channel::<(Vec<f64>, usize)>(8);
+impl Formatter {
+    fn spawn() -> Option<Formatter> {
+        let (blocks, todo) = mpsc::sync_channel::<(Vec<f64>, usize)>(8);
         let (done, formatted) = mpsc::channel();
-        let formatter = std::thread::Builder::new()
+        let thread = std::thread::Builder::new()
             .name("csv".into())
             .spawn(move || {
-                for (values, width) in blocks {
+                for (values, width) in todo {
                     let mut out = Vec::with_capacity(20 * values.len());
                     push_csv_rows(&mut out, &values, width);
                     if done.send(out).is_err() {
@@ -190,27 +195,38 @@ impl CsvRows {
                     }
                 }
             })
-            .ok();
-        CsvRows {
-            columns,
-            width: None,
-            block: Vec::new(),
-            to_formatter: formatter.as_ref().map(|_| to_formatter),
-            formatted,
-            formatter,
-        }
+            .ok()?;
+        Some(Formatter { blocks: Some(blocks), formatted, thread })
+    }
+}
+
+impl CsvRows {
+    /// Rows per block handed to a formatter.
+    const BLOCK_ROWS: usize = 128;
+    /// Formatter threads. One: on 2 cores a second one cost CPU and gained no time
+    /// (Fig. 4: 5.7 ms either way, docs/performance.md).
+    pub const FORMATTERS: usize = 1;
+
+    /// A writer of rows with `columns`; starts the formatter threads (none if
+    /// threads cannot be started: then rows are formatted here).
+    pub fn new(columns: Columns) -> Self {
+        let formatters: Vec<Formatter> = (0..Self::FORMATTERS).map_while(|_| Formatter::spawn()).collect();
+        CsvRows { columns, width: None, block: Vec::new(), formatters, sent: 0, written: 0 }
     }
 
-    /// Adds one sample; hands a full block to the formatter and writes whatever
-    /// blocks are already formatted.
+    /// Adds one sample; hands a full block to a formatter and writes the blocks
+    /// already formatted, in order.
     pub fn push(&mut self, w: &mut impl Write, s: &Sample) -> io::Result<()> {
         let before = self.block.len();
         row_values(&mut self.block, s, self.columns);
         let width = *self.width.get_or_insert(self.block.len() - before);
         if self.block.len() >= Self::BLOCK_ROWS * width {
             self.send(w)?;
-            while let Ok(out) = self.formatted.try_recv() {
+            while self.written < self.sent {
+                let f = &self.formatters[self.written % self.formatters.len()];
+                let Ok(out) = f.formatted.try_recv() else { break };
                 w.write_all(&out)?;
+                self.written += 1;
             }
         }
         Ok(())
@@ -219,17 +235,18 @@ impl CsvRows {
     fn send(&mut self, w: &mut impl Write) -> io::Result<()> {
         let width = self.width.unwrap_or(1);
         let block = std::mem::take(&mut self.block);
-        match &self.to_formatter {
-            Some(tx) => {
-                if let Err(mpsc::SendError((block, width))) = tx.send((block, width)) {
-                    // The formatter is gone (it cannot fail short of a panic): format here.
-                    self.to_formatter = None;
-                    let mut out = Vec::new();
-                    push_csv_rows(&mut out, &block, width);
-                    w.write_all(&out)?;
-                }
-            }
-            None => {
+        let n = self.formatters.len();
+        let sent = match self.formatters.get(self.sent % n.max(1)).and_then(|f| f.blocks.as_ref()) {
+            Some(tx) => tx.send((block, width)).map_err(|mpsc::SendError((block, _))| block),
+            None => Err(block),
+        };
+        match sent {
+            Ok(()) => self.sent += 1,
+            Err(block) => {
+                // No formatter (none started, or one panicked): write what is
+                // pending, in order, then format here from now on.
+                self.drain(w)?;
+                self.formatters.clear();
                 let mut out = Vec::new();
                 push_csv_rows(&mut out, &block, width);
                 w.write_all(&out)?;
@@ -238,20 +255,35 @@ impl CsvRows {
         Ok(())
     }
 
+    /// Waits for every block handed out and writes them in order.
+    fn drain(&mut self, w: &mut impl Write) -> io::Result<()> {
+        while self.written < self.sent {
+            let f = &self.formatters[self.written % self.formatters.len()];
+            match f.formatted.recv() {
+                Ok(out) => w.write_all(&out)?,
+                Err(_) => return Err(io::Error::other("a CSV formatter thread stopped")),
+            }
+            self.written += 1;
+        }
+        self.sent = 0;
+        self.written = 0;
+        Ok(())
+    }
+
     /// Formats and writes everything left, in order.
     pub fn finish(mut self, w: &mut impl Write) -> io::Result<()> {
         if !self.block.is_empty() {
             self.send(w)?;
         }
-        // Closing the channel ends the formatter once it has sent every block.
-        self.to_formatter = None;
-        for out in self.formatted.iter() {
-            w.write_all(&out)?;
+        let drained = self.drain(w);
+        // Closing the channels ends the formatters.
+        for f in &mut self.formatters {
+            f.blocks = None;
         }
-        if let Some(handle) = self.formatter.take() {
-            let _ = handle.join();
+        for f in self.formatters.drain(..) {
+            let _ = f.thread.join();
         }
-        Ok(())
+        drained
     }
 }
 
