@@ -87,7 +87,7 @@ mod tests {
             1e-5,
             -1e-5,
             9.999999999999999e-6,
-            1.0000000000000001e-5,
+            f64::from_bits(1e-5f64.to_bits() + 1),
             1e-6,
             999999999999999.9,
             9.999999999999998e14,
@@ -148,7 +148,8 @@ mod tests {
 
     #[test]
     fn a_tie_rounds_to_even_and_still_round_trips() {
-        let x = -240958166703015.625;
+        // Exactly −240958166703015.625 (ulp 1/32 here): halfway between …62 and …63.
+        let x = -240958166703015.0 - 0.625;
         assert_eq!(shown(x), "-240958166703015.62");
         assert_eq!(format!("{x}"), "-240958166703015.63");
         check(x).unwrap();
