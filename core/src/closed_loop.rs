@@ -7,7 +7,7 @@
 
 use nalgebra::Vector2;
 
-use crate::controller::{kinematic_command, phi, KinematicCommand};
+use crate::controller::{kinematic_command_with_trig, phi_with_trig, KinematicCommand};
 use crate::errors::NumericalFailure;
 use crate::formation::{Formation, KinematicGains, Pose};
 use crate::path::Path;
@@ -109,6 +109,8 @@ pub struct ClosedLoop<'a> {
     slots: Vec<Slot<'a>>,
     gains: Gains,
     robots: Vec<RobotEval>,
+    /// `(sin θᵢ, cos θᵢ)` of the last evaluation: for (7) and again for (1).
+    heading: Vec<(f64, f64)>,
     shared: SharedEval,
     evaluations: u64,
 }
@@ -136,6 +138,7 @@ impl<'a> ClosedLoop<'a> {
             slots,
             gains,
             robots: vec![RobotEval::default(); formation.robots.len()],
+            heading: vec![(0.0, 1.0); formation.robots.len()],
             shared: SharedEval::default(),
             evaluations: 0,
         }
@@ -190,7 +193,7 @@ impl<'a> ClosedLoop<'a> {
         dy: &mut [f64],
     ) -> Result<(), NumericalFailure> {
         self.evaluate_impl(t, y, Some(s0_dot), None, None)?;
-        self.write_rates(y, dy);
+        self.write_rates(dy);
         Ok(())
     }
 
@@ -206,7 +209,7 @@ impl<'a> ClosedLoop<'a> {
         dy: &mut [f64],
     ) -> Result<(), NumericalFailure> {
         self.evaluate_impl(t, y, None, Some(paths), None)?;
-        self.write_rates(y, dy);
+        self.write_rates(dy);
         Ok(())
     }
 
@@ -225,7 +228,9 @@ impl<'a> ClosedLoop<'a> {
         let w = f.sync.weights;
         let mut d = [Vector2::zeros(); 3];
         let mut quadratic_form = 0.0;
-        for (i, (slot, ev)) in self.slots.iter().zip(self.robots.iter_mut()).enumerate() {
+        for (i, ((slot, ev), heading)) in
+            self.slots.iter().zip(self.robots.iter_mut()).zip(self.heading.iter_mut()).enumerate()
+        {
             let s = s_param(y, i);
             match given_paths {
                 Some(paths) => d = paths[i],
@@ -235,7 +240,9 @@ impl<'a> ClosedLoop<'a> {
                 }
             }
             let q = PathQuantities::from_derivatives(&d);
-            let e = TrackingError::new(&pose(y, i), q.position, q.theta_d);
+            let p = pose(y, i);
+            *heading = p.theta.sin_cos();
+            let e = TrackingError::with_heading_trig(&p, q.position, q.theta_d, *heading);
             quadratic_form += w.gx * e.xe * e.xe + w.gy * e.ye * e.ye + w.gtheta * e.thetae * e.thetae;
             ev.quantities = q;
             ev.error = e;
@@ -249,20 +256,20 @@ impl<'a> ClosedLoop<'a> {
             return Err(self.diagnose(t));
         }
         let mut all_finite = true;
-        for (i, ev) in self.robots.iter_mut().enumerate() {
+        for (i, (ev, &(sn, cs))) in self.robots.iter_mut().zip(&self.heading).enumerate() {
             let g = match &self.gains {
                 Gains::Uniform(g) => g,
                 Gains::PerRobot(v) => &v[i],
             };
-            ev.command = kinematic_command(&ev.error, &ev.quantities, g, s0_dot); // (12), (18)
-            ev.phi = phi(&ev.error, &ev.quantities, g.gamma, ev.sigma); // (18)
+            let trig_e = ev.error.thetae.sin_cos();
+            ev.command = kinematic_command_with_trig(&ev.error, &ev.quantities, g, s0_dot, trig_e); // (12), (18)
+            ev.phi = phi_with_trig(&ev.error, &ev.quantities, g.gamma, ev.sigma, trig_e); // (18)
             ev.s_dot = f.sync.path_rate(ev.phi, s0_dot); // (22)
             all_finite &= (ev.command.v + ev.command.omega + ev.s_dot).is_finite();
             // The rates here rather than in a third pass over every robot (what
             // `write_rates` computes, with the same roundings).
             if let Some(dy) = rates.as_deref_mut() {
                 let b = ROBOT_STATES * i;
-                let (sn, cs) = y[b + 2].sin_cos();
                 dy[b] = ev.command.v * cs;
                 dy[b + 1] = ev.command.v * sn;
                 dy[b + 2] = ev.command.omega;
@@ -330,10 +337,9 @@ impl<'a> ClosedLoop<'a> {
 
     /// Writes (1), (22), (20) from the last evaluation into `dy`.
     #[inline]
-    fn write_rates(&self, y: &[f64], dy: &mut [f64]) {
-        for (i, ev) in self.robots.iter().enumerate() {
+    fn write_rates(&self, dy: &mut [f64]) {
+        for (i, (ev, &(sn, cs))) in self.robots.iter().zip(&self.heading).enumerate() {
             let b = ROBOT_STATES * i;
-            let (sn, cs) = y[b + 2].sin_cos();
             dy[b] = ev.command.v * cs;
             dy[b + 1] = ev.command.v * sn;
             dy[b + 2] = ev.command.omega;

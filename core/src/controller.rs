@@ -7,10 +7,9 @@ use crate::tracking::TrackingError;
 /// `sinc(θ) = sin θ / θ`, `sinc(0) = 1`, evaluated stably near 0 by its Taylor series.
 #[inline]
 pub fn sinc(theta: f64) -> f64 {
-    let t2 = theta * theta;
-    if t2 < 1e-6 {
-        // Truncation error below θ⁶/5040 < 2e-22.
-        1.0 - t2 / 6.0 * (1.0 - t2 / 20.0)
+    // Below 1e-3 the series (truncation error below θ⁶/5040 < 2e-22), so no sine.
+    if theta * theta < 1e-6 {
+        sinc_with_sin(theta, 0.0)
     } else {
         theta.sin() / theta
     }
@@ -35,10 +34,34 @@ pub fn kinematic_command(
     gains: &KinematicGains,
     varpi: f64,
 ) -> KinematicCommand {
+    kinematic_command_with_trig(e, q, gains, varpi, e.thetae.sin_cos())
+}
+
+/// [`kinematic_command`] with `(sin θ_e, cos θ_e)` given: the closed loop computes
+/// them once for (12), (18) and φ.
+#[inline]
+pub fn kinematic_command_with_trig(
+    e: &TrackingError,
+    q: &PathQuantities,
+    gains: &KinematicGains,
+    varpi: f64,
+    (sin_e, cos_e): (f64, f64),
+) -> KinematicCommand {
     let vd = q.v_bar * varpi;
     KinematicCommand {
-        v: -gains.k1 * e.xe + vd * e.thetae.cos(),
-        omega: -gains.k2 * e.thetae - e.ye * vd * sinc(e.thetae) + q.omega_bar * varpi,
+        v: -gains.k1 * e.xe + vd * cos_e,
+        omega: -gains.k2 * e.thetae - e.ye * vd * sinc_with_sin(e.thetae, sin_e) + q.omega_bar * varpi,
+    }
+}
+
+/// [`sinc`] with `sin θ` given (used only away from 0, where sinc is `sin θ / θ`).
+#[inline]
+pub fn sinc_with_sin(theta: f64, sin_theta: f64) -> f64 {
+    let t2 = theta * theta;
+    if t2 < 1e-6 {
+        1.0 - t2 / 6.0 * (1.0 - t2 / 20.0)
+    } else {
+        sin_theta / theta
     }
 }
 
@@ -46,7 +69,18 @@ pub fn kinematic_command(
 /// `φ = −v̄_d cos(θ_e) x_e + y_e v̄_d sin(θ_e) − θ_e ω̄_d + γ (sᵢ − s₀)`.
 #[inline]
 pub fn phi(e: &TrackingError, q: &PathQuantities, gamma: f64, s_minus_s0: f64) -> f64 {
-    let (sn, cs) = e.thetae.sin_cos();
+    phi_with_trig(e, q, gamma, s_minus_s0, e.thetae.sin_cos())
+}
+
+/// [`phi`] with `(sin θ_e, cos θ_e)` given.
+#[inline]
+pub fn phi_with_trig(
+    e: &TrackingError,
+    q: &PathQuantities,
+    gamma: f64,
+    s_minus_s0: f64,
+    (sn, cs): (f64, f64),
+) -> f64 {
     -q.v_bar * cs * e.xe + e.ye * q.v_bar * sn - e.thetae * q.omega_bar + gamma * s_minus_s0
 }
 

@@ -35,7 +35,13 @@ impl TrackingError {
     /// `θ_e = θ − θ_d` wrapped.
     #[inline]
     pub fn new(pose: &Pose, desired: Vector2<f64>, theta_d: f64) -> Self {
-        let (sn, cs) = pose.theta.sin_cos();
+        Self::with_heading_trig(pose, desired, theta_d, pose.theta.sin_cos())
+    }
+
+    /// [`TrackingError::new`] with `(sin θ, cos θ)` of the robot's heading given: the
+    /// closed loop reuses them for the unicycle rates (1).
+    #[inline]
+    pub fn with_heading_trig(pose: &Pose, desired: Vector2<f64>, theta_d: f64, (sn, cs): (f64, f64)) -> Self {
         let dx = pose.x - desired.x;
         let dy = pose.y - desired.y;
         TrackingError {
