@@ -222,12 +222,25 @@ impl CsvRows {
         let width = *self.width.get_or_insert(self.block.len() - before);
         if self.block.len() >= Self::BLOCK_ROWS * width {
             self.send(w)?;
-            while self.written < self.sent {
-                let f = &self.formatters[self.written % self.formatters.len()];
-                let Ok(out) = f.formatted.try_recv() else { break };
-                w.write_all(&out)?;
-                self.written += 1;
-            }
+            self.write_formatted(w, false)?;
+        }
+        Ok(())
+    }
+
+    /// Writes the formatted blocks in order: those ready, or (`wait`) all handed out.
+    fn write_formatted(&mut self, w: &mut impl Write, wait: bool) -> io::Result<()> {
+        while self.written < self.sent {
+            let f = &self.formatters[self.written % self.formatters.len()];
+            let out = if wait {
+                f.formatted.recv().map_err(|_| io::Error::other("a CSV formatter thread stopped"))?
+            } else {
+                match f.formatted.try_recv() {
+                    Ok(out) => out,
+                    Err(_) => break,
+                }
+            };
+            w.write_all(&out)?;
+            self.written += 1;
         }
         Ok(())
     }
@@ -257,14 +270,7 @@ impl CsvRows {
 
     /// Waits for every block handed out and writes them in order.
     fn drain(&mut self, w: &mut impl Write) -> io::Result<()> {
-        while self.written < self.sent {
-            let f = &self.formatters[self.written % self.formatters.len()];
-            match f.formatted.recv() {
-                Ok(out) => w.write_all(&out)?,
-                Err(_) => return Err(io::Error::other("a CSV formatter thread stopped")),
-            }
-            self.written += 1;
-        }
+        self.write_formatted(w, true)?;
         self.sent = 0;
         self.written = 0;
         Ok(())

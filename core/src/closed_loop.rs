@@ -115,6 +115,16 @@ pub struct ClosedLoop<'a> {
     evaluations: u64,
 }
 
+/// One robot's rates: the unicycle (1) `ẋ = v cos θ`, `ẏ = v sin θ`, `θ̇ = ω`, and
+/// ṡᵢ of (22), into `d = [ẋ, ẏ, θ̇, ṡᵢ]`.
+#[inline]
+fn write_robot_rates(ev: &RobotEval, (sn, cs): (f64, f64), d: &mut [f64]) {
+    d[0] = ev.command.v * cs;
+    d[1] = ev.command.v * sn;
+    d[2] = ev.command.omega;
+    d[3] = ev.s_dot;
+}
+
 impl<'a> ClosedLoop<'a> {
     /// A closed loop over `formation`.
     pub fn new(formation: &'a Formation) -> Self {
@@ -269,11 +279,7 @@ impl<'a> ClosedLoop<'a> {
             // The rates here rather than in a third pass over every robot (what
             // `write_rates` computes, with the same roundings).
             if let Some(dy) = rates.as_deref_mut() {
-                let b = ROBOT_STATES * i;
-                dy[b] = ev.command.v * cs;
-                dy[b + 1] = ev.command.v * sn;
-                dy[b + 2] = ev.command.omega;
-                dy[b + 3] = ev.s_dot;
+                write_robot_rates(ev, (sn, cs), &mut dy[ROBOT_STATES * i..ROBOT_STATES * (i + 1)]);
             }
         }
         if let Some(dy) = rates {
@@ -338,12 +344,10 @@ impl<'a> ClosedLoop<'a> {
     /// Writes (1), (22), (20) from the last evaluation into `dy`.
     #[inline]
     fn write_rates(&self, dy: &mut [f64]) {
-        for (i, (ev, &(sn, cs))) in self.robots.iter().zip(&self.heading).enumerate() {
-            let b = ROBOT_STATES * i;
-            dy[b] = ev.command.v * cs;
-            dy[b + 1] = ev.command.v * sn;
-            dy[b + 2] = ev.command.omega;
-            dy[b + 3] = ev.s_dot;
+        for ((ev, &heading), d) in
+            self.robots.iter().zip(&self.heading).zip(dy.chunks_exact_mut(ROBOT_STATES))
+        {
+            write_robot_rates(ev, heading, d);
         }
         let last = dy.len() - 1;
         dy[last] = self.shared.s0_dot;

@@ -79,7 +79,7 @@ pub struct StiffnessWatch {
     /// Accepted steps watched (the test runs on these only).
     pub steps: u64,
     /// Stop when the watch ends, stiff or not (a probe); else integrate on to
-    /// `t_end` unless the test fires.
+    /// `t_end` unless the test fires. (A probe passes no output times.)
     pub stop_after: bool,
 }
 
@@ -96,6 +96,30 @@ pub struct WatchedRun {
     pub probe: Option<StiffnessProbe>,
     /// Whether `t_end` was reached.
     pub finished: bool,
+}
+
+/// Hairer's stiffness test on successive accepted steps ([`Dopri5::detect_stiffness`]).
+#[derive(Default)]
+struct StiffnessTest {
+    stiff_steps: u32,
+    non_stiff_steps: u32,
+}
+
+impl StiffnessTest {
+    /// Records one accepted step's `h|λ|`; true once [`STIFF_STEPS`] of them exceed
+    /// [`STIFF_H_LAMBDA`] without 6 non-stiff ones in between.
+    fn record(&mut self, h_lambda: f64) -> bool {
+        if h_lambda > STIFF_H_LAMBDA {
+            self.non_stiff_steps = 0;
+            self.stiff_steps += 1;
+        } else {
+            self.non_stiff_steps += 1;
+            if self.non_stiff_steps >= 6 {
+                self.stiff_steps = 0;
+            }
+        }
+        self.stiff_steps >= STIFF_STEPS
+    }
 }
 
 // Dormand–Prince 5(4) coefficients.
@@ -295,7 +319,7 @@ impl Dopri5 {
         run.stats.rhs_evaluations += 1;
         let h = self.initial_step(sys, t0, t_end, tol, &mut run.stats)?;
         let mut c = StepControl { t: t0, h, fac_old: 1e-4, last_rejected: false, stats: run.stats };
-        let (mut stiff_count, mut non_stiff_count) = (0u32, 0u32);
+        let mut test = StiffnessTest::default();
         loop {
             let watching = watch.filter(|w| c.stats.accepted < w.steps);
             let Attempt::Accepted { h, last, h_lambda } =
@@ -303,43 +327,29 @@ impl Dopri5 {
             else {
                 continue;
             };
-            if watch.is_none_or(|w| !w.stop_after) {
-                self.prepare_dense(h);
-                let t_new = if last { t_end } else { c.t + h };
-                while let Some(&to) = outputs.peek() {
-                    if to > t_new {
-                        break;
-                    }
-                    if to >= t_end {
-                        on_output(sys, t_end, &self.y_new)?;
-                    } else {
-                        self.interpolate((to - c.t) / h);
-                        on_output(sys, to, &self.dense)?;
-                    }
-                    outputs.next();
-                }
-            }
             let t_new = if last { t_end } else { c.t + h };
+            // Dense output only for steps that hold an output time.
+            if outputs.peek().is_some_and(|&to| to <= t_new) {
+                self.prepare_dense(h);
+            }
+            while let Some(&to) = outputs.peek() {
+                if to > t_new {
+                    break;
+                }
+                if to >= t_end {
+                    on_output(sys, t_end, &self.y_new)?;
+                } else {
+                    self.interpolate((to - c.t) / h);
+                    on_output(sys, to, &self.dense)?;
+                }
+                outputs.next();
+            }
             self.advance(&mut c, t_new);
             let mut stop = last;
             if let (Some(w), Some(probe)) = (watching, run.probe.as_mut()) {
                 probe.h_lambda = probe.h_lambda.max(h_lambda);
-                if h_lambda > STIFF_H_LAMBDA {
-                    non_stiff_count = 0;
-                    stiff_count += 1;
-                    if stiff_count >= STIFF_STEPS {
-                        probe.stiff = true;
-                        stop = true;
-                    }
-                } else {
-                    non_stiff_count += 1;
-                    if non_stiff_count >= 6 {
-                        stiff_count = 0;
-                    }
-                }
-                if c.stats.accepted >= w.steps {
-                    stop |= w.stop_after;
-                }
+                probe.stiff |= test.record(h_lambda);
+                stop |= probe.stiff || (w.stop_after && c.stats.accepted >= w.steps);
                 probe.t = c.t;
                 probe.steps = c.stats;
             }

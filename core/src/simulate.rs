@@ -229,6 +229,9 @@ pub fn validate_settings(s: &SimulationSettings) -> Result<(), CoreError> {
     Ok(())
 }
 
+/// Why `method = implicit` is refused for a loop without a Newton solver.
+const NO_NEWTON_SOLVER: &str = "method = implicit for this loop (the dynamic loop has no structured Newton solver yet; use auto or explicit)";
+
 /// Probe length of `auto`: at most this many Dormand–Prince steps decide stiffness.
 pub const STIFFNESS_PROBE_STEPS: u64 = 150;
 
@@ -268,9 +271,7 @@ pub fn choose_method<L: SimulatedLoop, N: NewtonSolver<L> + ?Sized>(
         (Method::Implicit, Some(_)) => {
             Ok(MethodChoice { method: Method::Implicit, spectral_radius: None, probe: None })
         }
-        (Method::Implicit, None) => Err(CoreError::Unsupported {
-            what: "method = implicit for this loop (the dynamic loop has no structured Newton solver yet; use auto or explicit)",
-        }),
+        (Method::Implicit, None) => Err(CoreError::Unsupported { what: NO_NEWTON_SOLVER }),
         (Method::Auto, None) => Ok(explicit),
         (Method::Auto, Some(newton)) => {
             let (rho, cheap) = stability_bound(lp, newton, y0, settings)?;
@@ -375,7 +376,7 @@ pub fn simulate_loop<L: SimulatedLoop>(
         let run =
             work.integrate_watching(&mut lp, t0, &y, settings.t_end, &tol, &mut grid, watch, &mut on_output)?;
         steps = run.stats;
-        probe = run.probe.or(probe);
+        probe = run.probe;
         method = Method::Explicit;
         if !run.finished {
             (t0, method) = (run.t, Method::Implicit);
@@ -385,9 +386,7 @@ pub fn simulate_loop<L: SimulatedLoop>(
     }
     let mut implicit = ImplicitStats::default();
     if method == Method::Implicit {
-        let nw = newton.as_deref_mut().ok_or(CoreError::Unsupported {
-            what: "method = implicit for this loop (the dynamic loop has no structured Newton solver yet; use auto or explicit)",
-        })?;
+        let nw = newton.as_deref_mut().ok_or(CoreError::Unsupported { what: NO_NEWTON_SOLVER })?;
         let mut work = Radau5::new(y.len());
         work.set_initial_step(handover.map(|(_, h)| h));
         let (_, radau, newton_stats) =

@@ -654,26 +654,7 @@ fn gain_edits(
     let info = &compiled.source;
     let err = |what: &str| TuneError::Write { what: what.into() };
     let ctrl = info.controller.ok_or_else(|| err("no controller block"))?;
-    let open = source[ctrl.start..]
-        .find('{')
-        .map(|i| i + ctrl.start)
-        .ok_or_else(|| err("no `{` after controller"))?;
-    let mut depth = 0usize;
-    let mut close = None;
-    for (i, ch) in source[open..].char_indices() {
-        match ch {
-            '{' => depth += 1,
-            '}' => {
-                depth -= 1;
-                if depth == 0 {
-                    close = Some(open + i);
-                    break;
-                }
-            }
-            _ => {}
-        }
-    }
-    let close = close.ok_or_else(|| err("unbalanced controller block"))?;
+    let (open, close) = block_at(source, ctrl.start).ok_or_else(|| err("unbalanced controller block"))?;
     // (start, end, replacement), applied from the back so earlier spans stay valid.
     let mut edits = vec![(info.eps_omega.start, info.eps_omega.end, fmt(g.eps_omega))];
     for (name, value) in [("k1", g.k1), ("k2", g.k2)] {
