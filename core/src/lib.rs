@@ -16,9 +16,12 @@
 //!   formation's O(N) structured Newton solves, chosen by `method = auto | implicit`;
 //! - [`dynamics`], [`projection`], [`dynamic_loop`]: the dynamic model (29), the
 //!   projection operator (section 5) and the adaptive torque controller (30)–(35);
-//! - [`interval`]: outward-rounded interval arithmetic (section 9).
+//! - [`interval`]: outward-rounded interval arithmetic (section 9);
+//! - [`bounds`]: rigorous brackets of the minimum and maximum of a function of one
+//!   variable by branch and bound on interval enclosures (section 9).
 #![warn(missing_docs)]
 
+pub mod bounds;
 pub mod closed_loop;
 pub mod controller;
 pub mod dynamic_loop;

@@ -31,7 +31,8 @@
 //! The [`Report`] serialises to the JSON of `verify/schema/report.schema.json`.
 #![warn(missing_docs)]
 
-mod bounds;
+// Branch and bound over interval enclosures lives in core (shared with the language).
+pub(crate) use formation_core::bounds;
 pub mod cases;
 pub mod certificates;
 pub mod claims;

@@ -4,7 +4,7 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-use formation_core::interval::Interval;
+use crate::interval::Interval;
 
 /// The minimum of f over a range, bracketed.
 #[derive(Clone, Copy, Debug, PartialEq)]
