@@ -147,6 +147,45 @@ pub fn centred(s: Interval, f_df: impl Fn(Interval) -> (Interval, Interval)) -> 
     }
 }
 
+/// Whether a function is positive on a range, decided by branch and bound.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Positivity {
+    /// `inf f > 0`: the certified lower bound of the minimum is positive.
+    Proved,
+    /// A witness: the enclosure of `f` at the point `t` has upper end `upper ≤ 0`.
+    Refuted {
+        /// Where.
+        t: f64,
+        /// The upper end of the enclosure of `f(t)`, ≤ 0.
+        upper: f64,
+    },
+    /// Neither within the budget: `inf f` is in `[lower, upper]` with `lower ≤ 0 < upper`,
+    /// `upper` attained (enclosed) at `t`.
+    Undecided {
+        /// Certified lower bound of `inf f` (−∞ if some enclosure was unbounded).
+        lower: f64,
+        /// Upper bound of `inf f`.
+        upper: f64,
+        /// Where `upper` was found.
+        t: f64,
+    },
+}
+
+impl Positivity {
+    /// Decides from a bracket of the minimum. A refutation is re-checked: `f` is
+    /// evaluated again on the point interval of the witness.
+    pub fn of(m: &Minimum, f: impl Fn(Interval) -> Interval) -> Positivity {
+        if m.lower > 0.0 {
+            return Positivity::Proved;
+        }
+        let at = f(Interval::point(m.arg));
+        if !at.is_nai() && at.hi() <= 0.0 {
+            return Positivity::Refuted { t: m.arg, upper: at.hi() };
+        }
+        Positivity::Undecided { lower: m.lower, upper: m.upper, t: m.arg }
+    }
+}
+
 /// Brackets `max f` over `[lo, hi]`, as `−min(−f)`: in the result `lower` and
 /// `upper` bound the maximum from below and above.
 pub fn maximise(lo: f64, hi: f64, f: impl Fn(Interval) -> Interval, budget: Budget) -> Minimum {
@@ -175,6 +214,30 @@ mod tests {
         assert!(f_df(s).0.width() > 10.0);
         let c = centred(s, f_df);
         assert!(c.contains(1.0) && c.width() < 1e-12, "{c}");
+    }
+
+    #[test]
+    fn positivity_finds_a_dip_between_grid_points() {
+        // 1 − 50 exp(−1e6 (t − 50.005)²) on [0, 100]: negative only on a width ~3e-3
+        // around 50.005, which a 10,001-point grid (step 0.01) misses.
+        let f = |t: Interval| Interval::ONE - ((t - 50.005).sqr() * -1e6).exp() * 50.0;
+        let grid_min =
+            (0..=10_000).map(|k| 1.0 - 50.0 * (-1e6 * (k as f64 * 0.01 - 50.005f64).powi(2)).exp());
+        assert!(grid_min.fold(f64::INFINITY, f64::min) > 0.0, "the grid must miss the dip");
+        let m = minimise(0.0, 100.0, f, Budget { rel: 1e-9, abs: 1e-12, max_boxes: 20_000 });
+        match Positivity::of(&m, f) {
+            Positivity::Refuted { t, upper } => {
+                assert!(upper <= 0.0 && (t - 50.005).abs() < 2e-3, "{t} {upper}");
+            }
+            other => panic!("{other:?}"),
+        }
+        // A positive function is proved positive; one whose margin is below rounding is undecided.
+        let m = minimise(0.0, 100.0, |t| (t - 3.0).sqr() + 0.5, Budget::default());
+        assert_eq!(Positivity::of(&m, |t| (t - 3.0).sqr() + 0.5), Positivity::Proved);
+        // sin² + cos² − 1 + 1e-20 > 0, but rounding hides the margin from intervals.
+        let g = |t: Interval| t.sin().sqr() + t.cos().sqr() - 1.0 + 1e-20;
+        let m = minimise(0.0, 100.0, g, Budget { max_boxes: 2_000, ..Budget::default() });
+        assert!(matches!(Positivity::of(&m, g), Positivity::Undecided { .. }));
     }
 
     #[test]

@@ -184,9 +184,9 @@ pub struct Compiled {
     pub start_boxes: Vec<Option<[(f64, f64); 3]>>,
     /// Warnings, e.g. a violated gain condition (21).
     pub warnings: Vec<Diagnostic>,
-    /// `(inf, sup)` of ω₀ over samples of `[0, t_end]` (an estimate; `verify`
-    /// bounds it rigorously).
-    pub omega0_sampled: (f64, f64),
+    /// inf and sup of ω₀ over `[0, t_end]`, bracketed by branch and bound on its
+    /// interval enclosure, and whether `ω₀ > 0` there is proved.
+    pub omega0_bounds: crate::omega0::Omega0Bounds,
     /// The source and item spans.
     pub source: SourceInfo,
 }
@@ -198,7 +198,7 @@ impl Compiled {
         let starts = self.formation.robots.iter().map(|r| r.s_start);
         let lo = starts.clone().fold(f64::INFINITY, f64::min);
         let hi = starts.fold(f64::NEG_INFINITY, f64::max);
-        let travel = (self.omega0_sampled.1 + self.formation.sync.eps_omega) * self.simulate.t_end;
+        let travel = (self.omega0_bounds.sup.upper + self.formation.sync.eps_omega) * self.simulate.t_end;
         (lo, hi + travel)
     }
 

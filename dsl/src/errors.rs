@@ -243,7 +243,7 @@ pub enum ErrorKind {
     GainCondition {
         /// ε_ω.
         eps_omega: f64,
-        /// inf ω₀ on [0, t_end] (sampled).
+        /// inf ω₀ on [0, t_end] (the smallest enclosed value found by branch and bound).
         inf_omega0: f64,
         /// 1 − κ1.
         one_minus_k1: f64,
@@ -253,6 +253,31 @@ pub enum ErrorKind {
         limit: f64,
         /// `eps_omega = ...`.
         #[label("too large")]
+        span: SourceSpan,
+    },
+
+    /// `ω₀ > 0` on `[0, t_end]` could be neither proved nor refuted by branch and bound:
+    /// a warning (`verify` reports every claim that needs forward motion inconclusive).
+    #[error(
+        "omega0(t) > 0 on [0, {t_end}] is not proved: inf omega0 is in [{lower}, {upper}] \
+         (the smallest value found at t = {t})"
+    )]
+    #[diagnostic(
+        code(formation::omega0_undecided),
+        severity(Warning),
+        help("the interval bound could not decide the sign of omega0; `verify` treats (21) as inconclusive")
+    )]
+    Omega0Undecided {
+        /// Certified lower bound of inf ω₀.
+        lower: f64,
+        /// Upper bound of inf ω₀.
+        upper: f64,
+        /// Where the upper bound was found.
+        t: f64,
+        /// The end of the time range.
+        t_end: f64,
+        /// `omega0(t) = ...`.
+        #[label("sign not decided")]
         span: SourceSpan,
     },
 

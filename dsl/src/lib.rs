@@ -30,8 +30,10 @@
 //! it whole. The controller's B̄ is each robot's true B̄ (r and b are known).
 //!
 //! Robot paths are compiled to order [`PATH_ORDER`] (= `formation_core::path::MAX_ORDER`),
-//! ω₀ to order 2. The gain condition (21) is checked against ω₀ sampled on
-//! `[0, t_end]` and reported as a warning, never an error.
+//! ω₀ to order 2. `ω₀ > 0` on `[0, t_end]` is proved by branch and bound on its
+//! interval enclosure ([`omega0`]): a re-checked witness of `ω₀(t) ≤ 0` is an input
+//! error, an undecided case a warning. The gain condition (21) is checked against
+//! the bracket of inf ω₀ and reported as a warning, never an error.
 #![warn(missing_docs)]
 
 pub mod ast;
@@ -39,6 +41,7 @@ pub mod compile;
 pub mod errors;
 pub mod graph;
 pub mod interval_eval;
+pub mod omega0;
 pub mod parser;
 pub mod print;
 pub mod program;

@@ -15,6 +15,7 @@ use crate::compile::{
 };
 use crate::errors::{Diagnostic, ErrorKind, Source};
 use crate::graph::{Const, Func, Graph, NodeId, Var};
+use crate::omega0::{Omega0Bounds, Positivity};
 use crate::print::number;
 use crate::program::{BodyFrame, Code, CompiledPath, CompiledScalar, PathNodes, Program};
 
@@ -22,9 +23,6 @@ mod dynamic;
 
 /// Names that can never be defined.
 const RESERVED: [&str; 4] = ["pi", "e", "s", "t"];
-
-/// Upper bound on instructions × samples spent sampling ω₀ and checking values.
-const SAMPLE_WORK: usize = 20_000_000;
 
 /// The edit distance between two names (Levenshtein).
 pub fn edit_distance(a: &str, b: &str) -> usize {
@@ -112,6 +110,7 @@ struct RobotDraft<'a> {
     start_span: Option<Span>,
     s: Option<f64>,
     start_box: Option<[(f64, f64); 3]>,
+    start_box_span: Option<Span>,
     k1: Option<f64>,
     k2: Option<f64>,
     gamma: Option<f64>,
@@ -997,31 +996,42 @@ impl Resolver {
         let omega0_code = Code::new(&self.graph, Var::T, &omega0_groups);
 
         // ---- omega0 > 0 on [0, t_end], and (21) ----
+        // Proved by branch and bound on the interval enclosure (section 9), never by
+        // sampling: a dip between sample points must not pass (issue 12).
         let t_end = simulate.t_end;
-        let n = (SAMPLE_WORK / omega0_code.len_for(0).max(1)).clamp(101, 10_001);
-        let mut inf = f64::INFINITY;
-        let mut sup = f64::NEG_INFINITY;
-        for i in 0..n {
-            let t = t_end * i as f64 / (n - 1) as f64;
+        let bounds = Omega0Bounds::of(&omega0_code, t_end);
+        let inf = bounds.inf.upper;
+        let mut omega0_warning = None;
+        if let Some(t) = bounds.non_finite {
             let w = omega0_code.with_f64(t, 0, |r| r.get(0, 0));
-            if w.is_nan() || w <= 0.0 || !w.is_finite() {
-                self.invalid(
-                    omega0_span,
-                    format!(
-                        "omega0(t) must be positive on [0, t_end], but omega0({}) = {}",
-                        number(t),
-                        number(w)
-                    ),
-                    "not positive everywhere",
-                    Some(format!("t_end = {}", number(t_end))),
-                );
-                break;
+            self.invalid(
+                omega0_span,
+                format!("omega0(t) must be finite on [0, t_end], but omega0({}) = {}", number(t), number(w)),
+                "not finite everywhere",
+                Some(format!("t_end = {}", number(t_end))),
+            );
+        }
+        match bounds.positive {
+            Positivity::Proved => {}
+            Positivity::Refuted { t, upper } => self.invalid(
+                omega0_span,
+                format!(
+                    "omega0(t) must be positive on [0, t_end], but omega0({}) ≤ {} (interval bound)",
+                    number(t),
+                    number(upper)
+                ),
+                "not positive everywhere",
+                Some(format!("t_end = {}", number(t_end))),
+            ),
+            Positivity::Undecided { lower, upper, t } => {
+                omega0_warning = Some(Diagnostic::new(
+                    ErrorKind::Omega0Undecided { lower, upper, t, t_end, span: omega0_span.into() },
+                    source.clone(),
+                ))
             }
-            inf = inf.min(w);
-            sup = sup.max(w);
         }
         let (eps_omega, eps_span) = sync.eps_omega.expect("checked");
-        let mut warnings = Vec::new();
+        let mut warnings: Vec<Diagnostic> = omega0_warning.into_iter().collect();
         let limit = inf * (1.0 - sync.kappa1) * (1.0 - sync.kappa3);
         if self.errors.is_empty() && eps_omega >= limit {
             warnings.push(Diagnostic::new(
@@ -1115,7 +1125,7 @@ impl Resolver {
             dynamics,
             start_boxes,
             warnings,
-            omega0_sampled: (inf, sup),
+            omega0_bounds: bounds,
             source: SourceInfo {
                 file_name: source.name().to_string(),
                 source: source.clone(),
@@ -1314,6 +1324,7 @@ impl Resolver {
                             items.iter().map(|x| self.range("start_box", x, true)).collect();
                         if let [Some(a), Some(b), Some(c)] = r[..] {
                             d.start_box = Some([a, b, c]);
+                            d.start_box_span = Some(e.span);
                         }
                     }
                 }
@@ -1325,7 +1336,36 @@ impl Resolver {
                 _ => d.limits.tau_max = self.positive(key, e),
             }
         }
+        self.check_start_in_box(&d);
         d
+    }
+
+    /// The file's own start must lie in its `start_box` (issue 12): the certificates'
+    /// level c is the largest V(t₀) over every declared initial state, and a start
+    /// outside its box would make the box a wrong description of the run.
+    fn check_start_in_box(&mut self, d: &RobotDraft<'_>) {
+        let (Some(start), Some(b), Some(start_span), Some(box_span)) =
+            (d.start, d.start_box, d.start_span, d.start_box_span)
+        else {
+            return;
+        };
+        let name = d.name.as_ref().map_or("?", |n| n.name.as_str());
+        let coords = [("x", start.x), ("y", start.y), ("theta", start.theta)];
+        if let Some(((what, v), (lo, hi))) =
+            coords.into_iter().zip(b).find(|&((_, v), (lo, hi))| !(lo..=hi).contains(&v))
+        {
+            self.error(ErrorKind::OutsideBounds {
+                message: format!(
+                    "robot `{name}` starts outside its start_box: {what} = {v} is not in [{lo}, {hi}]"
+                ),
+                span: start_span.into(),
+                label: "the start".into(),
+                declared: box_span.into(),
+                help: Some(
+                    "the start must be one of the box's poses: widen the box or move the start".into(),
+                ),
+            });
+        }
     }
 
     fn sync(&mut self, span: Span, block: &Block) -> SyncDraft {

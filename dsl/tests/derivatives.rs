@@ -286,7 +286,11 @@ fn omega0_has_derivatives_in_t() {
     assert!((out[1] - 0.4f64.cos()).abs() < 1e-15);
     assert!((out[2] + 0.4f64.sin()).abs() < 1e-15);
     assert_eq!(c.omega0_text(1), "cos(t)");
-    assert!(c.omega0_sampled.0 >= 1.0 && c.omega0_sampled.1 <= 3.0);
+    // inf and sup of 2 + sin t on [0, 30] are 1 and 3, bracketed tightly and certified.
+    let (inf, sup) = (c.omega0_bounds.inf, c.omega0_bounds.sup);
+    assert!(inf.lower <= 1.0 && inf.upper >= 1.0 && inf.upper - inf.lower < 1e-6, "{inf:?}");
+    assert!(sup.lower <= 3.0 && sup.upper >= 3.0 && sup.upper - sup.lower < 1e-6, "{sup:?}");
+    assert_eq!(c.omega0_bounds.positive, formation_dsl::omega0::Positivity::Proved);
 }
 
 #[test]

@@ -2,8 +2,9 @@
 //! (2010), as `formation verify` reports it (issue 3; equations refer to
 //! `shared/spec/formation-control.md`).
 //!
-//! [`verify`] checks seventeen claims on a [`Problem`], each with a fixed id; the last
-//! eight (issue 4) apply to a dynamic controller ([`Problem::dynamics`]) and are
+//! [`verify`] checks eighteen claims on a [`Problem`], each with a fixed id and its
+//! premises (`depends_on`: a claim is at most as strong as its weakest premise); eight
+//! (issue 4) apply to a dynamic controller ([`Problem::dynamics`]) and are
 //! `not_applicable` ("kinematic controller") otherwise:
 //!
 //! | id | claim | how |
@@ -20,7 +21,8 @@
 //! | `eq36.v2_decrease` | (36): V̇₂ ≤ −Σ(…) | exact chain rule through V₂ (33), α̇ by forward mode, random states |
 //! | `eq37.printed` | (37) as printed (origin `paper`) | algebra: true but vacuous |
 //! | `eq37.intended` | (37)–(38) as intended (origin `paper`) | search for a violating state, then a trajectory |
-//! | `cert.bounds` | section 8 B: bounds along the run from `c = V(t₀)` (start boxes), horizon T* | interval arithmetic; the |ω| bound an SOCP (Clarabel) re-checked by weak duality |
+//! | `cert.bounds` | section 8 B: error bounds along the run from `c = max V(t₀)` over the declared starts | interval arithmetic |
+//! | `cert.input_bounds` | section 8 B: bounds on v, ω for t ≤ T* (needs (21) and the path bounds) | interval arithmetic; the |ω| bound an SOCP (Clarabel) re-checked by weak duality |
 //! | `cert.gains` | section 8 G: gains meeting `limits` and (21) (`not_applicable` without limits); dynamic: K1 with \|τ\| ≤ tau_max | SOCP (dynamic: LP over diag(K1)) with Clarabel, re-checked; infeasibility explained from the dual ray |
 //! | `cert.local_rate` | section 8 U: local rate α and ultimate bound (linearisation) | polytopic LMI with SDD blocks (Clarabel), interval-Cholesky re-check, sampled decay |
 //!
@@ -59,7 +61,7 @@ use std::time::Instant;
 use thiserror::Error;
 
 pub use certificates::tune::{tune, write_gains, write_k1, TuneError, TuneOutcome, TunedGains, TunedK1};
-pub use claims::{claim_ids, ClaimInfo, Tolerances, CLAIMS};
+pub use claims::{claim_ids, premises, ClaimInfo, Tolerances, CLAIMS};
 pub use problem::{
     DynamicVectorField, ImplementedDynamicField, ImplementedField, ImplementedProjection, IntervalFunction,
     IntervalPath, Problem, ProjectionOperator, VectorField, VerifySettings,
@@ -223,16 +225,28 @@ pub fn verify_with_progress(
     let claims = selected(&options.only)?;
     let (cx, warnings) = context(problem, options)?;
     let (seed, samples, s_range, t_range) = (cx.seed, cx.samples, cx.s_range, cx.t_range);
-    let total = claims.len();
-    let claims = claims
-        .into_iter()
-        .enumerate()
-        .map(|(k, info)| {
-            let result = claims::run_claim(&cx, info);
-            on_claim(k + 1, total, info.id);
-            result
+    let dynamic = problem.dynamics.is_some();
+    // Premises run too (in the fixed order they come first), reported only if selected.
+    let needed: Vec<&ClaimInfo> = CLAIMS
+        .iter()
+        .filter(|info| {
+            claims.iter().any(|c| c.id == info.id || claims::premises(c, dynamic).contains(&info.id))
         })
         .collect();
+    let total = claims.len();
+    let mut done: Vec<ClaimResult> = Vec::with_capacity(needed.len());
+    let mut reported = 0;
+    for info in needed {
+        let mut result = claims::run_claim(&cx, info);
+        result.depends_on = claims::premises(info, dynamic).into_iter().map(String::from).collect();
+        claims::apply_premises(&mut result, &done);
+        if claims.iter().any(|c| c.id == info.id) {
+            reported += 1;
+            on_claim(reported, total, info.id);
+        }
+        done.push(result);
+    }
+    let claims: Vec<ClaimResult> = done.into_iter().filter(|r| claims.iter().any(|c| c.id == r.id)).collect();
     Ok(Report {
         tool: "formation verify".into(),
         tool_version: env!("CARGO_PKG_VERSION").into(),

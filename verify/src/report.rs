@@ -7,7 +7,7 @@ use serde::Serialize;
 use serde_json::Value;
 
 /// Version of the report's JSON layout (`schema_version` in the output).
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Where a claim comes from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -59,6 +59,9 @@ pub struct ClaimResult {
     pub equation: String,
     /// `toolkit` or `paper`.
     pub origin: Origin,
+    /// The premises: ids of the claims this one rests on (possibly none). Its status is
+    /// at most as strong as the weakest of theirs (proved > held > inconclusive).
+    pub depends_on: Vec<String>,
     /// The outcome.
     pub status: Status,
     /// The key number, in one line (e.g. `ε₁ ≥ 0.0100 (r1)`).
@@ -169,6 +172,9 @@ impl Report {
             let _ = writeln!(out, "\n{} ({}):", c.id, c.status.as_str());
             if let Some(r) = &c.reason {
                 let _ = writeln!(out, "  {r}");
+            }
+            if !c.depends_on.is_empty() {
+                let _ = writeln!(out, "  depends on: {}", c.depends_on.join(", "));
             }
             if let Some(n) = &c.numerical_failure {
                 let _ = writeln!(out, "  numerical failure: {n}");

@@ -32,7 +32,7 @@ fn claim<'a>(r: &'a Report, id: &str) -> &'a ClaimResult {
     r.claims.iter().find(|c| c.id == id).unwrap()
 }
 
-const CERTS: [&str; 3] = ["cert.bounds", "cert.gains", "cert.local_rate"];
+const CERTS: [&str; 4] = ["cert.bounds", "cert.input_bounds", "cert.gains", "cert.local_rate"];
 
 /// Fig. 4 with limits and ω₀ = `omega0` appended.
 fn with_limits(omega0: f64, limits: &str) -> String {
@@ -44,11 +44,19 @@ fn with_limits(omega0: f64, limits: &str) -> String {
 
 #[test]
 fn fig4_bounds_and_rates_match_the_spec() {
-    for (file, want) in [("examples/fig4.formation", 0.00089), ("examples/fig4-tuned.formation", 0.0669)] {
+    // The exact references of spec section 8 U (closed form at w̄ = 0, v̄ϖ = 0.25).
+    let exact = [0.000892868531629, 0.0669872981];
+    for ((file, want), exact) in
+        [("examples/fig4.formation", 0.00089), ("examples/fig4-tuned.formation", 0.0669)]
+            .into_iter()
+            .zip(exact)
+    {
         let r = only(&read(file), &CERTS);
         let b = claim(&r, "cert.bounds");
         assert_eq!(b.status, Status::Proved, "{}", r.render_human());
-        assert!(b.evidence["horizon_covers_t_end"].as_bool().unwrap(), "{}", b.evidence);
+        let inputs = claim(&r, "cert.input_bounds");
+        assert_eq!(inputs.status, Status::Proved, "{}", r.render_human());
+        assert!(inputs.evidence["horizon_covers_t_end"].as_bool().unwrap(), "{}", inputs.evidence);
         let c = b.evidence["c"].as_f64().unwrap();
         let xe = b.evidence["robots"][0]["xe"].as_f64().unwrap();
         assert!((xe - (2.0 * c).sqrt()).abs() < 1e-9 * xe);
@@ -60,8 +68,18 @@ fn fig4_bounds_and_rates_match_the_spec() {
         // box uses v̄ ≤ 0.112 where ours is the certified 0.1118), and never above the
         // eigenvalue bound, which caps the exact value.
         assert!(alpha <= want * 1.01 && alpha > want * 0.9, "{file}: α = {alpha}");
+        // No certified number above the exact value; the cap is the p-box minimum.
+        assert!(alpha <= exact * (1.0 + 1e-12), "{file}: certified α = {alpha} above the exact {exact}");
         for rb in u.evidence["robots"].as_array().unwrap() {
-            assert!(rb["alpha"].as_f64().unwrap() <= rb["eigenvalue_bound"].as_f64().unwrap());
+            let cap = rb["eigenvalue_cap"].as_f64().unwrap();
+            assert!(cap >= exact * (1.0 - 1e-9) && cap <= exact * 1.01, "{file}: cap {cap} vs exact {exact}");
+        }
+        assert!(!u.summary.contains("candidate") && u.evidence["labels"]["candidate"].is_array());
+        for rb in u.evidence["robots"].as_array().unwrap() {
+            assert!(rb["alpha"].as_f64().unwrap() <= rb["eigenvalue_cap"].as_f64().unwrap());
+            assert!(
+                rb["eigenvalue_cap"].as_f64().unwrap() <= rb["eigenvalue_cap_q_vertices"].as_f64().unwrap()
+            );
         }
         assert!(u.warnings.iter().any(|w| w.contains("local")));
         for s in u.evidence["sampled_check"]["robots"].as_array().unwrap() {

@@ -1,10 +1,16 @@
-//! Certificate B (spec section 8, "bounds along the run"): V (14) — V₂ (33) for a
-//! dynamic controller — never increases, so every state stays in `{V ≤ c}` with
-//! `c = V(t₀)` (maximised over the start boxes): per robot `|x_e|, |y_e| ≤ sqrt(2c)`,
-//! `|θ_e| ≤ min(π, sqrt(2c))`, `|sᵢ − s₀| ≤ sqrt(2c/γᵢ)`; dynamic: `ν_eᵀM̄ν_e ≤ 2c₂`,
-//! Θ̂ in the projection box widened by k. The input bound on |ωᵢ| is the maximum of a
-//! linear function over the ellipsoid ∩ `|θ_e| ≤ π`: an SOCP, solved by Clarabel and
-//! re-checked by weak duality in interval arithmetic. Valid for t ≤ T*.
+//! Certificate B (spec section 8, "bounds along the run"), as two claims with their
+//! own premises (issue 12):
+//!
+//! - `cert.bounds`: V (14) — V₂ (33) for a dynamic controller — never increases, so
+//!   every state stays in `{V ≤ c}` with `c` the largest V(t₀) over every declared start
+//!   (the file's and its start boxes): per robot `|x_e|, |y_e| ≤ sqrt(2c)`,
+//!   `|θ_e| ≤ min(π, sqrt(2c))`, `|sᵢ − s₀| ≤ sqrt(2c/γᵢ)`; dynamic: `ν_eᵀM̄ν_e ≤ 2c₂`,
+//!   Θ̂ in the projection box widened by k. These need only V̇ ≤ 0 and hold for the
+//!   whole run.
+//! - `cert.input_bounds`: with the path bounds over s_range, valid while every sᵢ stays
+//!   in s_range (t ≤ T*, which needs (21)): |vᵢ| from (12) and |ωᵢ| from (18), the
+//!   latter the maximum of a linear function over the ellipsoid ∩ `|θ_e| ≤ π`: an SOCP,
+//!   solved by Clarabel and re-checked by weak duality in interval arithmetic.
 
 use serde_json::{json, Value};
 
@@ -65,71 +71,64 @@ pub(crate) fn linear_max_over_ball_box(k: f64, a: f64, r: f64) -> Result<LinearM
     Ok(LinearMax { upper: dual.min(closed_form), lower, closed_form })
 }
 
-/// Runs the claim.
+/// The error bounds of one robot from the level c: `(|x_e|, |y_e|, |θ_e|, |sᵢ − s₀|)`.
+fn error_bounds(c: f64, r: f64, gamma: f64) -> (f64, f64, f64, f64) {
+    let sigma = ((Interval::point(c) * 2.0) / gamma).sqrt().hi();
+    (r, r, r.min(Interval::PI.hi()), sigma)
+}
+
+/// Dynamic: `|ν_ek| ≤ sqrt(2c₂ / M̄_kk)` with the smallest true M̄_kk of the parameter
+/// box (Θ₂ = M̄11, Θ₃ = M̄22), since V₂ (33) holds the true M̄.
+fn nu_e_bounds(d: &formation_core::dynamic_loop::RobotDynamics, c2: f64) -> [f64; 2] {
+    let nb = |m: f64| {
+        if m > 0.0 {
+            ((Interval::point(c2) * 2.0) / Interval::point(m).lo()).sqrt().hi()
+        } else {
+            f64::INFINITY
+        }
+    };
+    [nb(d.bounds[1].centre - d.bounds[1].radius), nb(d.bounds[2].centre - d.bounds[2].radius)]
+}
+
+/// The evidence both claims share: the level and where it comes from.
+fn level_evidence(cx: &Context<'_>, common: &Common) -> serde_json::Map<String, Value> {
+    let p = cx.problem;
+    let c = common.c();
+    let mut m = serde_json::Map::new();
+    m.insert("section".into(), json!("8 (B)"));
+    m.insert("lyapunov_function".into(), json!(if p.dynamics.is_some() { "V2" } else { "V" }));
+    m.insert("c".into(), json!(finite(c)));
+    m.insert("c_start".into(), json!(finite(common.c_start)));
+    m.insert("c_box".into(), json!(common.c_box));
+    m.insert("c2".into(), json!(common.c2.and_then(finite)));
+    m.insert("start_boxes".into(), json!(p.start_boxes.iter().filter(|b| b.is_some()).count()));
+    m.insert("radius".into(), json!(finite(common.radius())));
+    m
+}
+
+/// Why the level c is not certified, if it is not.
+fn level_failure(common: &Common) -> Option<String> {
+    if let Some(m) = &common.missing_level {
+        return Some(m.clone());
+    }
+    let c = common.c();
+    (!c.is_finite()).then(|| format!("the level c = V(t₀) is not finite ({c})"))
+}
+
+/// Runs `cert.bounds`: the error bounds from `{V ≤ c}` (they need only V̇ ≤ 0, so no
+/// horizon and no path bounds).
 pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
     let p = cx.problem;
     let f = &p.formation;
     let c = common.c();
     let r = common.radius();
-    let rint = Interval::point(r);
-    let t_end = cx.t_range.1;
     let mut robots = Vec::new();
-    let mut failure: Option<String> = None;
     let mut gamma_warnings = Vec::new();
-    let w_hi = common.w_hi;
     for (i, robot) in f.robots.iter().enumerate() {
-        let g = robot.gains;
-        let pi = Interval::PI.hi();
-        let sigma = ((Interval::point(c) * 2.0) / g.gamma).sqrt().hi();
-        let mut entry = json!({
-            "robot": robot.name,
-            "xe": r,
-            "ye": r,
-            "thetae": r.min(pi),
-            "s_minus_s0": sigma,
-        });
-        if let Some(pr) = common.paths[i] {
-            // |v| ≤ k1 |x_e| + V̄ W̄ (12); |ω| ≤ max(k2|θ_e| + V̄W̄|y_e|) + Ω̄W̄ (18), |sinc| ≤ 1.
-            let ff_v = (Interval::point(pr.v_max()) * w_hi).hi();
-            let ff_w = (Interval::point(pr.w_abs_max()) * w_hi).hi();
-            let v_bound = (rint * g.k1 + ff_v).hi();
-            let cross = (Interval::point(pr.v_max()) * w_hi).hi();
-            match linear_max_over_ball_box(g.k2, cross, r) {
-                Ok(m) if m.lower <= m.upper && m.upper - m.lower <= 1e-6 * (1.0 + m.upper.abs()) => {
-                    let w_bound = (Interval::point(m.upper) + ff_w).hi();
-                    let obj = entry.as_object_mut().expect("object");
-                    obj.insert("v_bound".into(), json!(finite(v_bound)));
-                    obj.insert("omega_bound".into(), json!(finite(w_bound)));
-                    obj.insert(
-                        "omega_bound_closed_form".into(),
-                        json!(finite((Interval::point(m.closed_form) + ff_w).hi())),
-                    );
-                    obj.insert("omega_socp_gap".into(), json!(m.upper - m.lower));
-                    obj.insert("feed_forward_v".into(), json!(finite(ff_v)));
-                    obj.insert("feed_forward_omega".into(), json!(finite(ff_w)));
-                }
-                Ok(m) => {
-                    failure.get_or_insert(format!(
-                        "re-check of the |ω| SOCP of robot {} failed: dual bound {} vs primal value {}",
-                        robot.name, m.upper, m.lower
-                    ));
-                }
-                Err(e) => {
-                    failure.get_or_insert(format!("|ω| SOCP of robot {}: {e}", robot.name));
-                }
-            }
-        }
+        let (xe, ye, th, sigma) = error_bounds(c, r, robot.gains.gamma);
+        let mut entry = json!({ "robot": robot.name, "xe": xe, "ye": ye, "thetae": th, "s_minus_s0": sigma });
         if let (Some(d), Some(c2)) = (p.dynamics.as_ref().map(|d| &d[i]), common.c2) {
-            // ν_eᵀM̄ν_e ≤ 2c₂ with the smallest M̄ᵢᵢ of the parameter box (Θ₂ = M̄11, Θ₃ = M̄22).
-            let m11 = d.bounds[1].centre - d.bounds[1].radius;
-            let m22 = d.bounds[2].centre - d.bounds[2].radius;
-            let nb = |m: f64| {
-                if m > 0.0 {
-                    ((Interval::point(c2) * 2.0) / Interval::point(m).lo()).sqrt().hi()
-                } else {
-                    f64::INFINITY
-                }
-            };
+            let nu = nu_e_bounds(d, c2);
             let theta_hat: Vec<Value> = d
                 .bounds
                 .iter()
@@ -147,37 +146,106 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
                 ));
             }
             let obj = entry.as_object_mut().expect("object");
-            obj.insert("nu_ev".into(), json!(finite(nb(m11))));
-            obj.insert("nu_eomega".into(), json!(finite(nb(m22))));
+            obj.insert("nu_ev".into(), json!(finite(nu[0])));
+            obj.insert("nu_eomega".into(), json!(finite(nu[1])));
             obj.insert("theta_hat".into(), if diagonal { Value::Array(theta_hat) } else { Value::Null });
         }
         robots.push(entry);
     }
+    let mut evidence = level_evidence(cx, common);
+    evidence.insert("horizon".into(), json!("the whole run: V never increases"));
+    evidence.insert("robots".into(), Value::Array(robots));
+    let mut out = Outcome::new(Status::Proved, Value::Object(evidence));
+    if let Some(m) = level_failure(common) {
+        out.status = Status::Inconclusive;
+        out.summary = "level c not certified".into();
+        out.reason = Some(m);
+        return out;
+    }
+    let level = if p.dynamics.is_some() { "V₂(t₀) ≤ c₂" } else { "V(t₀) ≤ c" };
+    out.summary = format!(
+        "{level} = {c:.4}: |x_e|, |y_e| ≤ {r:.4}, |θ_e| ≤ {:.4} along the run",
+        r.min(Interval::PI.hi())
+    );
+    if p.dynamics.is_some() {
+        out.warnings
+            .push("dynamic controller: ν_e(t₀) is a float evaluation with a relative margin of 1e-9".into());
+    }
+    out.warnings.extend(gamma_warnings);
+    out
+}
+
+/// Runs `cert.input_bounds`: the bounds on vᵢ, ωᵢ from (12), (18) with the path bounds
+/// over s_range and W̄ = sup ω₀, valid for t ≤ T* (while every sᵢ stays in s_range).
+pub(crate) fn run_inputs(cx: &Context<'_>, common: &Common) -> Outcome {
+    let p = cx.problem;
+    let f = &p.formation;
+    let r = common.radius();
+    let rint = Interval::point(r);
+    let t_end = cx.t_range.1;
+    let mut robots = Vec::new();
+    let mut failure: Option<String> = None;
+    let w_hi = common.w_hi;
+    for (i, robot) in f.robots.iter().enumerate() {
+        let g = robot.gains;
+        let Some(pr) = common.paths[i] else {
+            robots.push(json!({ "robot": robot.name, "v_bound": null, "omega_bound": null }));
+            continue;
+        };
+        // Dynamic: v = α_v + ν_ev, ω = α_ω + ν_eω with α the kinematic law (30).
+        let nu = match (p.dynamics.as_ref().map(|d| &d[i]), common.c2) {
+            (Some(d), Some(c2)) => nu_e_bounds(d, c2),
+            _ => [0.0, 0.0],
+        };
+        // |v| ≤ k1 |x_e| + V̄ W̄ (12); |ω| ≤ max(k2|θ_e| + V̄W̄|y_e|) + Ω̄W̄ (18), |sinc| ≤ 1.
+        let ff_v = (Interval::point(pr.v_max()) * w_hi).hi();
+        let ff_w = (Interval::point(pr.w_abs_max()) * w_hi).hi();
+        let v_bound = (rint * g.k1 + ff_v + nu[0]).hi();
+        let cross = (Interval::point(pr.v_max()) * w_hi).hi();
+        match linear_max_over_ball_box(g.k2, cross, r) {
+            Ok(m) if m.lower <= m.upper && m.upper - m.lower <= 1e-6 * (1.0 + m.upper.abs()) => {
+                let w_bound = (Interval::point(m.upper) + ff_w + nu[1]).hi();
+                robots.push(json!({
+                    "robot": robot.name,
+                    "v_bound": finite(v_bound),
+                    "omega_bound": finite(w_bound),
+                    "omega_bound_closed_form": finite((Interval::point(m.closed_form) + ff_w + nu[1]).hi()),
+                    "omega_socp_gap": m.upper - m.lower,
+                    "feed_forward_v": finite(ff_v),
+                    "feed_forward_omega": finite(ff_w),
+                }));
+            }
+            Ok(m) => {
+                failure.get_or_insert(format!(
+                    "re-check of the |ω| SOCP of robot {} failed: dual bound {} vs primal value {}",
+                    robot.name, m.upper, m.lower
+                ));
+            }
+            Err(e) => {
+                failure.get_or_insert(format!("|ω| SOCP of robot {}: {e}", robot.name));
+            }
+        }
+    }
     // The default s_range is computed in floating point from the same W̄: allow its rounding.
     let covers = common.t_star >= t_end * (1.0 - 1e-12);
-    let evidence = json!({
-        "section": "8 (B)",
-        "lyapunov_function": if p.dynamics.is_some() { "V2" } else { "V" },
-        "c": finite(c),
-        "c_start": finite(common.c_start),
-        "c_box": common.c_box,
-        "c2": common.c2.and_then(finite),
-        "start_boxes": p.start_boxes.iter().filter(|b| b.is_some()).count(),
-        "radius": finite(r),
-        "horizon_t_star": finite(common.t_star),
-        "t_end": t_end,
-        "horizon_covers_t_end": covers,
-        "s_range": [cx.s_range.0, cx.s_range.1],
-        "w_lo": finite(common.w_lo),
-        "w_hi": finite(common.w_hi),
-        "periodic": "not checked: the bounds hold for t ≤ T*",
-        "robots": robots,
-    });
-    let mut out = Outcome::new(Status::Proved, evidence);
-    if let Some(m) = &common.missing {
+    let mut evidence = level_evidence(cx, common);
+    for (k, v) in [
+        ("horizon_t_star", json!(finite(common.t_star))),
+        ("t_end", json!(t_end)),
+        ("horizon_covers_t_end", json!(covers)),
+        ("s_range", json!([cx.s_range.0, cx.s_range.1])),
+        ("w_lo", json!(finite(common.w_lo))),
+        ("w_hi", json!(finite(common.w_hi))),
+        ("periodic", json!("not checked: the bounds hold for t ≤ T*")),
+        ("robots", Value::Array(robots)),
+    ] {
+        evidence.insert(k.into(), v);
+    }
+    let mut out = Outcome::new(Status::Proved, Value::Object(evidence));
+    if let Some(m) = level_failure(common).or_else(|| common.missing.clone()) {
         out.status = Status::Inconclusive;
         out.summary = "inputs not certified".into();
-        out.reason = Some(m.clone());
+        out.reason = Some(m);
         return out;
     }
     if let Some(m) = failure {
@@ -186,16 +254,24 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         out.reason = Some(m);
         return out;
     }
-    if !(c.is_finite() && common.t_star > 0.0) {
+    if !(common.t_star.is_finite() && common.t_star > 0.0) {
         out.status = Status::Inconclusive;
-        out.summary = format!("c = {c}, T* = {}", common.t_star);
-        out.reason = Some("the level c or the horizon T* is not finite and positive".into());
+        out.summary = format!("T* = {}", common.t_star);
+        out.reason = Some("the horizon T* is not finite and positive".into());
         return out;
     }
-    let level = if p.dynamics.is_some() { "V₂(t₀) ≤ c₂" } else { "V(t₀) ≤ c" };
+    let worst = |key: &str| {
+        out.evidence["robots"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|r| r[key].as_f64())
+            .fold(0.0_f64, f64::max)
+    };
     out.summary = format!(
-        "{level} = {c:.4}: |x_e|, |y_e| ≤ {r:.4}, |θ_e| ≤ {:.4} for t ≤ T* = {:.1}",
-        r.min(Interval::PI.hi()),
+        "|v| ≤ {:.4}, |ω| ≤ {:.4} for t ≤ T* = {:.1}",
+        worst("v_bound"),
+        worst("omega_bound"),
         common.t_star
     );
     if !covers {
@@ -204,11 +280,6 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
             common.t_star
         ));
     }
-    if p.dynamics.is_some() {
-        out.warnings
-            .push("dynamic controller: ν_e(t₀) is a float evaluation with a relative margin of 1e-9".into());
-    }
-    out.warnings.extend(gamma_warnings);
     out
 }
 

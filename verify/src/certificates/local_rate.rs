@@ -41,7 +41,12 @@ pub(crate) struct Linearisation {
     pub eps: f64,
     /// Certified bounds of `q = (v̄², v̄w̄, w̄², v̄ϖ, w̄ϖ, v̄, w̄)`.
     pub q: [(f64, f64); 7],
+    /// The p-box `(v̄, w̄, ϖ)` the q-box encloses.
+    pub p: [(f64, f64); 3],
 }
+
+/// Grid points per dimension of the p-box for the eigenvalue cap (plus w̄ = 0).
+const CAP_GRID: usize = 9;
 
 impl Linearisation {
     /// The q-box from the path ranges and `ϖ ∈ [W̲(1 − κ1), W̄]`, in interval arithmetic.
@@ -57,6 +62,7 @@ impl Linearisation {
             gamma,
             eps,
             q: [b(v.sqr()), b(vw), b(w.sqr()), b(v * p), b(w * p), b(v), b(w)],
+            p: [b(v), b(w), b(p)],
         }
     }
 
@@ -110,15 +116,46 @@ impl Linearisation {
         ]
     }
 
-    /// `min over vertices of −max Re λ(Aⱼ)`: no P can certify more (section 8).
-    pub fn eigenvalue_bound(&self) -> f64 {
-        self.vertices()
-            .iter()
-            .map(|q| {
-                let ev = self.a(q).complex_eigenvalues();
-                -ev.iter().map(|c| c.re).fold(f64::NEG_INFINITY, f64::max)
-            })
-            .fold(f64::INFINITY, f64::min)
+    /// `−max Re λ(A(q))`, in floating point: the rate of one frozen A.
+    fn rate_at(&self, q: &[f64; 7]) -> f64 {
+        -self.a(q).complex_eigenvalues().iter().map(|c| c.re).fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// `min over the q-box's vertices of −max Re λ(Aⱼ)`: a valid cap (the vertices
+    /// are in the hull the LMIs cover), but loose — the vertices are not points of
+    /// the path. `tune` ranks its candidates by it.
+    pub fn vertex_bound(&self) -> f64 {
+        self.vertices().iter().map(|q| self.rate_at(q)).fold(f64::INFINITY, f64::min)
+    }
+
+    /// The eigenvalue cap of section 8 U: the vertex LMIs force `Re λ(A) ≤ −α` for
+    /// every A in the hull of the vertices, so `α ≤ −max Re λ(A(q(p)))` for every p of
+    /// the p-box whose `q(p) = (v̄², v̄w̄, w̄², v̄ϖ, w̄ϖ, v̄, w̄)` lies in the q-box; the
+    /// minimum over a grid of the p-box (with w̄ = 0, where the (y_e, θ_e) block has
+    /// the eigenvalue `(−k2 + sqrt(k2² − 4(v̄ϖ)²))/2`) and over the vertices. No P can
+    /// certify more; a candidate above it is never reported as certified.
+    pub fn eigenvalue_cap(&self) -> f64 {
+        let axis = |(lo, hi): (f64, f64), zero: bool| {
+            let mut v: Vec<f64> =
+                (0..CAP_GRID).map(|k| lo + (hi - lo) * k as f64 / (CAP_GRID - 1) as f64).collect();
+            if zero && lo < 0.0 && hi > 0.0 {
+                v.push(0.0);
+            }
+            v
+        };
+        let inside = |q: &[f64; 7]| q.iter().zip(&self.q).all(|(x, (lo, hi))| (*lo..=*hi).contains(x));
+        let mut cap = self.vertex_bound();
+        for &v in &axis(self.p[0], false) {
+            for &w in &axis(self.p[1], true) {
+                for &varpi in &axis(self.p[2], false) {
+                    let q = [v * v, v * w, w * w, v * varpi, w * varpi, v, w];
+                    if inside(&q) {
+                        cap = cap.min(self.rate_at(&q));
+                    }
+                }
+            }
+        }
+        cap
     }
 }
 
@@ -302,12 +339,14 @@ pub(crate) struct Rate {
     pub alpha: f64,
     /// P certifying α (normalised to P ⪰ I).
     pub p: Matrix4<f64>,
-    /// α of the first (identity-basis) pass, before re-check.
+    /// A candidate, not certified: α of the first (identity-basis) pass, before re-check.
     pub alpha_plain: f64,
-    /// α after the basis change, before re-check.
+    /// A candidate, not certified: α after the basis change, before re-check.
     pub alpha_basis: f64,
-    /// The vertex eigenvalue bound.
-    pub eigenvalue_bound: f64,
+    /// The eigenvalue cap over the p-box ([`Linearisation::eigenvalue_cap`]).
+    pub eigenvalue_cap: f64,
+    /// The looser cap over the q-box's vertices only.
+    pub vertex_bound: f64,
     /// Vertices of the q-box.
     pub vertices: usize,
     /// Per unit actuation error: ultimate bound on each of (x_e, y_e, θ_e, σ), with P
@@ -338,9 +377,9 @@ impl std::fmt::Display for RateFailure {
 /// Certificate U for one robot's linearisation.
 pub(crate) fn certify(lin: &Linearisation, with_ultimate: bool) -> Result<Rate, RateFailure> {
     let verts: Vec<Matrix4<f64>> = lin.vertices().iter().map(|q| lin.a(q)).collect();
-    let eig = lin.eigenvalue_bound();
+    let eig = lin.eigenvalue_cap();
     if eig.is_nan() || eig <= 0.0 || !eig.is_finite() {
-        return Err(RateFailure::NoRate(format!("the vertex eigenvalue bound is {eig}: no α > 0 exists")));
+        return Err(RateFailure::NoRate(format!("the eigenvalue cap is {eig}: no α > 0 exists")));
     }
     let solver = RateFailure::Solver;
     let lo = 1e-6 * eig;
@@ -377,7 +416,8 @@ pub(crate) fn certify(lin: &Linearisation, with_ultimate: bool) -> Result<Rate, 
         p: p2,
         alpha_plain: a1,
         alpha_basis: a2,
-        eigenvalue_bound: eig,
+        eigenvalue_cap: eig,
+        vertex_bound: lin.vertex_bound(),
         vertices: verts.len(),
         ultimate,
     })
@@ -490,9 +530,10 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
                 robots.push(json!({
                     "robot": robot.name,
                     "alpha": rate.alpha,
-                    "alpha_sdd": rate.alpha_plain,
-                    "alpha_sdd_basis": rate.alpha_basis,
-                    "eigenvalue_bound": rate.eigenvalue_bound,
+                    "candidate_alpha_sdd": rate.alpha_plain,
+                    "candidate_alpha_sdd_basis": rate.alpha_basis,
+                    "eigenvalue_cap": rate.eigenvalue_cap,
+                    "eigenvalue_cap_q_vertices": rate.vertex_bound,
                     "vertices": rate.vertices,
                     "q_box": lin.q.iter().map(|(a, b)| json!([a, b])).collect::<Vec<Value>>(),
                     "p": pm,
@@ -553,6 +594,12 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         "method": "SDD inner approximation (2×2 SOC blocks), basis change from the first solution; bisection on α",
         "recheck": "interval Cholesky of P and of −(AⱼᵀP + PAⱼ + 2αP) at every vertex",
         "varpi": [varpi.0, varpi.1],
+        "labels": {
+            "certified": ["alpha", "p", "q_box", "ultimate_bound_per_unit_d"],
+            "candidate": ["candidate_alpha_sdd", "candidate_alpha_sdd_basis"],
+            "cap": ["eigenvalue_cap", "eigenvalue_cap_q_vertices"],
+            "meaning": "certified: re-checked in interval arithmetic; candidate: the solver's value before the re-check, not certified; cap: an upper bound no P can beat (p-box grid and q-box vertices, floating point)",
+        },
         "alpha": finite(min_alpha),
         "robots": robots,
         "sampled_check": { "horizon": horizon, "offset_ye": 1e-3, "tolerance": 1e-3, "robots": sampled_json },
@@ -610,9 +657,31 @@ mod tests {
         // Spec section 8: exact SDP 0.0669 (fig4-tuned) and 0.00089 (printed); SDD a little less.
         let r = certify(&scenario1(2.0, 1.0, 0.5), false).unwrap();
         assert!(r.alpha <= 0.0669 * 1.001 && r.alpha > 0.0669 * 0.9, "{r:?}");
-        assert!(r.alpha <= r.eigenvalue_bound);
+        assert!(r.alpha <= r.eigenvalue_cap);
         let r = certify(&scenario1(150.0, 70.0, 0.12), false).unwrap();
         assert!(r.alpha <= 0.00089 * 1.01 && r.alpha > 0.00089 * 0.9, "{r:?}");
+    }
+
+    /// The closed form of section 8 U at w̄ = 0 with the smallest v̄ϖ = 0.25:
+    /// `(k2 − sqrt(k2² − 4 (v̄ϖ)²)) / 2`.
+    fn closed_form_cap(k2: f64) -> f64 {
+        (k2 - (k2 * k2 - 4.0 * 0.25f64.powi(2)).sqrt()) / 2.0
+    }
+
+    #[test]
+    fn the_cap_is_the_p_box_minimum_and_nothing_beats_it() {
+        // Spec section 8 U: 0.000892868531629 (printed gains) and 0.0669872981 (tuned).
+        for (k1, k2, eps, exact) in [(150.0, 70.0, 0.12, 0.000892868531629), (2.0, 1.0, 0.5, 0.0669872981)] {
+            let lin = scenario1(k1, k2, eps);
+            assert!((closed_form_cap(k2) - exact).abs() <= 1e-9 * exact);
+            let cap = lin.eigenvalue_cap();
+            assert!((cap - exact).abs() <= 1e-9 * exact, "cap {cap} vs exact {exact}");
+            // The q-vertex bound is valid but looser (47 % on the printed gains).
+            assert!(lin.vertex_bound() >= cap);
+            let r = certify(&lin, false).unwrap();
+            assert!(r.alpha <= exact * (1.0 + 1e-12), "certified {} above the exact {exact}", r.alpha);
+        }
+        assert!(scenario1(150.0, 70.0, 0.12).vertex_bound() > 1.4 * 0.000892868531629);
     }
 
     #[test]
@@ -620,7 +689,7 @@ mod tests {
         let lin = scenario1(2.0, 1.0, 0.5);
         let r = certify(&lin, false).unwrap();
         assert!(recheck(&lin, &r.p, r.alpha));
-        assert!(!recheck(&lin, &r.p, r.eigenvalue_bound * 1.01));
+        assert!(!recheck(&lin, &r.p, r.eigenvalue_cap * 1.01));
         assert!(!recheck(&lin, &Matrix4::identity(), r.alpha));
     }
 }

@@ -1,5 +1,6 @@
 //! The certificates of spec section 8 (issue 8), computed with Clarabel and then
-//! re-checked independently of the solver: `cert.bounds` (B, bounds along the run),
+//! re-checked independently of the solver: `cert.bounds` and `cert.input_bounds` (B,
+//! bounds along the run),
 //! `cert.gains` (G, gain feasibility under actuator limits) and `cert.local_rate`
 //! (U, local exponential rate and ultimate bound); for a dynamic controller G is the
 //! LP over diag(K1) of `torque`. Also the search of `formation tune`.
@@ -130,13 +131,22 @@ pub(crate) struct Common {
     pub t_star: f64,
     /// What went wrong, if something every certificate needs is missing.
     pub missing: Option<String>,
+    /// What went wrong, if the level c itself is not certified (a robot's path has no
+    /// enclosure, so its term of V(t₀) is unknown).
+    pub missing_level: Option<String>,
 }
 
 impl Common {
-    /// The level c that bounds V along the run: the box value when boxes are given,
-    /// and for a dynamic file c₂.
+    /// The level c that bounds V along the run: the largest V(t₀) over every initial
+    /// state the file declares (its start and its start boxes), and for a dynamic file c₂.
     pub fn c(&self) -> f64 {
-        self.c2.unwrap_or(self.c_box.unwrap_or(self.c_start))
+        self.c2.unwrap_or_else(|| self.c_kinematic())
+    }
+
+    /// The kinematic level: `max(c_start, c_box)` (a start outside its box is an input
+    /// error of the language, but a problem built in code may have one).
+    fn c_kinematic(&self) -> f64 {
+        self.c_box.map_or(self.c_start, |b| b.max(self.c_start))
     }
 
     /// `sqrt(2c)`, rounded up.
@@ -155,6 +165,7 @@ impl Common {
             (f64::NEG_INFINITY, f64::INFINITY)
         };
         let mut missing = None;
+        let mut missing_level = None;
         if !certified {
             missing = Some("ω₀ has no interval enclosure, so W̲ and W̄ are not certified".to_string());
         }
@@ -164,7 +175,9 @@ impl Common {
         let any_box = p.start_boxes.iter().any(Option::is_some);
         for (i, r) in f.robots.iter().enumerate() {
             let Some(ip) = p.interval_paths.get(i).and_then(|x| x.as_ref()) else {
-                missing.get_or_insert(format!("robot {} has no interval enclosure of its path", r.name));
+                let why = format!("robot {} has no interval enclosure of its path", r.name);
+                missing_level.get_or_insert(why.clone());
+                missing.get_or_insert(why);
                 paths.push(None);
                 continue;
             };
@@ -188,14 +201,15 @@ impl Common {
         }
         let c_start = Interval::point(c_start).hi().next_up();
         let c_box = any_box.then(|| c_box.next_up());
-        let c2 = p.dynamics.as_ref().map(|d| c2_upper(p, d, c_box.unwrap_or(c_start)));
+        let c_kin = c_box.map_or(c_start, |b: f64| b.max(c_start));
+        let c2 = p.dynamics.as_ref().map(|d| c2_upper(p, d, c_kin));
         let reach = (Interval::point(w_hi) + f.sync.eps_omega).hi();
         let t_star = f
             .robots
             .iter()
             .map(|r| ((Interval::point(cx.s_range.1) - r.s_start) / reach).lo())
             .fold(f64::INFINITY, f64::min);
-        Common { paths, w_lo, w_hi, c_start, c_box, c2, t_star, missing }
+        Common { paths, w_lo, w_hi, c_start, c_box, c2, t_star, missing, missing_level }
     }
 }
 

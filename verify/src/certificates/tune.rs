@@ -417,7 +417,7 @@ fn tune_in(cx: &Context<'_>) -> Result<TuneOutcome, TuneError> {
         kinds.iter().map(|(g, pr)| Linearisation::new(k1, k2, *g, e, pr, varpi)).collect()
     };
     let eig = |k: &(f64, f64, f64)| {
-        lins(k.0, k.1, k.2).iter().map(Linearisation::eigenvalue_bound).fold(f64::INFINITY, f64::min)
+        lins(k.0, k.1, k.2).iter().map(Linearisation::vertex_bound).fold(f64::INFINITY, f64::min)
     };
     let certified = |k: &(f64, f64, f64), ultimate: bool| -> Result<Vec<Rate>, String> {
         lins(k.0, k.1, k.2).iter().map(|l| certify(l, ultimate).map_err(|e| e.to_string())).collect()
