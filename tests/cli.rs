@@ -170,6 +170,8 @@ fn every_kind_of_input_error_is_exit_2_with_its_message() {
         ("syntax", &["expected", ":4:"]),
         ("unknown-name", &["centre", "center", ":3:"]),
         ("arity", &["atan2", "2", ":2:"]),
+        ("omega0-dip", &["omega0(t) must be positive on [0, t_end], but omega0(50.00", ":7:"]),
+        ("start-outside-box", &["starts outside its start_box: y = 3 is not in [1.5, 2.5]", ":4:"]),
         ("duplicate-robot", &["robot `r1` is defined twice", ":3:", "defined again here"]),
         ("missing-sync", &["sync"]),
         ("missing-robot", &["robot"]),

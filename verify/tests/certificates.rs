@@ -172,3 +172,41 @@ fn tune_on_fig4_finds_a_far_larger_rate_that_converges() {
     }
     assert!(TuneOutcome::Found(g).fragment(1.0).contains("controller kinematic { k1 = "));
 }
+
+/// The dynamic level c₂ covers every pose of a start box (issue 12, found by the
+/// soundness harness): ν_e(t₀) = ν₀ − α(t₀) depends on the start pose through (12),
+/// (18), so evaluating it at the file's start alone under-estimates V₂(t₀).
+#[test]
+fn the_dynamic_level_covers_every_pose_of_a_start_box() {
+    use formation_core::dynamic_loop::DynamicLoop;
+    let text = read("examples/etsro-experiment1.formation").replacen(
+        "start = (-4.5, 1.5, 0) }",
+        "start = (-4.5, 1.5, 0); start_box = ((-4.9, -4.1), (1.1, 1.9), (-0.6, 0.6)) }",
+        1,
+    );
+    assert!(text.contains("start_box"), "fixture changed");
+    let r = only(&text, &["cert.bounds"]);
+    let b = claim(&r, "cert.bounds");
+    assert_eq!(b.status, Status::Proved, "{}", r.render_human());
+    let (bv, bw) = (
+        b.evidence["robots"][0]["nu_ev"].as_f64().unwrap(),
+        b.evidence["robots"][0]["nu_eomega"].as_f64().unwrap(),
+    );
+    let compiled = formation_dsl::compile("t.formation", &text).unwrap();
+    let dynamics = compiled.dynamics.clone().unwrap();
+    let mut worst = [0.0f64; 2];
+    for corner in 0..8u32 {
+        let mut f = compiled.formation.clone();
+        let pick = |k: u32, lo: f64, hi: f64| if corner >> k & 1 == 1 { hi } else { lo };
+        f.robots[0].start.x = pick(0, -4.9, -4.1);
+        f.robots[0].start.y = pick(1, 1.1, 1.9);
+        f.robots[0].start.theta = pick(2, -0.6, 0.6);
+        let mut lp = DynamicLoop::new(&f, &dynamics);
+        let y0 = lp.initial_state();
+        lp.evaluate(0.0, &y0).unwrap();
+        let nu_e = lp.robots()[0].nu_e;
+        worst = [worst[0].max(nu_e[0].abs()), worst[1].max(nu_e[1].abs())];
+    }
+    // The certified |ν_ek| ≤ sqrt(2c₂/M̄_kk) must hold at t₀ for every corner already.
+    assert!(worst[0] <= bv && worst[1] <= bw, "ν_e(t₀) up to {worst:?}, bounds ({bv}, {bw})");
+}

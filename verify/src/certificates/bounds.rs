@@ -168,8 +168,9 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         r.min(Interval::PI.hi())
     );
     if p.dynamics.is_some() {
-        out.warnings
-            .push("dynamic controller: ν_e(t₀) is a float evaluation with a relative margin of 1e-9".into());
+        out.warnings.push(
+            "dynamic controller: Θ̃ᵀΓ⁻¹Θ̃ uses a float Γ⁻¹ with a relative margin of 1e-9 (ν_e(t₀) is enclosed over the start boxes)".into(),
+        );
     }
     out.warnings.extend(gamma_warnings);
     out

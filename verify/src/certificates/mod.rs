@@ -17,7 +17,6 @@ pub(crate) mod socp;
 pub(crate) mod torque;
 pub mod tune;
 
-use formation_core::dynamic_loop::DynamicLoop;
 use formation_core::interval::Interval;
 
 use crate::bounds::{maximise, minimise, Budget};
@@ -96,16 +95,8 @@ pub(crate) fn v_term_upper(
     let dx = Interval::new(pose_box[0].0, pose_box[0].1) - d[0][0];
     let dy = Interval::new(pose_box[1].0, pose_box[1].1) - d[0][1];
     let theta_d = d[1][1].atan2(d[1][0]);
-    let diff = Interval::new(pose_box[2].0, pose_box[2].1) - theta_d;
-    let two_pi = Interval::PI * 2.0;
-    let k = (diff.mid() / two_pi.mid()).round();
-    let wrapped = diff - two_pi * k;
-    let th = if wrapped.is_subset_of(Interval::new(-Interval::PI.lo(), Interval::PI.lo())) {
-        wrapped.mag()
-    } else {
-        Interval::PI.hi()
-    };
-    let th = Interval::point(th.min(Interval::PI.hi()));
+    let wrapped = wrapped_heading_error(Interval::new(pose_box[2].0, pose_box[2].1), theta_d);
+    let th = Interval::point(wrapped.mag().min(Interval::PI.hi()));
     let sigma = Interval::point(s) - s0;
     let sum =
         Interval::point(dx.mag()).sqr() + Interval::point(dy.mag()).sqr() + th.sqr() + sigma.sqr() * gamma;
@@ -213,19 +204,80 @@ impl Common {
     }
 }
 
-/// `c₂ = max V₂(t₀)` over the declared parameter box (section 8): per robot the
-/// maximum of `½(ν_eᵀM̄ν_e + Θ̃ᵀΓ⁻¹Θ̃)` — convex in Θ, so at a vertex — added to the
-/// kinematic level `c`. ν_e(t₀) is a float evaluation, given a relative margin.
-fn c2_upper(p: &Problem, dynamics: &[formation_core::dynamic_loop::RobotDynamics], c: f64) -> f64 {
-    let mut lp = DynamicLoop::new(&p.formation, dynamics);
-    let y0 = lp.initial_state();
-    if lp.evaluate(0.0, &y0).is_err() {
-        return f64::INFINITY;
+/// The wrapped heading error `θ − θ_d` over a box of headings, enclosed: shifted by
+/// the multiple of 2π nearest its midpoint, or `[−π, π]` when it straddles ±π.
+fn wrapped_heading_error(theta: Interval, theta_d: Interval) -> Interval {
+    let diff = theta - theta_d;
+    let two_pi = Interval::PI * 2.0;
+    let k = (diff.mid() / two_pi.mid()).round();
+    let wrapped = diff - two_pi * k;
+    if wrapped.is_subset_of(Interval::new(-Interval::PI.lo(), Interval::PI.lo())) {
+        wrapped
+    } else {
+        Interval::new(-Interval::PI.hi(), Interval::PI.hi())
     }
-    let mut extra = 0.0;
-    for (ev, d) in lp.robots().iter().zip(dynamics) {
-        let gi = d.gain.try_inverse().unwrap_or_else(nalgebra::Matrix6::zeros);
-        let nu = ev.nu_e;
+}
+
+/// `sinc θ` over `|θ| ≤ π`, enclosed: sinc is even and decreasing on `[0, π]`, so it
+/// lies in `[sinc(mag θ), 1]`.
+fn sinc_enclosure(theta: Interval) -> Interval {
+    let m = theta.mag().min(Interval::PI.hi());
+    if m == 0.0 {
+        return Interval::ONE;
+    }
+    let mi = Interval::point(m);
+    Interval::new((mi.sin() / mi).lo().max(0.0), 1.0)
+}
+
+/// The virtual control α(t₀) = (12), (18) of robot `i` over a box of start poses,
+/// enclosed: tracking errors (7) by interval rotation, `ϖ = ṡ₀(0)` anywhere in
+/// `[ω₀(0)(1 − κ1)(1 − κ3), ω₀(0)(1 − κ1)]` (the tanh factor of (20) is in [0, 1]).
+fn alpha_at_start(p: &Problem, i: usize, pose_box: [(f64, f64); 3]) -> Option<[Interval; 2]> {
+    let f = &p.formation;
+    let r = &f.robots[i];
+    let path = p.interval_paths.get(i)?.as_ref()?;
+    let omega0 = p.interval_omega0.as_ref()?.eval_interval(Interval::ZERO);
+    let mut d = [[Interval::ZERO; 2]; 3];
+    path.eval_interval(Interval::point(r.s_start), &mut d);
+    let speed2 = d[1][0].sqr() + d[1][1].sqr();
+    let v_bar = speed2.sqrt();
+    let w_bar = (d[1][0] * d[2][1] - d[2][0] * d[1][1]) / speed2;
+    let theta_d = d[1][1].atan2(d[1][0]);
+    let b = |k: usize| Interval::new(pose_box[k].0, pose_box[k].1);
+    let (dx, dy, th) = (b(0) - d[0][0], b(1) - d[0][1], b(2));
+    let (c, s) = (th.cos(), th.sin());
+    let xe = c * dx + s * dy;
+    let ye = -(s * dx) + c * dy;
+    let the = wrapped_heading_error(th, theta_d);
+    let sy = &f.sync;
+    let hi = omega0 * (Interval::ONE - sy.kappa1);
+    let varpi = (hi * (Interval::ONE - sy.kappa3)).hull(hi);
+    let g = r.gains;
+    // (12), (18).
+    let av = -(xe * g.k1) + v_bar * varpi * the.cos();
+    let aw = -(the * g.k2) - ye * v_bar * varpi * sinc_enclosure(the) + w_bar * varpi;
+    let finite = |x: Interval| !x.is_nai() && x.lo().is_finite() && x.hi().is_finite();
+    (finite(av) && finite(aw)).then_some([av, aw])
+}
+
+/// `c₂ = max V₂(t₀)` over the declared parameter box and start boxes (section 8): per
+/// robot the maximum of `½(ν_eᵀM̄ν_e + Θ̃ᵀΓ⁻¹Θ̃)` — convex in Θ, so at a vertex —
+/// added to the kinematic level `c`, with `ν_e(t₀) = ν₀ − α(t₀)` enclosed over the
+/// robot's start box (its start when it has none): α depends on the start pose, so
+/// the file's own start alone would under-estimate V₂(t₀) over the box.
+fn c2_upper(p: &Problem, dynamics: &[formation_core::dynamic_loop::RobotDynamics], c: f64) -> f64 {
+    let mut extra = Interval::ZERO;
+    for (i, d) in dynamics.iter().enumerate() {
+        let r = &p.formation.robots[i];
+        let point = [(r.start.x, r.start.x), (r.start.y, r.start.y), (r.start.theta, r.start.theta)];
+        let pose_box = p.start_boxes.get(i).copied().flatten().unwrap_or(point);
+        let Some(alpha) = alpha_at_start(p, i, pose_box) else {
+            return f64::INFINITY;
+        };
+        let nu_e = [Interval::point(d.nu0.x) - alpha[0], Interval::point(d.nu0.y) - alpha[1]];
+        let Some(gi) = d.gain.try_inverse() else {
+            return f64::INFINITY;
+        };
         let mut best = f64::NEG_INFINITY;
         for mask in 0..64u32 {
             let theta = nalgebra::Vector6::from_fn(|j, _| {
@@ -236,12 +288,16 @@ fn c2_upper(p: &Problem, dynamics: &[formation_core::dynamic_loop::RobotDynamics
                     b.centre - b.radius
                 }
             });
+            // Θ₂ = M̄11, Θ₃ = M̄22: ν_eᵀM̄ν_e over the ν_e box is largest at |ν_e| = mag.
+            let m = Interval::point(theta[1]) * Interval::point(nu_e[0].mag()).sqr()
+                + Interval::point(theta[2]) * Interval::point(nu_e[1].mag()).sqr();
             let err = theta - d.initial_estimate;
-            let v = theta[1] * nu[0] * nu[0] + theta[2] * nu[1] * nu[1] + (err.transpose() * gi * err)[0];
-            best = best.max(0.5 * v);
+            // Θ̃ᵀΓ⁻¹Θ̃ in floats (Γ⁻¹ itself is a float inverse), given a relative margin.
+            let q = (err.transpose() * gi * err)[0];
+            let q = Interval::new(q - 1e-9 * q.abs(), q + 1e-9 * q.abs());
+            best = best.max(((m + q) * 0.5).hi());
         }
-        extra += best;
+        extra = extra + best;
     }
-    // A relative margin for the float evaluation of ν_e and Θ̃ᵀΓ⁻¹Θ̃.
-    ((c + extra) * (1.0 + 1e-9)).next_up()
+    (Interval::point(c) + extra).hi()
 }
