@@ -10,8 +10,12 @@ use formation_core::interval::Interval;
 
 use crate::program::Code;
 
-/// The budget: ω₀ is cheap to evaluate, and a narrow dip must be found.
+/// The budget: a narrow dip must be found, so up to 20,000 boxes per bound.
 const BUDGET: Budget = Budget { rel: 1e-9, abs: 1e-12, max_boxes: 20_000 };
+
+/// Upper bound on boxes × instructions per bound, so that a huge ω₀ expression
+/// cannot make the check slow (it is then undecided sooner, a warning).
+const WORK: usize = 20_000_000;
 
 /// inf and sup of ω₀ over `[0, t_end]`, bracketed, and its positivity.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -34,8 +38,10 @@ impl Omega0Bounds {
     /// Bounds ω₀ (group 0 of `code`, a function of `t`) over `[0, t_end]`.
     pub fn of(code: &Code, t_end: f64) -> Omega0Bounds {
         let f = |t: Interval| code.eval(t, 0)[0][0];
-        let inf = minimise(0.0, t_end, f, BUDGET);
-        let sup = maximise(0.0, t_end, f, BUDGET);
+        let boxes = (WORK / code.len_for(0).max(1)).clamp(200, BUDGET.max_boxes as usize);
+        let budget = Budget { max_boxes: boxes as u64, ..BUDGET };
+        let inf = minimise(0.0, t_end, f, budget);
+        let sup = maximise(0.0, t_end, f, budget);
         let value = |t: f64| code.with_f64(t, 0, |r| r.get(0, 0));
         let grid = (0..FINITE_GRID).map(|k| t_end * k as f64 / (FINITE_GRID - 1) as f64);
         let non_finite = [inf.arg, sup.arg].into_iter().chain(grid).find(|&t| !value(t).is_finite());

@@ -139,7 +139,7 @@ pub const CLAIMS: [ClaimInfo; 18] = [
     ),
     toolkit(
         "cert.bounds",
-        "B: V (dynamic: V₂) never increases, so per robot |x_e|, |y_e| ≤ sqrt(2c), |θ_e| ≤ min(π, sqrt(2c)), |sᵢ − s₀| ≤ sqrt(2c/γᵢ) (dynamic: ν_eᵀM̄ν_e ≤ 2c₂, Θ̂ in its widened projection box) for as long as the run lasts, c the largest V(t₀) of every declared start",
+        "B: V (dynamic: V₂) never increases, so per robot |x_e|, |y_e| ≤ sqrt(2c), |θ_e| ≤ min(π, sqrt(2c)), |sᵢ − s₀| ≤ sqrt(2c/γᵢ) (dynamic: ν_eᵀM̄ν_e ≤ 2c₂, Θ̂ in its widened projection box) while every sᵢ surely stays in s_range (where the paths are regular; the horizon is stated), c the largest V(t₀) of every declared start",
         "section 8 (B)",
         REGULAR,
     ),

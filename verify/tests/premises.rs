@@ -99,11 +99,25 @@ fn no_claim_is_stronger_than_its_weakest_premise() {
 
 #[test]
 fn a_failed_21_leaves_the_error_bounds_and_withdraws_the_input_bounds() {
-    // ε_ω too large: (21) is refuted. V̇ ≤ 0 still holds, so the error bounds stay
-    // proved; the input bounds need every sᵢ to move forward inside s_range.
+    // ε_ω too large: (21) is refuted, so sᵢ may run backwards. V̇ ≤ 0 still holds while
+    // the paths are regular, i.e. while every sᵢ stays in s_range: with the default
+    // s_range (which starts at the start parameter) that is no time at all, so the
+    // error bounds are inconclusive; with room behind the start they are proved for the
+    // time the backward motion needs to use it up. The input bounds need (21) anyway.
     let r = run("tests/verify/eps-too-large.formation");
     assert_eq!(claim(&r, "eq21.gain_condition").status, Status::Refuted);
-    assert_eq!(claim(&r, "cert.bounds").status, Status::Proved);
+    let b = claim(&r, "cert.bounds");
+    assert_eq!(b.status, Status::Inconclusive, "{}", r.render_human());
+    assert!(b.reason.as_deref().unwrap().contains("may run backwards"), "{:?}", b.reason);
+    let text = std::fs::read_to_string(root().join("tests/verify/eps-too-large.formation")).unwrap()
+        + "verify { s_range = (-100, 200) }\n";
+    let wide = run_text("wide.formation", &text, Some(&["cert.bounds", "cert.input_bounds"]));
+    let b = claim(&wide, "cert.bounds");
+    assert_eq!(b.status, Status::Proved, "{}", wide.render_human());
+    // T* = (200 − 2)/(5 + 1.3) ≈ 31.43 before the backward limit (2 + 100)/0.05 = 2040.
+    let h = b.evidence["horizon"].as_f64().unwrap();
+    assert!(h <= 198.0 / 6.3 && h > 198.0 / 6.3 - 1e-9, "{h}");
+    assert_eq!(claim(&wide, "cert.input_bounds").status, Status::Inconclusive);
     for id in ["cert.input_bounds", "cert.local_rate"] {
         let c = claim(&r, id);
         assert_eq!(c.status, Status::Inconclusive, "{id}: {}", r.render_human());

@@ -5,8 +5,9 @@
 //!   every state stays in `{V ≤ c}` with `c` the largest V(t₀) over every declared start
 //!   (the file's and its start boxes): per robot `|x_e|, |y_e| ≤ sqrt(2c)`,
 //!   `|θ_e| ≤ min(π, sqrt(2c))`, `|sᵢ − s₀| ≤ sqrt(2c/γᵢ)`; dynamic: `ν_eᵀM̄ν_e ≤ 2c₂`,
-//!   Θ̂ in the projection box widened by k. These need only V̇ ≤ 0 and hold for the
-//!   whole run.
+//!   Θ̂ in the projection box widened by k. These need only V̇ ≤ 0, which holds while
+//!   the paths are regular: for as long as every sᵢ surely stays in s_range (T*, or
+//!   less when (21) is not certified and sᵢ may run backwards).
 //! - `cert.input_bounds`: with the path bounds over s_range, valid while every sᵢ stays
 //!   in s_range (t ≤ T*, which needs (21)): |vᵢ| from (12) and |ωᵢ| from (18), the
 //!   latter the maximum of a linear function over the ellipsoid ∩ `|θ_e| ≤ π`: an SOCP,
@@ -152,8 +153,13 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         }
         robots.push(entry);
     }
+    let t_end = cx.t_range.1;
+    let horizon = common.t_stay;
     let mut evidence = level_evidence(cx, common);
-    evidence.insert("horizon".into(), json!("the whole run: V never increases"));
+    evidence.insert("horizon".into(), json!(finite(horizon)));
+    evidence.insert("t_end".into(), json!(t_end));
+    evidence.insert("horizon_covers_t_end".into(), json!(horizon >= t_end * (1.0 - 1e-12)));
+    evidence.insert("s_range".into(), json!([cx.s_range.0, cx.s_range.1]));
     evidence.insert("robots".into(), Value::Array(robots));
     let mut out = Outcome::new(Status::Proved, Value::Object(evidence));
     if let Some(m) = level_failure(common) {
@@ -162,11 +168,26 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         out.reason = Some(m);
         return out;
     }
+    if !(horizon > 0.0) {
+        out.status = Status::Inconclusive;
+        out.summary = "no positive horizon".into();
+        out.reason = Some(format!(
+            "some sᵢ starts at the end of s_range = ({}, {}) and may leave it at once (without (21) with a certified margin, sᵢ may run backwards), where the paths are not known to be regular",
+            cx.s_range.0, cx.s_range.1
+        ));
+        return out;
+    }
     let level = if p.dynamics.is_some() { "V₂(t₀) ≤ c₂" } else { "V(t₀) ≤ c" };
     out.summary = format!(
-        "{level} = {c:.4}: |x_e|, |y_e| ≤ {r:.4}, |θ_e| ≤ {:.4} along the run",
-        r.min(Interval::PI.hi())
+        "{level} = {c:.4}: |x_e|, |y_e| ≤ {r:.4}, |θ_e| ≤ {:.4} for t ≤ {:.1}",
+        r.min(Interval::PI.hi()),
+        horizon
     );
+    if horizon < t_end * (1.0 - 1e-12) {
+        out.warnings.push(format!(
+            "the horizon {horizon:.3} (while every sᵢ surely stays in s_range, where the paths are regular) is shorter than t_end = {t_end}"
+        ));
+    }
     if p.dynamics.is_some() {
         out.warnings.push(
             "dynamic controller: Θ̃ᵀΓ⁻¹Θ̃ uses a float Γ⁻¹ with a relative margin of 1e-9 (ν_e(t₀) is enclosed over the start boxes)".into(),

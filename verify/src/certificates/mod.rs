@@ -120,6 +120,12 @@ pub(crate) struct Common {
     pub c2: Option<f64>,
     /// T* = minᵢ (hi − sᵢ(0)) / (W̄ + ε_ω), rounded down.
     pub t_star: f64,
+    /// The horizon of the error bounds: how long every sᵢ surely stays in s_range, in
+    /// both directions. T* when (21) holds with a certified ε₂ > 0 (no sᵢ moves
+    /// backwards); otherwise also `minᵢ (sᵢ(0) − lo) / (ε_ω − W̲(1 − κ1)(1 − κ3))`, the
+    /// fastest backward motion (22) allows. Outside s_range the paths are not known to
+    /// be regular, so V (14) is not known to be non-increasing there.
+    pub t_stay: f64,
     /// What went wrong, if something every certificate needs is missing.
     pub missing: Option<String>,
     /// What went wrong, if the level c itself is not certified (a robot's path has no
@@ -200,7 +206,28 @@ impl Common {
             .iter()
             .map(|r| ((Interval::point(cx.s_range.1) - r.s_start) / reach).lo())
             .fold(f64::INFINITY, f64::min);
-        Common { paths, w_lo, w_hi, c_start, c_box, c2, t_star, missing, missing_level }
+        let t_stay = if cx.margin.certified && cx.margin.eps2 > 0.0 {
+            t_star
+        } else {
+            // ṡᵢ ≥ W̲(1 − κ1)(1 − κ3) − ε_ω by (20), (22): the fastest backward rate.
+            let sy = &f.sync;
+            // (A negative W̲, from an undecided sign of ω₀, is not scaled down.)
+            let factor = (Interval::ONE - sy.kappa1) * (Interval::ONE - sy.kappa3);
+            let floor = if w_lo >= 0.0 { Interval::point(w_lo) * factor } else { Interval::point(w_lo) };
+            let back = (Interval::point(sy.eps_omega) - floor).hi();
+            f.robots
+                .iter()
+                .map(|r| {
+                    let room = (Interval::point(r.s_start) - cx.s_range.0).lo().max(0.0);
+                    if back <= 0.0 {
+                        f64::INFINITY
+                    } else {
+                        (Interval::point(room) / back).lo()
+                    }
+                })
+                .fold(t_star, f64::min)
+        };
+        Common { paths, w_lo, w_hi, c_start, c_box, c2, t_star, t_stay, missing, missing_level }
     }
 }
 
@@ -229,14 +256,11 @@ fn sinc_enclosure(theta: Interval) -> Interval {
     Interval::new((mi.sin() / mi).lo().max(0.0), 1.0)
 }
 
-/// The virtual control α(t₀) = (12), (18) of robot `i` over a box of start poses,
-/// enclosed: tracking errors (7) by interval rotation, `ϖ = ṡ₀(0)` anywhere in
-/// `[ω₀(0)(1 − κ1)(1 − κ3), ω₀(0)(1 − κ1)]` (the tanh factor of (20) is in [0, 1]).
-fn alpha_at_start(p: &Problem, i: usize, pose_box: [(f64, f64); 3]) -> Option<[Interval; 2]> {
-    let f = &p.formation;
-    let r = &f.robots[i];
+/// One robot's tracking errors (7) and path quantities at t₀ over a box of start
+/// poses, enclosed: `(x_e, y_e, θ_e, v̄_d, ω̄_d)`.
+fn errors_at_start(p: &Problem, i: usize, pose_box: [(f64, f64); 3]) -> Option<[Interval; 5]> {
+    let r = &p.formation.robots[i];
     let path = p.interval_paths.get(i)?.as_ref()?;
-    let omega0 = p.interval_omega0.as_ref()?.eval_interval(Interval::ZERO);
     let mut d = [[Interval::ZERO; 2]; 3];
     path.eval_interval(Interval::point(r.s_start), &mut d);
     let speed2 = d[1][0].sqr() + d[1][1].sqr();
@@ -246,18 +270,43 @@ fn alpha_at_start(p: &Problem, i: usize, pose_box: [(f64, f64); 3]) -> Option<[I
     let b = |k: usize| Interval::new(pose_box[k].0, pose_box[k].1);
     let (dx, dy, th) = (b(0) - d[0][0], b(1) - d[0][1], b(2));
     let (c, s) = (th.cos(), th.sin());
-    let xe = c * dx + s * dy;
-    let ye = -(s * dx) + c * dy;
-    let the = wrapped_heading_error(th, theta_d);
+    Some([c * dx + s * dy, -(s * dx) + c * dy, wrapped_heading_error(th, theta_d), v_bar, w_bar])
+}
+
+/// The virtual control α(t₀) = (12), (18) of every robot over its box of start poses
+/// (its start when it has none), enclosed: tracking errors (7) by interval rotation,
+/// and `ϖ = ṡ₀(0)` of (20) with the quadratic form Q enclosed from every robot's errors.
+fn alpha_at_start(p: &Problem) -> Option<Vec<[Interval; 2]>> {
+    let f = &p.formation;
+    let errors: Vec<[Interval; 5]> = f
+        .robots
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let point = [(r.start.x, r.start.x), (r.start.y, r.start.y), (r.start.theta, r.start.theta)];
+            errors_at_start(p, i, p.start_boxes.get(i).copied().flatten().unwrap_or(point))
+        })
+        .collect::<Option<_>>()?;
     let sy = &f.sync;
-    let hi = omega0 * (Interval::ONE - sy.kappa1);
-    let varpi = (hi * (Interval::ONE - sy.kappa3)).hull(hi);
-    let g = r.gains;
-    // (12), (18).
-    let av = -(xe * g.k1) + v_bar * varpi * the.cos();
-    let aw = -(the * g.k2) - ye * v_bar * varpi * sinc_enclosure(the) + w_bar * varpi;
+    let w = sy.weights;
+    let q = errors
+        .iter()
+        .fold(Interval::ZERO, |q, e| q + e[0].sqr() * w.gx + e[1].sqr() * w.gy + e[2].sqr() * w.gtheta);
+    let omega0 = p.interval_omega0.as_ref()?.eval_interval(Interval::ZERO);
+    // (20) at t = 0: ω₀(0)(1 − κ1)(1 − κ3 tanh Q).
+    let varpi = omega0 * (Interval::ONE - sy.kappa1) * (Interval::ONE - q.tanh() * sy.kappa3);
     let finite = |x: Interval| !x.is_nai() && x.lo().is_finite() && x.hi().is_finite();
-    (finite(av) && finite(aw)).then_some([av, aw])
+    f.robots
+        .iter()
+        .zip(&errors)
+        .map(|(r, &[xe, ye, the, v_bar, w_bar])| {
+            let g = r.gains;
+            // (12), (18).
+            let av = -(xe * g.k1) + v_bar * varpi * the.cos();
+            let aw = -(the * g.k2) - ye * v_bar * varpi * sinc_enclosure(the) + w_bar * varpi;
+            (finite(av) && finite(aw)).then_some([av, aw])
+        })
+        .collect()
 }
 
 /// `c₂ = max V₂(t₀)` over the declared parameter box and start boxes (section 8): per
@@ -266,14 +315,11 @@ fn alpha_at_start(p: &Problem, i: usize, pose_box: [(f64, f64); 3]) -> Option<[I
 /// robot's start box (its start when it has none): α depends on the start pose, so
 /// the file's own start alone would under-estimate V₂(t₀) over the box.
 fn c2_upper(p: &Problem, dynamics: &[formation_core::dynamic_loop::RobotDynamics], c: f64) -> f64 {
+    let Some(alphas) = alpha_at_start(p) else {
+        return f64::INFINITY;
+    };
     let mut extra = Interval::ZERO;
-    for (i, d) in dynamics.iter().enumerate() {
-        let r = &p.formation.robots[i];
-        let point = [(r.start.x, r.start.x), (r.start.y, r.start.y), (r.start.theta, r.start.theta)];
-        let pose_box = p.start_boxes.get(i).copied().flatten().unwrap_or(point);
-        let Some(alpha) = alpha_at_start(p, i, pose_box) else {
-            return f64::INFINITY;
-        };
+    for (d, alpha) in dynamics.iter().zip(&alphas) {
         let nu_e = [Interval::point(d.nu0.x) - alpha[0], Interval::point(d.nu0.y) - alpha[1]];
         let Some(gi) = d.gain.try_inverse() else {
             return f64::INFINITY;
