@@ -1,0 +1,143 @@
+//! Every claim id and evidence key the harness reads, in one place, so that a change of
+//! the report (the `cert.bounds` / `cert.input_bounds` split, `depends_on`) is adapted
+//! here and nowhere else. A claim the report does not contain is skipped.
+
+use formation_verify::{ClaimResult, Report, Status};
+use serde_json::Value;
+
+pub const REGULAR: &str = "assumption1.regular";
+pub const GAIN21: &str = "eq21.gain_condition";
+pub const SANITY: &str = "formation.sanity";
+pub const BOUNDS: &str = "cert.bounds";
+/// The v, ω bounds after the split; until then they are in [`BOUNDS`].
+pub const INPUT_BOUNDS: &str = "cert.input_bounds";
+pub const GAINS: &str = "cert.gains";
+pub const LOCAL_RATE: &str = "cert.local_rate";
+
+/// The claims the oracles attack, and their premises, that the verifier knows (so a
+/// claim not on this branch yet is skipped); `cert.local_rate` (a bisection of
+/// solves, the slowest claim) only when `rate`.
+pub fn attacked(rate: bool) -> Vec<String> {
+    let wanted = [REGULAR, GAIN21, SANITY, BOUNDS, INPUT_BOUNDS, GAINS, LOCAL_RATE];
+    formation_verify::CLAIMS
+        .iter()
+        .map(|c| c.id)
+        .filter(|id| wanted.contains(id) && (rate || *id != LOCAL_RATE))
+        .map(str::to_string)
+        .collect()
+}
+
+/// The claim `id` if the report has it and it is `proved`.
+pub fn proved<'a>(r: &'a Report, id: &str) -> Option<&'a ClaimResult> {
+    r.claims.iter().find(|c| c.id == id && c.status == Status::Proved)
+}
+
+/// The status of claim `id`, if the report has it.
+pub fn status(r: &Report, id: &str) -> Option<Status> {
+    r.claims.iter().find(|c| c.id == id).map(|c| c.status)
+}
+
+pub fn num(v: &Value, key: &str) -> Option<f64> {
+    v.get(key).and_then(Value::as_f64)
+}
+
+/// ε₁ of `assumption1.regular`.
+pub fn eps1(c: &ClaimResult) -> Option<f64> {
+    num(&c.evidence, "eps1")
+}
+
+/// ε₂ of `eq21.gain_condition`: the certified lower bound of
+/// `inf ω₀ (1 − κ1)(1 − κ3) − ε_ω`.
+pub fn eps2(c: &ClaimResult) -> Option<f64> {
+    num(&c.evidence, "eps2")
+}
+
+/// `formation.sanity`: the certified lower bound of the closest distance of desired
+/// positions at equal s, if reported.
+pub fn sanity_distance_lower(c: &ClaimResult) -> Option<f64> {
+    c.evidence.get("closest_desired").and_then(|d| num(d, "distance_lower"))
+}
+
+/// The horizon T* of a certificate.
+pub fn horizon(c: &ClaimResult) -> Option<f64> {
+    num(&c.evidence, "horizon_t_star")
+}
+
+/// One robot's bounds as the certificates state them (`None`: not stated).
+#[derive(Clone, Debug, Default)]
+pub struct RobotBounds {
+    pub xe: Option<f64>,
+    pub ye: Option<f64>,
+    pub thetae: Option<f64>,
+    pub sigma: Option<f64>,
+    pub v: Option<f64>,
+    pub omega: Option<f64>,
+    pub nu_ev: Option<f64>,
+    pub nu_eomega: Option<f64>,
+    pub theta_hat: Option<Vec<(f64, f64)>>,
+}
+
+/// Per robot (report order), the bounds of `cert.bounds` and `cert.input_bounds` that
+/// are proved: error bounds from the first, v and ω from the second when the report has
+/// it, else from the first.
+pub fn robot_bounds(r: &Report) -> Vec<RobotBounds> {
+    let errors = proved(r, BOUNDS);
+    let split = r.claims.iter().any(|c| c.id == INPUT_BOUNDS);
+    let inputs = if split { proved(r, INPUT_BOUNDS) } else { errors };
+    let rows = |c: Option<&ClaimResult>| -> Vec<Value> {
+        c.and_then(|c| c.evidence.get("robots")).and_then(Value::as_array).cloned().unwrap_or_default()
+    };
+    let (e, i) = (rows(errors), rows(inputs));
+    let n = e.len().max(i.len());
+    (0..n)
+        .map(|k| {
+            let mut b = RobotBounds::default();
+            if let Some(row) = e.get(k) {
+                b.xe = num(row, "xe");
+                b.ye = num(row, "ye");
+                b.thetae = num(row, "thetae");
+                b.sigma = num(row, "s_minus_s0");
+                b.nu_ev = num(row, "nu_ev");
+                b.nu_eomega = num(row, "nu_eomega");
+                b.theta_hat = row.get("theta_hat").and_then(Value::as_array).map(|a| {
+                    a.iter().filter_map(|p| Some((p.get(0)?.as_f64()?, p.get(1)?.as_f64()?))).collect()
+                });
+            }
+            if let Some(row) = i.get(k) {
+                b.v = num(row, "v_bound");
+                b.omega = num(row, "omega_bound");
+            }
+            b
+        })
+        .collect()
+}
+
+/// The horizon of the bounds claims (the smaller of the two when split).
+pub fn bounds_horizon(r: &Report) -> Option<f64> {
+    [BOUNDS, INPUT_BOUNDS].iter().filter_map(|id| proved(r, id)).filter_map(horizon).reduce(f64::min)
+}
+
+/// `cert.local_rate`: the certified α and, per robot, every α-like number the evidence
+/// shows (name, value), which no P can make larger than the eigenvalue cap.
+pub fn local_rates(c: &ClaimResult) -> Vec<(String, usize, f64)> {
+    let mut out = Vec::new();
+    if let Some(a) = num(&c.evidence, "alpha") {
+        out.push(("alpha".to_string(), usize::MAX, a));
+    }
+    if let Some(rows) = c.evidence.get("robots").and_then(Value::as_array) {
+        for (i, row) in rows.iter().enumerate() {
+            for key in ["alpha", "alpha_sdd", "alpha_sdd_basis"] {
+                if let Some(a) = num(row, key) {
+                    out.push((key.to_string(), i, a));
+                }
+            }
+            // A labelled layout (certified vs candidate): any object with a value.
+            for key in ["alpha_certified", "alpha_candidate"] {
+                if let Some(a) = row.get(key).and_then(|v| v.as_f64().or_else(|| num(v, "value"))) {
+                    out.push((key.to_string(), i, a));
+                }
+            }
+        }
+    }
+    out
+}
