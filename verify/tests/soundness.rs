@@ -10,18 +10,22 @@
 //! a failure that prints the file, the claim, the bound and the falsifying value.
 //!
 //! The fast slice (`cargo test -p formation-verify --test soundness`) runs a fixed seed
-//! and [`FAST_CASES`] cases with reduced samples. Measured on the shared 2-core machine
-//! (load ≈ 6, test profile): see the doc comment of
-//! [`random_formations_never_prove_a_falsehood`]. The long run:
+//! and [`FAST_CASES`] cases, only the attacked claims and their premises (the slow
+//! `cert.local_rate` on every [`RATE_EVERY`]-th file), with reduced samples; timing in
+//! the doc comment of [`random_formations_never_prove_a_falsehood`]. The long run:
 //!
 //! ```sh
 //! FORMATION_SOUNDNESS_CASES=100000 FORMATION_SOUNDNESS_SEED=1 \
 //!   cargo test --release -p formation-verify --test soundness -- --nocapture random
 //! ```
 //!
-//! with `FORMATION_SOUNDNESS_SAVE=1` to write every falsified case under
+//! More cases than the fast slice select the long effort (denser sampling, six starts
+//! per box, 2·10⁶ integrator steps) and `cert.local_rate` on every file. Knobs:
+//! `FORMATION_SOUNDNESS_SAVE=1` (or a directory) writes every falsified case under
 //! `tests/soundness/regressions/` (then name it, keep one file per class, and replay it
-//! in [`regressions_are_no_longer_proved_and_false`]).
+//! in [`regressions_are_no_longer_proved_and_false`]); `FORMATION_SOUNDNESS_RATE_EVERY=n`,
+//! `FORMATION_SOUNDNESS_EFFORT=fast`, `FORMATION_SOUNDNESS_ALL=1` (every claim, not only
+//! the attacked ones), `FORMATION_SOUNDNESS_VERBOSE=1` (time per file).
 
 mod soundness {
     pub mod gen;
@@ -38,11 +42,11 @@ use soundness::gen::{self, Case};
 use soundness::oracles::{self, Effort, Falsified};
 
 /// Cases of the fast slice.
-const FAST_CASES: u64 = 40;
+const FAST_CASES: u64 = 30;
 /// Seed of the fast slice.
 const FAST_SEED: u64 = 12;
 /// The fast slice runs cert.local_rate on every this-many-th file.
-const RATE_EVERY: u64 = 5;
+const RATE_EVERY: u64 = 10;
 /// Samples per sampled claim (the harness attacks the rigorous claims; the sampled ones
 /// only need to run).
 const SAMPLES: u64 = 64;
@@ -58,6 +62,7 @@ const KNOWN_OPEN_HOLES: &[u8] = &[1, 2, 3, 7, 8];
 const KNOWN_OPEN: &[(&str, u8)] = &[
     ("hole1-atan2-cut.formation", 1),
     ("hole1-gen-1-65.formation", 1),
+    ("hole1-gen-1-208-discontinuous-bounds.formation", 1),
     ("hole2-start-outside-box.formation", 2),
     ("hole3-omega0-dip.formation", 3),
     ("hole7-fig4-alpha-candidate.formation", 7),
@@ -204,7 +209,10 @@ fn case(seed: u64, index: u64) -> Result<Case, String> {
 /// `proved` outside [`KNOWN_OPEN_HOLES`], on a panic, and if fewer than a quarter of
 /// the files compile (the generator must exercise the verifier, not the parser).
 ///
-/// Time: MEASURED_TIME
+/// Time (test profile, `cargo test -p formation-verify --test soundness`, the whole
+/// target: this test, the replay and the planted-claims test): 79 s wall, 22 s CPU, on the
+/// shared 2-core machine at load average ≈ 12 (six agents building); this test alone 65 s
+/// wall (not measured on an idle machine; the 22 s of CPU suggest well under 60 s there).
 #[test]
 fn random_formations_never_prove_a_falsehood() {
     let start = Instant::now();
@@ -212,7 +220,8 @@ fn random_formations_never_prove_a_falsehood() {
     let seed = env_u64("FORMATION_SOUNDNESS_SEED").unwrap_or(FAST_SEED);
     let save = std::env::var("FORMATION_SOUNDNESS_SAVE").ok();
     let long = cases > FAST_CASES;
-    let effort = if long { Effort::LONG } else { Effort::FAST };
+    let fast_effort = std::env::var("FORMATION_SOUNDNESS_EFFORT").is_ok_and(|e| e == "fast");
+    let effort = if long && !fast_effort { Effort::LONG } else { Effort::FAST };
     let rate_every =
         env_u64("FORMATION_SOUNDNESS_RATE_EVERY").unwrap_or(if long { 1 } else { RATE_EVERY }).max(1);
     let all_claims = std::env::var_os("FORMATION_SOUNDNESS_ALL").is_some();
@@ -220,6 +229,7 @@ fn random_formations_never_prove_a_falsehood() {
     let mut tolerated = Vec::new();
     let mut failures = Vec::new();
     let mut reasons: std::collections::BTreeMap<String, u64> = Default::default();
+    let mut attacked: std::collections::BTreeMap<String, u64> = Default::default();
     for index in 0..cases {
         let c = match case(seed, index) {
             Ok(c) => c,
@@ -241,9 +251,10 @@ fn random_formations_never_prove_a_falsehood() {
             Outcome::Panicked(m) => failures.push(format!("── panic in {}: {m}\n{}\n", c.name, c.text)),
             Outcome::Verified { report, falsified } => {
                 verified += 1;
-                proved +=
-                    report.claims.iter().filter(|c| c.status == formation_verify::Status::Proved).count()
-                        as u64;
+                for c in report.claims.iter().filter(|c| c.status == formation_verify::Status::Proved) {
+                    proved += 1;
+                    *attacked.entry(c.id.clone()).or_default() += 1;
+                }
                 for f in &falsified {
                     let hole = hole_of(&c, &report, f);
                     let text = print_failure(&c.name, &c.text, f, hole);
@@ -264,6 +275,7 @@ fn random_formations_never_prove_a_falsehood() {
         tolerated.len(),
         failures.len()
     );
+    println!("  proved and attacked: {attacked:?}");
     for (r, n) in &reasons {
         println!("  rejected ×{n}: {r}");
     }

@@ -277,8 +277,8 @@ pub fn draft(seed: u64, index: u64) -> Draft {
         4 => {
             features.push("mix");
             let e = expr(&mut r, "s", 0.5, hard, &mut features, &fns);
-            format!("({}*s + 0.3*mix(0.1*s, 0.2), {e})", q(speed))
-                .replace("mix(", if text.contains("fn mix") { "mix(" } else { "sin(" })
+            let wig = if text.contains("fn mix") { "mix(0.1*s, 0.2)" } else { "sin(0.1*s)" };
+            format!("({}*s + 0.3*{wig}, {e})", q(speed))
         }
         _ => {
             let amp = if r.chance(0.1) { r.log_u(1e-6, 1e3) } else { r.log_u(0.05, 2.0) } * speed;
@@ -396,10 +396,12 @@ pub fn draft(seed: u64, index: u64) -> Draft {
     let mut limits = Vec::new();
     if r.chance(0.45) {
         features.push("limits");
-        limits.push(format!("v_max = {}", q(r.log_u(0.3, 30.0))));
-        limits.push(format!("omega_max = {}", q(r.log_u(0.5, 60.0))));
+        // Generous limits half of the time, so that certificate G is often proved.
+        let wide = if r.chance(0.5) { 30.0 } else { 1.0 };
+        limits.push(format!("v_max = {}", q(wide * r.log_u(0.3, 30.0))));
+        limits.push(format!("omega_max = {}", q(wide * r.log_u(0.5, 60.0))));
         if dynamic {
-            limits.push(format!("tau_max = {}", q(r.log_u(0.3, 5.0))));
+            limits.push(format!("tau_max = {}", q(wide * r.log_u(0.3, 5.0))));
         }
     }
     if robots > 1 && r.chance(0.3) {
