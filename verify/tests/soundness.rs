@@ -20,7 +20,7 @@
 //! ```
 //!
 //! More cases than the fast slice select the long effort (denser sampling, six starts
-//! per box, 2·10⁶ integrator steps) and `cert.local_rate` on every file. Knobs:
+//! per box, 3·10⁵ integrator steps per run) and `cert.local_rate` on every file. Knobs:
 //! `FORMATION_SOUNDNESS_SAVE=1` (or a directory) writes every falsified case under
 //! `tests/soundness/regressions/` (then name it, keep one file per class, and replay it
 //! in [`regressions_are_no_longer_proved_and_false`]); `FORMATION_SOUNDNESS_RATE_EVERY=n`,
@@ -230,7 +230,9 @@ fn random_formations_never_prove_a_falsehood() {
     let mut failures = Vec::new();
     let mut reasons: std::collections::BTreeMap<String, u64> = Default::default();
     let mut attacked: std::collections::BTreeMap<String, u64> = Default::default();
-    for index in 0..cases {
+    let first = env_u64("FORMATION_SOUNDNESS_FIRST").unwrap_or(0);
+    let verbose = std::env::var_os("FORMATION_SOUNDNESS_VERBOSE").is_some();
+    for index in first..first + cases {
         let c = match case(seed, index) {
             Ok(c) => c,
             Err(e) => {
@@ -239,6 +241,9 @@ fn random_formations_never_prove_a_falsehood() {
                 continue;
             }
         };
+        if verbose {
+            println!("{}: starting\n{}", c.name, c.text);
+        }
         // Only the attacked claims and their premises, with the slow cert.local_rate on
         // every `rate_every`-th file (all claims with FORMATION_SOUNDNESS_ALL).
         let only = (!all_claims).then(|| soundness::ids::attacked(index % rate_every == 0));

@@ -64,7 +64,7 @@ impl Effort {
         box_starts: 6,
         rtol: 1e-9,
         atol: 1e-11,
-        max_steps: 2_000_000,
+        max_steps: 300_000,
     };
 }
 
