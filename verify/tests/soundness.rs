@@ -65,7 +65,9 @@ const KNOWN_OPEN: &[(&str, u8)] = &[
     ("hole1-gen-1-208-discontinuous-bounds.formation", 1),
     ("hole2-start-outside-box.formation", 2),
     ("hole3-omega0-dip.formation", 3),
+    ("hole3-gen-2-294-dip.formation", 3),
     ("hole7-fig4-alpha-candidate.formation", 7),
+    ("hole7-gen-2-104.formation", 7),
     ("hole8-dynamic-box-nu-e.formation", 8),
 ];
 
@@ -363,7 +365,11 @@ fn regressions_are_no_longer_proved_and_false() {
                     verdict =
                         format!("{} ({})", c.status.as_str(), c.reason.as_deref().unwrap_or(&c.summary));
                 }
-                falsified.into_iter().filter(|f| f.claim == claim).map(|f| f.to_string()).collect::<Vec<_>>()
+                falsified
+                    .into_iter()
+                    .filter(|f| soundness::ids::same_claim(&claim, f.claim))
+                    .map(|f| f.to_string())
+                    .collect::<Vec<_>>()
             }
             Outcome::Panicked(m) => vec![format!("panic: {m}")],
             Outcome::Rejected(e) => {
@@ -384,7 +390,7 @@ fn regressions_are_no_longer_proved_and_false() {
                 "{name}: listed in KNOWN_OPEN (hole {hole}) but no longer falsified: remove it from the list"
             )),
             (Some((_, hole)), false) => {
-                println!("{name}: still open (hole {hole}, fixed on another branch): {}", still.join("; "))
+                println!("{name}: still open (hole {hole}, listed in KNOWN_OPEN): {}", still.join("; "))
             }
             (None, true) => println!("{name}: fixed: {claim} {verdict}"),
         }

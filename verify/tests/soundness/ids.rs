@@ -27,6 +27,13 @@ pub fn attacked(rate: bool) -> Vec<String> {
         .collect()
 }
 
+/// Whether a falsification of `found` is one of the claim a regression file names:
+/// the same id, or `cert.input_bounds` for a file written when its v, ω bounds were
+/// still part of `cert.bounds`.
+pub fn same_claim(named: &str, found: &str) -> bool {
+    named == found || (named == BOUNDS && found == INPUT_BOUNDS)
+}
+
 /// The claim `id` if the report has it and it is `proved`.
 pub fn proved<'a>(r: &'a Report, id: &str) -> Option<&'a ClaimResult> {
     r.claims.iter().find(|c| c.id == id && c.status == Status::Proved)
