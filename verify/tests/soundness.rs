@@ -158,9 +158,6 @@ fn hole_of(case: &Case, report: &Report, f: &Falsified) -> Option<u8> {
     if f.claim == ids::LOCAL_RATE && (f.what.contains("alpha_sdd")) {
         return Some(7);
     }
-    if kink {
-        return Some(1);
-    }
     let bounds_claim = [ids::BOUNDS, ids::INPUT_BOUNDS, ids::GAINS].contains(&f.claim);
     if bounds_claim && has("start-outside-box") && f.at.contains("the file's start") {
         return Some(2);
@@ -171,6 +168,9 @@ fn hole_of(case: &Case, report: &Report, f: &Falsified) -> Option<u8> {
     let dip = has("omega0-dip-negative") || has("omega0-negative") || has("eps-too-large");
     if input && (no21 || dip) {
         return Some(3);
+    }
+    if kink {
+        return Some(1);
     }
     // New hole 8: a dynamic file's c₂ takes ν_e(t₀) = ν(0) − α(0) at the file's start
     // only, though α(0) depends on the start pose in the box.
@@ -185,7 +185,8 @@ fn print_failure(name: &str, text: &str, f: &Falsified, hole: Option<u8>) -> Str
     format!("── falsified proved ({h}) in {name}: {f}\n{text}\n")
 }
 
-/// Generates a case of run `seed`; `None` if even the placeholder does not compile.
+/// Generates a case of run `seed`; `Err` (the diagnostic) if even the placeholder does
+/// not compile.
 fn case(seed: u64, index: u64) -> Result<Case, String> {
     let d = gen::draft(seed, index);
     let c0 = formation_dsl::compile("placeholder", &gen::placeholder(&d)).map_err(|e| format!("{e}"))?;
