@@ -63,6 +63,7 @@ const KNOWN_OPEN: &[(&str, u8)] = &[
     ("hole1-atan2-cut.formation", 1),
     ("hole1-gen-1-65.formation", 1),
     ("hole1-gen-1-208-discontinuous-bounds.formation", 1),
+    ("hole1-gen-2-387-sanity.formation", 1),
     ("hole2-start-outside-box.formation", 2),
     ("hole3-omega0-dip.formation", 3),
     ("hole3-gen-2-294-dip.formation", 3),
