@@ -54,7 +54,7 @@ const SAMPLES: u64 = 64;
 /// Holes of issue 12 whose fix is on another branch (8: new, see `hole_of`): a falsification the classifier puts
 /// in one of these classes is printed but tolerated in the random slice. The lead
 /// empties this list when the fixes are merged (then every such case fails the test).
-const KNOWN_OPEN_HOLES: &[u8] = &[1, 2, 3, 7, 8];
+const KNOWN_OPEN_HOLES: &[u8] = &[1];
 
 /// Regression files (under `tests/soundness/regressions/`) that still fail on this
 /// branch because their fix is on another one, with the hole number. The replay test
@@ -64,12 +64,6 @@ const KNOWN_OPEN: &[(&str, u8)] = &[
     ("hole1-gen-1-65.formation", 1),
     ("hole1-gen-1-208-discontinuous-bounds.formation", 1),
     ("hole1-gen-2-387-sanity.formation", 1),
-    ("hole2-start-outside-box.formation", 2),
-    ("hole3-omega0-dip.formation", 3),
-    ("hole3-gen-2-294-dip.formation", 3),
-    ("hole7-fig4-alpha-candidate.formation", 7),
-    ("hole7-gen-2-104.formation", 7),
-    ("hole8-dynamic-box-nu-e.formation", 8),
 ];
 
 fn root() -> PathBuf {

@@ -65,9 +65,10 @@ pub fn sanity_distance_lower(c: &ClaimResult) -> Option<f64> {
     c.evidence.get("closest_desired").and_then(|d| num(d, "distance_lower"))
 }
 
-/// The horizon T* of a certificate.
+/// The horizon of a certificate: `horizon` (cert.bounds: while every sᵢ surely stays
+/// in s_range) or `horizon_t_star` (cert.input_bounds, cert.gains: T*).
 pub fn horizon(c: &ClaimResult) -> Option<f64> {
-    num(&c.evidence, "horizon_t_star")
+    num(&c.evidence, "horizon").or_else(|| num(&c.evidence, "horizon_t_star"))
 }
 
 /// One robot's bounds as the certificates state them (`None`: not stated).
@@ -124,24 +125,25 @@ pub fn bounds_horizon(r: &Report) -> Option<f64> {
     [BOUNDS, INPUT_BOUNDS].iter().filter_map(|id| proved(r, id)).filter_map(horizon).reduce(f64::min)
 }
 
-/// `cert.local_rate`: the certified α and, per robot, every α-like number the evidence
-/// shows (name, value), which no P can make larger than the eigenvalue cap.
+/// `cert.local_rate`: the certified α (top level and per robot). The evidence labels
+/// its numbers (`labels`): the solver's candidates (`candidate_*`, before the re-check)
+/// may exceed what can be certified and are not attacked; every number listed as
+/// certified that is a rate is.
 pub fn local_rates(c: &ClaimResult) -> Vec<(String, usize, f64)> {
     let mut out = Vec::new();
     if let Some(a) = num(&c.evidence, "alpha") {
         out.push(("alpha".to_string(), usize::MAX, a));
     }
+    let certified: Vec<String> = c.evidence["labels"]["certified"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|k| k.as_str().map(String::from)).collect())
+        // An unlabelled report: every α-like key counts as claimed.
+        .unwrap_or_else(|| ["alpha", "alpha_sdd", "alpha_sdd_basis"].map(String::from).to_vec());
     if let Some(rows) = c.evidence.get("robots").and_then(Value::as_array) {
         for (i, row) in rows.iter().enumerate() {
-            for key in ["alpha", "alpha_sdd", "alpha_sdd_basis"] {
+            for key in certified.iter().filter(|k| k.starts_with("alpha")) {
                 if let Some(a) = num(row, key) {
-                    out.push((key.to_string(), i, a));
-                }
-            }
-            // A labelled layout (certified vs candidate): any object with a value.
-            for key in ["alpha_certified", "alpha_candidate"] {
-                if let Some(a) = row.get(key).and_then(|v| v.as_f64().or_else(|| num(v, "value"))) {
-                    out.push((key.to_string(), i, a));
+                    out.push((key.clone(), i, a));
                 }
             }
         }
