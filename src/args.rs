@@ -12,6 +12,60 @@ pub struct Cli {
     /// What to do.
     #[command(subcommand)]
     pub command: Command,
+    /// The flags every subcommand takes.
+    #[command(flatten)]
+    pub global: GlobalArgs,
+}
+
+/// Flags accepted before or after the subcommand.
+#[derive(Debug, clap::Args)]
+pub struct GlobalArgs {
+    /// Colour in diagnostics: `auto` (when standard error is a terminal, unless
+    /// NO_COLOR is set; CLICOLOR_FORCE forces it), `always` or `never`.
+    #[arg(long, value_enum, global = true, default_value_t = ColorChoice::Auto)]
+    pub color: ColorChoice,
+    /// No summary and no progress line (diagnostics and output documents stay).
+    #[arg(long, short, global = true)]
+    pub quiet: bool,
+    /// How diagnostics are written on standard error: `human` (with the source line)
+    /// or `json` (one object per line; schema: verify/schema/diagnostic.schema.json).
+    #[arg(long, value_enum, global = true, default_value_t = MessageFormat::Human)]
+    pub message_format: MessageFormat,
+}
+
+/// When to colour diagnostics.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ColorChoice {
+    /// Colour on a terminal; NO_COLOR turns it off, CLICOLOR_FORCE on.
+    Auto,
+    /// Always colour.
+    Always,
+    /// Never colour.
+    Never,
+}
+
+/// How diagnostics are written.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum MessageFormat {
+    /// Rendered with the source line and a caret.
+    Human,
+    /// One JSON object per line.
+    Json,
+}
+
+/// Shells that `formation completions` writes a script for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Shell {
+    /// Bash.
+    Bash,
+    /// Zsh.
+    Zsh,
+    /// Fish.
+    Fish,
+    /// PowerShell.
+    Powershell,
+    /// Elvish.
+    Elvish,
 }
 
 /// The subcommands.
@@ -24,6 +78,10 @@ pub enum Command {
         /// Also print each robot's ξ' and ξ'' in readable form.
         #[arg(long)]
         show_derivatives: bool,
+        /// Diagnostics as JSON lines on standard error (as `--message-format json`)
+        /// and a summary object on standard output.
+        #[arg(long)]
+        json: bool,
     },
     /// Simulate the closed loop and write the trajectory.
     Simulate {
@@ -32,9 +90,10 @@ pub enum Command {
         /// Where to write the trajectory (default: standard output).
         #[arg(long, short)]
         out: Option<PathBuf>,
-        /// Output format.
-        #[arg(long, value_enum, default_value_t = Format::Csv)]
-        format: Format,
+        /// Output format (default: from the extension of `--out`, `.csv` or `.json`;
+        /// CSV on standard output).
+        #[arg(long, value_enum)]
+        format: Option<Format>,
         /// Final time, overriding `simulate { t_end }`.
         #[arg(long, allow_negative_numbers = true)]
         t_end: Option<f64>,
@@ -63,11 +122,12 @@ pub enum Command {
     Verify {
         /// The .formation file.
         file: PathBuf,
-        /// Write the report as JSON (schema: verify/schema/report.schema.json).
+        /// Write the report as JSON (schema: verify/schema/report.schema.json); implied
+        /// by an `--out` ending in `.json`.
         #[arg(long)]
         json: bool,
-        /// Random cases per sampled claim, overriding `verify { samples }`.
-        #[arg(long)]
+        /// Random cases per sampled claim (a positive integer), overriding `verify { samples }`.
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
         samples: Option<u64>,
         /// Seed of the random cases, overriding `verify { seed }`.
         #[arg(long)]
@@ -75,7 +135,8 @@ pub enum Command {
         /// Check only these claims (comma-separated ids).
         #[arg(long, value_delimiter = ',')]
         only: Option<Vec<String>>,
-        /// Where to write the report (default: standard output).
+        /// Where to write the report (default: standard output): `.json` for JSON,
+        /// `.txt` for the readable report.
         #[arg(long, short)]
         out: Option<PathBuf>,
     },
@@ -107,6 +168,16 @@ pub enum Command {
         #[arg(long, allow_negative_numbers = true)]
         t_end: Option<f64>,
     },
+    /// Write a shell completion script on standard output.
+    ///
+    /// E.g. `formation completions bash > ~/.local/share/bash-completion/completions/formation`.
+    Completions {
+        /// The shell.
+        #[arg(value_enum)]
+        shell: Shell,
+    },
+    /// Write the manual page (roff) on standard output, e.g. `formation man | man -l -`.
+    Man,
 }
 
 /// Figure formats.

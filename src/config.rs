@@ -75,6 +75,11 @@ pub fn load(path: &Path) -> Result<(String, Compiled), ConfigError> {
         let column = bad - before.iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1) + 1;
         ConfigError::NotUtf8 { path: path.to_path_buf(), line, column }
     })?;
+    // A UTF-8 byte-order mark is not part of the text (spans and columns start after it).
+    let source = match source.strip_prefix('\u{feff}') {
+        Some(rest) => rest.to_string(),
+        None => source,
+    };
     let name = path.display().to_string();
     let compiled = formation_dsl::compile(&name, &source).map_err(|d| ConfigError::Compile(Box::new(d)))?;
     Ok((source, compiled))

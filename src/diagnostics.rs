@@ -1,17 +1,24 @@
-//! Rendering of diagnostics on standard error: miette's graphical report, in colour
-//! only when standard error is a terminal.
-
-use std::io::IsTerminal;
+//! Diagnostics on standard error: miette's graphical report (in colour as
+//! [`crate::ui`] decides), or with `--message-format json` one JSON object per line
+//! (schema: verify/schema/diagnostic.schema.json).
 
 use miette::{GraphicalReportHandler, GraphicalTheme};
+use serde_json::{json, Value};
+
+use crate::ui;
+
+/// Writes a diagnostic on standard error, in the chosen format.
+pub fn emit(diagnostic: &dyn miette::Diagnostic) {
+    if ui::json_messages() {
+        eprintln!("{}", to_json(diagnostic));
+    } else {
+        eprint!("{}", render(diagnostic));
+    }
+}
 
 /// Renders a diagnostic (file, line, column, the line, a caret, the message).
 pub fn render(diagnostic: &dyn miette::Diagnostic) -> String {
-    let theme = if std::io::stderr().is_terminal() {
-        GraphicalTheme::unicode()
-    } else {
-        GraphicalTheme::unicode_nocolor()
-    };
+    let theme = if ui::color() { GraphicalTheme::unicode() } else { GraphicalTheme::unicode_nocolor() };
     let mut out = String::new();
     let handler = GraphicalReportHandler::new_themed(theme).with_width(100);
     if handler.render_report(&mut out, &Windowed::new(diagnostic)).is_err() {
@@ -20,9 +27,88 @@ pub fn render(diagnostic: &dyn miette::Diagnostic) -> String {
     out
 }
 
-/// Prints a plain error line.
+/// Prints a plain error line (a JSON object without a position, in JSON mode).
 pub fn error(message: impl std::fmt::Display) {
-    eprintln!("error: {message}");
+    if ui::json_messages() {
+        let v = json!({
+            "file": null, "line": null, "column": null, "end_line": null, "end_column": null,
+            "severity": "error", "code": null, "message": message.to_string(), "help": null, "labels": [],
+        });
+        eprintln!("{v}");
+    } else {
+        eprintln!("error: {message}");
+    }
+}
+
+/// Prints a plain warning line (a JSON object without a position, in JSON mode).
+pub fn warning(message: impl std::fmt::Display) {
+    if ui::json_messages() {
+        let v = json!({
+            "file": null, "line": null, "column": null, "end_line": null, "end_column": null,
+            "severity": "warning", "code": null, "message": message.to_string(), "help": null, "labels": [],
+        });
+        eprintln!("{v}");
+    } else {
+        eprintln!("warning: {message}");
+    }
+}
+
+/// 1-based line and column (in characters) of byte `offset` in `text`.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let mut offset = offset.min(text.len());
+    while !text.is_char_boundary(offset) {
+        offset -= 1;
+    }
+    let before = &text[..offset];
+    let line_start = before.rfind('\n').map_or(0, |p| p + 1);
+    (before.matches('\n').count() + 1, before[line_start..].chars().count() + 1)
+}
+
+/// The diagnostic as one JSON object: `file, line, column, end_line, end_column,
+/// severity, code, message, help, labels` (positions 1-based, columns in characters,
+/// the end exclusive; those of the primary label, null without a position).
+pub fn to_json(d: &dyn miette::Diagnostic) -> Value {
+    let severity = match d.severity() {
+        Some(miette::Severity::Warning) => "warning",
+        Some(miette::Severity::Advice) => "advice",
+        _ => "error",
+    };
+    let whole = d.source_code().and_then(|src| {
+        let all = src.read_span(&miette::SourceSpan::new(0.into(), 0), 0, usize::MAX).ok()?;
+        let name = all.name().map(str::to_string);
+        Some((String::from_utf8_lossy(all.data()).into_owned(), name))
+    });
+    let labels: Vec<miette::LabeledSpan> = d.labels().map(Iterator::collect).unwrap_or_default();
+    let mut file = Value::Null;
+    let mut position = [Value::Null, Value::Null, Value::Null, Value::Null];
+    let mut shown = Vec::new();
+    if let Some((text, name)) = &whole {
+        file = name.clone().map_or(Value::Null, Value::String);
+        let place = |l: &miette::LabeledSpan| {
+            let (line, column) = line_column(text, l.offset());
+            let (end_line, end_column) = line_column(text, l.offset() + l.len());
+            [line, column, end_line, end_column]
+        };
+        if let Some(primary) = labels.iter().find(|l| l.primary()).or(labels.first()) {
+            position = place(primary).map(Value::from);
+        }
+        for l in &labels {
+            let [line, column, end_line, end_column] = place(l);
+            shown.push(json!({
+                "line": line, "column": column, "end_line": end_line, "end_column": end_column,
+                "message": l.label(),
+            }));
+        }
+    }
+    let [line, column, end_line, end_column] = position;
+    json!({
+        "file": file, "line": line, "column": column, "end_line": end_line, "end_column": end_column,
+        "severity": severity,
+        "code": d.code().map(|c| c.to_string()),
+        "message": d.to_string(),
+        "help": d.help().map(|h| h.to_string()),
+        "labels": shown,
+    })
 }
 
 /// Longest source line shown in full; longer ones are cut to a window around the span.

@@ -11,6 +11,7 @@ mod output;
 mod plot;
 mod progress;
 mod sweep;
+mod ui;
 
 use std::process::ExitCode;
 

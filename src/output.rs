@@ -171,6 +171,9 @@ pub struct CsvRows {
     /// Blocks handed out, and blocks written (in order: block k went to formatter k mod n).
     sent: usize,
     written: usize,
+    /// A write failed: the block it held is gone, so nothing more is written or
+    /// waited for (waiting would hang on a block already taken, issue 13).
+    failed: bool,
 }
 
 /// One formatter thread and its two channels.
@@ -211,12 +214,15 @@ impl CsvRows {
     /// threads cannot be started: then rows are formatted here).
     pub fn new(columns: Columns) -> Self {
         let formatters: Vec<Formatter> = (0..Self::FORMATTERS).map_while(|_| Formatter::spawn()).collect();
-        CsvRows { columns, width: None, block: Vec::new(), formatters, sent: 0, written: 0 }
+        CsvRows { columns, width: None, block: Vec::new(), formatters, sent: 0, written: 0, failed: false }
     }
 
     /// Adds one sample; hands a full block to a formatter and writes the blocks
     /// already formatted, in order.
     pub fn push(&mut self, w: &mut impl Write, s: &Sample) -> io::Result<()> {
+        if self.failed {
+            return Err(io::Error::other("an earlier write failed"));
+        }
         let before = self.block.len();
         row_values(&mut self.block, s, self.columns);
         let width = *self.width.get_or_insert(self.block.len() - before);
@@ -239,8 +245,12 @@ impl CsvRows {
                     Err(_) => break,
                 }
             };
-            w.write_all(&out)?;
+            // The block is ours now: whatever the write does, it counts as written.
             self.written += 1;
+            if let Err(e) = w.write_all(&out) {
+                self.failed = true;
+                return Err(e);
+            }
         }
         Ok(())
     }
@@ -262,7 +272,10 @@ impl CsvRows {
                 self.formatters.clear();
                 let mut out = Vec::new();
                 push_csv_rows(&mut out, &block, width);
-                w.write_all(&out)?;
+                if let Err(e) = w.write_all(&out) {
+                    self.failed = true;
+                    return Err(e);
+                }
             }
         }
         Ok(())
@@ -277,11 +290,16 @@ impl CsvRows {
     }
 
     /// Formats and writes everything left, in order.
+    /// After a failed write, writes nothing and returns at once (the formatters are
+    /// stopped, not waited for).
     pub fn finish(mut self, w: &mut impl Write) -> io::Result<()> {
-        if !self.block.is_empty() {
-            self.send(w)?;
-        }
-        let drained = self.drain(w);
+        let drained = if self.failed {
+            Err(io::Error::other("an earlier write failed"))
+        } else if self.block.is_empty() {
+            self.drain(w)
+        } else {
+            self.send(w).and_then(|()| self.drain(w))
+        };
         // Closing the channels ends the formatters.
         for f in &mut self.formatters {
             f.blocks = None;
@@ -292,6 +310,9 @@ impl CsvRows {
         drained
     }
 }
+
+/// Pairs listed in the human summary (all of them are in the JSON summary).
+pub const CLOSEST_SHOWN: usize = 3;
 
 /// Robots above this count skip the O(N²) pairwise distances.
 pub const MAX_DISTANCE_ROBOTS: usize = 200;
@@ -412,13 +433,13 @@ impl JsonWriter {
             w.write_all(b",")?;
         }
         self.first = false;
-        serde_json::to_writer(&mut *w, s).map_err(io::Error::other)
+        serde_json::to_writer(&mut *w, s).map_err(io::Error::from)
     }
 
     /// Closes the list and writes the summary.
     pub fn finish(self, w: &mut impl Write, summary: &impl Serialize) -> io::Result<()> {
         write!(w, "],\"summary\":")?;
-        serde_json::to_writer(&mut *w, summary).map_err(io::Error::other)?;
+        serde_json::to_writer(&mut *w, summary).map_err(io::Error::from)?;
         writeln!(w, "}}")
     }
 }
@@ -527,7 +548,16 @@ impl<'a> Summary<'a> {
             let _ = writeln!(s, "saturated samples per robot: {}", list.join(", "));
         }
         if let Some(pairs) = &self.min_distances {
-            for p in pairs.iter().take(3) {
+            // Say how many of how many: the JSON summary has every pair.
+            let shown = pairs.len().min(CLOSEST_SHOWN);
+            if pairs.len() > shown {
+                let _ = writeln!(
+                    s,
+                    "closest approaches: the {shown} closest of {} pairs (every pair in --format json)",
+                    pairs.len()
+                );
+            }
+            for p in pairs.iter().take(shown) {
                 let _ = writeln!(
                     s,
                     "closest approach: `{}`–`{}` {:.4} m at t = {:.3}",

@@ -24,7 +24,10 @@ pub fn compile(file_name: &str, source: &str) -> Result<Compiled, Diagnostics> {
         Diagnostics::new(errors.into_iter().map(|k| Diagnostic::new(k, src.clone())).collect())
     };
     let (file, parse_errors) = crate::parser::parse(source).map_err(|e| wrap(vec![e]))?;
-    crate::resolve::resolve(&file, parse_errors, src.clone()).map_err(wrap)
+    let mut compiled = crate::resolve::resolve(&file, parse_errors, src.clone()).map_err(wrap)?;
+    let lints = crate::lint::warnings(&compiled);
+    compiled.warnings.extend(lints);
+    Ok(compiled)
 }
 
 /// The global `limits { ... }` block.

@@ -59,11 +59,15 @@ pub enum ErrorKind {
         span: SourceSpan,
     },
 
-    /// A `(` without its `)`.
-    #[error("this `(` is never closed")]
-    #[diagnostic(code(formation::syntax), help("add the missing `)`"))]
+    /// A `(` without its `)`, or a `{` without its `}`.
+    #[error("this `{open}` is never closed")]
+    #[diagnostic(code(formation::syntax), help("add the missing `{close}`"))]
     Unclosed {
-        /// The open parenthesis.
+        /// `(` or `{`.
+        open: char,
+        /// `)` or `}`.
+        close: char,
+        /// The open parenthesis or brace.
         #[label("opened here")]
         span: SourceSpan,
     },
@@ -120,8 +124,9 @@ pub enum ErrorKind {
         what: String,
         /// The name.
         name: String,
-        /// The second definition.
-        #[label("defined again here")]
+        /// The second definition: the primary span (rustc's convention), so the
+        /// header's line:column is the redefinition.
+        #[label(primary, "defined again here")]
         span: SourceSpan,
         /// The first one.
         #[label("first defined here")]
@@ -254,6 +259,25 @@ pub enum ErrorKind {
         /// `eps_omega = ...`.
         #[label("too large")]
         span: SourceSpan,
+    },
+
+    /// Something valid but probably not meant: a warning, not an error.
+    #[error("{message}")]
+    #[diagnostic(code(formation::suspicious), severity(Warning))]
+    Suspicious {
+        /// E.g. "robot `r1` starts at θ = 90 rad".
+        message: String,
+        /// Where.
+        #[label(primary, "{label}")]
+        span: SourceSpan,
+        /// Label text.
+        label: String,
+        /// A second place involved: the other robot's start.
+        #[label("the other robot starts here")]
+        other: Option<SourceSpan>,
+        /// What to do.
+        #[help]
+        help: Option<String>,
     },
 
     /// A diagnostic made by later stages (verify, tune) that point into the file.

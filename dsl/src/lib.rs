@@ -39,6 +39,7 @@ pub mod compile;
 pub mod errors;
 pub mod graph;
 pub mod interval_eval;
+pub mod lint;
 pub mod parser;
 pub mod print;
 pub mod program;

@@ -43,6 +43,11 @@ fn prepare(source: &str) -> Result<String, ErrorKind> {
     let mut stack: Vec<(u8, usize)> = Vec::new();
     let mut parens = 0usize;
     let mut i = 0;
+    // A UTF-8 byte-order mark (editors on Windows write one) is blanked like a comment.
+    if source.starts_with('\u{feff}') {
+        out[..3].copy_from_slice(b"   ");
+        i = 3;
+    }
     while i < bytes.len() {
         match bytes[i] {
             b'"' => {
@@ -95,6 +100,11 @@ fn prepare(source: &str) -> Result<String, ErrorKind> {
     if parens > 0 {
         return Err(unclosed(&stack));
     }
+    // A `{` still open at the end: name it rather than the place where the grammar
+    // gives up, usually lines later (issue 13). The innermost one is never closed.
+    if let Some(&(_, at)) = stack.iter().rev().find(|(c, _)| *c == b'{') {
+        return Err(ErrorKind::Unclosed { open: '{', close: '}', span: Span::new(at, at + 1).into() });
+    }
     // Only ASCII bytes were replaced by ASCII spaces (comment bytes included, whole
     // characters at a time), so the text is still UTF-8.
     Ok(String::from_utf8(out).unwrap_or_else(|_| source.to_string()))
@@ -102,7 +112,7 @@ fn prepare(source: &str) -> Result<String, ErrorKind> {
 
 fn unclosed(stack: &[(u8, usize)]) -> ErrorKind {
     let at = stack.iter().rev().find(|(c, _)| *c == b'(').map(|&(_, i)| i).unwrap_or(0);
-    ErrorKind::Unclosed { span: Span::new(at, at + 1).into() }
+    ErrorKind::Unclosed { open: '(', close: ')', span: Span::new(at, at + 1).into() }
 }
 
 /// Words for what a rule stands for; grammar rule names never reach the user.
@@ -186,12 +196,52 @@ fn syntax_error(text: &str, error: pest::error::Error<Rule>) -> ErrorKind {
         Some(prev) => format!("expected {expected_words} after `{prev}`"),
         None => format!("expected {expected_words}"),
     };
+    let prev = token_before(text, pos);
     let help = if text[..pos].trim().is_empty() && !found.starts_with("`formation") {
         Some("a file begins with `formation \"name\"`".to_string())
     } else {
-        None
+        hint(text, pos, &found, prev.as_deref())
     };
     ErrorKind::Syntax { message, span: found_span.into(), label: format!("found {found}"), help }
+}
+
+/// The words that begin an item.
+const ITEM_WORDS: [&str; 11] = [
+    "formation",
+    "const",
+    "fn",
+    "path",
+    "robot",
+    "controller",
+    "sync",
+    "limits",
+    "simulate",
+    "verify",
+    "tune",
+];
+
+/// Hints for habits from other languages (`**`, `#`) and for a misspelt item word
+/// (`controler kinematic { ... }`: the grammar reads `controler` as a block's name).
+fn hint(text: &str, pos: usize, found: &str, prev: Option<&str>) -> Option<String> {
+    if found == "`*`" && prev == Some("*") {
+        return Some("powers are written with `^`: `x^2`, not `x**2`".into());
+    }
+    if found.starts_with("`#") {
+        return Some("comments begin with `//`, not `#`".into());
+    }
+    let prev = prev?;
+    // The word before the error begins its line (an item's first word).
+    let bytes = text.as_bytes();
+    let mut end = pos.min(bytes.len());
+    while end > 0 && bytes[end - 1].is_ascii_whitespace() {
+        end -= 1;
+    }
+    let start = end.checked_sub(prev.len())?;
+    let line_start = text[..start].rfind(['\n', ';']).map_or(0, |p| p + 1);
+    if !text[line_start..start].trim().is_empty() || ITEM_WORDS.contains(&prev) {
+        return None;
+    }
+    crate::resolve::suggest(prev, ITEM_WORDS)
 }
 
 fn join_or(words: &[&str]) -> String {

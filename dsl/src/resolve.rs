@@ -52,9 +52,17 @@ pub fn edit_distance(a: &str, b: &str) -> usize {
     d[a.len() * w + b.len()]
 }
 
-/// "did you mean `x`?" for the closest candidate, if close enough.
-fn suggest<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<String> {
-    let limit = name.chars().count() / 3;
+/// "did you mean `x`?" for the closest candidate, if close enough: a third of the
+/// name's length in edits, and one edit for names of two to five characters
+/// (`kl` → `k1`).
+pub(crate) fn suggest<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<String> {
+    closest(name, candidates).map(|c| format!("did you mean `{c}`?"))
+}
+
+/// The candidate [`suggest`] names.
+fn closest<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<&'a str> {
+    let len = name.chars().count();
+    let limit = (len / 3).max(usize::from(len >= 2));
     candidates
         .into_iter()
         .filter(|c| *c != name)
@@ -62,7 +70,19 @@ fn suggest<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str>) -> Opt
         .map(|c| (edit_distance(name, c), edit_distance(&name.to_lowercase(), &c.to_lowercase()), c))
         .filter(|(d, _, _)| *d <= limit && *d > 0)
         .min()
-        .map(|(_, _, c)| format!("did you mean `{c}`?"))
+        .map(|(_, _, c)| c)
+}
+
+/// Why a familiar non-smooth function is missing, and what to write instead.
+fn kinked_function_help(name: &str) -> Option<String> {
+    const KINKED: [&str; 9] = ["abs", "min", "max", "floor", "ceil", "round", "sign", "sgn", "mod"];
+    KINKED.contains(&name).then(|| {
+        format!(
+            "`{name}` is left out on purpose: it has a kink or a jump, and the controller needs paths \
+             with derivatives up to order {PATH_ORDER} (docs/language.md, \"Functions: where they are \
+             smooth\"); for |x| a smooth stand-in is `sqrt(x^2 + 1e-6)`"
+        )
+    })
 }
 
 #[derive(Clone, Copy)]
@@ -143,6 +163,8 @@ struct Resolver {
     /// Robot paths `centre + body(lx, ly)` by their `(x, y)` nodes: the centre and
     /// offset, so the hot path can evaluate them by jets.
     body_frames: HashMap<(NodeId, NodeId), BodyFrame>,
+    /// Keys offered by "did you mean" for an unknown key: not reported missing too.
+    suggested: Vec<String>,
 }
 
 /// The most robots one file may declare (the simulator is benchmarked to 10,000).
@@ -164,6 +186,7 @@ pub fn resolve(file: &File, errors: Vec<ErrorKind>, source: Source) -> Result<Co
         fns: Vec::new(),
         call_memo: HashMap::new(),
         body_frames: HashMap::new(),
+        suggested: Vec::new(),
     };
     r.file(file, source)
 }
@@ -386,7 +409,7 @@ impl Resolver {
                         .map(|(n, _)| n.clone())
                         .collect();
                     names.extend(user.iter().map(String::as_str));
-                    let help = suggest(n, names);
+                    let help = kinked_function_help(n).or_else(|| suggest(n, names));
                     self.error(ErrorKind::Unknown {
                         what: "function".into(),
                         context: String::new(),
@@ -531,12 +554,17 @@ impl Resolver {
         for entry in entries {
             let key = entry.key.name.as_str();
             if !allowed.contains(&key) {
+                let near = closest(key, allowed.iter().copied());
+                if let Some(k) = near {
+                    self.suggested.push(k.to_string());
+                }
                 self.error(ErrorKind::Unknown {
                     what: "setting".into(),
                     context: format!(" in `{context}`"),
                     name: key.into(),
                     span: entry.key.span.into(),
-                    help: suggest(key, allowed.iter().copied())
+                    help: near
+                        .map(|k| format!("did you mean `{k}`?"))
                         .or_else(|| Some(format!("`{context}` takes {}", list(allowed)))),
                 });
                 continue;
@@ -901,7 +929,11 @@ impl Resolver {
                                     ),
                                 });
                             }
-                            Some((span, _)) if controller_ok && !reported_keys.contains(&key) => {
+                            Some((span, _))
+                                if controller_ok
+                                    && !reported_keys.contains(&key)
+                                    && !self.suggested.iter().any(|k| k == key) =>
+                            {
                                 reported_keys.push(key);
                                 self.error(ErrorKind::Missing {
                                     message: format!(
@@ -1131,6 +1163,10 @@ impl Resolver {
     }
 
     fn missing_in(&mut self, span: Span, block: &str, key: &str, example: &str) {
+        // `kl = 1` was already reported with "did you mean `k1`?".
+        if self.suggested.iter().any(|k| k == key) {
+            return;
+        }
         self.error(ErrorKind::Missing {
             message: format!("`{block}` has no `{key}`"),
             span: span.into(),

@@ -382,3 +382,89 @@ fn gain_condition_is_a_warning_not_an_error() {
     assert!(c.warnings[0].is_warning());
     snapshot("gain_condition_warning", &c.warnings[0].render_plain());
 }
+
+// ---- issue 13: delimiters, byte-order mark, duplicates, did-you-mean and hints ----
+
+#[test]
+fn unclosed_brace_is_blamed_where_it_opens() {
+    // Was "expected a name or `}` after `}`" at the end of the file.
+    let src = minimal("").replace(
+        "controller kinematic { k1 = 1; k2 = 1 }\n",
+        "controller kinematic {\n  k1 = 1; k2 = 1\nsimulate { t_end = 3 }\n",
+    );
+    check("syntax_unclosed_brace", &src);
+}
+
+#[test]
+fn a_byte_order_mark_is_skipped() {
+    common::ok(&format!("\u{feff}{}", minimal("")));
+}
+
+#[test]
+fn duplicate_robot_header_points_at_the_redefinition() {
+    let text = err(&minimal("robot r { path = p; start = (1, 0, 0) }\n"));
+    // The header's line:column is the second `r` (line 6), not the first (line 3).
+    assert!(text.contains("[test.formation:6:7]"), "{text}");
+}
+
+#[test]
+fn unknown_short_key_suggests_without_a_cascade() {
+    // `kl` → `k1`, and no second error "`controller kinematic` has no `k1`".
+    let src = minimal("").replace("k1 = 1", "kl = 1");
+    check("unknown_short_key", &src);
+}
+
+#[test]
+fn misspelt_item_word_suggests_the_keyword() {
+    let src = minimal("").replace("controller kinematic", "controler kinematic");
+    check("misspelt_item", &src);
+}
+
+#[test]
+fn python_power_and_hash_comment_get_hints() {
+    let pow = err(&minimal("const a = 2**2\n"));
+    assert!(pow.contains("powers are written with `^`"), "{pow}");
+    let hash = err(&minimal("const a = 2 # two\n"));
+    assert!(hash.contains("comments begin with `//`"), "{hash}");
+}
+
+#[test]
+fn abs_says_why_kinked_functions_are_excluded() {
+    check("kinked_function", &minimal("const a = abs(-1)\n"));
+}
+
+#[test]
+fn verify_samples_zero_is_a_positioned_error() {
+    let text = err(&minimal("verify { samples = 0 }\n"));
+    assert!(text.contains("samples must be a positive integer, got 0"), "{text}");
+    assert!(text.contains("[test.formation:6:20]"), "{text}");
+}
+
+/// The warnings of a file that compiles, rendered plain, one after another.
+fn warnings(source: &str) -> String {
+    common::ok(source).warnings.iter().map(|w| w.render_plain()).collect()
+}
+
+#[test]
+fn start_angle_beyond_two_pi_warns_degrees() {
+    let text = warnings(&minimal("").replace("start = (0, 0, 0)", "start = (0, 0, 90)"));
+    snapshot("warning_degrees", &text);
+    // 2π itself is a radian angle: no warning.
+    assert!(warnings(&minimal("").replace("start = (0, 0, 0)", "start = (0, 0, 2*pi)")).is_empty());
+}
+
+#[test]
+fn coincident_starts_warn_at_both_robots() {
+    let text = warnings(&minimal("robot q { path = p; start = (0, 0, 1) }\n"));
+    snapshot("warning_coincident", &text);
+}
+
+#[test]
+fn path_not_regular_at_the_start_names_assumption_1() {
+    let src = minimal("").replace("path p(s) = (s, 0)", "path p(s) = (s^3, s^2)");
+    let text = warnings(&src);
+    snapshot("warning_not_regular", &text);
+    // Regular at another start parameter: no warning.
+    let moved = src.replace("start = (0, 0, 0) }", "start = (0, 0, 0); s = 1 }");
+    assert!(warnings(&moved).is_empty(), "{}", warnings(&moved));
+}

@@ -1,10 +1,14 @@
-//! `formation check FILE [--show-derivatives]`.
+//! `formation check FILE [--show-derivatives] [--json]`: what the file builds — robots,
+//! paths, desired speeds, the controller (kinematic gains, or K1, model and adaptation),
+//! limits, the sync law and (21), simulation and sampled-data settings.
 
 use std::path::Path;
 
+use formation_core::Method;
 use formation_dsl::Compiled;
+use serde_json::json;
 
-use super::{print_warnings, report_config_error};
+use super::{print_warnings, report_config_error, write_text};
 use crate::config;
 use crate::exit;
 
@@ -14,14 +18,48 @@ const SUMMARY_ROBOTS: usize = 50;
 /// Samples used for the (21) estimate in the summary (verify bounds it rigorously).
 const OMEGA0_SAMPLES: usize = 10_000;
 
-pub fn run(file: &Path, show_derivatives: bool) -> u8 {
+pub fn run(file: &Path, show_derivatives: bool, json: bool) -> u8 {
     let compiled = match config::load(file) {
         Ok((_, c)) => c,
-        Err(e) => return report_config_error(&e),
+        Err(e) => {
+            let status = report_config_error(&e);
+            if json {
+                let errors = match &e {
+                    config::ConfigError::Compile(d) => d.errors().len(),
+                    _ => 1,
+                };
+                let doc = json!({ "file": file.display().to_string(), "valid": false, "errors": errors });
+                if let Err(s) = write_text(None, &format!("{doc}\n")) {
+                    return s.max(status);
+                }
+            }
+            return status;
+        }
     };
     print_warnings(&compiled);
-    print!("{}", summary(file, &compiled, show_derivatives));
-    exit::OK
+    let text = if json {
+        format!("{}\n", summary_json(file, &compiled))
+    } else {
+        summary(file, &compiled, show_derivatives)
+    };
+    match write_text(None, &text) {
+        Ok(()) => exit::OK,
+        Err(status) => status,
+    }
+}
+
+/// The method as the language spells it.
+fn method_name(m: Method) -> &'static str {
+    match m {
+        Method::Auto => "auto",
+        Method::Explicit => "explicit",
+        Method::Implicit => "implicit",
+    }
+}
+
+/// `a` or `none`.
+fn opt(v: Option<f64>, unit: &str) -> String {
+    v.map_or("none".into(), |v| format!("{v} {unit}"))
 }
 
 fn summary(file: &Path, c: &Compiled, show_derivatives: bool) -> String {
@@ -44,10 +82,73 @@ fn summary(file: &Path, c: &Compiled, show_derivatives: bool) -> String {
             let (x, y) = c.derivatives_text(i, order);
             let _ = writeln!(s, "      ξ{} = ({x}, {y})", ["", "'", "''"][order]);
         }
+        let _ = writeln!(
+            s,
+            "      desired speed at the start |ξ'(s(0))| ω₀(0) = {:.6} m/s",
+            formation_dsl::lint::desired_start_speed(c, i)
+        );
+        let l = r.limits;
+        if l.v_max.is_some() || l.omega_max.is_some() || l.tau_max.is_some() {
+            let _ = writeln!(
+                s,
+                "      limits: v_max = {}, omega_max = {}, tau_max = {}",
+                opt(l.v_max, "m/s"),
+                opt(l.omega_max, "rad/s"),
+                opt(l.tau_max, "N m")
+            );
+        }
     }
     if f.robots.len() > shown {
         let _ = writeln!(s, "  … and {} more", f.robots.len() - shown);
     }
+    match &c.dynamics {
+        None => {
+            let _ = writeln!(s, "controller: kinematic (6)–(12)");
+        }
+        Some(d) => {
+            let _ = writeln!(s, "controller: dynamic (29)–(35), per robot:");
+            for (r, d) in f.robots.iter().zip(d).take(shown) {
+                let w = &d.wheel;
+                let _ = writeln!(
+                    s,
+                    "  {}: K1 = diag({}, {}), ν(0) = ({}, {})",
+                    r.name,
+                    d.k1[(0, 0)],
+                    d.k1[(1, 1)],
+                    d.nu0[0],
+                    d.nu0[1]
+                );
+                let _ = writeln!(
+                    s,
+                    "      model (true plant): r = {}, b = {}, a = {}, m_c = {}, m_w = {}, I_c = {}, I_w = {}, I_m = {}, d11 = {}, d22 = {}",
+                    w.r, w.b, w.a, w.m_c, w.m_w, w.i_c, w.i_w, w.i_m, w.d11, w.d22
+                );
+                let gain: Vec<String> = (0..6).map(|k| d.gain[(k, k)].to_string()).collect();
+                let bounds: Vec<String> = d
+                    .bounds
+                    .iter()
+                    .map(|b| format!("{} ± {} (layer {})", b.centre, b.radius, b.layer))
+                    .collect();
+                let initial: Vec<String> = d.initial_estimate.iter().map(f64::to_string).collect();
+                let _ = writeln!(
+                    s,
+                    "      adapt: gain Γ = diag({}), Θ̂(0) = ({})",
+                    gain.join(", "),
+                    initial.join(", ")
+                );
+                let _ = writeln!(s, "      adapt: Θ within {}", bounds.join(", "));
+            }
+        }
+    }
+    let gl = &c.limits;
+    let _ = writeln!(
+        s,
+        "limits: v_max = {}, omega_max = {}, tau_max = {}, safety_radius = {}",
+        opt(gl.v_max, "m/s"),
+        opt(gl.omega_max, "rad/s"),
+        opt(gl.tau_max, "N m"),
+        opt(gl.safety_radius, "m")
+    );
     let t_end = c.simulate.t_end;
     let inf_omega0 = sy.sampled_inf_omega0(t_end, OMEGA0_SAMPLES);
     let bound = inf_omega0 * (1.0 - sy.kappa1) * (1.0 - sy.kappa3);
@@ -75,8 +176,72 @@ fn summary(file: &Path, c: &Compiled, show_derivatives: bool) -> String {
     let st = &c.simulate;
     let _ = writeln!(
         s,
-        "simulate: t_end = {}, output_step = {}, rtol = {:e}, atol = {:e}, method = {:?}",
-        st.t_end, st.output_step, st.rtol, st.atol, st.method
+        "simulate: t_end = {}, output_step = {}, rtol = {:e}, atol = {:e}, method = {}",
+        st.t_end,
+        st.output_step,
+        st.rtol,
+        st.atol,
+        method_name(st.method)
     );
+    let sd = &c.sampled;
+    match sd.sample_period {
+        None => {
+            let _ = writeln!(s, "sampled-data control: off (continuous control)");
+        }
+        Some(period) => {
+            let noise = sd.noise.map_or("none".into(), |(xy, th)| format!("σ_xy = {xy} m, σ_θ = {th} rad"));
+            let _ = writeln!(
+                s,
+                "sampled-data control: sample_period = {period} s, delay = {} s, noise {noise}, seed = {}",
+                sd.delay.unwrap_or(0.0),
+                sd.seed.unwrap_or(0)
+            );
+        }
+    }
     s
+}
+
+/// The summary as one JSON object (`check --json`).
+fn summary_json(file: &Path, c: &Compiled) -> serde_json::Value {
+    let f = &c.formation;
+    let robots: Vec<serde_json::Value> = f
+        .robots
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            json!({
+                "name": r.name,
+                "start": [r.start.x, r.start.y, r.start.theta],
+                "s_start": r.s_start,
+                "gains": { "k1": r.gains.k1, "k2": r.gains.k2, "gamma": r.gains.gamma },
+                "desired_start_speed": formation_dsl::lint::desired_start_speed(c, i),
+                "limits": { "v_max": r.limits.v_max, "omega_max": r.limits.omega_max, "tau_max": r.limits.tau_max },
+            })
+        })
+        .collect();
+    let sy = &f.sync;
+    let inf_omega0 = sy.sampled_inf_omega0(c.simulate.t_end, OMEGA0_SAMPLES);
+    json!({
+        "file": file.display().to_string(),
+        "valid": true,
+        "errors": 0,
+        "warnings": c.warnings.len(),
+        "formation": f.name,
+        "controller": if c.dynamics.is_some() { "dynamic" } else { "kinematic" },
+        "robots": robots,
+        "sync": {
+            "eps_omega": sy.eps_omega, "kappa1": sy.kappa1, "kappa2": sy.kappa2, "kappa3": sy.kappa3,
+            "s0_start": sy.s0_start, "inf_omega0_sampled": inf_omega0,
+            "gain_condition_margin": sy.forward_margin(inf_omega0),
+        },
+        "limits": {
+            "v_max": c.limits.v_max, "omega_max": c.limits.omega_max, "tau_max": c.limits.tau_max,
+            "safety_radius": c.limits.safety_radius,
+        },
+        "simulate": c.simulate,
+        "sampled": {
+            "sample_period": c.sampled.sample_period, "delay": c.sampled.delay,
+            "noise": c.sampled.noise, "seed": c.sampled.seed,
+        },
+    })
 }

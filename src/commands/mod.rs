@@ -1,23 +1,34 @@
 //! The subcommands, each turning validated configuration into output and an exit status.
 
 mod check;
+mod docs;
 mod plot;
 pub mod simulate;
 mod sweep;
 mod tune;
 mod verify;
 
-use crate::args::{Cli, Command};
+use std::io;
+use std::path::Path;
+
+use crate::args::{Cli, Command, Format};
 use crate::config::{ConfigError, SimulationOverrides};
 use crate::diagnostics;
 use crate::exit;
+use crate::ui;
 
 /// Runs one invocation and returns its exit status.
 pub fn run(cli: Cli) -> u8 {
+    let check_json = matches!(cli.command, Command::Check { json: true, .. });
+    ui::init_with_json(&cli.global, check_json);
     match cli.command {
-        Command::Check { file, show_derivatives } => check::run(&file, show_derivatives),
+        Command::Check { file, show_derivatives, json } => check::run(&file, show_derivatives, json),
         Command::Simulate { file, out, format, t_end, output_step, rtol, atol, sweep } => {
             let overrides = SimulationOverrides { t_end, output_step, rtol, atol };
+            let format = match trajectory_format(format, out.as_deref()) {
+                Ok(f) => f,
+                Err(status) => return status,
+            };
             match sweep {
                 Some(sw) => sweep::run(&file, out.as_deref(), format, overrides, &sw),
                 None => simulate::run(&file, out.as_deref(), format, overrides),
@@ -28,12 +39,85 @@ pub fn run(cli: Cli) -> u8 {
             plot::run(&file, &out, &format, overrides)
         }
         Command::Verify { file, json, samples, seed, only, out } => {
+            let json = match report_is_json(json, out.as_deref()) {
+                Ok(j) => j,
+                Err(status) => return status,
+            };
             let options =
                 formation_verify::VerifyOptions { file: file.display().to_string(), samples, seed, only };
             verify::run(&file, json, &options, out.as_deref())
         }
         Command::Tune { file, json, write } => tune::run(&file, json, write.as_deref()),
+        Command::Completions { shell } => docs::completions(shell),
+        Command::Man => docs::man(),
     }
+}
+
+/// The extension of `--out`, if it names a file that is (or will be) a regular one:
+/// devices such as /dev/null have no format to infer.
+fn out_extension(out: Option<&Path>) -> Option<Option<String>> {
+    let out = out?;
+    if out.exists() && !out.is_file() {
+        return None;
+    }
+    Some(out.extension().map(|e| e.to_string_lossy().to_lowercase()))
+}
+
+/// `--format`, else the format `--out`'s extension names (`.csv`, `.json`), else CSV;
+/// another extension without `--format` is a usage error (exit 2).
+fn trajectory_format(explicit: Option<Format>, out: Option<&Path>) -> Result<Format, u8> {
+    if let Some(f) = explicit {
+        return Ok(f);
+    }
+    match out_extension(out) {
+        None => Ok(Format::Csv),
+        Some(Some(e)) if e == "csv" => Ok(Format::Csv),
+        Some(Some(e)) if e == "json" => Ok(Format::Json),
+        Some(_) => {
+            diagnostics::error(format!(
+                "cannot tell the output format from `{}`: name it `*.csv` or `*.json`, or pass `--format csv|json`",
+                out.map_or(String::new(), |p| p.display().to_string())
+            ));
+            Err(exit::INPUT)
+        }
+    }
+}
+
+/// `--json`, or an `--out` ending in `.json`; `.txt` (or no `--out`) is the readable
+/// report; another extension without `--json` is a usage error (exit 2).
+fn report_is_json(json: bool, out: Option<&Path>) -> Result<bool, u8> {
+    if json {
+        return Ok(true);
+    }
+    match out_extension(out) {
+        None => Ok(false),
+        Some(Some(e)) if e == "json" => Ok(true),
+        Some(Some(e)) if e == "txt" => Ok(false),
+        Some(_) => {
+            diagnostics::error(format!(
+                "cannot tell the report format from `{}`: name it `*.json` or `*.txt`, or pass `--json`",
+                out.map_or(String::new(), |p| p.display().to_string())
+            ));
+            Err(exit::INPUT)
+        }
+    }
+}
+
+/// Standard output was closed by its reader (`| head`): stop quietly with success,
+/// as other Unix tools do.
+pub fn is_closed_pipe(e: &io::Error) -> bool {
+    e.kind() == io::ErrorKind::BrokenPipe
+}
+
+/// The exit status for a failed write: 0 for a closed pipe (quietly), else the
+/// message and 2.
+fn write_failure(what: &str, out: Option<&Path>, e: &io::Error) -> u8 {
+    if is_closed_pipe(e) {
+        return exit::OK;
+    }
+    let shown = out.map_or("standard output".into(), |p| format!("`{}`", p.display()));
+    diagnostics::error(format!("cannot write {what}{shown}: {e}"));
+    exit::INPUT
 }
 
 /// Reports a configuration error on standard error; returns exit status 2.
@@ -42,9 +126,9 @@ fn report_config_error(e: &ConfigError) -> u8 {
         ConfigError::Compile(d) => {
             // One report per error, each with its own source excerpt.
             for e in d.errors() {
-                eprint!("{}", diagnostics::render(e));
+                diagnostics::emit(e);
             }
-            if d.errors().len() > 1 {
+            if d.errors().len() > 1 && !ui::json_messages() {
                 eprintln!("{} errors", d.errors().len());
             }
         }
@@ -53,14 +137,11 @@ fn report_config_error(e: &ConfigError) -> u8 {
     exit::INPUT
 }
 
-/// Writes `text` to `out` (atomically) or standard output; an I/O error is exit 2.
-fn write_text(out: Option<&std::path::Path>, text: &str) -> Result<(), u8> {
+/// Writes `text` to `out` (atomically) or standard output; an I/O error is exit 2,
+/// a closed pipe `Err(0)` (stop quietly).
+fn write_text(out: Option<&Path>, text: &str) -> Result<(), u8> {
     use std::io::Write as _;
-    let fail = |e: std::io::Error| {
-        let shown = out.map_or("standard output".into(), |p| format!("`{}`", p.display()));
-        diagnostics::error(format!("cannot write {shown}: {e}"));
-        exit::INPUT
-    };
+    let fail = |e: std::io::Error| write_failure("", out, &e);
     let mut dest = crate::output::Output::create(out).map_err(fail)?;
     dest.writer().write_all(text.as_bytes()).map_err(fail)?;
     dest.commit().map_err(fail)
@@ -69,6 +150,6 @@ fn write_text(out: Option<&std::path::Path>, text: &str) -> Result<(), u8> {
 /// Prints the file's warnings (e.g. a violated (21)) on standard error.
 fn print_warnings(compiled: &formation_dsl::Compiled) {
     for w in &compiled.warnings {
-        eprint!("{}", diagnostics::render(w));
+        diagnostics::emit(w);
     }
 }

@@ -61,7 +61,7 @@ pub fn run(file: &Path, out: &Path, formats: &[PlotFormat], overrides: Simulatio
     let run = Run { formation: &compiled.formation, samples: &samples, true_theta };
     match write_figures(out, &stem, &run, &formats) {
         Ok(files) => {
-            for f in files {
+            for f in files.iter().filter(|_| !crate::ui::quiet()) {
                 eprintln!("wrote {}", f.display());
             }
             exit::OK

@@ -38,9 +38,7 @@ pub fn run(file: &Path, out: Option<&Path>, format: Format, overrides: Simulatio
     let mut dest = match Output::create(out) {
         Ok(d) => d,
         Err(e) => {
-            let shown = out.map_or("standard output".into(), |p| format!("`{}`", p.display()));
-            diagnostics::error(format!("cannot write {shown}: {e}"));
-            return exit::INPUT;
+            return super::write_failure("", out, &e);
         }
     };
     let options = plant_options(&compiled);
@@ -91,16 +89,23 @@ pub fn run(file: &Path, out: Option<&Path>, format: Format, overrides: Simulatio
             diagnostics::error(e);
             return exit::INPUT;
         }
+        // A reader that closed the pipe (`| head`) ends the program at once, quietly.
+        Err(SimulationError::Io(e)) if super::is_closed_pipe(&e) => return exit::OK,
         Err(SimulationError::Io(e)) => {
             diagnostics::error(format!("writing the trajectory failed: {e}"));
             return exit::INPUT;
         }
     };
     if let Err(e) = dest.commit() {
+        if super::is_closed_pipe(&e) {
+            return exit::OK;
+        }
         diagnostics::error(format!("writing the trajectory failed: {e}"));
         return exit::INPUT;
     }
-    eprintln!("{}", Summary::new(&names, &run, &distances).render());
+    if !crate::ui::quiet() {
+        eprintln!("{}", Summary::new(&names, &run, &distances).render());
+    }
     exit::OK
 }
 

@@ -9,7 +9,7 @@ use formation_verify::sampling;
 use serde::Serialize;
 
 use super::simulate::{plant_options, run_loop};
-use super::{report_config_error, write_text};
+use super::{print_warnings, report_config_error, write_text};
 use crate::args::Format;
 use crate::config::{self, SimulationOverrides};
 use crate::diagnostics;
@@ -57,6 +57,7 @@ pub fn run(
         }
         cases.push((v, c, settings));
     }
+    warn_gain_condition(&compiled, sweep, &cases);
     if let Err(e) = sampling::threads_from_env() {
         diagnostics::error(e);
         return exit::INPUT;
@@ -110,6 +111,9 @@ pub fn run(
     if let Err(status) = write_text(out, &text) {
         return status;
     }
+    if crate::ui::quiet() {
+        return exit::OK;
+    }
     for p in &points {
         let worst = p.final_errors.iter().flatten().fold(0.0f64, |m, e| m.max(e.abs()));
         let verdict = if p.converged { "converged" } else { "did not converge" };
@@ -128,6 +132,30 @@ pub fn run(
         None => eprintln!("no value converged (every error below {CONVERGED} over the last 10 % of the run)"),
     }
     exit::OK
+}
+
+/// Samples of ω₀ for the (21) estimate, as `check` takes them.
+const OMEGA0_SAMPLES: usize = 10_000;
+
+/// The (21) warning `simulate` gives, for a sweep: the file's own when every point
+/// violates (21) as the file does, else one line naming the values that violate it.
+fn warn_gain_condition(base: &Compiled, sweep: &Sweep, cases: &[(f64, Compiled, SimulationSettings)]) {
+    let violates = |c: &Compiled, t_end: f64| {
+        let sy = &c.formation.sync;
+        sy.forward_margin(sy.sampled_inf_omega0(t_end, OMEGA0_SAMPLES)) <= 0.0
+    };
+    let bad: Vec<String> =
+        cases.iter().filter(|(_, c, s)| violates(c, s.t_end)).map(|(v, _, _)| v.to_string()).collect();
+    if !base.warnings.is_empty() && bad.len() == cases.len() {
+        print_warnings(base);
+    } else if !bad.is_empty() {
+        diagnostics::warning(format!(
+            "gain condition (21) eps_omega < inf omega0 (1 - kappa1)(1 - kappa3) is violated at {} = {}; \
+             `verify` reports claim (21) refuted there",
+            sweep.name,
+            bad.join(", ")
+        ));
+    }
 }
 
 /// Simulates one point of the sweep.

@@ -16,7 +16,10 @@ pub fn run(file: &Path, json: bool, write: Option<&Path>) -> u8 {
         Err(e) => return report_config_error(&e),
     };
     print_warnings(&compiled);
-    let outcome = match tune(&compiled) {
+    let ticker = crate::progress::Ticker::start("tune");
+    let outcome = tune(&compiled);
+    drop(ticker);
+    let outcome = match outcome {
         Ok(o) => o,
         Err(e) => {
             diagnostics::error(&e);

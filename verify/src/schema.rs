@@ -1,4 +1,5 @@
-//! The report's JSON Schema (`verify/schema/report.schema.json`) and a validator
+//! The JSON Schemas of the report (`verify/schema/report.schema.json`) and of a
+//! diagnostic (`verify/schema/diagnostic.schema.json`), and a validator
 //! of the subset of JSON Schema 2020-12 it uses. Any other keyword is an error, so
 //! the schema cannot silently ask for more than is checked.
 
@@ -6,6 +7,9 @@ use serde_json::Value;
 
 /// The schema file, as committed.
 pub const REPORT_SCHEMA: &str = include_str!("../schema/report.schema.json");
+
+/// The schema of one diagnostic of `formation --message-format json`.
+pub const DIAGNOSTIC_SCHEMA: &str = include_str!("../schema/diagnostic.schema.json");
 
 /// Keywords that only annotate.
 const ANNOTATIONS: [&str; 7] = ["$schema", "$id", "title", "description", "$comment", "examples", "default"];
@@ -21,6 +25,14 @@ pub fn validate(schema: &Value, instance: &Value) -> Vec<String> {
 /// Validates a report's JSON against [`REPORT_SCHEMA`].
 pub fn validate_report(instance: &Value) -> Vec<String> {
     match serde_json::from_str::<Value>(REPORT_SCHEMA) {
+        Ok(schema) => validate(&schema, instance),
+        Err(e) => vec![format!("the schema file is not JSON: {e}")],
+    }
+}
+
+/// Validates one diagnostic object against [`DIAGNOSTIC_SCHEMA`].
+pub fn validate_diagnostic(instance: &Value) -> Vec<String> {
+    match serde_json::from_str::<Value>(DIAGNOSTIC_SCHEMA) {
         Ok(schema) => validate(&schema, instance),
         Err(e) => vec![format!("the schema file is not JSON: {e}")],
     }
