@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Issue 6: the Fig. 4 closed loop (spec section 3 and 6, printed gains) integrated by
+"""Issue 6: the Fig. 4 closed loop (docs/theory.md section 3 and 6, printed gains) integrated by
 CVODES (BDF, Newton) through CasADi and by SciPy's solve_ivp DOP853, at rtol 1e-8,
 atol 1e-10 on the 0.01 s output grid of examples/fig4.formation, timing the
 integration alone (median of repeated calls, set-up excluded); then the whole

@@ -16,7 +16,7 @@ fn s_values() -> Vec<f64> {
     (0..BATCH).map(|k| 2.0 + 0.15 * k as f64).collect()
 }
 
-/// Fig. 4 centre ξ₀(s) = (0.1 s − 3.5, 0.5 cos(0.1 s)), orders 0..=3 (spec section 6).
+/// Fig. 4 centre ξ₀(s) = (0.1 s − 3.5, 0.5 cos(0.1 s)), orders 0..=3 (docs/theory.md section 6).
 #[inline]
 fn fig4_centre(s: f64, out: &mut [Vector2<f64>; 4]) {
     let (sn, cs) = (0.1 * s).sin_cos();

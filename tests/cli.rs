@@ -163,14 +163,18 @@ fn malformed_file_gives_positioned_diagnostic_and_exit_2() {
     assert!(!err.contains("panicked"));
 }
 
-/// One file per kind of error of dsl.md, the exit status and a phrase of the diagnostic.
+/// One file per kind of error of docs/language.md, the exit status and a phrase of the diagnostic.
 #[test]
 fn every_kind_of_input_error_is_exit_2_with_its_message() {
     let cases: &[(&str, &[&str])] = &[
         ("syntax", &["expected", ":4:"]),
         ("unknown-name", &["centre", "center", ":3:"]),
         ("arity", &["atan2", "2", ":2:"]),
-        ("duplicate-robot", &["robot `r1` is defined twice", ":3:", "defined again here"]),
+        // The header points at the redefinition (line 4), rustc's convention (issue 13).
+        (
+            "duplicate-robot",
+            &["robot `r1` is defined twice", "duplicate-robot.formation:4:7", "defined again here"],
+        ),
         ("missing-sync", &["sync"]),
         ("missing-robot", &["robot"]),
         ("out-of-range", &["kappa1 must be in [0, 1), got 1.2", ":5:"]),

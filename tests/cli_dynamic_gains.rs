@@ -1,4 +1,4 @@
-//! End-to-end tests of certificate G for the dynamic controller (spec section 8):
+//! End-to-end tests of certificate G for the dynamic controller (docs/theory.md section 8):
 //! `formation verify` and `formation tune` on `examples/etsro-limits.formation`
 //! (EtsRo robots, tau_max = 1.5 N·m per wheel, v_max = 1 m/s, ω_max = 6 rad/s).
 

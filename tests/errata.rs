@@ -1,4 +1,4 @@
-//! Each erratum of spec section 7 that applies to the kinematic toolkit, pinned by a
+//! Each erratum of docs/theory.md section 7 that applies to the kinematic toolkit, pinned by a
 //! test of our reading. (Errata 4–7 concern the dynamic model and the experiments.)
 
 use approx::assert_relative_eq;

@@ -1,5 +1,5 @@
 //! Rigorous bounds on the minimum of a function of one variable over an interval,
-//! by interval evaluation refined by bisection (branch and bound, spec section 9).
+//! by interval evaluation refined by bisection (branch and bound, docs/theory.md section 9).
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;

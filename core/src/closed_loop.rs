@@ -1,4 +1,4 @@
-//! The closed loop of the whole formation (spec section 3): the state, its vector
+//! The closed loop of the whole formation (docs/theory.md section 3): the state, its vector
 //! field, V (14) and the right-hand side of (19).
 //!
 //! State layout: `[x₁, y₁, θ₁, s₁, …, x_N, y_N, θ_N, s_N, s₀]`, length `4N + 1`.

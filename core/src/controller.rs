@@ -1,4 +1,4 @@
-//! The kinematic formation controller (12), (18) of spec section 3.
+//! The kinematic formation controller (12), (18) of docs/theory.md section 3.
 
 use crate::formation::KinematicGains;
 use crate::quantities::PathQuantities;

@@ -1,4 +1,4 @@
-//! The adaptive dynamic formation controller of spec section 4 (paper Section 5) in
+//! The adaptive dynamic formation controller of docs/theory.md section 4 (paper Section 5) in
 //! closed loop with the true dynamic model (29).
 //!
 //! State layout: per robot `[x, y, θ, s, v, ω, Θ̂₁ … Θ̂₆]` (12 entries), then `s₀`.

@@ -1,5 +1,5 @@
 //! The dynamic model (29) of a differential-drive robot in body velocities
-//! `ν = (v, ω)` (spec section 4, erratum 4: the congruence `TᵀMT`, not `B⁻¹MB`).
+//! `ν = (v, ω)` (docs/theory.md section 4, erratum 4: the congruence `TᵀMT`, not `B⁻¹MB`).
 
 use nalgebra::{Matrix2, Vector2, Vector6};
 use serde::{Deserialize, Serialize};

@@ -12,7 +12,7 @@ pub enum NumericalFailure {
         robot: String,
         /// The time of the failure.
         t: f64,
-        /// Which quantity, in the spec's words (e.g. `x_e`, `ω̄_d`, `ṡ₀`).
+        /// Which quantity, in docs/theory.md's words (e.g. `x_e`, `ω̄_d`, `ṡ₀`).
         quantity: String,
     },
     /// The step size fell below what floating point can resolve.

@@ -118,7 +118,7 @@ pub enum Method {
     Implicit,
 }
 
-/// Settings of `simulate { ... }`, with the defaults of `dsl.md`.
+/// Settings of `simulate { ... }`, with the defaults of `docs/language.md`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SimulationSettings {
     /// Final time (s); default 30.

@@ -1,4 +1,4 @@
-//! Outward-rounded interval arithmetic (spec section 9).
+//! Outward-rounded interval arithmetic (docs/theory.md section 9).
 //!
 //! An [`Interval`] is a closed set `[lo, hi]` of reals (endpoints may be infinite), or
 //! NaI, "not an interval", the result of an operation whose argument may leave the

@@ -2,7 +2,7 @@
 //!
 //! The mathematics of formation path following for unicycle robots (Ghommam,
 //! Mehrjerdi, Saad and Mnif, 2010), independent of any file format. Equation numbers
-//! refer to the project's reference, `shared/spec/formation-control.md`.
+//! refer to the project's reference, `docs/theory.md`.
 //!
 //! - [`path`]: planar paths ξ(s) with analytic derivatives, and the world-frame,
 //!   body-frame and explicit robot paths of section 1;

@@ -1,4 +1,4 @@
-//! Planar paths ξ(s) with analytic derivatives (spec section 1).
+//! Planar paths ξ(s) with analytic derivatives (docs/theory.md section 1).
 //!
 //! A [`Path`] yields ξ and its derivatives up to a requested order at one parameter
 //! value. The robot paths of section 1 are built from paths: [`WorldOffsetPath`]

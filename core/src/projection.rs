@@ -1,4 +1,4 @@
-//! The Lipschitz projection operator of Pomet and Praly (spec section 5), applied
+//! The Lipschitz projection operator of Pomet and Praly (docs/theory.md section 5), applied
 //! component-wise to the parameter estimates (erratum 7: the first case is `Ξ ≤ 0`,
 //! the second `Ξ > 0 and Ξ' π ≤ 0`).
 

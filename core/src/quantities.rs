@@ -1,4 +1,4 @@
-//! Path quantities of one robot, functions of its own parameter sᵢ (spec section 1,
+//! Path quantities of one robot, functions of its own parameter sᵢ (docs/theory.md section 1,
 //! equations (3)–(10); erratum 2: ω̄_d is the curvature form).
 
 use nalgebra::Vector2;

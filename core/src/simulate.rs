@@ -40,7 +40,7 @@ pub struct RobotSample {
     pub omega_cmd: f64,
 }
 
-/// The dynamic part of one robot's sample (spec section 4).
+/// The dynamic part of one robot's sample (docs/theory.md section 4).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct DynamicRobotSample {
     /// Right wheel torque τ_R (N m) of (34).

@@ -1,4 +1,4 @@
-//! The Newton linear algebra of the kinematic closed loop (spec section 3), in O(N)
+//! The Newton linear algebra of the kinematic closed loop (docs/theory.md section 3), in O(N)
 //! per factorisation and per solve, never forming an N×N matrix.
 //!
 //! Structure. With state `[z₁, …, z_N, s₀]`, `zᵢ = (xᵢ, yᵢ, θᵢ, sᵢ)`, robot i's rates

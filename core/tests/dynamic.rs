@@ -1,4 +1,4 @@
-//! The adaptive dynamic controller (spec section 4) against independent checks:
+//! The adaptive dynamic controller (docs/theory.md section 4) against independent checks:
 //! α̇ against a finite difference along a trajectory, ΦΘ against the model, and the
 //! Lyapunov identities of V and V₂ against central differences along the flow.
 

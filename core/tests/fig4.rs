@@ -1,4 +1,4 @@
-//! The paper's Fig. 4 scenario (spec section 6, scenario 1), built by hand in Rust with
+//! The paper's Fig. 4 scenario (docs/theory.md section 6, scenario 1), built by hand in Rust with
 //! closed-form path derivatives — independent of the language — and simulated end to end.
 
 mod common;

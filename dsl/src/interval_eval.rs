@@ -1,4 +1,4 @@
-//! Interval evaluation of compiled programs (spec section 9): [`Scalar`] for
+//! Interval evaluation of compiled programs (docs/theory.md section 9): [`Scalar`] for
 //! `formation_core::interval::Interval`, and rigorous enclosures of paths and ω₀.
 //!
 //! Constants enter as enclosures ([`crate::graph::Const`]): `pi` is

@@ -1,6 +1,6 @@
 //! # formation-dsl
 //!
-//! The `.formation` language of `shared/spec/dsl.md`: [`compile`] turns a file into
+//! The `.formation` language of `docs/language.md`: [`compile`] turns a file into
 //! a [`formation_core::Formation`] whose robot paths are compiled expression
 //! programs with symbolic derivatives.
 //!
@@ -12,7 +12,7 @@
 //! constants entering as enclosures), [`print`] (readable infix) and [`errors`]
 //! (one diagnostic type for syntax and semantic errors, rendered by miette).
 //!
-//! Defaults where the file says nothing (dsl.md): `gamma = 1`, `kappa1 = kappa2 =
+//! Defaults where the file says nothing (docs/language.md): `gamma = 1`, `kappa1 = kappa2 =
 //! kappa3 = 0`, `weights = identity`, `s_start = 0` (and each robot's `s` defaults
 //! to `s_start`), `simulate { t_end = 30; output_step = 0.01; rtol = 1e-8; atol =
 //! 1e-10; method = auto }`, `verify { samples = 10000; seed = 0 }`, `s_range` from

@@ -1263,7 +1263,7 @@ impl Resolver {
                 if frame == "world" {
                     Some((g.add(x0, lx), g.add(y0, ly)))
                 } else {
-                    // R(θ₀) l = (x₀' lx − y₀' ly, y₀' lx + x₀' ly) / |ξ₀'| (spec section 1)
+                    // R(θ₀) l = (x₀' lx − y₀' ly, y₀' lx + x₀' ly) / |ξ₀'| (docs/theory.md section 1)
                     let dx = g.derivative(x0, Var::S);
                     let dy = g.derivative(y0, Var::S);
                     let dx2 = g.powi(dx, 2);

@@ -63,7 +63,7 @@ impl Scalar for f64 {
     }
     #[inline]
     fn powf(self, y: Self) -> Self {
-        // A non-integer exponent needs a positive base (dsl.md); f64::powf would
+        // A non-integer exponent needs a positive base (docs/language.md); f64::powf would
         // give finite values for some negative bases, so be explicit.
         if self < 0.0 {
             f64::NAN

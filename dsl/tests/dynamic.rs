@@ -16,7 +16,7 @@ fn example(name: &str) -> formation_dsl::Compiled {
     formation_dsl::compile(&path, &src).unwrap_or_else(|d| panic!("{}", d.render_plain()))
 }
 
-/// Table 1 with d11 = d22 = 0.05 (spec section 4).
+/// Table 1 with d11 = d22 = 0.05 (docs/theory.md section 4).
 fn etsro_nominal() -> Vector6<f64> {
     Vector6::new(0.046, 9.86, 0.09052, 62.5, 0.0, 0.625)
 }
@@ -71,7 +71,7 @@ fn etsro_experiment2_compiles_to_the_expected_dynamics() {
 
 #[test]
 fn the_dynamic_controller_gets_third_path_derivatives() {
-    // ω̄_d' in α̇ needs ξ''' (spec section 4), also through a body-frame offset.
+    // ω̄_d' in α̇ needs ξ''' (docs/theory.md section 4), also through a body-frame offset.
     let c = ok(include_str!("dynamic.formation"));
     for robot in &c.formation.robots {
         assert!(robot.path.max_order() >= 3, "{}", robot.name);

@@ -1,4 +1,4 @@
-//! The syntax of dsl.md: the Fig. 4 file verbatim, the examples, precedence,
+//! The syntax of docs/language.md: the Fig. 4 file verbatim, the examples, precedence,
 //! newline rules and comments.
 
 mod common;

@@ -110,7 +110,7 @@ pub fn run(file: &Path, out: Option<&Path>, format: Format, overrides: Simulatio
 }
 
 /// The plant the file asks for: saturation when robots have limits, sampled-data
-/// control when `simulate { sample_period }` is set (spec: `verify` never uses these).
+/// control when `simulate { sample_period }` is set (`verify` never uses these).
 pub fn plant_options(c: &Compiled) -> PlantOptions {
     let saturate = c.formation.robots.iter().any(|r| {
         let l = r.limits;

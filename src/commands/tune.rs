@@ -1,4 +1,4 @@
-//! `formation tune FILE [--json] [--write PATH]`: certificates G and U of spec
+//! `formation tune FILE [--json] [--write PATH]`: certificates G and U of docs/theory.md
 //! section 8 choose the gains (on a dynamic file: K1 from the LP of G, with k1, k2,
 //! ε_ω kept); the fragment (or JSON) goes to standard output.
 

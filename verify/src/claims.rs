@@ -18,7 +18,7 @@ pub struct ClaimInfo {
     pub id: &'static str,
     /// One-line statement.
     pub statement: &'static str,
-    /// Equation or assumption number in the spec.
+    /// Equation or assumption number in docs/theory.md.
     pub equation: &'static str,
     /// `toolkit` (decides the exit status) or `paper` (quoted, never does).
     pub origin: Origin,
@@ -41,7 +41,7 @@ const fn dynamic(
 
 /// The claims, in report order: the kinematic ones of issue 3, then the dynamic
 /// ones of issue 4 (model, projection, Lyapunov decrease, the paper's (37)), then the
-/// certificates of issue 8 (spec section 8).
+/// certificates of issue 8 (docs/theory.md section 8).
 pub const CLAIMS: [ClaimInfo; 17] = [
     toolkit(
         "assumption1.regular",

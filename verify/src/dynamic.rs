@@ -24,7 +24,7 @@ use crate::sampling::{run_batches, salt, Xoshiro256};
 /// Half-widths of the box of `ν_e = ν − α` drawn around the virtual control: 1 m/s, 2 rad/s.
 pub const NU_E_BOX: [f64; 2] = [1.0, 2.0];
 
-/// Names of the entries of Θ (spec section 4), for reports.
+/// Names of the entries of Θ (docs/theory.md section 4), for reports.
 pub const PARAMETER_NAMES: [&str; 6] = ["m_c a", "M̄11", "M̄22", "D̄11", "D̄12", "D̄22"];
 
 /// One robot's dynamic part of a case.
@@ -58,7 +58,7 @@ pub struct DynamicDomain {
     /// Per robot, the shrink target of Θ̂: the true Θ (clamped into the set).
     pub targets: Vec<[f64; 6]>,
     /// Draw every sᵢ equal to s₀ and keep them so when shrinking (the family of
-    /// states of spec erratum 5).
+    /// states of docs/theory.md erratum 5).
     pub pin_s: bool,
 }
 

@@ -1,5 +1,5 @@
 //! Claims `eq37.printed` and `eq37.intended`: the paper's Eq. (37)–(38), origin
-//! `paper` (spec erratum 5). As printed, `V̇₂ ≤ δV₂ + ρ` is true but vacuous; as
+//! `paper` (docs/theory.md erratum 5). As printed, `V̇₂ ≤ δV₂ + ρ` is true but vacuous; as
 //! intended, `V̇₂ ≤ −δV₂ + ρ` is false, and the search below finds a state where it
 //! fails, then shows (38) failing along the trajectory from there.
 //!
@@ -95,7 +95,7 @@ pub(crate) fn run_printed(_cx: &Context<'_>, data: &DynData<'_>) -> Outcome {
     if nonneg && d > 0.0 && r >= 0.0 {
         out.summary = format!("true but vacuous: V̇₂ ≤ 0 ≤ δV₂ + ρ (δ = {d:.4}, ρ = {r:.4e})");
         out.warnings.push(
-            "as printed, (37) V̇₂ ≤ δV₂ + ρ is true but vacuous: V̇₂ ≤ 0 ≤ δV₂ + ρ, so it gives no decay rate and (38) does not follow from it; the intended sign is eq37.intended (spec erratum 5)"
+            "as printed, (37) V̇₂ ≤ δV₂ + ρ is true but vacuous: V̇₂ ≤ 0 ≤ δV₂ + ρ, so it gives no decay rate and (38) does not follow from it; the intended sign is eq37.intended (docs/theory.md erratum 5)"
                 .into(),
         );
     } else {
@@ -259,7 +259,7 @@ fn search(
     let mut ev = json!({
         "family": family,
         "description": if pin_s {
-            "every sᵢ = s₀ (the family of spec erratum 5: V̇₂ does not dominate y_e²)"
+            "every sᵢ = s₀ (the family of docs/theory.md erratum 5: V̇₂ does not dominate y_e²)"
         } else {
             "sᵢ free in s_range (V̇₂ does not dominate (sᵢ − s₀)² either)"
         },
@@ -319,7 +319,7 @@ pub(crate) fn run_intended(cx: &Context<'_>, data: &DynData<'_>, id: &str) -> Ou
         traj["first_violation_after"].as_f64().map_or(String::new(), |t| format!(" after {t:.3} s"))
     );
     out.reason = Some(format!(
-        "the intended (37) V̇₂ ≤ −δV₂ + ρ (δ = {d:.4}, ρ = {r:.4e}) fails: V̇₂ does not dominate y_e² or (sᵢ − s₀)², so at a state with large V₂ and little dissipation V̇₂ ≈ 0 > −δV₂ + ρ (spec erratum 5); the exponential bound (38)–(39) does not follow"
+        "the intended (37) V̇₂ ≤ −δV₂ + ρ (δ = {d:.4}, ρ = {r:.4e}) fails: V̇₂ does not dominate y_e² or (sᵢ − s₀)², so at a state with large V₂ and little dissipation V̇₂ ≈ 0 > −δV₂ + ρ (docs/theory.md erratum 5); the exponential bound (38)–(39) does not follow"
     ));
     if !traj["violated"].as_bool().unwrap_or(false) {
         out.warnings

@@ -1,6 +1,6 @@
 //! Formations built by hand in Rust with closed-form paths and interval enclosures,
-//! independent of the language: the paper's Fig. 4 and Fig. 5 scenarios (spec
-//! section 6), a cusp `(s³, s²)`, and an EtsRo dynamic formation (spec sections 4–6).
+//! independent of the language: the paper's Fig. 4 and Fig. 5 scenarios (docs/theory.md
+//! section 6), a cusp `(s³, s²)`, and an EtsRo dynamic formation (docs/theory.md sections 4–6).
 //! For tests, benchmarks and examples.
 
 use std::sync::Arc;
@@ -175,7 +175,7 @@ pub fn fig4_paths() -> [TrigPath; 3] {
     })
 }
 
-/// The Fig. 5 paths (our reading, spec section 6): `(0.1 s − 3.5, 0)` and
+/// The Fig. 5 paths (our reading, docs/theory.md section 6): `(0.1 s − 3.5, 0)` and
 /// `(0.1 s − 3.5, ∓(1 + 0.5 sin(0.1 s)))`.
 pub fn fig5_paths() -> [TrigPath; 3] {
     [0.0, -1.0, 1.0].map(|sign| TrigPath {

@@ -1,6 +1,6 @@
 //! Claim-by-claim verification of a formation against the theory of Ghommam et al.
 //! (2010), as `formation verify` reports it (issue 3; equations refer to
-//! `shared/spec/formation-control.md`).
+//! `docs/theory.md`).
 //!
 //! [`verify`] checks seventeen claims on a [`Problem`], each with a fixed id; the last
 //! eight (issue 4) apply to a dynamic controller ([`Problem::dynamics`]) and are
@@ -166,7 +166,7 @@ pub(crate) fn context<'a>(
     let s_range = match settings.s_range {
         Some(r) => r,
         None => {
-            // dsl.md: from the smallest start parameter to the largest plus (sup ω₀ + ε_ω) t_end.
+            // docs/language.md: from the smallest start parameter to the largest plus (sup ω₀ + ε_ω) t_end.
             let reach = (margin.sup_omega0 + problem.formation.sync.eps_omega) * t_end;
             if !reach.is_finite() {
                 return Err(VerifyError::Numerical {

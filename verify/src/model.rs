@@ -3,7 +3,7 @@
 //! symmetric positive semidefinite, B̄ invertible — for each robot's true model, by
 //! exact comparisons and interval arithmetic. The evidence also records that the
 //! body model is the congruence `TᵀMT, TᵀCT, TᵀDT, B̄ = Tᵀ` of the wheel-level model
-//! (spec erratum 4), and the model warns when two robots start at the same pose
+//! (docs/theory.md erratum 4), and the model warns when two robots start at the same pose
 //! (erratum 6).
 
 use nalgebra::{Matrix2, Matrix6};
@@ -152,7 +152,7 @@ pub(crate) fn run(cx: &Context<'_>, data: &DynData<'_>) -> Outcome {
         });
         if !matches {
             warnings.push(format!(
-                "`{}`: the body model differs from the congruence TᵀMT, TᵀCT, TᵀDT of its wheel parameters by {worst:.2e} (relative; spec erratum 4)",
+                "`{}`: the body model differs from the congruence TᵀMT, TᵀCT, TᵀDT of its wheel parameters by {worst:.2e} (relative; docs/theory.md erratum 4)",
                 robot.name
             ));
         }
@@ -193,7 +193,7 @@ pub(crate) fn run(cx: &Context<'_>, data: &DynData<'_>) -> Outcome {
             if d <= cx.tol.coincidence {
                 same_pose.push(json!([f.robots[i].name, f.robots[j].name]));
                 warnings.push(format!(
-                    "robots `{}` and `{}` start at the same pose ({}, {}, {}), as the paper's printed experiment did (spec erratum 6); see formation.sanity",
+                    "robots `{}` and `{}` start at the same pose ({}, {}, {}), as the paper's printed experiment did (docs/theory.md erratum 6); see formation.sanity",
                     f.robots[i].name, f.robots[j].name, a.x, a.y, a.theta
                 ));
             }

@@ -11,7 +11,7 @@ use formation_core::projection::ProjectionBounds;
 use formation_core::{Formation, NumericalFailure, SimulationSettings};
 use nalgebra::Vector2;
 
-/// Encloses a robot path and its s-derivatives over an interval of s (spec section 9).
+/// Encloses a robot path and its s-derivatives over an interval of s (docs/theory.md section 9).
 pub trait IntervalPath: Send + Sync + Debug {
     /// Writes enclosures of `(x⁽ᵏ⁾, y⁽ᵏ⁾)` over every s in `s` into `out[k]`,
     /// `k = 0 .. out.len()` (at most 3 entries are asked for).
@@ -80,7 +80,7 @@ impl VectorField for ImplementedField {
     }
 }
 
-/// The dynamic closed-loop vector field (spec section 4) that the dynamic claims
+/// The dynamic closed-loop vector field (docs/theory.md section 4) that the dynamic claims
 /// `eq19.lyapunov`, `eq36.v2_decrease` and `eq37.*` test. Pluggable like [`VectorField`].
 pub trait DynamicVectorField: Send + Sync + Debug {
     /// Writes `dy/dt` at `(t, y)` into `dy` (state layout of `dynamic_loop`: 12 entries
@@ -110,7 +110,7 @@ impl DynamicVectorField for ImplementedDynamicField {
     }
 }
 
-/// The scalar projection operator of spec section 5 that the claims `projection.a`
+/// The scalar projection operator of docs/theory.md section 5 that the claims `projection.a`
 /// … `projection.d` test. Pluggable so that a test can plant a wrong variant.
 pub trait ProjectionOperator: Send + Sync + Debug {
     /// `proj(π, µ̂)` for one parameter with the given bounds.
@@ -127,7 +127,7 @@ impl ProjectionOperator for ImplementedProjection {
     }
 }
 
-/// The file's `verify { ... }` block, with the defaults of `dsl.md` (the language's own type).
+/// The file's `verify { ... }` block, with the defaults of `docs/language.md` (the language's own type).
 pub use formation_dsl::VerifySettings;
 
 /// A formation problem as `verify` sees it.

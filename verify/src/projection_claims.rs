@@ -1,5 +1,5 @@
 //! Claims `projection.a` … `projection.d`: properties (a)–(d) of the projection
-//! operator of spec section 5, for every adapted parameter of every robot with the
+//! operator of docs/theory.md section 5, for every adapted parameter of every robot with the
 //! file's bounds (centre c, radius µ_M, layer k), against the operator under test
 //! ([`crate::problem::ProjectionOperator`]).
 //!
@@ -679,7 +679,7 @@ pub(crate) fn run_a(cx: &Context<'_>, data: &DynData<'_>) -> Outcome {
             ce["parameter"].as_str().unwrap_or("?")
         );
         out.reason = Some(
-            "with a non-diagonal adaptation gain Γ, property (a) is not guaranteed (spec section 5): Γ mixes other components into one that sits on its boundary; the search found the boundary point and π below, where the estimate leaves its projection set"
+            "with a non-diagonal adaptation gain Γ, property (a) is not guaranteed (docs/theory.md section 5): Γ mixes other components into one that sits on its boundary; the search found the boundary point and π below, where the estimate leaves its projection set"
                 .into(),
         );
         out.counterexample = Some(ce);

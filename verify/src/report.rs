@@ -55,7 +55,7 @@ pub struct ClaimResult {
     pub id: String,
     /// One-line statement with its equation number.
     pub statement: String,
-    /// The spec's equation or assumption number, e.g. `(19)`.
+    /// The equation or assumption number of docs/theory.md, e.g. `(19)`.
     pub equation: String,
     /// `toolkit` or `paper`.
     pub origin: Origin,

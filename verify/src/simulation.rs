@@ -155,7 +155,7 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
             .collect();
         if !large.is_empty() {
             out.warnings.push(format!(
-                "robot `{}` still has {} at t = {}: Theorem 2 is asymptotic, so errors may remain at t_end (slow lateral decay: spec erratum 8)",
+                "robot `{}` still has {} at t = {}: Theorem 2 is asymptotic, so errors may remain at t_end (slow lateral decay: docs/theory.md erratum 8)",
                 robot.name,
                 large.join(", "),
                 settings.t_end

@@ -1,5 +1,5 @@
-//! The certificates of issue 8 (spec section 8) on real `.formation` files: B and U
-//! proved on the Fig. 4 files with the spec's rates, G against limits (feasible and
+//! The certificates of issue 8 (docs/theory.md section 8) on real `.formation` files: B and U
+//! proved on the Fig. 4 files with docs/theory.md's rates, G against limits (feasible and
 //! infeasible, explained), and `tune` giving gains that a simulation confirms.
 
 use std::path::PathBuf;
@@ -56,7 +56,7 @@ fn fig4_bounds_and_rates_match_the_spec() {
         let u = claim(&r, "cert.local_rate");
         assert_eq!(u.status, Status::Proved, "{}", r.render_human());
         let alpha = u.evidence["alpha"].as_f64().unwrap();
-        // SDD a little less than the exact SDP (the spec's values are rounded, and its
+        // SDD a little less than the exact SDP (docs/theory.md's values are rounded, and its
         // box uses v̄ ≤ 0.112 where ours is the certified 0.1118), and never above the
         // eigenvalue bound, which caps the exact value.
         assert!(alpha <= want * 1.01 && alpha > want * 0.9, "{file}: α = {alpha}");

@@ -1,4 +1,4 @@
-//! Certificate G for the dynamic controller (spec section 8, issue 8) on
+//! Certificate G for the dynamic controller (docs/theory.md section 8, issue 8) on
 //! `examples/etsro-limits.formation` (EtsRo robots, tau_max = 1.5 N·m per wheel,
 //! v_max = 1 m/s, ω_max = 6 rad/s): proved for the file's K1, the K1 chosen by
 //! `tune` keeps the commanded torques of an unsaturated run inside tau_max at every

@@ -1,4 +1,4 @@
-//! Certificate B (spec section 8, "bounds along the run"): V (14) — V₂ (33) for a
+//! Certificate B (docs/theory.md section 8, "bounds along the run"): V (14) — V₂ (33) for a
 //! dynamic controller — never increases, so every state stays in `{V ≤ c}` with
 //! `c = V(t₀)` (maximised over the start boxes): per robot `|x_e|, |y_e| ≤ sqrt(2c)`,
 //! `|θ_e| ≤ min(π, sqrt(2c))`, `|sᵢ − s₀| ≤ sqrt(2c/γᵢ)`; dynamic: `ν_eᵀM̄ν_e ≤ 2c₂`,

@@ -1,4 +1,4 @@
-//! The rigorous positive-definiteness test of spec section 8: a matrix given by
+//! The rigorous positive-definiteness test of docs/theory.md section 8: a matrix given by
 //! interval entries is positive definite if the floating-point Cholesky factorisation
 //! of `mid − (r + δ) I` runs to completion, where `r` bounds the spectral norm of the
 //! radius matrix and `δ` covers the rounding errors of the factorisation.
@@ -13,7 +13,7 @@ const U: f64 = f64::EPSILON / 2.0;
 /// Why it is rigorous: a Cholesky factorisation of `A` that completes in floating
 /// point gives `A + ΔA = RᵀR` with `‖ΔA‖₂ ≤ γ_{n+1} tr A`, `γ_k = ku/(1 − ku)`
 /// (Rump, BIT 2006), so `λmin(A) ≥ −γ_{n+1} tr A ≥ −δ` with
-/// `δ = γ_{n+1} n max Aᵢᵢ` — at least the spec's `(n+1)u max Mᵢᵢ/(1 − (n+1)u)`.
+/// `δ = γ_{n+1} n max Aᵢᵢ` — at least docs/theory.md's `(n+1)u max Mᵢᵢ/(1 − (n+1)u)`.
 /// Factoring `A = mid − (r + δ) I` shows `λmin(mid) > r`, and every member differs
 /// from `mid` by a symmetric matrix of norm ≤ r (row sums of the radii).
 pub(crate) fn is_positive_definite(m: &[Vec<Interval>]) -> bool {

@@ -1,4 +1,4 @@
-//! Certificate G (spec section 8, kinematic): gains (k1ᵢ, k2ᵢ, ε_ω) inside the
+//! Certificate G (docs/theory.md section 8, kinematic): gains (k1ᵢ, k2ᵢ, ε_ω) inside the
 //! `tune` boxes satisfying (21) with margin and the input bounds along the run
 //! (t ≤ T*, given B with `r = sqrt(2c)`):
 //! `k1ᵢ r + V̄ᵢW̄ ≤ v_max` (12) and `r ‖(k2ᵢ, V̄ᵢW̄)‖₂ + Ω̄ᵢW̄ ≤ ω_max` (18), an SOC.
@@ -16,7 +16,7 @@ use crate::claims::{Context, Outcome};
 use crate::gain::finite;
 use crate::report::Status;
 
-/// dsl.md defaults of `tune { }`.
+/// docs/language.md defaults of `tune { }`.
 pub(crate) const K_BOX: (f64, f64) = (0.01, 100.0);
 /// Lower end of the ε_ω box (the upper is the (21) limit).
 pub(crate) const EPS_LO: f64 = 0.001;

@@ -1,4 +1,4 @@
-//! Certificate U (spec section 8): the local exponential rate α and the ultimate
+//! Certificate U (docs/theory.md section 8): the local exponential rate α and the ultimate
 //! bound of the linearised per-robot error dynamics `ż = A(p) z + E d`,
 //! `z = (x_e, y_e, θ_e, σ)`, by the polytopic Lyapunov LMI
 //! `AⱼᵀP + PAⱼ + 2αP ⪯ 0` at every vertex of the q-box, `P ⪰ I`. PSD constraints are

@@ -1,4 +1,4 @@
-//! The certificates of spec section 8 (issue 8), computed with Clarabel and then
+//! The certificates of docs/theory.md section 8 (issue 8), computed with Clarabel and then
 //! re-checked independently of the solver: `cert.bounds` (B, bounds along the run),
 //! `cert.gains` (G, gain feasibility under actuator limits) and `cert.local_rate`
 //! (U, local exponential rate and ultimate bound); for a dynamic controller G is the
@@ -23,7 +23,7 @@ use crate::bounds::{maximise, minimise, Budget};
 use crate::claims::Context;
 use crate::problem::{IntervalPath, Problem};
 
-/// Boxes per branch and bound of a path bound (spec section 9).
+/// Boxes per branch and bound of a path bound (docs/theory.md section 9).
 const PATH_BOXES: u64 = 3_000;
 
 /// Certified ranges of one robot's path quantities over s_range: `(lower, upper)`.

@@ -1,7 +1,7 @@
 //! A small builder for Clarabel problems `min ½xᵀPx + qᵀx` s.t. `e(x) ∈ K`, with every
 //! conic row written as an affine expression `e(x) = d + Σ cⱼ xⱼ` (Clarabel's
 //! `s = b − Ax` with `b = d`, `A = −c`), and a solve that turns a panic inside the
-//! solver into an error (spec section 8: a panic must become `inconclusive`).
+//! solver into an error (docs/theory.md section 8: a panic must become `inconclusive`).
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
@@ -215,7 +215,7 @@ pub(crate) type AffineMatrix = Vec<Vec<Affine>>;
 
 /// Constrains `Lᵀ M L` to be scaled diagonally dominant (a sum of 2×2 PSD blocks
 /// on index pairs, each an exact SOC), an inner approximation of `M ⪰ 0` for any
-/// invertible basis L (spec section 8). `l = None`: the identity.
+/// invertible basis L (docs/theory.md section 8). `l = None`: the identity.
 pub(crate) fn constrain_sdd(socp: &mut Socp, m: &AffineMatrix, l: Option<&[Vec<f64>]>) {
     let n = m.len();
     // T = Lᵀ M L, entry by entry.

@@ -1,4 +1,4 @@
-//! Certificate G for the dynamic controller (spec section 8, issue 8): with k1, k2,
+//! Certificate G for the dynamic controller (docs/theory.md section 8, issue 8): with k1, k2,
 //! ε_ω fixed, the gains K1 = diag(K1_v, K1_ω) that keep the wheel torques of (34)
 //! within `tau_max` along the run (t ≤ min(T*, t_end)), as an LP solved by Clarabel
 //! and re-checked against its closed form in interval arithmetic.
@@ -39,7 +39,7 @@ use crate::claims::{Context, Outcome};
 use crate::gain::finite;
 use crate::report::Status;
 
-/// The K1 box: dsl.md's `tune` has none, so its default gain box (0.01, 100).
+/// The K1 box: docs/language.md's `tune` has none, so its default gain box (0.01, 100).
 pub(crate) const K1_BOX: (f64, f64) = K_BOX;
 /// Pieces of s_range for the path enclosures.
 const S_PIECES: usize = 512;

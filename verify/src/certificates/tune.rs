@@ -1,4 +1,4 @@
-//! `formation tune` (issue 8): search the G-feasible gains (spec section 8) for the
+//! `formation tune` (issue 8): search the G-feasible gains (docs/theory.md section 8) for the
 //! largest certified local rate α of U — not the paper's `min(k1, k2, ε_ω)`
 //! (erratum 8). α is flat over large regions (capped by the slowest mode), so among
 //! gains within 5 % of the best α the ones nearest the file's own are chosen. The
@@ -94,7 +94,7 @@ pub struct TunedGains {
     pub boxes: [(f64, f64); 3],
 }
 
-/// K1 chosen by `tune` on a dynamic file (certificate G's LP, spec section 8).
+/// K1 chosen by `tune` on a dynamic file (certificate G's LP, docs/theory.md section 8).
 #[derive(Clone, Debug, PartialEq)]
 pub struct TunedK1 {
     /// The chosen diag(K1), the same for every robot: the smallest of the robots'
@@ -187,7 +187,7 @@ impl TuneOutcome {
             TuneOutcome::Found(g) => {
                 let mut s = String::new();
                 s += &format!(
-                    "// formation tune: certified local rate α = {:.6} (U, spec section 8; local, linearisation)\n",
+                    "// formation tune: certified local rate α = {:.6} (U, docs/theory.md section 8; local, linearisation)\n",
                     g.alpha
                 );
                 if let Some(a) = g.alpha_file {
@@ -219,7 +219,7 @@ impl TuneOutcome {
                 s
             }
             TuneOutcome::Dynamic(g) => {
-                let mut s = "// formation tune (dynamic controller): K1 from the LP of certificate G (spec section 8)\n".to_string();
+                let mut s = "// formation tune (dynamic controller): K1 from the LP of certificate G (docs/theory.md section 8)\n".to_string();
                 match &g.tuned {
                     Some(t) => {
                         s += &format!(
