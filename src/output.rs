@@ -595,3 +595,73 @@ impl<'a> Summary<'a> {
         s
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use formation_core::simulate::RobotSample;
+
+    /// Accepts `budget` bytes, then fails every write with `kind`.
+    struct Failing {
+        budget: usize,
+        kind: io::ErrorKind,
+    }
+
+    impl Write for Failing {
+        fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+            if self.budget == 0 {
+                return Err(io::Error::from(self.kind));
+            }
+            let n = buf.len().min(self.budget);
+            self.budget -= n;
+            Ok(n)
+        }
+        fn flush(&mut self) -> io::Result<()> {
+            Ok(())
+        }
+    }
+
+    fn sample(k: usize) -> Sample {
+        Sample { t: k as f64 * 0.01, robots: vec![RobotSample::default(); 2], ..Sample::default() }
+    }
+
+    #[test]
+    fn a_failed_write_ends_finish_at_once_with_the_error() {
+        // Issue 13: after write_all failed on a block taken from a formatter, finish
+        // waited for that block forever. Run it on a thread with a deadline.
+        for budget in [0, 1, 5_000, 40_000] {
+            let (tx, rx) = mpsc::channel();
+            std::thread::spawn(move || {
+                let mut w = Failing { budget, kind: io::ErrorKind::BrokenPipe };
+                let mut rows = CsvRows::new(Columns::default());
+                let mut first_error = None;
+                for k in 0..20_000 {
+                    if let Err(e) = rows.push(&mut w, &sample(k)) {
+                        first_error = Some(e.kind());
+                        break;
+                    }
+                }
+                let finished = rows.finish(&mut w).map_err(|e| e.kind());
+                let _ = tx.send((first_error, finished));
+            });
+            let (first, finished) =
+                rx.recv_timeout(std::time::Duration::from_secs(10)).expect("CsvRows::finish hung");
+            assert_eq!(first, Some(io::ErrorKind::BrokenPipe), "budget {budget}");
+            assert!(finished.is_err(), "budget {budget}: finish reports the failure");
+        }
+    }
+
+    #[test]
+    fn without_failures_every_row_is_written_in_order() {
+        let mut out = Vec::new();
+        let mut rows = CsvRows::new(Columns::default());
+        for k in 0..1000 {
+            rows.push(&mut out, &sample(k)).unwrap();
+        }
+        rows.finish(&mut out).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        let times: Vec<f64> = text.lines().map(|l| l.split(',').next().unwrap().parse().unwrap()).collect();
+        assert_eq!(times.len(), 1000);
+        assert!(times.windows(2).all(|w| w[0] < w[1]));
+    }
+}
