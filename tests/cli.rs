@@ -163,7 +163,7 @@ fn malformed_file_gives_positioned_diagnostic_and_exit_2() {
     assert!(!err.contains("panicked"));
 }
 
-/// One file per kind of error of dsl.md, the exit status and a phrase of the diagnostic.
+/// One file per kind of error of docs/language.md, the exit status and a phrase of the diagnostic.
 #[test]
 fn every_kind_of_input_error_is_exit_2_with_its_message() {
     let cases: &[(&str, &[&str])] = &[
@@ -172,7 +172,11 @@ fn every_kind_of_input_error_is_exit_2_with_its_message() {
         ("arity", &["atan2", "2", ":2:"]),
         ("omega0-dip", &["omega0(t) must be positive on [0, t_end], but omega0(50.00", ":7:"]),
         ("start-outside-box", &["starts outside its start_box: y = 3 is not in [1.5, 2.5]", ":4:"]),
-        ("duplicate-robot", &["robot `r1` is defined twice", ":3:", "defined again here"]),
+        // The header points at the redefinition (line 4), rustc's convention (issue 13).
+        (
+            "duplicate-robot",
+            &["robot `r1` is defined twice", "duplicate-robot.formation:4:7", "defined again here"],
+        ),
         ("missing-sync", &["sync"]),
         ("missing-robot", &["robot"]),
         ("out-of-range", &["kappa1 must be in [0, 1), got 1.2", ":5:"]),

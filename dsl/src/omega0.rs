@@ -1,5 +1,5 @@
 //! Rigorous bounds on ω₀(t) over `[0, t_end]`: inf and sup by branch and bound on the
-//! interval evaluation of its instruction list (spec section 9), and whether ω₀ is
+//! interval evaluation of its instruction list (docs/theory.md section 9), and whether ω₀ is
 //! positive there. The language refuses a file with a re-checked witness of
 //! `ω₀(t) ≤ 0`, warns when the budget cannot decide, and `verify` treats every claim
 //! that needs forward motion as inconclusive then (issue 12).

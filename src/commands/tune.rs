@@ -1,4 +1,4 @@
-//! `formation tune FILE [--json] [--write PATH]`: certificates G and U of spec
+//! `formation tune FILE [--json] [--write PATH]`: certificates G and U of docs/theory.md
 //! section 8 choose the gains (on a dynamic file: K1 from the LP of G, with k1, k2,
 //! ε_ω kept); the fragment (or JSON) goes to standard output.
 
@@ -16,7 +16,10 @@ pub fn run(file: &Path, json: bool, write: Option<&Path>) -> u8 {
         Err(e) => return report_config_error(&e),
     };
     print_warnings(&compiled);
-    let outcome = match tune(&compiled) {
+    let ticker = crate::progress::Ticker::start("tune");
+    let outcome = tune(&compiled);
+    drop(ticker);
+    let outcome = match outcome {
         Ok(o) => o,
         Err(e) => {
             diagnostics::error(&e);

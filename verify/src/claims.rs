@@ -18,7 +18,7 @@ pub struct ClaimInfo {
     pub id: &'static str,
     /// One-line statement.
     pub statement: &'static str,
-    /// Equation or assumption number in the spec.
+    /// Equation or assumption number in docs/theory.md.
     pub equation: &'static str,
     /// `toolkit` (decides the exit status) or `paper` (quoted, never does).
     pub origin: Origin,
@@ -56,8 +56,8 @@ const fn dynamic(
 /// The premises of `info` for a kinematic (`dynamic = false`) or dynamic file: its
 /// [`ClaimInfo::depends_on`], and for a dynamic controller also `projection.a` for the
 /// certificates, whose level c₂ = V₂(t₀) bounds Θ̃ only while Θ̂ stays in its
-/// projection box. The identities (19) and (36), proved once for every file by the
-/// spec and guarded by the implementation's tests, are never premises.
+/// projection box. The identities (19) and (36), proved once for every file in
+/// docs/theory.md and guarded by the implementation's tests, are never premises.
 pub fn premises(info: &ClaimInfo, dynamic: bool) -> Vec<&'static str> {
     let mut out = info.depends_on.to_vec();
     if dynamic && info.id.starts_with("cert.") {
@@ -68,7 +68,7 @@ pub fn premises(info: &ClaimInfo, dynamic: bool) -> Vec<&'static str> {
 
 /// The claims, in report order: the kinematic ones of issue 3, then the dynamic
 /// ones of issue 4 (model, projection, Lyapunov decrease, the paper's (37)), then the
-/// certificates of issue 8 (spec section 8).
+/// certificates of issue 8 (docs/theory.md section 8).
 pub const CLAIMS: [ClaimInfo; 18] = [
     toolkit(
         "assumption1.regular",

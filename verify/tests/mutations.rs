@@ -20,7 +20,7 @@ use nalgebra::Vector2;
 /// A planted defect of the kinematic loop (fig. 4, ε_ω = 0.12, (21) limit 1.25).
 #[derive(Clone, Copy, Debug)]
 enum Kinematic {
-    /// No defect: the spec's loop written out here (must agree with the implemented one).
+    /// No defect: the paper's loop (docs/theory.md) written out here (must agree with the implemented one).
     Exact,
     /// (12) with `+k1 x_e`.
     SignK1,
@@ -233,7 +233,7 @@ fn mutants() -> Vec<Mutant> {
 const SAMPLES: u64 = 1500;
 
 /// Every mutant is refuted by every claim listed for it; the unmutated problems
-/// (implemented loop, and the spec's loop written out here) pass those claims.
+/// (implemented loop, and the paper's loop written out here) pass those claims.
 #[test]
 fn every_planted_defect_is_refuted_by_the_claims_that_should_catch_it() {
     let mut table = Vec::new();

@@ -1,4 +1,4 @@
-//! Certificate B (spec section 8, "bounds along the run"), as two claims with their
+//! Certificate B (docs/theory.md section 8, "bounds along the run"), as two claims with their
 //! own premises (issue 12):
 //!
 //! - `cert.bounds`: V (14) — V₂ (33) for a dynamic controller — never increases, so

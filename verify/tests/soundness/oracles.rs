@@ -517,7 +517,7 @@ pub fn trajectories(
     }
 }
 
-/// A(p) of the local linearisation, written here from its definition (spec section 8 U
+/// A(p) of the local linearisation, written here from its definition (docs/theory.md section 8 U
 /// in our own words: the linear part of the error dynamics at zero error).
 pub fn a_matrix(k1: f64, k2: f64, g: f64, e: f64, v: f64, w: f64, pw: f64) -> Matrix4<f64> {
     Matrix4::new(
