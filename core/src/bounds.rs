@@ -5,6 +5,7 @@ use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
 use crate::interval::Interval;
+use crate::smoothness::Smoothness;
 
 /// The minimum of f over a range, bracketed.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -130,14 +131,17 @@ pub fn minimise(lo: f64, hi: f64, f: impl Fn(Interval) -> Interval, budget: Budg
 /// The mean-value (centred) form intersected with the natural enclosure:
 /// `f(S) ⊆ f(m) + f'(S)(S − m)`, which shrinks quadratically with the width of S
 /// and so defeats the dependency problem (e.g. `ξᵢ(s) − ξⱼ(s)` for parallel paths).
-/// `f_df(S)` returns the natural enclosures of f and f' over S.
-pub fn centred(s: Interval, f_df: impl Fn(Interval) -> (Interval, Interval)) -> Interval {
-    let (natural, df) = f_df(s);
-    if s.lo() == s.hi() {
+/// `f_df(S)` returns the natural enclosures of f and of the formula of f' over S,
+/// and whether f is smooth on S. The mean-value theorem needs f to be C¹ on S, so
+/// where `f_df` reports [`Smoothness::NotSmooth`] (e.g. `atan2` across its branch
+/// cut, where the formula of f' misses a jump) only the natural enclosure is used.
+pub fn centred(s: Interval, f_df: impl Fn(Interval) -> (Interval, Interval, Smoothness)) -> Interval {
+    let (natural, df, smooth) = f_df(s);
+    if s.lo() == s.hi() || !smooth.is_smooth() {
         return natural;
     }
     let m = s.mid();
-    let (fm, _) = f_df(Interval::point(m));
+    let (fm, _, _) = f_df(Interval::point(m));
     let mv = fm + df * (s - m);
     match natural.intersect(mv) {
         Some(x) if !x.is_nai() => x,
@@ -157,6 +161,7 @@ pub fn maximise(lo: f64, hi: f64, f: impl Fn(Interval) -> Interval, budget: Budg
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::smoothness::Singularity;
 
     #[test]
     fn brackets_a_parabola() {
@@ -170,11 +175,33 @@ mod tests {
     #[test]
     fn centred_form_cancels_dependency() {
         // f(s) = (0.1 s) − (0.1 s) + 1 ≡ 1: the natural form is wide, the centred one exact-ish.
-        let f_df = |s: Interval| (s * 0.1 - s * 0.1 + 1.0, Interval::point(0.1) - 0.1);
+        let f_df = |s: Interval| (s * 0.1 - s * 0.1 + 1.0, Interval::point(0.1) - 0.1, Smoothness::Smooth);
         let s = Interval::new(0.0, 100.0);
         assert!(f_df(s).0.width() > 10.0);
         let c = centred(s, f_df);
         assert!(c.contains(1.0) && c.width() < 1e-12, "{c}");
+    }
+
+    #[test]
+    fn centred_form_is_not_used_across_a_jump() {
+        // The sawtooth f(s) = atan2(sin s, cos s) on [3, 3.3] jumps from π to −π at s = π,
+        // but the formula of f' is 1: around f(3.15) = 3.15 − 2π the mean-value form gives
+        // ≈ [−3.29, −2.98], which misses f(3) = 3. Flagged non-smooth, only the natural
+        // form ([−π, π]) is used.
+        let f_df = |s: Interval| {
+            let f = s.sin().atan2(s.cos());
+            let flag = crate::smoothness::atan2(s.sin(), s.cos());
+            (f, Interval::ONE, flag)
+        };
+        let s = Interval::new(3.0, 3.3);
+        assert_eq!(f_df(s).2, Smoothness::NotSmooth(Singularity::Atan2Cut));
+        let c = centred(s, f_df);
+        let true_value = 3.0f64.sin().atan2(3.0f64.cos());
+        assert!((true_value - 3.0).abs() < 1e-15);
+        assert!(c.contains(true_value), "{c}");
+        // The same call with the flag forced smooth shows what the check prevents.
+        let lie = centred(s, |s| (f_df(s).0, f_df(s).1, Smoothness::Smooth));
+        assert!(!lie.contains(true_value), "{lie}");
     }
 
     #[test]

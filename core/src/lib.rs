@@ -17,6 +17,8 @@
 //! - [`dynamics`], [`projection`], [`dynamic_loop`]: the dynamic model (29), the
 //!   projection operator (section 5) and the adaptive torque controller (30)–(35);
 //! - [`interval`]: outward-rounded interval arithmetic (section 9);
+//! - [`smoothness`]: whether an expression is C^∞ on a box, primitive by primitive
+//!   (the condition under which a derivative enclosure encloses the derivative);
 //! - [`bounds`]: rigorous brackets of the minimum and maximum of a function of one
 //!   variable by branch and bound on interval enclosures (section 9).
 #![warn(missing_docs)]
@@ -38,6 +40,7 @@ pub mod projection;
 pub mod quantities;
 pub mod random;
 pub mod simulate;
+pub mod smoothness;
 pub mod stiffness;
 pub mod sync;
 pub mod tracking;

@@ -20,8 +20,9 @@ use std::sync::Arc;
 use crate::graph::{Const, Func, Graph, Node, NodeId, Var};
 use crate::scalar::Scalar;
 
+/// One instruction of the generic list (operands are register indices).
 #[derive(Clone, Copy, Debug, PartialEq)]
-enum Op {
+pub(crate) enum Op {
     Add(u32, u32),
     Sub(u32, u32),
     Mul(u32, u32),
@@ -214,6 +215,21 @@ impl Code {
     /// Runs the instructions for groups `0..=group` with input `x`, writing
     /// registers `regs[..self.registers_for(group)]` (which must be that long).
     pub fn run<S: Scalar>(&self, x: S, group: usize, regs: &mut [S]) {
+        self.run_observed(x, group, regs, |_, _| {})
+    }
+
+    /// [`Code::run`], calling `observe(op, regs)` before each instruction with the
+    /// registers written so far (its operands among them): how interval evaluation
+    /// checks that every primitive it runs is smooth on its arguments
+    /// ([`crate::interval_eval`]). Every instruction of groups `0..=group` is
+    /// observed, including those of lower orders that a derivative no longer reads.
+    pub(crate) fn run_observed<S: Scalar>(
+        &self,
+        x: S,
+        group: usize,
+        regs: &mut [S],
+        mut observe: impl FnMut(Op, &[S]),
+    ) {
         let base = 1 + self.consts.len();
         let n = self.prefix[group];
         let regs = &mut regs[..base + n];
@@ -222,6 +238,7 @@ impl Code {
             *r = S::from_const(c);
         }
         for (i, &op) in self.ops[..n].iter().enumerate() {
+            observe(op, regs);
             match op {
                 Op::SinCos(a) => {
                     let (sn, cs) = regs[a as usize].sin_cos();

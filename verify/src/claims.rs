@@ -140,7 +140,11 @@ pub fn claim_ids() -> Vec<&'static str> {
 pub struct Tolerances {
     /// `lyapunov`: relative tolerance of the identity (19); default 1e-10.
     pub lyapunov: f64,
-    /// `regularity`: τ = this · max |ξ'|² for Assumption 1 (4); default 1e-12.
+    /// `regularity`: the absolute floor of Assumption 1 (4), in the squared units of
+    /// ξ' (default 1e-12): `assumption1.regular` is proved when the certified
+    /// `min |ξ'|²` exceeds it, and refuted only at a point where the path is smooth
+    /// and the enclosure of `|ξ'|²` is at most it. (It was relative, τ = this ·
+    /// max |ξ'|², which refuted regular paths whose |ξ'|² spans many decades.)
     pub regularity: f64,
     /// `coincidence`: start positions closer than this (m) coincide; default 1e-9.
     pub coincidence: f64,

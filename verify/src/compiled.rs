@@ -7,7 +7,7 @@ use std::sync::Arc;
 use formation_core::interval::Interval;
 use formation_dsl::{Compiled, Program};
 
-use crate::problem::{IntervalFunction, IntervalPath, Problem};
+use crate::problem::{IntervalFunction, IntervalPath, Problem, Singularity, Smoothness};
 
 /// Robot `robot`'s compiled path, evaluated over intervals.
 #[derive(Debug)]
@@ -17,14 +17,20 @@ struct CompiledIntervalPath {
 }
 
 impl IntervalPath for CompiledIntervalPath {
-    fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) {
+    fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) -> Smoothness {
         let Some(order) = out.len().checked_sub(1) else {
-            return;
+            return Smoothness::Smooth;
         };
-        let v = self.program.eval_interval(self.robot, s, order);
+        // The language's flag: every instruction of orders 0..=order analytic on its operands.
+        let (v, flag) = self.program.eval_interval_checked(self.robot, s, order);
         for (o, x) in out.iter_mut().zip(v.iter().chain(std::iter::repeat(&[Interval::NAI; 2]))) {
             *o = *x;
         }
+        // Orders beyond the compiled ones are NaI, never derivatives.
+        if v.len() < out.len() {
+            return flag.and(Smoothness::NotSmooth(Singularity::Undefined));
+        }
+        flag
     }
 }
 
@@ -39,10 +45,12 @@ impl IntervalFunction for CompiledOmega0 {
         self.program.eval_omega0_interval(t, 0).first().copied().unwrap_or(Interval::NAI)
     }
 
-    fn eval_derivative_interval(&self, t: Interval, order: usize) -> Option<Interval> {
-        (order <= formation_dsl::OMEGA0_ORDER)
-            .then(|| self.program.eval_omega0_interval(t, order).get(order).copied())
-            .flatten()
+    fn eval_derivative_interval(&self, t: Interval, order: usize) -> Option<(Interval, Smoothness)> {
+        if order > formation_dsl::OMEGA0_ORDER {
+            return None;
+        }
+        let (v, flag) = self.program.eval_omega0_interval_checked(t, order);
+        v.get(order).map(|&e| (e, flag))
     }
 }
 

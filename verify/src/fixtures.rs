@@ -17,7 +17,7 @@ use formation_core::{
     ActuatorLimits, Formation, KinematicGains, Path, Pose, Robot, SimulationSettings, SyncLaw, Weights,
 };
 
-use crate::problem::{IntervalFunction, IntervalPath, Problem};
+use crate::problem::{IntervalFunction, IntervalPath, Problem, Smoothness};
 
 /// One coordinate `f(s) = a s + b + c cos(w s) + d sin(w s)`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -82,10 +82,12 @@ impl Path for TrigPath {
 }
 
 impl IntervalPath for TrigPath {
-    fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) {
+    /// Smooth everywhere: sums of a linear function and sinusoids (NaI only for a NaI `s`).
+    fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) -> Smoothness {
         for (k, o) in out.iter_mut().enumerate() {
             *o = [self.x.eval_interval(s, k), self.y.eval_interval(s, k)];
         }
+        formation_core::smoothness::entire(&[s])
     }
 }
 
@@ -111,7 +113,9 @@ impl Path for CuspPath {
 }
 
 impl IntervalPath for CuspPath {
-    fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) {
+    /// A polynomial: smooth everywhere (the cusp is a stationary point, ξ'(0) = 0,
+    /// not a singularity of the parametrisation).
+    fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) -> Smoothness {
         for (k, o) in out.iter_mut().enumerate() {
             *o = match k {
                 0 => [s.powi(3), s.sqr()],
@@ -121,6 +125,7 @@ impl IntervalPath for CuspPath {
                 _ => [Interval::ZERO, Interval::ZERO],
             };
         }
+        formation_core::smoothness::entire(&[s])
     }
 }
 
@@ -280,7 +285,7 @@ mod tests {
                 assert!((fd - d[k + 1]).norm() < 1e-8, "order {k} at {s}");
             }
             let mut out = [[Interval::ZERO; 2]; 4];
-            p.eval_interval(Interval::new(s - 0.01, s + 0.01), &mut out);
+            assert!(p.eval_interval(Interval::new(s - 0.01, s + 0.01), &mut out).is_smooth());
             for k in 0..4 {
                 assert!(out[k][0].contains(d[k].x) && out[k][1].contains(d[k].y), "order {k} at {s}");
             }

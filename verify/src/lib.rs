@@ -53,6 +53,7 @@ pub mod sampling;
 mod sanity;
 pub mod schema;
 mod simulation;
+mod smooth;
 
 use std::time::Instant;
 
@@ -62,7 +63,7 @@ pub use certificates::tune::{tune, write_gains, write_k1, TuneError, TuneOutcome
 pub use claims::{claim_ids, ClaimInfo, Tolerances, CLAIMS};
 pub use problem::{
     DynamicVectorField, ImplementedDynamicField, ImplementedField, ImplementedProjection, IntervalFunction,
-    IntervalPath, Problem, ProjectionOperator, VectorField, VerifySettings,
+    IntervalPath, Problem, ProjectionOperator, Singularity, Smoothness, VectorField, VerifySettings,
 };
 pub use report::{ClaimResult, Origin, Report, Status};
 

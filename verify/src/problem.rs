@@ -11,11 +11,24 @@ use formation_core::projection::ProjectionBounds;
 use formation_core::{Formation, NumericalFailure, SimulationSettings};
 use nalgebra::Vector2;
 
+pub use formation_core::smoothness::{Singularity, Smoothness};
+
 /// Encloses a robot path and its s-derivatives over an interval of s (spec section 9).
 pub trait IntervalPath: Send + Sync + Debug {
     /// Writes enclosures of `(x⁽ᵏ⁾, y⁽ᵏ⁾)` over every s in `s` into `out[k]`,
-    /// `k = 0 .. out.len()` (at most 3 entries are asked for).
-    fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]);
+    /// `k = 0 .. out.len()` (at most 4 entries are asked for), and returns whether
+    /// the path is smooth on `s`.
+    ///
+    /// **The flag.** [`Smoothness::Smooth`]: the path is C^∞ on `s`, so `out[k + 1]`
+    /// encloses the derivative of `out[k]` there. [`Smoothness::NotSmooth`]: it may
+    /// not be (a jump, a kink, a pole or a domain edge may lie in `s`, e.g. `atan2`
+    /// across its branch cut); `out[0]` still encloses the path, but the higher
+    /// entries enclose derivative *formulas* only, and callers must not use them as
+    /// derivatives (no mean-value form, no bound on ξ' or ξ''). Implementations must
+    /// never return `Smooth` on a box where the path is not C^∞; returning
+    /// `NotSmooth` where it is smooth costs only precision (closed-form paths that
+    /// are smooth everywhere return `Smooth`).
+    fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) -> Smoothness;
 }
 
 /// Encloses a scalar function such as ω₀(t) over an interval of its argument.
@@ -24,8 +37,10 @@ pub trait IntervalFunction: Send + Sync + Debug {
     fn eval_interval(&self, t: Interval) -> Interval;
 
     /// An enclosure of the derivative `f⁽ᵏ⁾(t)` over `t` (`order` = k ≤ 2), if known
-    /// (the dynamic G certificate needs ω₀' for s̈₀); `None` by default.
-    fn eval_derivative_interval(&self, _t: Interval, _order: usize) -> Option<Interval> {
+    /// (the dynamic G certificate needs ω₀' for s̈₀), with f's smoothness on `t`: as
+    /// for [`IntervalPath::eval_interval`], the enclosure is a derivative only where
+    /// the flag is [`Smoothness::Smooth`]. `None` by default.
+    fn eval_derivative_interval(&self, _t: Interval, _order: usize) -> Option<(Interval, Smoothness)> {
         None
     }
 }

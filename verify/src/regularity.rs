@@ -1,29 +1,63 @@
 //! Claim `assumption1.regular`: Assumption 1 (4), `|ξᵢ'(s)|² ≥ ε₁ > 0` on s_range,
-//! certified by branch and bound over interval enclosures of the path (section 9).
+//! with ε₁ above an absolute floor (the tolerance `regularity`, default 1e-12, in the
+//! squared units of ξ'), certified by branch and bound over interval enclosures of
+//! the path (section 9).
+//!
+//! - **proved**: the certified lower bound of |ξ'|² over s_range exceeds the floor,
+//!   from a cover of s_range by boxes on every one of which the path is smooth (C^∞;
+//!   a box that is not encloses |ξ'|² by ENTIRE, so it is bisected until its parts
+//!   are smooth, or blocks the proof);
+//! - **refuted**: only with a witness, a point where the path is smooth and the
+//!   interval enclosure of |ξ'|² (natural form, re-evaluated when the result is built)
+//!   is entirely ≤ the floor. It proves `|ξ'(s)|² ≤ floor` at that s, so no ε₁ above
+//!   the floor exists (a stationary point or cusp has |ξ'|² = 0 there);
+//! - **inconclusive** otherwise, with the reason: a box where the path is not known to
+//!   be smooth (where, and which primitive: a jump, a kink, a pole, a domain edge),
+//!   or bounds that do not decide against the floor (with max/min of |ξ'|²).
 
 use serde_json::json;
 
 use formation_core::interval::Interval;
+use formation_core::smoothness::Smoothness;
 
 use crate::bounds::{centred, maximise, minimise, Budget, Minimum};
 use crate::cases::readable_candidates;
 use crate::claims::{Context, Outcome};
 use crate::problem::IntervalPath;
 use crate::report::Status;
+use crate::smooth::{derivatives, Rough};
 
 /// Boxes per robot and bound (min and max of |ξ'|²).
 const MAX_BOXES: u64 = 20_000;
 
-/// An enclosure of `|ξ'(s)|²` over `s`: natural ∩ centred, with
-/// `(|ξ'|²)' = 2 (x' x'' + y' y'')`.
-fn speed2(path: &dyn IntervalPath, s: Interval) -> Interval {
-    centred(s, |s| {
-        let mut d = [[Interval::ZERO; 2]; 3];
-        path.eval_interval(s, &mut d);
-        let f = d[1][0].sqr() + d[1][1].sqr();
-        let df = (d[1][0] * d[2][0] + d[1][1] * d[2][1]) * 2.0;
-        (f, df)
-    })
+/// The natural enclosure of `|ξ'|²` over `s`, of `(|ξ'|²)' = 2 (x' x'' + y' y'')`,
+/// and the path's smoothness on `s` (both ENTIRE where it is not smooth).
+fn speed2_parts(path: &dyn IntervalPath, s: Interval) -> (Interval, Interval, Smoothness) {
+    let mut d = [[Interval::ZERO; 2]; 3];
+    let flag = derivatives(path, s, &mut d);
+    let f = d[1][0].sqr() + d[1][1].sqr();
+    let df = (d[1][0] * d[2][0] + d[1][1] * d[2][1]) * 2.0;
+    (f, df, flag)
+}
+
+/// An enclosure of `|ξ'(s)|²` over `s`: natural ∩ centred where the path is smooth
+/// on `s`, ENTIRE where it is not (recorded in `rough`).
+fn speed2(path: &dyn IntervalPath, s: Interval, rough: &Rough) -> Interval {
+    let (_, _, flag) = speed2_parts(path, s);
+    rough.note(s, flag);
+    if !flag.is_smooth() {
+        return Interval::ENTIRE;
+    }
+    centred(s, |s| speed2_parts(path, s))
+}
+
+/// The re-check of a witness, independent of the branch and bound: an upper bound
+/// on `|ξ'|²` over `s` from the natural enclosure, if the path is smooth on `s`.
+fn recheck(path: &dyn IntervalPath, s: Interval) -> Option<f64> {
+    let mut d = [[Interval::ZERO; 2]; 2];
+    let flag = path.eval_interval(s, &mut d);
+    let v = d[1][0].sqr() + d[1][1].sqr();
+    (flag.is_smooth() && !v.is_nai()).then(|| v.hi())
 }
 
 /// One robot's verdict and evidence.
@@ -31,30 +65,46 @@ struct RobotRegularity {
     status: Status,
     min: Minimum,
     max: Minimum,
-    tau: f64,
-    /// Where `|ξ'|² ≤ τ` for certain (readable), when refuted.
+    /// Where `|ξ'|² ≤ floor` for certain (readable), with the re-checked upper bound.
     witness: Option<(f64, f64)>,
+    /// The narrowest box where the path was not known to be smooth, described (the
+    /// branch and bound may have refined it away; reported when not proved).
+    rough: Option<String>,
 }
 
-fn check_robot(path: &dyn IntervalPath, (lo, hi): (f64, f64), tau_factor: f64) -> RobotRegularity {
-    let f = |s: Interval| speed2(path, s);
+impl RobotRegularity {
+    /// `max |ξ'|² / min |ξ'|²` from the upper bounds (how ill-conditioned the path is).
+    fn ratio(&self) -> f64 {
+        self.max.upper / self.min.upper
+    }
+}
+
+fn check_robot(path: &dyn IntervalPath, (lo, hi): (f64, f64), floor: f64) -> RobotRegularity {
+    let rough = Rough::default();
+    let f = |s: Interval| speed2(path, s, &rough);
     let max = maximise(lo, hi, f, Budget { rel: 1e-3, abs: 0.0, max_boxes: MAX_BOXES });
-    // τ = 1e-12 · max |ξ'|², from the certified upper bound of the maximum.
-    let tau = tau_factor * if max.upper.is_finite() { max.upper } else { max.lower };
-    let min = minimise(lo, hi, f, Budget { rel: 1e-3, abs: 1e-3 * tau, max_boxes: MAX_BOXES });
-    let (status, witness) = if min.lower > tau {
-        (Status::Proved, None)
-    } else if min.upper <= tau {
-        // The shortest decimal near the minimiser that still certainly fails.
-        let s = readable_candidates(min.arg)
-            .filter(|s| (lo..=hi).contains(s))
-            .find(|&s| f(Interval::point(s)).hi() <= tau)
-            .unwrap_or(min.arg);
-        (Status::Refuted, Some((s, f(Interval::point(s)).hi())))
+    let min = minimise(lo, hi, f, Budget { rel: 1e-3, abs: 1e-3 * floor, max_boxes: MAX_BOXES });
+    let rough = rough.describe();
+    // A witness: the shortest decimal near the minimiser that re-checks below the floor.
+    let witness = (min.upper <= floor)
+        .then(|| {
+            readable_candidates(min.arg)
+                .filter(|s| (lo..=hi).contains(s))
+                // `+ 0.0` reads −0 as 0.
+                .find_map(|s| recheck(path, Interval::point(s)).filter(|&v| v <= floor).map(|v| (s + 0.0, v)))
+        })
+        .flatten();
+    // Sound with rough boxes on the way: a box that is not smooth encloses |ξ'|² by
+    // ENTIRE, so `min.lower` comes from a cover of s_range by boxes that are smooth
+    // (each leaf's bound is its own or a smooth ancestor's).
+    let status = if witness.is_some() {
+        Status::Refuted
+    } else if min.lower > floor {
+        Status::Proved
     } else {
-        (Status::Inconclusive, None)
+        Status::Inconclusive
     };
-    RobotRegularity { status, min, max, tau, witness }
+    RobotRegularity { status, min, max, witness, rough }
 }
 
 /// Runs the claim.
@@ -63,7 +113,7 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
     let mut robots = Vec::new();
     let mut missing = Vec::new();
     let mut worst: Option<(f64, usize)> = None;
-    let mut refuted: Option<(usize, f64, f64)> = None;
+    let mut refuted: Option<(usize, f64, f64, Option<String>)> = None;
     let mut inconclusive = Vec::new();
     for (i, (robot, ip)) in p.formation.robots.iter().zip(&p.interval_paths).enumerate() {
         let Some(ip) = ip else {
@@ -79,7 +129,8 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
             "s_at_min": r.min.arg,
             "max_speed2_lower": r.max.lower,
             "max_speed2_upper": r.max.upper,
-            "tau": r.tau,
+            "speed2_ratio": r.ratio(),
+            "not_smooth": r.rough,
             "boxes": r.min.boxes + r.max.boxes,
             "converged": r.min.converged,
         }));
@@ -87,8 +138,12 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
             worst = Some((r.min.lower, i));
         }
         match (r.status, r.witness) {
-            (Status::Refuted, Some((s, v))) if refuted.is_none() => refuted = Some((i, s, v)),
-            (Status::Inconclusive, _) => inconclusive.push(robot.name.clone()),
+            (Status::Refuted, Some((s, v))) if refuted.is_none() => {
+                refuted = Some((i, s, v, r.rough.clone()))
+            }
+            (Status::Inconclusive, _) => {
+                inconclusive.push(why_inconclusive(&robot.name, &r, cx.tol.regularity))
+            }
             _ => {}
         }
     }
@@ -96,34 +151,36 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
     let eps1 = worst.map(|(w, _)| w);
     let evidence = json!({
         "s_range": [cx.s_range.0, cx.s_range.1],
-        "tau_factor": cx.tol.regularity,
+        "floor": cx.tol.regularity,
         "eps1": eps1,
         "worst_robot": worst.map(|(_, i)| names(i)),
         "robots": robots,
     });
     let mut out = Outcome::new(Status::Proved, evidence);
-    if let Some((i, s, v)) = refuted {
+    if let Some((i, s, v, rough)) = refuted {
+        let floor = cx.tol.regularity;
         out.status = Status::Refuted;
-        out.summary = format!("|ξ'(s)|² = {v:.3e} at s = {s} ({})", names(i));
+        out.summary = format!("|ξ'(s)|² ≤ {v:.3e} at s = {s} ({})", names(i));
+        let rough =
+            rough.map_or(String::new(), |r| format!("; nearby the path is not known to be smooth ({r})"));
         out.reason = Some(format!(
-            "robot `{}`: |ξ'(s)|² ≤ {v:.3e} ≤ τ at s = {s}; the path is not regular there (stationary point or cusp)",
+            "robot `{}`: the path is smooth at s = {s} and its interval enclosure there gives |ξ'(s)|² ≤ {v:.3e}, \
+             at most the floor {floor:e} (tolerance `regularity`): no ε₁ above the floor exists \
+             (a stationary point, a cusp or a near-stop of the parametrisation){rough}",
             names(i)
         ));
-        out.counterexample = Some(json!({ "robot": names(i), "s": s, "speed2_upper": v }));
+        out.counterexample = Some(json!({ "robot": names(i), "s": s, "speed2_upper": v, "floor": floor }));
     } else if !inconclusive.is_empty() || !missing.is_empty() {
         out.status = Status::Inconclusive;
-        let mut why = Vec::new();
-        if !inconclusive.is_empty() {
-            why.push(format!(
-                "the bisection budget ran out before ε₁ > τ was shown for {}",
-                inconclusive.join(", ")
-            ));
-        }
+        let mut why = inconclusive;
         if !missing.is_empty() {
             why.push(format!("no interval enclosure of the path of {}", missing.join(", ")));
         }
         out.reason = Some(why.join("; "));
-        out.summary = format!("ε₁ ≥ {}", fmt_opt(eps1));
+        out.summary = match eps1.filter(|e| *e > 0.0) {
+            Some(e) => format!("ε₁ ≥ {e:.4e}, not above the floor {:e}", cx.tol.regularity),
+            None => "no certified ε₁ > 0".into(),
+        };
     } else if let Some((w, i)) = worst {
         out.summary = format!("ε₁ ≥ {w:.4e} ({})", names(i));
     } else {
@@ -134,14 +191,150 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
     out
 }
 
-fn fmt_opt(v: Option<f64>) -> String {
-    v.map_or("?".into(), |v| format!("{v:.4e}"))
+/// Why one robot's regularity is undecided: a box that is not smooth, or bounds that
+/// straddle the floor (with the max/min ratio of |ξ'|²).
+fn why_inconclusive(name: &str, r: &RobotRegularity, floor: f64) -> String {
+    let bounds = format!(
+        "min |ξ'|² ∈ [{:.4e}, {:.4e}], max |ξ'|² ≤ {:.4e} (ratio {:.3e})",
+        r.min.lower,
+        r.min.upper,
+        r.max.upper,
+        r.ratio()
+    );
+    // A rough box blocks the proof only while it is a leaf (lower bound −∞).
+    match r.rough.as_ref().filter(|_| r.min.lower == f64::NEG_INFINITY) {
+        Some(rough) => format!(
+            "robot `{name}`: the path is not known to be C¹ on {rough}, so |ξ'|² has no certified bound there \
+             and no witness of |ξ'|² ≤ {floor:e} was found ({bounds})"
+        ),
+        None if !r.min.converged => format!(
+            "robot `{name}`: the bisection budget ran out before ε₁ > {floor:e} was shown ({bounds})"
+        ),
+        None => format!("robot `{name}`: the bounds do not decide ε₁ against the floor {floor:e} ({bounds})"),
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::fixtures::{fig4_paths, CuspPath};
+    use formation_core::smoothness;
+
+    /// `(s, eˢ)`: |ξ'|² = 1 + e²ˢ ≥ 1, smooth everywhere.
+    #[derive(Debug)]
+    struct ExpPath;
+    impl IntervalPath for ExpPath {
+        fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) -> Smoothness {
+            for (k, o) in out.iter_mut().enumerate() {
+                *o = [
+                    if k == 0 {
+                        s
+                    } else if k == 1 {
+                        Interval::ONE
+                    } else {
+                        Interval::ZERO
+                    },
+                    s.exp(),
+                ];
+            }
+            smoothness::entire(&[s])
+        }
+    }
+
+    /// `(s, tan s)`: ξ' = (1, 1 + tan²), ξ'' = (0, 2 tan (1 + tan²)); poles at π/2 + kπ.
+    #[derive(Debug)]
+    struct TanPath;
+    impl IntervalPath for TanPath {
+        fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) -> Smoothness {
+            let t = s.tan();
+            let d1 = Interval::ONE + t.sqr();
+            let ys = [t, d1, t * d1 * 2.0];
+            for (k, o) in out.iter_mut().enumerate() {
+                *o = [
+                    if k == 0 {
+                        s
+                    } else if k == 1 {
+                        Interval::ONE
+                    } else {
+                        Interval::ZERO
+                    },
+                    ys[k.min(2)],
+                ];
+            }
+            smoothness::tan(s)
+        }
+    }
+
+    /// The issue's path `((s − π) a(s) + π s, (s − π)²)` with `a = atan2(sin s, cos s)`,
+    /// its derivatives by the formulas the language derives (a' = 1).
+    #[derive(Debug)]
+    struct KinkPath;
+    impl IntervalPath for KinkPath {
+        fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) -> Smoothness {
+            let (sn, cs) = (s.sin(), s.cos());
+            let a = sn.atan2(cs);
+            let u = s - Interval::PI;
+            let x = [u * a + Interval::PI * s, a + u + Interval::PI, Interval::point(2.0)];
+            let y = [u.sqr(), u * 2.0, Interval::point(2.0)];
+            for (k, o) in out.iter_mut().enumerate() {
+                *o = [x[k.min(2)], y[k.min(2)]];
+            }
+            smoothness::atan2(sn, cs)
+        }
+    }
+
+    #[test]
+    fn a_long_range_of_exp_is_proved() {
+        // max |ξ'|² ≈ 1e130: a floor relative to it used to refute at s = 0.
+        let r = check_robot(&ExpPath, (0.0, 150.0), 1e-12);
+        assert_eq!(r.status, Status::Proved, "{:?}", r.min);
+        assert!(r.min.lower <= 2.0 && r.min.lower > 1.99, "{:?}", r.min);
+        assert!(r.ratio() > 1e100);
+    }
+
+    #[test]
+    fn a_pole_is_not_a_stationary_point() {
+        let r = check_robot(&TanPath, (0.0, 3.0), 1e-12);
+        assert_eq!(r.status, Status::Inconclusive);
+        assert!(r.witness.is_none());
+        let rough = r.rough.clone().unwrap();
+        assert!(rough.contains("tan may reach a pole"), "{rough}");
+        // The box named holds the pole π/2.
+        let why = why_inconclusive("r1", &r, 1e-12);
+        assert!(why.contains("not known to be C¹") && why.contains("ratio"), "{why}");
+        let (a, b) = bracket(&rough);
+        assert!(
+            a <= std::f64::consts::FRAC_PI_2 && std::f64::consts::FRAC_PI_2 <= b && b - a < 1e-6,
+            "{rough}"
+        );
+    }
+
+    #[test]
+    fn a_kink_across_the_atan2_cut_is_not_proved() {
+        // Before the smoothness flag the centred form proved ε₁ ≥ 1.03 here.
+        let r = check_robot(&KinkPath, (1.0, 6.0), 1e-12);
+        assert_ne!(r.status, Status::Proved);
+        let rough = r.rough.clone().unwrap();
+        assert!(rough.contains("atan2 crosses its branch cut"), "{rough}");
+        let (a, b) = bracket(&rough);
+        assert!(a - 1e-12 <= std::f64::consts::PI && std::f64::consts::PI <= b + 1e-12, "{rough}");
+        // Where refuted, the witness lies just after π, where |ξ'|² = 8 (s − π)² is tiny.
+        if let Some((s, v)) = r.witness {
+            assert!(s > std::f64::consts::PI && s - std::f64::consts::PI < 1e-5 && v <= 1e-12, "{s} {v}");
+            assert!(recheck(&KinkPath, Interval::point(s)).is_some_and(|u| u <= 1e-12));
+        }
+    }
+
+    /// `[a, b]` of a description `s ∈ [a, b]: …` (or `s = a: …`).
+    fn bracket(d: &str) -> (f64, f64) {
+        if let Some(p) = d.strip_prefix("s = ") {
+            let a = p.split_once(':').unwrap().0.parse().unwrap();
+            return (a, a);
+        }
+        let inner = d.split_once('[').unwrap().1.split_once(']').unwrap().0;
+        let (a, b) = inner.split_once(", ").unwrap();
+        (a.parse().unwrap(), b.parse().unwrap())
+    }
 
     #[test]
     fn cusp_is_refuted_at_zero() {

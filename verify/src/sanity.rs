@@ -7,24 +7,51 @@ use serde_json::json;
 
 use formation_core::interval::Interval;
 
+use formation_core::smoothness::Smoothness;
+
 use crate::bounds::{centred, minimise, Budget, Minimum};
 use crate::claims::{Context, Outcome};
 use crate::problem::IntervalPath;
 use crate::report::Status;
+use crate::smooth::{derivatives, Rough};
 
 /// Grid points per pair when a path has no enclosure.
 const GRID: usize = 10_000;
 
-/// `|ξᵢ(s) − ξⱼ(s)|²`, enclosed (natural ∩ centred, with `(|d|²)' = 2 d·d'`).
-fn gap2(a: &dyn IntervalPath, b: &dyn IntervalPath, s: Interval) -> Interval {
-    centred(s, |s| {
-        let (mut pa, mut pb) = ([[Interval::ZERO; 2]; 2], [[Interval::ZERO; 2]; 2]);
-        a.eval_interval(s, &mut pa);
-        b.eval_interval(s, &mut pb);
-        let d = [pa[0][0] - pb[0][0], pa[0][1] - pb[0][1]];
-        let dd = [pa[1][0] - pb[1][0], pa[1][1] - pb[1][1]];
-        (d[0].sqr() + d[1].sqr(), (d[0] * dd[0] + d[1] * dd[1]) * 2.0)
-    })
+/// Natural enclosures of `|ξᵢ(s) − ξⱼ(s)|²` and of `(|d|²)' = 2 d·d'` over `s`, and
+/// whether both paths are smooth there (the second ENTIRE where they are not).
+fn gap2_parts(a: &dyn IntervalPath, b: &dyn IntervalPath, s: Interval) -> (Interval, Interval, Smoothness) {
+    let (mut pa, mut pb) = ([[Interval::ZERO; 2]; 2], [[Interval::ZERO; 2]; 2]);
+    let flag = derivatives(a, s, &mut pa).and(derivatives(b, s, &mut pb));
+    let d = [pa[0][0] - pb[0][0], pa[0][1] - pb[0][1]];
+    let dd = [pa[1][0] - pb[1][0], pa[1][1] - pb[1][1]];
+    (d[0].sqr() + d[1].sqr(), (d[0] * dd[0] + d[1] * dd[1]) * 2.0, flag)
+}
+
+/// `|ξᵢ(s) − ξⱼ(s)|²`, enclosed: natural ∩ centred where both paths are smooth on
+/// `s`, the natural form alone where not (recorded in `rough`: the distance itself
+/// needs no derivative, so such a box is still bounded).
+fn gap2(a: &dyn IntervalPath, b: &dyn IntervalPath, s: Interval, rough: &Rough) -> Interval {
+    let (natural, _, flag) = gap2_parts(a, b, s);
+    rough.note(s, flag);
+    if !flag.is_smooth() {
+        return natural;
+    }
+    centred(s, |s| gap2_parts(a, b, s))
+}
+
+/// The re-check of a refutation, independent of the branch and bound: an upper
+/// bound on `|ξᵢ(s) − ξⱼ(s)|²` at the point `s` from the natural enclosure.
+fn gap2_at(a: &dyn IntervalPath, b: &dyn IntervalPath, s: f64) -> f64 {
+    let (mut pa, mut pb) = ([[Interval::ZERO; 2]; 1], [[Interval::ZERO; 2]; 1]);
+    // Order 0 only: a distance needs no smoothness.
+    let _ = (a.eval_interval(Interval::point(s), &mut pa), b.eval_interval(Interval::point(s), &mut pb));
+    let d = (pa[0][0] - pb[0][0]).sqr() + (pa[0][1] - pb[0][1]).sqr();
+    if d.is_nai() {
+        f64::INFINITY
+    } else {
+        d.hi()
+    }
 }
 
 /// Closest approach of one pair: squared distance bracketed, and where.
@@ -33,7 +60,11 @@ fn closest(cx: &Context<'_>, i: usize, j: usize) -> (Minimum, bool) {
     let (lo, hi) = cx.s_range;
     if let (Some(a), Some(b)) = (&p.interval_paths[i], &p.interval_paths[j]) {
         let budget = Budget { rel: 1e-4, abs: 1e-18, max_boxes: 50_000 };
-        return (minimise(lo, hi, |s| gap2(a.as_ref(), b.as_ref(), s), budget), true);
+        let rough = Rough::default();
+        let mut m = minimise(lo, hi, |s| gap2(a.as_ref(), b.as_ref(), s, &rough), budget);
+        // The upper bound is a refutation's witness: re-checked at its point, by itself.
+        m.upper = gap2_at(a.as_ref(), b.as_ref(), m.arg);
+        return (m, true);
     }
     let (pa, pb) = (&p.formation.robots[i].path, &p.formation.robots[j].path);
     let mut best = (f64::INFINITY, lo);
@@ -143,7 +174,8 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
                 ));
             }
         }
-        Some(r) if m.upper < r * r => {
+        // r² enclosed, so that rounding cannot decide either way.
+        Some(r) if m.upper < Interval::point(r).sqr().lo() => {
             out.status = Status::Refuted;
             out.reason = Some(format!(
                 "at s = {}, the desired positions of `{}` and `{}` are {dmin} m apart, closer than the safety radius {r}",
@@ -155,7 +187,7 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
                 json!({ "robots": [name(i), name(j)], "s": m.arg, "distance": dmin, "safety_radius": r }),
             );
         }
-        Some(r) if all_certified && min_lower.is_finite() && dlow >= r => {}
+        Some(r) if all_certified && min_lower.is_finite() && min_lower >= Interval::point(r).sqr().hi() => {}
         Some(r) => {
             out.status = if all_enclosed { Status::Inconclusive } else { Status::Held };
             if !all_enclosed {
@@ -175,4 +207,63 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use formation_core::smoothness;
+
+    /// `(atan2(sin s, cos s), 0)` with the language's derivative formula (1, 0).
+    #[derive(Debug)]
+    struct Saw;
+    impl IntervalPath for Saw {
+        fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) -> Smoothness {
+            let (sn, cs) = (s.sin(), s.cos());
+            for (k, o) in out.iter_mut().enumerate() {
+                *o = [
+                    if k == 0 {
+                        sn.atan2(cs)
+                    } else if k == 1 {
+                        Interval::ONE
+                    } else {
+                        Interval::ZERO
+                    },
+                    Interval::ZERO,
+                ];
+            }
+            smoothness::atan2(sn, cs)
+        }
+    }
+
+    /// The point `(π, 0)`.
+    #[derive(Debug)]
+    struct Point;
+    impl IntervalPath for Point {
+        fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) -> Smoothness {
+            for (k, o) in out.iter_mut().enumerate() {
+                *o = [if k == 0 { Interval::PI } else { Interval::ZERO }, Interval::ZERO];
+            }
+            smoothness::entire(&[s])
+        }
+    }
+
+    #[test]
+    fn gap_across_a_jump_keeps_the_natural_enclosure() {
+        // On [3, 3.3] the sawtooth jumps at π: |saw(3) − π|² ≈ 0.02 but at 3.15 it is
+        // ≈ 39.4; a mean-value form around 3.15 with the formula's derivative would give
+        // ≈ [37.5, 41.3] and miss 0.02.
+        let rough = Rough::default();
+        let e = gap2(&Saw, &Point, Interval::new(3.0, 3.3), &rough);
+        let true_at_3 = (3.0f64.sin().atan2(3.0f64.cos()) - std::f64::consts::PI).powi(2);
+        assert!(e.contains(true_at_3), "{e} misses {true_at_3}");
+        assert!(rough.describe().unwrap().contains("atan2 crosses its branch cut"));
+        // Away from the cut the centred form is used and tight.
+        let rough = Rough::default();
+        let e = gap2(&Saw, &Point, Interval::new(1.0, 1.001), &rough);
+        assert!(rough.get().is_none() && e.width() < 1e-2, "{e}");
+        // The re-check of a refutation at a point agrees with the enclosure there.
+        let v = gap2_at(&Saw, &Point, 3.0);
+        assert!(v >= true_at_3 && v < true_at_3 * (1.0 + 1e-12));
+    }
 }

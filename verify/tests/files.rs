@@ -63,6 +63,77 @@ fn the_files_made_to_fail_name_the_right_claim() {
     assert!(formation_verify::schema::validate_report(&json).is_empty());
 }
 
+/// Runs only the claims `only` on a file.
+fn run_only(rel: &str, only: &[&str]) -> Report {
+    let path = root().join(rel);
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let compiled = formation_dsl::compile(rel, &text).unwrap_or_else(|e| panic!("{rel}: {e:?}"));
+    let options = VerifyOptions {
+        file: rel.into(),
+        samples: Some(200),
+        only: Some(only.iter().map(|s| s.to_string()).collect()),
+        ..VerifyOptions::default()
+    };
+    verify_compiled(&compiled, &options).unwrap()
+}
+
+fn claim<'r>(r: &'r Report, id: &str) -> &'r formation_verify::ClaimResult {
+    r.claims.iter().find(|c| c.id == id).unwrap()
+}
+
+/// Jumps, kinks, poles and domain edges of the language's functions (issue 12, hole 1
+/// and 4): nothing is proved from derivative enclosures across them, nothing refuted
+/// without a re-checked witness, and the reason says where and which function.
+#[test]
+fn singular_functions_in_paths_are_neither_proved_nor_refuted_by_accident() {
+    let regular = "assumption1.regular";
+    // The issue's path: continuous, |ξ'|² → 0 just after π; used to be proved (ε₁ ≥ 1.03).
+    let r = run_only("tests/verify/atan2-kink.formation", &[regular]);
+    let c = claim(&r, regular);
+    assert_ne!(c.status, Status::Proved, "{}", r.render_human());
+    let reason = c.reason.clone().unwrap_or_default();
+    assert!(reason.contains("atan2 crosses its branch cut"), "{reason}");
+    if c.status == Status::Refuted {
+        // The witness lies just after π and re-checks below the floor.
+        let s = c.counterexample.as_ref().unwrap()["s"].as_f64().unwrap();
+        assert!(s > std::f64::consts::PI && s < std::f64::consts::PI + 1e-5, "{s}");
+        assert!(c.counterexample.as_ref().unwrap()["speed2_upper"].as_f64().unwrap() <= 1e-12);
+    }
+
+    // A sawtooth: not continuous at π, 3π, …, though its language derivative is 1.
+    let r = run_only("tests/verify/sawtooth.formation", &[regular, "cert.bounds", "cert.local_rate"]);
+    let c = claim(&r, regular);
+    assert_eq!(c.status, Status::Inconclusive, "{}", r.render_human());
+    assert!(c.reason.as_ref().unwrap().contains("atan2 crosses its branch cut"), "{:?}", c.reason);
+    for id in ["cert.bounds", "cert.local_rate"] {
+        let c = claim(&r, id);
+        assert_ne!(c.status, Status::Proved, "{id}: {}", r.render_human());
+    }
+    assert!(r.render_human().contains("V̄ and Ω̄ are not certified"), "{}", r.render_human());
+
+    // (s, exp s) over (0, 150): |ξ'|² ≥ 1, max ≈ 1e130; used to be refuted at s = 0.
+    let r = run_only("tests/verify/exp-long-range.formation", &[regular]);
+    assert_eq!(claim(&r, regular).status, Status::Proved, "{}", r.render_human());
+
+    // (s, tan s) with a pole at π/2: used to be refuted at s = 0 as a stationary point.
+    let r = run_only("tests/verify/tan-pole.formation", &[regular]);
+    let c = claim(&r, regular);
+    assert_eq!(c.status, Status::Inconclusive, "{}", r.render_human());
+    let reason = c.reason.clone().unwrap();
+    assert!(reason.contains("tan may reach a pole") && reason.contains("1.57079"), "{reason}");
+    assert!(!reason.contains("stationary"), "{reason}");
+
+    // sqrt at 0, acos at 1, s^1.5 at 0 (the start of s_range): used to be refuted at s = 1.
+    let r = run_only("tests/verify/sqrt-edge.formation", &[regular]);
+    let c = claim(&r, regular);
+    assert_eq!(c.status, Status::Inconclusive, "{}", r.render_human());
+    let reason = c.reason.clone().unwrap();
+    assert!(reason.contains("s = 0") || reason.contains("s ∈ [0,"), "{reason}");
+    assert!(reason.contains("sqrt") || reason.contains("acos") || reason.contains("power"), "{reason}");
+    let json = serde_json::to_value(&r).unwrap();
+    assert!(formation_verify::schema::validate_report(&json).is_empty());
+}
+
 #[test]
 #[ignore = "prints every example's report"]
 fn print_examples() {

@@ -22,6 +22,7 @@ use formation_core::interval::Interval;
 use crate::bounds::{maximise, minimise, Budget};
 use crate::claims::Context;
 use crate::problem::{IntervalPath, Problem};
+use crate::smooth::{derivatives, Rough};
 
 /// Boxes per branch and bound of a path bound (spec section 9).
 const PATH_BOXES: u64 = 3_000;
@@ -48,27 +49,30 @@ impl PathRanges {
     }
 }
 
-/// Path derivatives 1 and 2 over `s`.
-fn derivs(p: &dyn IntervalPath, s: Interval) -> ([Interval; 2], [Interval; 2]) {
+/// Path derivatives 1 and 2 over `s`: ENTIRE where the path is not smooth on `s`
+/// (there they would be derivative formulas, not derivatives), recorded in `rough`.
+fn derivs(p: &dyn IntervalPath, s: Interval, rough: &Rough) -> ([Interval; 2], [Interval; 2]) {
     let mut d = [[Interval::ZERO; 2]; 3];
-    p.eval_interval(s, &mut d);
+    rough.note(s, derivatives(p, s, &mut d));
     (d[1], d[2])
 }
 
-/// Certified ranges of v̄, ω̄, v̄ω̄ over `s_range` by branch and bound; `None` when
-/// some bound is not finite (e.g. a stationary point).
-pub(crate) fn path_ranges(p: &dyn IntervalPath, (lo, hi): (f64, f64)) -> Option<PathRanges> {
+/// Certified ranges of v̄, ω̄, v̄ω̄ over `s_range` by branch and bound; `Err` with
+/// the reason when some bound is not finite: a stationary point, or a box where the
+/// path is not known to be smooth (where, and which primitive).
+pub(crate) fn path_ranges(p: &dyn IntervalPath, (lo, hi): (f64, f64)) -> Result<PathRanges, String> {
     let budget = Budget { rel: 1e-4, abs: 1e-9, max_boxes: PATH_BOXES };
+    let rough = Rough::default();
     let v = |s: Interval| {
-        let (d1, _) = derivs(p, s);
+        let (d1, _) = derivs(p, s, &rough);
         (d1[0].sqr() + d1[1].sqr()).sqrt()
     };
     let cross = |s: Interval| {
-        let (d1, d2) = derivs(p, s);
+        let (d1, d2) = derivs(p, s, &rough);
         d1[0] * d2[1] - d2[0] * d1[1]
     };
     let w = |s: Interval| {
-        let (d1, _) = derivs(p, s);
+        let (d1, _) = derivs(p, s, &rough);
         cross(s) / (d1[0].sqr() + d1[1].sqr())
     };
     let vw = |s: Interval| cross(s) / v(s);
@@ -77,7 +81,17 @@ pub(crate) fn path_ranges(p: &dyn IntervalPath, (lo, hi): (f64, f64)) -> Option<
         let b = maximise(lo, hi, f, budget).upper;
         (a.is_finite() && b.is_finite()).then_some((a, b))
     };
-    Some(PathRanges { v: range(&v)?, w: range(&w)?, vw: range(&vw)? })
+    let ranges = (|| Some(PathRanges { v: range(&v)?, w: range(&w)?, vw: range(&vw)? }))();
+    // A box that is not smooth gives ENTIRE derivatives, so finite bounds come from a
+    // cover by smooth boxes (the branch and bound refines a rough box until its parts
+    // are smooth, or the bound stays infinite).
+    match (ranges, rough.describe()) {
+        (Some(r), _) => Ok(r),
+        (None, Some(where_)) => {
+            Err(format!("the path is not known to be C¹ on {where_}, so V̄ and Ω̄ are not certified"))
+        }
+        (None, None) => Err("the path bounds over s_range are not finite".into()),
+    }
 }
 
 /// An upper bound on one robot's term of V (14), `½(x_e² + y_e² + θ_e² + γσ²)`, over
@@ -91,7 +105,8 @@ pub(crate) fn v_term_upper(
     gamma: f64,
 ) -> f64 {
     let mut d = [[Interval::ZERO; 2]; 2];
-    path.eval_interval(Interval::point(s), &mut d);
+    // Not smooth at s: ξ' is ENTIRE, θ_d NaI, and |θ_e| ≤ π is used below.
+    let _ = derivatives(path, Interval::point(s), &mut d);
     let dx = Interval::new(pose_box[0].0, pose_box[0].1) - d[0][0];
     let dy = Interval::new(pose_box[1].0, pose_box[1].1) - d[0][1];
     let theta_d = d[1][1].atan2(d[1][0]);
@@ -169,13 +184,10 @@ impl Common {
                 continue;
             };
             let pr = path_ranges(ip.as_ref(), cx.s_range);
-            if pr.is_none() {
-                missing.get_or_insert(format!(
-                    "the path bounds of robot {} over s_range are not finite",
-                    r.name
-                ));
+            if let Err(why) = &pr {
+                missing.get_or_insert(format!("robot {}: {why}", r.name));
             }
-            paths.push(pr);
+            paths.push(pr.ok());
             let s = r.start;
             let point = [(s.x, s.x), (s.y, s.y), (s.theta, s.theta)];
             let t0 = v_term_upper(ip.as_ref(), point, r.s_start, f.sync.s0_start, r.gains.gamma);

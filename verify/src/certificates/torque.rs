@@ -409,25 +409,46 @@ fn piece(b: &Boxes, d: &[[Interval; 2]; 4], s2: Option<Interval>) -> [f64; 7] {
     out
 }
 
+/// Bisections of an s-piece on which the path is not known to be smooth (an
+/// enclosure of |ξ'| reaching 0 on a wide piece, say) before giving up.
+const ROUGH_DEPTH: u32 = 12;
+
 /// The maximum over s-pieces of each entry of [`piece`]; NaN/∞ propagate as ∞.
+/// A piece on which the path is not known to be smooth is bisected (at most
+/// [`ROUGH_DEPTH`] times); `Err` (where, and which primitive) if a part stays rough:
+/// its derivative outputs there are not derivatives.
 fn sup_over_s(
     b: &Boxes,
     path: &dyn crate::problem::IntervalPath,
     (lo, hi): (f64, f64),
     s2: Option<Interval>,
-) -> [f64; 7] {
+) -> Result<[f64; 7], String> {
     let mut best = [0.0f64; 7];
+    let mut todo = Vec::new();
     for k in 0..S_PIECES {
         let a = lo + (hi - lo) * k as f64 / S_PIECES as f64;
         let z = if k + 1 == S_PIECES { hi } else { lo + (hi - lo) * (k + 1) as f64 / S_PIECES as f64 };
+        todo.push((Interval::new(a.min(z), a.max(z)), 0));
+    }
+    while let Some((s, depth)) = todo.pop() {
         let mut d = [[Interval::ZERO; 2]; 4];
-        path.eval_interval(Interval::new(a.min(z), a.max(z)), &mut d);
+        if let Some(why) = crate::smooth::derivatives(path, s, &mut d).singularity() {
+            let (l, r) = s.bisect();
+            if depth < ROUGH_DEPTH && l.width() > 0.0 && r.width() > 0.0 {
+                todo.extend([(l, depth + 1), (r, depth + 1)]);
+                continue;
+            }
+            return Err(format!(
+                "the path is not known to be C³ on {}, so α̇ and Φ Θ̂ are not bounded there",
+                crate::smooth::describe(s, why)
+            ));
+        }
         let p = piece(b, &d, s2);
         for (x, y) in best.iter_mut().zip(p) {
             *x = if y.is_nan() && s2.is_some() { f64::INFINITY } else { x.max(y) };
         }
     }
-    best
+    Ok(best)
 }
 
 /// The inputs of the dynamic G, or why they are not certified.
@@ -461,10 +482,15 @@ pub(crate) fn inputs(cx: &Context<'_>, common: &Common) -> Result<DynamicInputs,
     for k in 0..T_PIECES {
         let a = t_end * k as f64 / T_PIECES as f64;
         let z = if k + 1 == T_PIECES { t_end } else { t_end * (k + 1) as f64 / T_PIECES as f64 };
-        let e = omega0
+        let (e, smooth) = omega0
             .eval_derivative_interval(Interval::new(a, z), 1)
-            .filter(|e| e.is_finite())
+            .filter(|(e, _)| e.is_finite())
             .ok_or("ω₀' has no finite interval enclosure on [0, t_end] (s̈₀ needs it)")?;
+        if let Some(why) = smooth.singularity() {
+            return Err(format!(
+                "ω₀ is not known to be C¹ on t ∈ [{a}, {z}] ({why}), so ω₀' (s̈₀ needs it) is not bounded there"
+            ));
+        }
         om1 = Some(om1.map_or(e, |h| h.hull(e)));
     }
     let om1 = om1.unwrap_or(Interval::ZERO);
@@ -517,7 +543,7 @@ pub(crate) fn inputs(cx: &Context<'_>, common: &Common) -> Result<DynamicInputs,
     let mut first = Vec::new();
     for (i, b) in boxes.iter().enumerate() {
         let ip = path(i).ok_or("a robot has no interval enclosure of its path")?;
-        let s = sup_over_s(b, ip.as_ref(), cx.s_range, None);
+        let s = sup_over_s(b, ip.as_ref(), cx.s_range, None)?;
         q_sum += s[0];
         first.push(s);
     }
@@ -539,7 +565,7 @@ pub(crate) fn inputs(cx: &Context<'_>, common: &Common) -> Result<DynamicInputs,
     for (i, (b, robot)) in boxes.iter().zip(&f.robots).enumerate() {
         let d = &dynamics[i];
         let ip = path(i).ok_or("a robot has no interval enclosure of its path")?;
-        let s = sup_over_s(b, ip.as_ref(), cx.s_range, Some(s2));
+        let s = sup_over_s(b, ip.as_ref(), cx.s_range, Some(s2))?;
         if s.iter().any(|x| !x.is_finite()) {
             return Err(format!(
                 "the bounds on α̇ and Φ Θ̂ of {} over B are not finite (third path derivatives not enclosed?)",
