@@ -46,6 +46,31 @@ pub enum CoreError {
         /// The offending value.
         value: f64,
     },
+    /// A setting at a scale double precision cannot resolve (see
+    /// [`crate::resolution`]).
+    #[error("{name} = {value:e} is {relation} {limit:e}: {reason}")]
+    Unresolvable {
+        /// The setting's name.
+        name: &'static str,
+        /// The offending value.
+        value: f64,
+        /// "below" or "above".
+        relation: &'static str,
+        /// The limit it crosses.
+        limit: f64,
+        /// Why the arithmetic cannot resolve it.
+        reason: &'static str,
+    },
+    /// A setting that asks for more work than a documented cap.
+    #[error("{what}: {count:.4e} exceeds the cap of {cap}")]
+    TooMuchWork {
+        /// What is counted, with the settings it comes from.
+        what: &'static str,
+        /// The count asked for (a float: it may exceed every integer type).
+        count: f64,
+        /// The cap.
+        cap: u64,
+    },
     /// A capability that is not built yet.
     #[error("not supported: {what}")]
     Unsupported {

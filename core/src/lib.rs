@@ -16,6 +16,7 @@
 //!   formation's O(N) structured Newton solves, chosen by `method = auto | implicit`;
 //! - [`dynamics`], [`projection`], [`dynamic_loop`]: the dynamic model (29), the
 //!   projection operator (section 5) and the adaptive torque controller (30)–(35);
+//! - [`resolution`]: the scales double precision resolves, and the work caps;
 //! - [`interval`]: outward-rounded interval arithmetic (section 9);
 //! - [`bounds`]: rigorous brackets of the minimum and maximum of a function of one
 //!   variable by branch and bound on interval enclosures (section 9).
@@ -37,6 +38,7 @@ pub mod plant;
 pub mod projection;
 pub mod quantities;
 pub mod random;
+pub mod resolution;
 pub mod simulate;
 pub mod stiffness;
 pub mod sync;

@@ -15,6 +15,7 @@ use crate::errors::{CoreError, NumericalFailure};
 use crate::formation::{ActuatorLimits, Formation, SimulationSettings};
 use crate::integrator::{Dopri5, OdeSystem, StepStats, Tolerances};
 use crate::random::Xoshiro256;
+use crate::resolution::{MAX_CONTROL_UPDATES, MAX_DELAY_PERIODS};
 use crate::simulate::{output_grid, validate_settings, RunStats, Sample, SimulatedLoop, SimulationError};
 
 /// Sampled-data control: the controller runs at `t_k = k T` on the state measured at
@@ -319,6 +320,29 @@ pub fn validate_sampled(s: &SampledControl) -> Result<(), CoreError> {
     Ok(())
 }
 
+/// Checks that a sampled-data run is bounded work: at most [`MAX_CONTROL_UPDATES`]
+/// controller updates `t_end / sample_period` (each restarts the integrator) and a
+/// delay of at most [`MAX_DELAY_PERIODS`] periods (the measurements in flight are kept).
+pub fn check_sampled_work(s: &SampledControl, t_end: f64) -> Result<(), CoreError> {
+    let updates = (t_end / s.period).ceil();
+    if updates > MAX_CONTROL_UPDATES as f64 {
+        return Err(CoreError::TooMuchWork {
+            what: "controller updates t_end / sample_period",
+            count: updates,
+            cap: MAX_CONTROL_UPDATES,
+        });
+    }
+    let periods = s.delay / s.period;
+    if periods > MAX_DELAY_PERIODS as f64 {
+        return Err(CoreError::TooMuchWork {
+            what: "sampling periods in one delay, delay / sample_period",
+            count: periods,
+            cap: MAX_DELAY_PERIODS,
+        });
+    }
+    Ok(())
+}
+
 /// Simulates `formation` (dynamic when `dynamics` is given) with the plant of
 /// `options`, handing every output sample to `sink`. Samples carry the errors and V
 /// at the true state, the applied inputs as `v`, `omega` (or `tau_*`) and the
@@ -372,14 +396,15 @@ pub fn simulate_plant(
         }
         Some(sc) => {
             validate_sampled(&sc)?;
+            check_sampled_work(&sc, settings.t_end)?;
             let mut law = law;
             let mut rng = Xoshiro256::seed_from(sc.seed);
             let stride = law.stride();
             let mut held = vec![Inputs::default(); n];
             let mut y = y0.clone();
             let mut measured: std::collections::BTreeMap<u64, Vec<f64>> = Default::default();
-            let grid: Vec<f64> = output_grid(settings.t_end, settings.output_step).collect();
-            let mut next_out = 0usize;
+            // Walked, never collected: its length is bounded by validate_settings.
+            let mut grid = output_grid(settings.t_end, settings.output_step).peekable();
             let mut k: u64 = 0;
             let mut work = Dopri5::new(y0.len());
             // An unstable sampled loop diverges within a few periods; a bounded step
@@ -411,14 +436,16 @@ pub fn simulate_plant(
                 updates += 1;
                 // Outputs in (t_k, t_next] (and t = 0), and future measurement instants.
                 let mut times: Vec<(f64, Option<u64>)> = Vec::new();
-                while next_out < grid.len() && (grid[next_out] <= t_next) {
-                    if grid[next_out] >= t_k {
-                        times.push((grid[next_out], None));
+                while let Some(t) = grid.next_if(|&t| t <= t_next) {
+                    if t >= t_k {
+                        times.push((t, None));
                     }
-                    next_out += 1;
                 }
                 if sc.delay > 0.0 {
-                    let first = k + 1;
+                    // Only the instants j·period − delay in (t_k, t_next]: the scan
+                    // starts there, not at k + 1, so a long delay costs no work per period.
+                    let first =
+                        (k + 1).max((((t_k + sc.delay) / sc.period).floor() as u64).saturating_sub(1));
                     let last = ((t_next + sc.delay) / sc.period).ceil() as u64 + 1;
                     for j in first..=last {
                         let tm = j as f64 * sc.period - sc.delay;

@@ -4,6 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::resolution::{MAX_MAGNITUDE, MIN_SCALE, RESOLUTION};
+
 /// The known interval of one true parameter, `|µ − c| ≤ µ_M`, and the boundary layer `k`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ProjectionBounds {
@@ -15,7 +17,71 @@ pub struct ProjectionBounds {
     pub layer: f64,
 }
 
+/// Why a [`ProjectionBounds`] cannot be built.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ProjectionError {
+    /// The centre, radius or layer is not a finite number of its sign.
+    #[error("the projection bounds need a finite centre, a radius ≥ 0 and a layer > 0, got centre {centre}, radius {radius}, layer {layer}")]
+    Invalid {
+        /// c.
+        centre: f64,
+        /// µ_M.
+        radius: f64,
+        /// k.
+        layer: f64,
+    },
+    /// `|c| + µ_M + k` above [`MAX_MAGNITUDE`]: `(µ_M + k)²` and `k² + 2kµ_M` would overflow.
+    #[error("|c| + µ_M + k = {reach:e} is above {max:e}: the squares in Ξ overflow")]
+    TooLarge {
+        /// `|c| + µ_M + k`.
+        reach: f64,
+        /// [`MAX_MAGNITUDE`].
+        max: f64,
+    },
+    /// The layer below [`ProjectionBounds::min_layer`]: Ξ is rounding noise.
+    #[error(
+        "layer k = {layer:e} is below 1e-8·(µ_M + |c|) = {min:e}: the projection's Ξ cannot be resolved in double precision"
+    )]
+    LayerTooThin {
+        /// k.
+        layer: f64,
+        /// [`ProjectionBounds::min_layer`].
+        min: f64,
+    },
+}
+
 impl ProjectionBounds {
+    /// The smallest layer k for which Ξ is resolved: `max(1e-8·(µ_M + |c|), 1e-100)`.
+    ///
+    /// Why: in the layer the numerator `e² − µ_M²` of Ξ is at most `k² + 2kµ_M`, but
+    /// it is computed with a rounding error of about `4u µ_M (µ_M + |c|)` (e = µ̂ − c
+    /// carries `u(|c| + µ_M)`, doubled by the square, plus the roundings of e² and
+    /// µ_M²); divided by `k² + 2kµ_M ≥ 2kµ_M` (or k² when µ_M = 0, where the error is
+    /// `2uk|c|`) the error of Ξ is at most about `2u(µ_M + |c|)/k`. With
+    /// `k ≥ RESOLUTION·(µ_M + |c|)` it is below `2u/1e-8 ≈ 2.2e-8`, so Ξ ∈ [0, 1] and
+    /// the properties (a)–(d) hold to that accuracy. The floor `MIN_SCALE` keeps k² normal.
+    pub fn min_layer(centre: f64, radius: f64) -> f64 {
+        (RESOLUTION * (radius + centre.abs())).max(MIN_SCALE)
+    }
+
+    /// Bounds `|µ − c| ≤ µ_M` with layer k, validated: finite, `µ_M ≥ 0`, `k > 0`,
+    /// `|c| + µ_M + k ≤ MAX_MAGNITUDE` and `k ≥` [`ProjectionBounds::min_layer`].
+    /// Problems built in code should use this rather than the struct literal.
+    pub fn new(centre: f64, radius: f64, layer: f64) -> Result<ProjectionBounds, ProjectionError> {
+        if !(centre.is_finite() && radius.is_finite() && radius >= 0.0 && layer.is_finite() && layer > 0.0) {
+            return Err(ProjectionError::Invalid { centre, radius, layer });
+        }
+        let reach = centre.abs() + radius + layer;
+        if reach > MAX_MAGNITUDE {
+            return Err(ProjectionError::TooLarge { reach, max: MAX_MAGNITUDE });
+        }
+        let min = Self::min_layer(centre, radius);
+        if layer < min {
+            return Err(ProjectionError::LayerTooThin { layer, min });
+        }
+        Ok(ProjectionBounds { centre, radius, layer })
+    }
+
     /// `k² + 2 k µ_M`, the normalisation of Ξ.
     fn scale(&self) -> f64 {
         self.layer * self.layer + 2.0 * self.layer * self.radius
@@ -117,6 +183,31 @@ mod tests {
             prop_assert!((b.xi(est) - 1.0).abs() < 1e-9);
             prop_assert!(b.project(sign * pi, est).abs() <= 1e-9 * pi);
         }
+    }
+
+    /// The layer rule of [`ProjectionBounds::min_layer`], tested against what it
+    /// protects: at the limit Ξ on the outer boundary is 1 to within 1e-7 and (c)
+    /// holds; far below it (the issue's `layer = 1e-300`) the constructor refuses.
+    #[test]
+    fn constructor_refuses_layers_the_arithmetic_cannot_resolve() {
+        let err = ProjectionBounds::new(62.5, 31.25, 1e-300).unwrap_err();
+        assert!(matches!(err, ProjectionError::LayerTooThin { .. }), "{err}");
+        assert_eq!(
+            err.to_string(),
+            "layer k = 1e-300 is below 1e-8·(µ_M + |c|) = 9.375e-7: the projection's Ξ cannot be resolved in double precision"
+        );
+        let b = ProjectionBounds::new(62.5, 31.25, ProjectionBounds::min_layer(62.5, 31.25)).unwrap();
+        for est in [b.centre + b.radius + b.layer, b.centre - b.radius - b.layer] {
+            assert!((b.xi(est) - 1.0).abs() < 1e-7, "Ξ = {}", b.xi(est));
+        }
+        for u in 0..=1000 {
+            let est = b.centre + b.radius + b.layer * f64::from(u) / 1000.0;
+            assert!(b.project(1.0, est).abs() <= 1.0 + 1e-7);
+        }
+        assert!(matches!(ProjectionBounds::new(0.0, 1e100, 1e99), Err(ProjectionError::TooLarge { .. })));
+        assert!(matches!(ProjectionBounds::new(0.0, -1.0, 1.0), Err(ProjectionError::Invalid { .. })));
+        assert!(matches!(ProjectionBounds::new(0.0, 0.0, 1e-101), Err(ProjectionError::LayerTooThin { .. })));
+        assert!(ProjectionBounds::new(1.0, 0.5, 0.1).is_ok());
     }
 
     #[test]

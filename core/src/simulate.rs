@@ -9,6 +9,7 @@ use crate::errors::{CoreError, NumericalFailure};
 use crate::formation::{Formation, Method, SimulationSettings};
 use crate::implicit::{ImplicitStats, NewtonSolver, Radau5};
 use crate::integrator::{Dopri5, OdeSystem, StepStats, StiffnessProbe, StiffnessWatch, Tolerances};
+use crate::resolution::{MAX_OUTPUT_SAMPLES, MIN_RELATIVE_TOLERANCE};
 use crate::stiffness::FormationNewton;
 
 /// One robot at one output time.
@@ -84,10 +85,32 @@ impl Sample {
     }
 }
 
+/// The number of points of [`output_grid`], counted arithmetically (never by
+/// walking the grid): `⌊(t_end/h)(1 − 1e-12)⌋ + 2` at most, as a float so that a
+/// count beyond every integer type (`output_step = 1e-300`) is still compared
+/// honestly with [`MAX_OUTPUT_SAMPLES`]. An upper bound: the grid drops the last
+/// multiple of `h` when it rounds to `t_end` or above.
+pub fn output_count(t_end: f64, step: f64) -> f64 {
+    (t_end / step * (1.0 - 1e-12)).floor().max(0.0) + 2.0
+}
+
 /// The output times `0, h, 2h, …` below `t_end`, then exactly `t_end`.
 pub fn output_grid(t_end: f64, step: f64) -> impl Iterator<Item = f64> {
     let n = (t_end / step * (1.0 - 1e-12)).floor().max(0.0) as u64;
     (0..=n).map(move |k| k as f64 * step).filter(move |&t| t < t_end).chain(std::iter::once(t_end))
+}
+
+/// Checks that `t_end / output_step` asks for at most [`MAX_OUTPUT_SAMPLES`] samples.
+pub fn check_output_count(t_end: f64, step: f64) -> Result<(), CoreError> {
+    let count = output_count(t_end, step);
+    if count > MAX_OUTPUT_SAMPLES as f64 {
+        return Err(CoreError::TooMuchWork {
+            what: "output samples t_end / output_step",
+            count,
+            cap: MAX_OUTPUT_SAMPLES,
+        });
+    }
+    Ok(())
 }
 
 /// A closed loop that can be simulated: a vector field whose evaluations also fill samples.
@@ -226,7 +249,19 @@ pub fn validate_settings(s: &SimulationSettings) -> Result<(), CoreError> {
     positive("output_step", s.output_step)?;
     positive("rtol", s.rtol)?;
     positive("atol", s.atol)?;
-    Ok(())
+    if s.rtol < MIN_RELATIVE_TOLERANCE {
+        return Err(CoreError::Unresolvable {
+            name: "rtol",
+            value: s.rtol,
+            relation: "below",
+            limit: MIN_RELATIVE_TOLERANCE,
+            reason: "a Runge–Kutta error estimate is rounded to about 10u|y|, so the step size would shrink until it underflows",
+        });
+    }
+    if s.rtol >= 1.0 {
+        return Err(CoreError::InvalidSetting { name: "rtol", expected: "below 1", value: s.rtol });
+    }
+    check_output_count(s.t_end, s.output_step)
 }
 
 /// Why `method = implicit` is refused for a loop without a Newton solver.

@@ -4,6 +4,7 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
+use formation_core::resolution::within_magnitude;
 use formation_core::{
     ActuatorLimits, Formation, KinematicGains, Method, Pose, Robot, SimulationSettings, SyncLaw, Weights,
 };
@@ -19,6 +20,7 @@ use crate::print::number;
 use crate::program::{BodyFrame, Code, CompiledPath, CompiledScalar, PathNodes, Program};
 
 mod dynamic;
+mod limits;
 
 /// Names that can never be defined.
 const RESERVED: [&str; 4] = ["pi", "e", "s", "t"];
@@ -111,6 +113,7 @@ struct RobotDraft<'a> {
     start: Option<Pose>,
     start_span: Option<Span>,
     s: Option<f64>,
+    s_span: Option<Span>,
     start_box: Option<[(f64, f64); 3]>,
     k1: Option<f64>,
     k2: Option<f64>,
@@ -132,6 +135,7 @@ struct SyncDraft {
     kappa3: f64,
     weights: Option<Weights>,
     s_start: f64,
+    s_start_span: Option<Span>,
 }
 
 struct Resolver {
@@ -445,6 +449,10 @@ impl Resolver {
             self.invalid(e.span, "this value is not a finite number", format!("evaluates to {v}"), None);
             return None;
         }
+        if !within_magnitude(v) {
+            self.error(ErrorKind::OutOfRange { message: limits::magnitude_message(v), span: e.span.into() });
+            return None;
+        }
         Some(v)
     }
 
@@ -462,12 +470,17 @@ impl Resolver {
 
     fn positive(&mut self, key: &str, e: &Expr) -> Option<f64> {
         let v = self.number(e)?;
-        self.check(key, v, e.span, v > 0.0, "positive")
+        let v = self.check(key, v, e.span, v > 0.0, "positive")?;
+        self.scale(key, v, e.span)
     }
 
     fn non_negative(&mut self, key: &str, e: &Expr) -> Option<f64> {
         let v = self.number(e)?;
-        self.check(key, v, e.span, v >= 0.0, "non-negative")
+        let v = self.check(key, v, e.span, v >= 0.0, "non-negative")?;
+        if v == 0.0 {
+            return Some(v);
+        }
+        self.scale(key, v, e.span)
     }
 
     fn unit(&mut self, key: &str, e: &Expr) -> Option<f64> {
@@ -477,9 +490,10 @@ impl Resolver {
 
     fn integer(&mut self, key: &str, e: &Expr, min: u64) -> Option<u64> {
         let v = self.number(e)?;
-        let ok = v.fract() == 0.0 && v >= min as f64 && v < 1.8e19;
+        let ok = v.fract() == 0.0 && v >= min as f64;
         let what = if min == 0 { "a non-negative integer" } else { "a positive integer" };
-        self.check(key, v, e.span, ok, what).map(|v| v as u64)
+        let v = self.check(key, v, e.span, ok, what)?;
+        self.exact_integer(key, v, e.span).map(|v| v as u64)
     }
 
     fn tuple<'e>(&mut self, key: &str, e: &'e Expr, n: usize, form: &str) -> Option<&'e [Expr]> {
@@ -1055,6 +1069,17 @@ impl Resolver {
                 }
             }
         }
+        if self.errors.is_empty() {
+            self.sync_limits(&limits::SyncScales {
+                sync: &sync,
+                robots: &robots,
+                starts: &starts,
+                simulate: &simulate,
+                omega0: (inf, sup),
+                omega0_span,
+                eps_span,
+            });
+        }
         if !self.errors.is_empty() {
             return Err(std::mem::take(&mut self.errors));
         }
@@ -1305,7 +1330,10 @@ impl Resolver {
                         d.start = Some(Pose { x: v[0], y: v[1], theta: v[2] });
                     }
                 }
-                "s" => d.s = self.number(e),
+                "s" => {
+                    d.s = self.number(e);
+                    d.s_span = Some(e.span);
+                }
                 "start_box" => {
                     if let Some(items) =
                         self.tuple("start_box", e, 3, "((xlo, xhi), (ylo, yhi), (thlo, thhi))")
@@ -1369,11 +1397,18 @@ impl Resolver {
                     Some(v) => d.eps_omega = Some((v, e.span)),
                     None => d.eps_failed = true,
                 },
-                "kappa1" => d.kappa1 = self.unit(key, e).unwrap_or(0.0),
+                "kappa1" => {
+                    d.kappa1 = self.unit(key, e).and_then(|v| self.below_one(key, v, e.span)).unwrap_or(0.0)
+                }
                 "kappa2" => d.kappa2 = self.non_negative(key, e).unwrap_or(0.0),
-                "kappa3" => d.kappa3 = self.unit(key, e).unwrap_or(0.0),
-                "weights" => d.weights = self.weights(e),
-                _ => d.s_start = self.number(e).unwrap_or(0.0),
+                "kappa3" => {
+                    d.kappa3 = self.unit(key, e).and_then(|v| self.below_one(key, v, e.span)).unwrap_or(0.0)
+                }
+                "weights" => d.weights = self.weights(e).and_then(|w| self.weight_ratio(w, e.span)),
+                _ => {
+                    d.s_start = self.number(e).unwrap_or(0.0);
+                    d.s_start_span = Some(e.span);
+                }
             }
         }
         d
@@ -1432,12 +1467,14 @@ impl Resolver {
         let mut s = SimulationSettings::default();
         let mut d = SampledData::default();
         let mut delay_span = None;
+        let mut spans = limits::SimulateSpans::default();
         for entry in self.entries(&block.entries, "simulate", &KEYS) {
             let Some(e) = self.setting(entry) else { continue };
             let key = entry.key.name.as_str();
+            spans.record(key, e.span);
             match key {
                 "t_end" => s.t_end = self.positive(key, e).unwrap_or(s.t_end),
-                "output_step" => s.output_step = self.positive(key, e).unwrap_or(s.output_step),
+                "output_step" => s.output_step = self.positive_unscaled(key, e).unwrap_or(s.output_step),
                 "rtol" => s.rtol = self.positive(key, e).unwrap_or(s.rtol),
                 "atol" => s.atol = self.positive(key, e).unwrap_or(s.atol),
                 "method" => {
@@ -1483,6 +1520,7 @@ impl Resolver {
                 _ => d.seed = self.integer(key, e, 0),
             }
         }
+        self.simulate_limits(&mut s, &mut d, &spans);
         if let (Some(span), None) = (delay_span, d.sample_period) {
             if !self.errors.iter().any(|e| matches!(e, ErrorKind::OutOfRange { message, .. } if message.starts_with("sample_period"))) {
                 self.invalid(
@@ -1503,7 +1541,7 @@ impl Resolver {
         let mut seen: HashMap<&str, Span> = HashMap::new();
         for entry in &block.entries {
             let key = entry.key.name.as_str();
-            if !known.contains(&key) {
+            if !known.contains(&key) && !limits::TOLERANCE_NAMES.contains(&key) {
                 // Any other key is a named tolerance, unless it looks like a typo.
                 if let Some(help) = suggest(key, known) {
                     self.error(ErrorKind::Unknown {
@@ -1528,14 +1566,17 @@ impl Resolver {
             seen.insert(key, entry.key.span);
             let Some(e) = self.setting(entry) else { continue };
             match key {
-                "samples" => v.samples = self.integer(key, e, 1).unwrap_or(v.samples),
+                "samples" => {
+                    v.samples =
+                        self.integer(key, e, 1).and_then(|n| self.samples_cap(n, e.span)).unwrap_or(v.samples)
+                }
                 "seed" => v.seed = self.integer(key, e, 0).unwrap_or(v.seed),
                 "s_range" => {
-                    v.s_range = self.range(key, e, false);
+                    v.s_range = self.range(key, e, false).and_then(|r| self.range_resolution(key, r, e.span));
                     span = Some(e.span);
                 }
                 _ => {
-                    if let Some(x) = self.positive(key, e) {
+                    if let Some(x) = self.positive(key, e).and_then(|x| self.tolerance(key, x, e.span)) {
                         v.tolerances.insert(key.to_string(), x);
                     }
                 }
@@ -1554,8 +1595,10 @@ impl Resolver {
                 continue;
             }
             let r = self.range(key, e, false).and_then(|(lo, hi)| {
-                self.check(&format!("the lower end of `{key}`"), lo, e.span, lo > 0.0, "positive")
-                    .map(|_| (lo, hi))
+                let what = format!("the lower end of `{key}`");
+                self.check(&what, lo, e.span, lo > 0.0, "positive")?;
+                self.scale(&what, lo, e.span)?;
+                self.range_resolution(key, (lo, hi), e.span)
             });
             match key {
                 "k1" => t.k1 = r,

@@ -96,7 +96,7 @@ enum Initial {
 #[derive(Default)]
 struct AdaptDraft {
     gain: Option<Matrix6<f64>>,
-    layer: Option<[f64; 6]>,
+    layer: Option<([f64; 6], Span)>,
     true_within: Option<(TrueWithin, Span)>,
     initial: Option<(Initial, Span)>,
 }
@@ -356,8 +356,8 @@ impl Resolver {
                 continue;
             };
             match en.key.name.as_str() {
-                "gain" => a.gain = self.gain(e),
-                "layer" => a.layer = self.layer(e),
+                "gain" => a.gain = self.gain(e).and_then(|m| self.gain_condition(&m, e.span).map(|()| m)),
+                "layer" => a.layer = self.layer(e).map(|l| (l, e.span)),
                 "true_within" => a.true_within = self.true_within(e).map(|t| (t, e.span)),
                 _ => a.initial = self.initial(e).map(|i| (i, e.span)),
             }
@@ -513,12 +513,12 @@ impl Resolver {
             let v: Vec<Option<f64>> = items
                 .iter()
                 .zip(THETA)
-                .map(|(x, name)| self.positive(&format!("the layer for {name}"), x))
+                .map(|(x, name)| self.positive_unscaled(&format!("the layer for {name}"), x))
                 .collect();
             let v: Vec<f64> = v.into_iter().collect::<Option<_>>()?;
             return v.try_into().ok();
         }
-        self.positive("layer", e).map(|k| [k; 6])
+        self.positive_unscaled("layer", e).map(|k| [k; 6])
     }
 
     /// `true_within = relative(r)` or `absolute((c1, r1), …, (c6, r6))`.
@@ -604,17 +604,20 @@ impl Resolver {
 
     /// The projection bounds and the initial estimate, checked against each other.
     fn finish_adapt(&mut self, model: &WheelParameters, a: AdaptDraft) -> Option<Adapt> {
-        let (gain, layer, (within, within_span), (initial, initial_span)) =
+        let (gain, (layer, layer_span), (within, within_span), (initial, initial_span)) =
             (a.gain?, a.layer?, a.true_within?, a.initial?);
         let nominal = model.body_model().theta();
-        let bounds: [ProjectionBounds; 6] = std::array::from_fn(|j| {
+        let mut bounds = Vec::with_capacity(6);
+        for j in 0..6 {
             let (centre, radius) = match &within {
                 TrueWithin::Relative(r) if nominal[j] == 0.0 => (0.0, *r),
                 TrueWithin::Relative(r) => (nominal[j], r * nominal[j].abs()),
                 TrueWithin::Absolute(cr) => cr[j],
             };
-            ProjectionBounds { centre, radius, layer: layer[j] }
-        });
+            // One error for the layer, not one per parameter.
+            bounds.push(self.projection_bounds(THETA[j], centre, radius, layer[j], layer_span)?);
+        }
+        let bounds: [ProjectionBounds; 6] = bounds.try_into().ok()?;
         let estimate = match initial {
             Initial::Nominal(f) => nominal * f,
             Initial::Values(v) => Vector6::from_column_slice(&v),
@@ -759,15 +762,21 @@ impl Resolver {
                 ok = false;
                 continue;
             };
+            let plant = wheel.body_model();
+            let (m11, m22) = (plant.m_bar[(0, 0)], plant.m_bar[(1, 1)]);
             match &own_model {
-                Some(m) => ok &= self.check_true_model(Some(name), &wheel, m.span, adapt),
+                Some(m) => {
+                    let who = format!("robot `{name}`'s model");
+                    ok &= self.inertia_ratio(&who, m11, m22, wheel.b, m.span);
+                    ok &= self.check_true_model(Some(name), &wheel, m.span, adapt);
+                }
                 None if !shared_checked => {
                     shared_checked = true;
+                    ok &= self.inertia_ratio("the controller's model", m11, m22, wheel.b, d.model_span);
                     ok &= self.check_true_model(None, &wheel, d.model_span, adapt);
                 }
                 None => {}
             }
-            let plant = wheel.body_model();
             out.push(RobotDynamics {
                 wheel,
                 plant,
