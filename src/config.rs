@@ -3,6 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
+use formation_core::resolution::{MAX_OUTPUT_SAMPLES, MIN_RELATIVE_TOLERANCE};
+use formation_core::simulate::output_count;
 use formation_core::SimulationSettings;
 use formation_dsl::Compiled;
 use thiserror::Error;
@@ -54,6 +56,45 @@ pub enum ConfigError {
         /// The value given.
         value: f64,
     },
+    /// Command-line overrides asking for more output samples than the cap.
+    #[error(
+        "{flags}: t_end / output_step = {} / {} asks for {count:.4e} output samples, above the cap \
+         of {cap}; choose a larger --output-step or a smaller --t-end",
+        shown(*t_end),
+        shown(*step)
+    )]
+    TooManySamples {
+        /// The flags that set it, e.g. `--output-step`.
+        flags: String,
+        /// The final time.
+        t_end: f64,
+        /// The output step.
+        step: f64,
+        /// The samples asked for (a float: it may exceed every integer type).
+        count: f64,
+        /// [`MAX_OUTPUT_SAMPLES`].
+        cap: u64,
+    },
+    /// `--samples` above the cap.
+    #[error(
+        "--samples {samples} is above the cap of {cap} cases per sampled claim (at about a microsecond a \
+         case, more would run for hours)"
+    )]
+    TooManyCases {
+        /// The value given.
+        samples: u64,
+        /// The cap.
+        cap: u64,
+    },
+}
+
+/// `v` as written by a person: plain for moderate magnitudes, else scientific.
+fn shown(v: f64) -> String {
+    if v != 0.0 && !(1e-5..1e16).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
 }
 
 /// Reads and compiles a `.formation` file.
@@ -94,7 +135,10 @@ pub struct SimulationOverrides {
 }
 
 impl SimulationOverrides {
-    /// The file's settings with the overrides applied; every override must be positive and finite.
+    /// The file's settings with the overrides applied; every override must be positive and
+    /// finite, `--rtol` in `[1e-14, 1)`, and `--t-end`/`--output-step` must ask for at
+    /// most [`MAX_OUTPUT_SAMPLES`] samples (the file's own settings are checked by the
+    /// language, at the setting).
     pub fn apply(&self, mut s: SimulationSettings) -> Result<SimulationSettings, ConfigError> {
         let fields: [(&'static str, Option<f64>, &mut f64); 4] = [
             ("t-end", self.t_end, &mut s.t_end),
@@ -109,6 +153,30 @@ impl SimulationOverrides {
                 }
                 *slot = v;
             }
+        }
+        if let Some(v) = self.rtol {
+            if !(MIN_RELATIVE_TOLERANCE..1.0).contains(&v) {
+                return Err(ConfigError::BadOverride {
+                    name: "rtol",
+                    expected: "in [1e-14, 1) (an error estimate is rounded to about 1e-15 of the state)",
+                    value: v,
+                });
+            }
+        }
+        let count = output_count(s.t_end, s.output_step);
+        if count > MAX_OUTPUT_SAMPLES as f64 && (self.t_end.is_some() || self.output_step.is_some()) {
+            let flags = match (self.t_end, self.output_step) {
+                (Some(_), Some(_)) => "--t-end and --output-step",
+                (Some(_), None) => "--t-end",
+                _ => "--output-step",
+            };
+            return Err(ConfigError::TooManySamples {
+                flags: flags.into(),
+                t_end: s.t_end,
+                step: s.output_step,
+                count,
+                cap: MAX_OUTPUT_SAMPLES,
+            });
         }
         Ok(s)
     }

@@ -4,12 +4,33 @@
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
-use std::sync::mpsc;
+use std::sync::{mpsc, Mutex};
 
 use formation_core::simulate::Sample;
 use serde::Serialize;
 
 use crate::decimal::push_f64;
+
+/// The temporary files of uncommitted [`Output`]s. A signal ends the process without
+/// running `Drop`, so the binary's signal handler removes these
+/// ([`remove_temporary_files`]).
+static PENDING: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+fn pending() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    PENDING.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// Stops tracking `tmp` (committed or removed).
+fn forget(tmp: &Path) {
+    pending().retain(|p| p != tmp);
+}
+
+/// Removes every temporary file not yet committed; called on SIGINT/SIGTERM.
+pub fn remove_temporary_files() {
+    for tmp in pending().drain(..) {
+        let _ = std::fs::remove_file(tmp);
+    }
+}
 
 /// Standard output, or a file written atomically.
 pub struct Output {
@@ -38,7 +59,9 @@ impl Output {
         }
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-        let file = File::create(&tmp)?;
+        // Tracked before it exists, so a signal at any point after creation removes it.
+        pending().push(tmp.clone());
+        let file = File::create(&tmp).inspect_err(|_| forget(&tmp))?;
         Ok(Output {
             target: Some((tmp, path.to_path_buf())),
             writer: BufWriter::with_capacity(1 << 16, Box::new(file)),
@@ -56,6 +79,7 @@ impl Output {
         self.writer.flush()?;
         if let Some((tmp, path)) = &self.target {
             std::fs::rename(tmp, path)?;
+            forget(tmp);
         }
         self.committed = true;
         Ok(())
@@ -67,6 +91,7 @@ impl Drop for Output {
         if !self.committed {
             if let Some((tmp, _)) = &self.target {
                 let _ = std::fs::remove_file(tmp);
+                forget(tmp);
             }
         }
     }

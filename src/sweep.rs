@@ -97,17 +97,27 @@ impl FromStr for Sweep {
         if step <= 0.0 || stop < start {
             return Err(format!("need step > 0 and stop ≥ start, got {start}:{stop}:{step}"));
         }
-        let count = ((stop - start) / step * (1.0 + 1e-12)).floor() as usize + 1;
-        if count > MAX_POINTS {
-            return Err(format!("{count} points; a sweep may have at most {MAX_POINTS}"));
+        // Counted in floating point and compared before any conversion: a tiny step
+        // makes the count exceed every integer type (it used to wrap to no points).
+        let count = ((stop - start) / step * (1.0 + 1e-12)).floor() + 1.0;
+        if count > MAX_POINTS as f64 {
+            return Err(format!("{count:.4e} points; a sweep may have at most {MAX_POINTS}"));
         }
+        let count = count as usize;
         // Values as the user would write them: no 0.30000000000000004.
         let decimals = |t: &str| t.trim().split_once('.').map_or(0, |(_, f)| f.len());
         let places = decimals(parts[0]).max(decimals(parts[2])).min(15);
+        let scientific = [parts[0], parts[2]].iter().any(|t| t.contains(['e', 'E']));
         let values = (0..count)
             .map(|k| {
                 let v = start + k as f64 * step;
-                format!("{v:.places$}").parse().unwrap_or(v)
+                // Rounded to the decimals written, except in scientific notation
+                // (`1e-9` has no decimals, and rounding it to 0 places gave 0).
+                if scientific {
+                    v
+                } else {
+                    format!("{v:.places$}").parse().unwrap_or(v)
+                }
             })
             .collect();
         Ok(Sweep { setting, name: name.to_string(), values })
@@ -245,6 +255,13 @@ mod tests {
         assert!("colour=0:1:1".parse::<Sweep>().unwrap_err().contains("cannot sweep `colour`"));
         assert!("k1=1:0:1".parse::<Sweep>().unwrap_err().contains("stop ≥ start"));
         assert!("k1=0:1e9:1".parse::<Sweep>().unwrap_err().contains("at most"));
+        // Scientific notation is not rounded to its (absent) decimals.
+        assert_eq!("sample_period=1e-9:2e-9:1e-9".parse::<Sweep>().unwrap().values, vec![1e-9, 2e-9]);
+        // A step far below the range: counted without overflow, refused.
+        assert_eq!(
+            "k1=0:1:1e-300".parse::<Sweep>().unwrap_err(),
+            "1.0000e300 points; a sweep may have at most 10000"
+        );
         assert!("k1=a:1:1".parse::<Sweep>().unwrap_err().contains("not a finite number"));
     }
 }

@@ -5,7 +5,7 @@ use std::path::Path;
 use formation_core::dynamic_loop::DynamicLoop;
 use formation_core::plant::{simulate_plant, PlantOptions, SampledControl};
 use formation_core::simulate::{
-    output_grid, simulate, simulate_loop, validate_settings, RunStats, Sample, SimulationError,
+    output_count, simulate, simulate_loop, validate_settings, RunStats, Sample, SimulationError,
 };
 use formation_core::{CoreError, SimulationSettings};
 use formation_dsl::Compiled;
@@ -44,8 +44,9 @@ pub fn run(file: &Path, out: Option<&Path>, format: Format, overrides: Simulatio
         }
     };
     let options = plant_options(&compiled);
-    let progress =
-        Progress::new("simulate", output_grid(settings.t_end, settings.output_step).count() as u64);
+    // Counted, never walked: the grid is bounded by validate_settings, but counting it
+    // by iteration would still cost as much as the run's bookkeeping.
+    let progress = Progress::new("simulate", output_count(settings.t_end, settings.output_step) as u64);
     let columns = output::Columns { dynamic: compiled.dynamics.is_some(), commanded: options.saturate };
     let mut distances = output::Distances::new(names.len(), formation.safety_radius);
     let result = match format {

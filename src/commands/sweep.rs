@@ -2,6 +2,7 @@
 
 use std::path::Path;
 
+use formation_core::plant::{check_sampled_work, SampledControl};
 use formation_core::simulate::validate_settings;
 use formation_core::SimulationSettings;
 use formation_dsl::Compiled;
@@ -52,8 +53,16 @@ pub fn run(
             Err(e) => return report_config_error(&e),
         };
         if let Err(e) = validate_settings(&settings) {
-            diagnostics::error(e);
+            diagnostics::error(format!("--sweep {}={v}: {e}", sweep.name));
             return exit::INPUT;
+        }
+        // A swept sample period or delay (or t_end) must leave the sampled run bounded.
+        if let Some(period) = c.sampled.sample_period {
+            let sc = SampledControl { period, delay: c.sampled.delay.unwrap_or(0.0), noise: None, seed: 0 };
+            if let Err(e) = check_sampled_work(&sc, settings.t_end) {
+                diagnostics::error(format!("--sweep {}={v}: {e}", sweep.name));
+                return exit::INPUT;
+            }
         }
         cases.push((v, c, settings));
     }

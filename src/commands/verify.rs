@@ -2,6 +2,7 @@
 
 use std::path::Path;
 
+use formation_core::resolution::MAX_VERIFY_SAMPLES;
 use formation_verify::{verify_with_progress, Problem, VerifyOptions, CLAIMS};
 
 use super::{print_warnings, report_config_error, write_text};
@@ -10,6 +11,9 @@ use crate::diagnostics;
 use crate::progress::Progress;
 
 pub fn run(file: &Path, json: bool, options: &VerifyOptions, out: Option<&Path>) -> u8 {
+    if let Some(samples) = options.samples.filter(|&n| n > MAX_VERIFY_SAMPLES) {
+        return report_config_error(&config::ConfigError::TooManyCases { samples, cap: MAX_VERIFY_SAMPLES });
+    }
     let compiled = match config::load(file) {
         Ok((_, c)) => c,
         Err(e) => return report_config_error(&e),

@@ -113,6 +113,15 @@ pub enum VerifyError {
         /// The start parameter outside it.
         start: f64,
     },
+    /// More cases per sampled claim than
+    /// [`formation_core::resolution::MAX_VERIFY_SAMPLES`] (input error, exit 2).
+    #[error("samples = {samples} is above the cap of {cap} cases per sampled claim")]
+    TooManySamples {
+        /// The cases asked for.
+        samples: u64,
+        /// The cap.
+        cap: u64,
+    },
     /// `FORMATION_THREADS` is set but not a positive integer (input error, exit 2).
     #[error("{0}")]
     InvalidThreads(String),
@@ -154,6 +163,10 @@ pub(crate) fn context<'a>(
     let settings = &problem.settings;
     let seed = options.seed.unwrap_or(settings.seed);
     let samples = options.samples.unwrap_or(settings.samples);
+    let cap = formation_core::resolution::MAX_VERIFY_SAMPLES;
+    if samples > cap {
+        return Err(VerifyError::TooManySamples { samples, cap });
+    }
     let (tol, warnings) = Tolerances::from_named(&settings.tolerances);
     let t_end = problem.simulate.t_end;
     let t_range = (0.0, t_end);
