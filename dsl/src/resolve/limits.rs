@@ -397,7 +397,7 @@ impl Resolver {
         }
         // s advances by at least inf ω₀ · h per output step; at |s| above
         // 1e8 · inf ω₀ · h that advance is below 1e-8 |s|, i.e. fewer than 1e8 units
-        // of rounding, and at 4.5e15 · inf ω₀ · h s + ṡh == s.
+        // of rounding, and from about 1e16 · inf ω₀ · h on s + ṡh == s.
         let step = inf * x.simulate.output_step;
         let travel = (sup + eps) * x.simulate.t_end;
         let limit = step / RESOLUTION;
