@@ -343,6 +343,25 @@ pub fn check_sampled_work(s: &SampledControl, t_end: f64) -> Result<(), CoreErro
     Ok(())
 }
 
+/// The measurement instants `j·period − delay` in `(t_k, t_next]` (and > 0) of
+/// the updates `j > k`, with their `j`. The scan starts just below
+/// `(t_k + delay)/period`, not at `k + 1`, so a long delay costs no work per period
+/// (it scanned `delay/period` candidates every period).
+fn measurement_instants(
+    k: u64,
+    t_k: f64,
+    t_next: f64,
+    period: f64,
+    delay: f64,
+) -> impl Iterator<Item = (f64, u64)> {
+    let first = (k + 1).max((((t_k + delay) / period).floor() as u64).saturating_sub(1));
+    let last = ((t_next + delay) / period).ceil() as u64 + 1;
+    (first..=last).filter_map(move |j| {
+        let tm = j as f64 * period - delay;
+        (tm > t_k && tm <= t_next && tm > 0.0).then_some((tm, j))
+    })
+}
+
 /// Simulates `formation` (dynamic when `dynamics` is given) with the plant of
 /// `options`, handing every output sample to `sink`. Samples carry the errors and V
 /// at the true state, the applied inputs as `v`, `omega` (or `tau_*`) and the
@@ -442,16 +461,8 @@ pub fn simulate_plant(
                     }
                 }
                 if sc.delay > 0.0 {
-                    // Only the instants j·period − delay in (t_k, t_next]: the scan
-                    // starts there, not at k + 1, so a long delay costs no work per period.
-                    let first =
-                        (k + 1).max((((t_k + sc.delay) / sc.period).floor() as u64).saturating_sub(1));
-                    let last = ((t_next + sc.delay) / sc.period).ceil() as u64 + 1;
-                    for j in first..=last {
-                        let tm = j as f64 * sc.period - sc.delay;
-                        if tm > t_k && tm <= t_next && tm > 0.0 {
-                            times.push((tm, Some(j)));
-                        }
+                    for (tm, j) in measurement_instants(k, t_k, t_next, sc.period, sc.delay) {
+                        times.push((tm, Some(j)));
                     }
                 }
                 times.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -498,4 +509,65 @@ pub fn simulate_plant(
     run.last = sample;
     run.method = crate::formation::Method::Explicit;
     Ok(PlantStats { run, saturated_samples: saturated, control_updates: updates })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The scan of every `j` from `k + 1`, as it was: the oracle.
+    fn every_candidate(k: u64, t_k: f64, t_next: f64, period: f64, delay: f64) -> Vec<(f64, u64)> {
+        let last = ((t_next + delay) / period).ceil() as u64 + 1;
+        (k + 1..=last)
+            .filter_map(|j| {
+                let tm = j as f64 * period - delay;
+                (tm > t_k && tm <= t_next && tm > 0.0).then_some((tm, j))
+            })
+            .collect()
+    }
+
+    /// A sampling period, a delay of up to 50 periods and an update index.
+    fn case() -> impl Strategy<Value = (u64, f64, f64)> {
+        (0u64..2000, 1e-3f64..1.0, 0.0f64..50.0).prop_map(|(k, period, d)| (k, period, d * period))
+    }
+
+    proptest! {
+        /// Starting the scan near (t_k + delay)/period loses no instant.
+        #[test]
+        fn measurement_instants_match_the_full_scan((k, period, delay) in case()) {
+            let t_k = k as f64 * period;
+            let t_next = (k + 1) as f64 * period;
+            let fast: Vec<_> = measurement_instants(k, t_k, t_next, period, delay).collect();
+            prop_assert_eq!(fast, every_candidate(k, t_k, t_next, period, delay));
+        }
+    }
+
+    #[test]
+    fn a_long_delay_scans_a_few_candidates_per_period() {
+        // 10⁵ periods of delay: the scan visits a handful of j, not 10⁵.
+        let (period, delay, k) = (1e-3, 100.0, 7);
+        let t_k = k as f64 * period;
+        let first = (k + 1).max((((t_k + delay) / period).floor() as u64).saturating_sub(1));
+        let last = ((t_k + period + delay) / period).ceil() as u64 + 1;
+        assert!(last - first <= 4, "{first}..={last}");
+        let fast: Vec<_> = measurement_instants(k, t_k, t_k + period, period, delay).collect();
+        assert_eq!(fast, every_candidate(k, t_k, t_k + period, period, delay));
+        assert!(!fast.is_empty());
+    }
+
+    #[test]
+    fn sampled_work_is_capped() {
+        let sc = SampledControl { period: 1e-9, delay: 0.0, noise: None, seed: 0 };
+        let e = check_sampled_work(&sc, 30.0).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "controller updates t_end / sample_period: 3.0000e10 exceeds the cap of 10000000"
+        );
+        let sc = SampledControl { period: 1e-3, delay: 1000.0, noise: None, seed: 0 };
+        let e = check_sampled_work(&sc, 30.0).unwrap_err();
+        assert!(e.to_string().starts_with("sampling periods in one delay"), "{e}");
+        let sc = SampledControl { period: 1e-3, delay: 100.0, noise: None, seed: 0 };
+        assert!(check_sampled_work(&sc, 30.0).is_ok());
+    }
 }

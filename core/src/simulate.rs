@@ -477,3 +477,36 @@ pub fn simulate_loop_to_vec<L: SimulatedLoop>(
     })?;
     Ok((samples, stats))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The arithmetic count bounds the grid's length, and is exact up to the one
+        /// multiple of h that may round onto t_end.
+        #[test]
+        fn output_count_bounds_the_grid(t_end in 1e-3f64..100.0, per in 1.0f64..5000.0) {
+            let step = t_end / per;
+            let walked = output_grid(t_end, step).count() as f64;
+            let counted = output_count(t_end, step);
+            prop_assert!(walked <= counted && counted <= walked + 1.0, "{walked} vs {counted}");
+        }
+    }
+
+    #[test]
+    fn settings_past_the_caps_are_refused_without_walking_the_grid() {
+        let s = SimulationSettings { output_step: 1e-300, ..SimulationSettings::default() };
+        let e = validate_settings(&s).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "output samples t_end / output_step: 3.0000e301 exceeds the cap of 10000000"
+        );
+        let s = SimulationSettings { rtol: 1e-16, ..SimulationSettings::default() };
+        assert!(validate_settings(&s).unwrap_err().to_string().starts_with("rtol = 1e-16 is below 1e-14"));
+        let s = SimulationSettings { rtol: 1.0, ..SimulationSettings::default() };
+        assert_eq!(validate_settings(&s).unwrap_err().to_string(), "rtol must be below 1, got 1");
+        assert!(validate_settings(&SimulationSettings::default()).is_ok());
+    }
+}
