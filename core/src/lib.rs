@@ -16,6 +16,7 @@
 //!   formation's O(N) structured Newton solves, chosen by `method = auto | implicit`;
 //! - [`dynamics`], [`projection`], [`dynamic_loop`]: the dynamic model (29), the
 //!   projection operator (section 5) and the adaptive torque controller (30)–(35);
+//! - [`resolution`]: the scales double precision resolves, and the work caps;
 //! - [`interval`]: outward-rounded interval arithmetic (section 9);
 //! - [`smoothness`]: whether an expression is C^∞ on a box, primitive by primitive
 //!   (the condition under which a derivative enclosure encloses the derivative);
@@ -39,6 +40,7 @@ pub mod plant;
 pub mod projection;
 pub mod quantities;
 pub mod random;
+pub mod resolution;
 pub mod simulate;
 pub mod smoothness;
 pub mod stiffness;
