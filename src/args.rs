@@ -47,12 +47,34 @@ pub enum Command {
         /// Absolute tolerance, overriding `simulate { atol }`.
         #[arg(long, allow_negative_numbers = true)]
         atol: Option<f64>,
-        /// Run once per value of a setting, e.g. `delay=0:0.3:0.01`, and report
-        /// which values converge (instead of writing a trajectory). The points run in
-        /// parallel on FORMATION_THREADS threads (default: every core), with the same
-        /// output whatever the count.
-        #[arg(long, value_name = "NAME=START:STOP:STEP")]
-        sweep: Option<crate::sweep::Sweep>,
+        /// CSV layout: `wide`, one row per output time with `NAME.x` columns per
+        /// robot, or `long`, one row per time and robot with a `robot` column.
+        #[arg(long, value_enum, default_value_t = Layout::Wide)]
+        layout: Layout,
+        /// Also write a JSON document describing the trajectory: the file and its
+        /// SHA-256, the input and its SHA-256, the settings, the tool version and
+        /// the unit of every column.
+        #[arg(long, value_name = "PATH")]
+        meta: Option<PathBuf>,
+        /// Start at the counterexample of `--claim` in this `verify --json` report
+        /// (its poses, sᵢ, s₀, and for dynamic files ν and Θ̂, at its time), on the
+        /// ideal loop, and say what the claim predicts along the run.
+        #[arg(long, value_name = "REPORT.json", requires = "claim")]
+        from: Option<PathBuf>,
+        /// The claim whose counterexample `--from` replays, e.g. `eq22.s_rate`.
+        #[arg(long, value_name = "ID", requires = "from")]
+        claim: Option<String>,
+        /// Run once per value of a setting, e.g. `delay=0:0.3:0.01` (a range) or
+        /// `k1=1,2,5` (a list), and report which values converge (instead of
+        /// writing a trajectory). Several `--sweep`s form a grid, the first varying
+        /// slowest. The points run in parallel on FORMATION_THREADS threads
+        /// (default: every core), with the same output whatever the count.
+        #[arg(long, value_name = "NAME=START:STOP:STEP|NAME=A,B,…")]
+        sweep: Vec<crate::sweep::Sweep>,
+        /// Sweeps: a point converged when every |x_e|, |y_e|, |θ_e| stays below this
+        /// over the last 10 % of the run.
+        #[arg(long, value_name = "ERROR", default_value_t = crate::sweep::CONVERGED, allow_negative_numbers = true)]
+        converged_below: f64,
     },
     /// Check every claim of the paper on the file's paths and gains.
     ///
@@ -116,6 +138,15 @@ pub enum PlotFormat {
     Svg,
     /// Portable network graphics.
     Png,
+}
+
+/// CSV layouts of a trajectory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Layout {
+    /// One row per output time; per robot the columns `NAME.x, NAME.y, …`.
+    Wide,
+    /// One row per output time and robot: `t, s0, s0_dot, V, robot, x, y, …`.
+    Long,
 }
 
 /// Trajectory output formats.

@@ -7,10 +7,15 @@ pub mod commands;
 mod config;
 mod decimal;
 mod diagnostics;
+mod layout;
+mod meta;
 mod output;
 mod plot;
 mod progress;
+mod replay;
+mod sha256;
 mod sweep;
+mod terminal;
 
 use std::process::ExitCode;
 

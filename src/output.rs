@@ -72,87 +72,51 @@ impl Drop for Output {
     }
 }
 
-/// The per-robot CSV columns, in order (issue 2 fixes them; later columns are appended).
-pub const ROBOT_COLUMNS: [&str; 9] = ["x", "y", "theta", "s", "xe", "ye", "thetae", "v", "omega"];
+pub use crate::layout::{row_values, Columns, Shape};
 
-/// Columns appended per robot for dynamic files: torques of (34) and the estimates Θ̂.
-pub const DYNAMIC_ROBOT_COLUMNS: [&str; 8] =
-    ["tau_r", "tau_l", "theta_hat1", "theta_hat2", "theta_hat3", "theta_hat4", "theta_hat5", "theta_hat6"];
-
-/// Which optional column groups a trajectory has.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Columns {
-    /// `V2` and per robot torques and estimates (dynamic files).
-    pub dynamic: bool,
-    /// Per robot the commanded inputs, when saturation is active.
-    pub commanded: bool,
-}
-
-/// Writes the CSV header: `t,s0,V`, then `NAME.x, …, NAME.omega` per robot; for
-/// dynamic files then `V2` and `NAME.tau_r, NAME.tau_l, NAME.theta_hat1…6` per robot;
-/// with saturation then `NAME.v_cmd, NAME.omega_cmd` (and `NAME.tau_r_cmd,
-/// NAME.tau_l_cmd`) per robot.
-pub fn write_csv_header(w: &mut impl Write, robots: &[String], columns: Columns) -> io::Result<()> {
-    write!(w, "t,s0,V")?;
-    for name in robots {
-        for c in ROBOT_COLUMNS {
-            write!(w, ",{name}.{c}")?;
-        }
-    }
-    if columns.dynamic {
-        write!(w, ",V2")?;
-        for name in robots {
-            for c in DYNAMIC_ROBOT_COLUMNS {
-                write!(w, ",{name}.{c}")?;
-            }
-        }
-    }
-    if columns.commanded {
-        for name in robots {
-            write!(w, ",{name}.v_cmd,{name}.omega_cmd")?;
-            if columns.dynamic {
-                write!(w, ",{name}.tau_r_cmd,{name}.tau_l_cmd")?;
-            }
-        }
-    }
-    writeln!(w)
-}
-
-/// Appends the values of one CSV row to `out`, in the column order of
-/// [`write_csv_header`].
-pub fn row_values(out: &mut Vec<f64>, s: &Sample, columns: Columns) {
-    out.extend([s.t, s.s0, s.lyapunov]);
-    for r in &s.robots {
-        out.extend([r.x, r.y, r.theta, r.s, r.xe, r.ye, r.thetae, r.v, r.omega]);
-    }
-    if columns.dynamic {
-        out.push(s.lyapunov2.unwrap_or(f64::NAN));
-        for d in &s.dynamic {
-            out.extend([d.tau_r, d.tau_l]);
-            out.extend(d.theta_hat);
-        }
-    }
-    if columns.commanded {
-        for (i, r) in s.robots.iter().enumerate() {
-            out.extend([r.v_cmd, r.omega_cmd]);
-            if let Some(d) = s.dynamic.get(i).filter(|_| columns.dynamic) {
-                out.extend([d.tau_r_cmd, d.tau_l_cmd]);
-            }
-        }
-    }
+/// Writes the CSV header of [`crate::layout::header_names`].
+pub fn write_csv_header(
+    w: &mut impl Write,
+    robots: &[String],
+    columns: Columns,
+    shape: &Shape,
+) -> io::Result<()> {
+    let names = crate::layout::header_names(robots, columns, matches!(shape, Shape::Long(_)));
+    writeln!(w, "{}", names.join(","))
 }
 
 /// Formats rows of `width` values each: the shortest round-trip decimal of every
-/// value, exactly as `Display` prints it, comma-separated, one row per line.
-pub fn push_csv_rows(out: &mut Vec<u8>, values: &[f64], width: usize) {
-    for row in values.chunks(width.max(1)) {
-        for (k, &x) in row.iter().enumerate() {
+/// value, exactly as `Display` prints it, comma-separated, one row per line
+/// ([`Shape::Wide`]), or one line per robot of each row ([`Shape::Long`]: the global
+/// values, the robot's name, its values).
+pub fn push_csv_rows(out: &mut Vec<u8>, values: &[f64], width: usize, shape: &Shape) {
+    fn push_list(out: &mut Vec<u8>, values: impl Iterator<Item = f64>) {
+        for (k, x) in values.enumerate() {
             if k > 0 {
                 out.push(b',');
             }
             push_f64(out, x);
         }
-        out.push(b'\n');
+    }
+    for row in values.chunks(width.max(1)) {
+        match shape {
+            Shape::Wide => {
+                push_list(out, row.iter().copied());
+                out.push(b'\n');
+            }
+            Shape::Long(long) => {
+                for (name, idx) in &long.robots {
+                    push_list(out, long.global.iter().map(|&k| row[k]));
+                    out.push(b',');
+                    out.extend_from_slice(name.as_bytes());
+                    for &k in idx {
+                        out.push(b',');
+                        push_f64(out, row[k]);
+                    }
+                    out.push(b'\n');
+                }
+            }
+        }
     }
 }
 
@@ -165,6 +129,7 @@ pub fn push_csv_rows(out: &mut Vec<u8>, values: &[f64], width: usize) {
 /// never leaves this thread.
 pub struct CsvRows {
     columns: Columns,
+    shape: Shape,
     width: Option<usize>,
     block: Vec<f64>,
     formatters: Vec<Formatter>,
@@ -181,7 +146,7 @@ struct Formatter {
 }
 
 impl Formatter {
-    fn spawn() -> Option<Formatter> {
+    fn spawn(shape: Shape) -> Option<Formatter> {
         let (blocks, todo) = mpsc::sync_channel::<(Vec<f64>, usize)>(8);
         let (done, formatted) = mpsc::channel();
         let thread = std::thread::Builder::new()
@@ -189,7 +154,7 @@ impl Formatter {
             .spawn(move || {
                 for (values, width) in todo {
                     let mut out = Vec::with_capacity(20 * values.len());
-                    push_csv_rows(&mut out, &values, width);
+                    push_csv_rows(&mut out, &values, width, &shape);
                     if done.send(out).is_err() {
                         return;
                     }
@@ -209,9 +174,15 @@ impl CsvRows {
 
     /// A writer of rows with `columns`; starts the formatter threads (none if
     /// threads cannot be started: then rows are formatted here).
-    pub fn new(columns: Columns) -> Self {
-        let formatters: Vec<Formatter> = (0..Self::FORMATTERS).map_while(|_| Formatter::spawn()).collect();
-        CsvRows { columns, width: None, block: Vec::new(), formatters, sent: 0, written: 0 }
+    pub fn new(columns: Columns, shape: Shape) -> Self {
+        let formatters: Vec<Formatter> =
+            (0..Self::FORMATTERS).map_while(|_| Formatter::spawn(shape.clone())).collect();
+        CsvRows { columns, shape, width: None, block: Vec::new(), formatters, sent: 0, written: 0 }
+    }
+
+    /// The layout the rows are written in.
+    pub fn shape(&self) -> &Shape {
+        &self.shape
     }
 
     /// Adds one sample; hands a full block to a formatter and writes the blocks
@@ -261,7 +232,7 @@ impl CsvRows {
                 self.drain(w)?;
                 self.formatters.clear();
                 let mut out = Vec::new();
-                push_csv_rows(&mut out, &block, width);
+                push_csv_rows(&mut out, &block, width, &self.shape);
                 w.write_all(&out)?;
             }
         }
@@ -395,15 +366,40 @@ pub struct JsonHead<'a> {
 /// Streams `{"formation": …, "robots": […], "settings": {…}, "samples": [ … ], "summary": {…}}`.
 pub struct JsonWriter {
     first: bool,
+    names: Vec<String>,
+}
+
+/// One sample as written to JSON: every per-robot record carries its `robot` name,
+/// so `pandas.json_normalize(doc["samples"], "robots", ["t", "s0"])` needs no zip.
+#[derive(Serialize)]
+struct JsonSample<'a> {
+    t: f64,
+    s0: f64,
+    s0_dot: f64,
+    #[serde(rename = "V")]
+    lyapunov: f64,
+    #[serde(rename = "V2", skip_serializing_if = "Option::is_none")]
+    lyapunov2: Option<f64>,
+    robots: Vec<Named<'a, formation_core::simulate::RobotSample>>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    dynamic: Vec<Named<'a, formation_core::simulate::DynamicRobotSample>>,
+}
+
+/// A per-robot record with its robot's name first.
+#[derive(Serialize)]
+struct Named<'a, T> {
+    robot: &'a str,
+    #[serde(flatten)]
+    record: &'a T,
 }
 
 impl JsonWriter {
     /// Writes the head and opens the sample list.
     pub fn start(w: &mut impl Write, head: &JsonHead<'_>) -> io::Result<JsonWriter> {
-        let head = serde_json::to_string(head).map_err(io::Error::other)?;
+        let text = serde_json::to_string(head).map_err(io::Error::other)?;
         // Reopen the head object to append the sample list.
-        write!(w, "{},\"samples\":[", &head[..head.len() - 1])?;
-        Ok(JsonWriter { first: true })
+        write!(w, "{},\"samples\":[", &text[..text.len() - 1])?;
+        Ok(JsonWriter { first: true, names: head.robots.to_vec() })
     }
 
     /// Writes one sample.
@@ -412,7 +408,27 @@ impl JsonWriter {
             w.write_all(b",")?;
         }
         self.first = false;
-        serde_json::to_writer(&mut *w, s).map_err(io::Error::other)
+        let named = |k: usize| self.names.get(k).map_or("", String::as_str);
+        let sample = JsonSample {
+            t: s.t,
+            s0: s.s0,
+            s0_dot: s.s0_dot,
+            lyapunov: s.lyapunov,
+            lyapunov2: s.lyapunov2,
+            robots: s
+                .robots
+                .iter()
+                .enumerate()
+                .map(|(k, record)| Named { robot: named(k), record })
+                .collect(),
+            dynamic: s
+                .dynamic
+                .iter()
+                .enumerate()
+                .map(|(k, record)| Named { robot: named(k), record })
+                .collect(),
+        };
+        serde_json::to_writer(&mut *w, &sample).map_err(io::Error::other)
     }
 
     /// Closes the list and writes the summary.

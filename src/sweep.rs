@@ -1,14 +1,15 @@
-//! Robustness sweeps: `formation simulate FILE --sweep NAME=start:stop:step` runs the
-//! file once per value of one numeric setting and reports, for each, whether the
-//! formation converged — every |x_e|, |y_e|, |θ_e| below [`CONVERGED`] over the last
-//! 10 % of the run — and the final errors.
+//! Robustness sweeps: `formation simulate FILE --sweep NAME=start:stop:step` (or
+//! `NAME=a,b,c`) runs the file once per value of a numeric setting — several
+//! `--sweep`s once per point of their grid — and reports, for each, whether the
+//! formation converged — every |x_e|, |y_e|, |θ_e| below the tolerance (default
+//! [`CONVERGED`]) over the last 10 % of the run — and the final errors.
 
 use std::str::FromStr;
 
 use formation_dsl::Compiled;
 use serde::Serialize;
 
-/// The error bound of "converged".
+/// The default error bound of "converged" (`--converged-below`).
 pub const CONVERGED: f64 = 0.05;
 
 /// Settings a sweep can vary.
@@ -41,9 +42,11 @@ pub enum Setting {
     TauMax,
     /// `simulate { t_end }`.
     TEnd,
+    /// `simulate { seed }`: the seed of the measurement noise.
+    Seed,
 }
 
-const NAMES: [(&str, Setting); 13] = [
+const NAMES: [(&str, Setting); 14] = [
     ("delay", Setting::Delay),
     ("sample_period", Setting::SamplePeriod),
     ("k1", Setting::K1),
@@ -57,16 +60,18 @@ const NAMES: [(&str, Setting); 13] = [
     ("omega_max", Setting::OmegaMax),
     ("tau_max", Setting::TauMax),
     ("t_end", Setting::TEnd),
+    ("seed", Setting::Seed),
 ];
 
-/// A parsed `--sweep NAME=start:stop:step`.
+/// A parsed `--sweep NAME=start:stop:step` or `--sweep NAME=a,b,c`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Sweep {
     /// What varies.
     pub setting: Setting,
     /// Its name as given.
     pub name: String,
-    /// The values, `start, start + step, …` up to `stop` (inclusive within rounding).
+    /// The values: `start, start + step, …` up to `stop` (inclusive within rounding),
+    /// or the list as given.
     pub values: Vec<f64>,
 }
 
@@ -82,16 +87,23 @@ impl FromStr for Sweep {
             let known: Vec<&str> = NAMES.iter().map(|(n, _)| *n).collect();
             format!("cannot sweep `{name}`; settings that can be swept: {}", known.join(", "))
         })?;
-        let parts: Vec<&str> = range.split(':').collect();
-        let [start, stop, step] = parts[..] else {
-            return Err(format!("expected start:stop:step after `{name}=`, got `{range}`"));
-        };
         let num = |t: &str| {
             t.trim()
                 .parse::<f64>()
                 .ok()
                 .filter(|v| v.is_finite())
                 .ok_or_else(|| format!("`{t}` is not a finite number"))
+        };
+        if !range.contains(':') {
+            let values = range.split(',').map(num).collect::<Result<Vec<f64>, String>>()?;
+            if values.len() > MAX_POINTS {
+                return Err(format!("{} points; a sweep may have at most {MAX_POINTS}", values.len()));
+            }
+            return Ok(Sweep { setting, name: name.to_string(), values });
+        }
+        let parts: Vec<&str> = range.split(':').collect();
+        let [start, stop, step] = parts[..] else {
+            return Err(format!("expected start:stop:step or a list a,b,c after `{name}=`, got `{range}`"));
         };
         let (start, stop, step) = (num(start)?, num(stop)?, num(step)?);
         if step <= 0.0 || stop < start {
@@ -112,6 +124,33 @@ impl FromStr for Sweep {
             .collect();
         Ok(Sweep { setting, name: name.to_string(), values })
     }
+}
+
+/// The points of a grid of sweeps, in command-line order, the first varying slowest;
+/// or why the grid is not valid (a setting twice, too many points).
+pub fn grid(sweeps: &[Sweep]) -> Result<Vec<Vec<f64>>, String> {
+    for (k, s) in sweeps.iter().enumerate() {
+        if sweeps[..k].iter().any(|t| t.setting == s.setting) {
+            return Err(format!("`{}` is swept twice; give each setting one --sweep", s.name));
+        }
+    }
+    let count =
+        sweeps.iter().try_fold(1usize, |n, s| n.checked_mul(s.values.len()).filter(|&n| n <= MAX_POINTS));
+    let Some(count) = count else {
+        return Err(format!("the grid has more than {MAX_POINTS} points"));
+    };
+    let mut points = Vec::with_capacity(count);
+    for k in 0..count {
+        // Mixed radix, the last sweep the fastest digit.
+        let mut rest = k;
+        let mut point = vec![0.0; sweeps.len()];
+        for (slot, s) in point.iter_mut().zip(sweeps).rev() {
+            *slot = s.values[rest % s.values.len()];
+            rest /= s.values.len();
+        }
+        points.push(point);
+    }
+    Ok(points)
 }
 
 impl Sweep {
@@ -183,22 +222,72 @@ impl Sweep {
                 positive("t_end")?;
                 c.simulate.t_end = value;
             }
+            Setting::Seed => {
+                if c.sampled.noise.is_none() {
+                    return Err("`seed` is the seed of the measurement noise: the file has no `noise` in `simulate { ... }`".into());
+                }
+                if !(value >= 0.0 && value.fract() == 0.0 && value < 2f64.powi(53)) {
+                    return Err(format!("seed must be a non-negative integer, got {value}"));
+                }
+                c.sampled.seed = Some(value as u64);
+            }
         }
         Ok(c)
     }
 }
 
+/// Why a point did or did not converge.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Reason {
+    /// Every error stayed below the tolerance over the last 10 % of the run.
+    Converged,
+    /// Some error was at or above the tolerance over the last 10 % of the run.
+    AboveTolerance,
+    /// The run stopped on a numerical failure (`failure` says which).
+    NumericalFailure,
+}
+
+impl Reason {
+    /// The name in CSV and JSON.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Reason::Converged => "converged",
+            Reason::AboveTolerance => "above_tolerance",
+            Reason::NumericalFailure => "numerical_failure",
+        }
+    }
+}
+
+/// One robot's errors at t_end.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct FinalError {
+    /// Robot name.
+    pub robot: String,
+    /// x_e (m).
+    pub xe: f64,
+    /// y_e (m).
+    pub ye: f64,
+    /// θ_e (rad).
+    pub thetae: f64,
+}
+
 /// One point of a sweep.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Point {
-    /// The setting's value.
-    pub value: f64,
-    /// Every error below [`CONVERGED`] over the last 10 % of the run.
+    /// The swept settings' values, in command-line order.
+    pub values: Vec<f64>,
+    /// Every error below the tolerance over the last 10 % of the run.
     pub converged: bool,
+    /// Why (not) converged.
+    pub reason: Reason,
+    /// Does the gain condition (21) hold at this point (ε_ω < inf ω₀ (1 − κ1)(1 − κ3)
+    /// with inf ω₀ sampled over [0, t_end])?
+    pub eq21: bool,
     /// The largest |error| over the last 10 % of the run.
     pub tail_error: f64,
     /// Per robot (x_e, y_e, θ_e) at t_end.
-    pub final_errors: Vec<[f64; 3]>,
+    pub final_errors: Vec<FinalError>,
     /// Why the run failed, if it did (a numerical failure counts as not converged).
     pub failure: Option<String>,
 }
@@ -226,14 +315,62 @@ impl Tail {
 }
 
 /// The largest value up to which every point converged (the first values converging,
-/// contiguously from the start), if the first one did.
+/// contiguously from the start), if the first one did; for one-dimensional sweeps.
 pub fn largest_converging(points: &[Point]) -> Option<f64> {
-    points.iter().take_while(|p| p.converged).last().map(|p| p.value)
+    points.iter().take_while(|p| p.converged).last().map(|p| p.values[0])
+}
+
+/// Is the converged set of a one-dimensional sweep an interval of its values (no
+/// converged point after a gap)?
+pub fn converged_is_interval(points: &[Point]) -> bool {
+    let first = points.iter().position(|p| p.converged);
+    let last = points.iter().rposition(|p| p.converged);
+    match (first, last) {
+        (Some(a), Some(b)) => points[a..=b].iter().all(|p| p.converged),
+        _ => true,
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn grid_varies_the_first_sweep_slowest() {
+        let a: Sweep = "k1=1,2".parse().unwrap();
+        let b: Sweep = "k2=0.5:1.5:0.5".parse().unwrap();
+        let g = grid(&[a.clone(), b]).unwrap();
+        assert_eq!(g.len(), 6);
+        assert_eq!(g[0], [1.0, 0.5]);
+        assert_eq!(g[1], [1.0, 1.0]);
+        assert_eq!(g[3], [2.0, 0.5]);
+        assert_eq!(g[5], [2.0, 1.5]);
+        assert!(grid(&[a.clone(), a]).unwrap_err().contains("swept twice"));
+        let big: Sweep = "k1=1:5000:1".parse().unwrap();
+        let two: Sweep = "k2=1,2,3".parse().unwrap();
+        assert!(grid(&[big, two]).unwrap_err().contains("more than"));
+    }
+
+    fn point(converged: bool) -> Point {
+        Point {
+            values: vec![0.0],
+            converged,
+            reason: Reason::Converged,
+            eq21: true,
+            tail_error: 0.0,
+            final_errors: Vec::new(),
+            failure: None,
+        }
+    }
+
+    #[test]
+    fn converged_sets_that_are_not_intervals_are_noticed() {
+        let p = |c: &[bool]| c.iter().map(|&b| point(b)).collect::<Vec<_>>();
+        assert!(converged_is_interval(&p(&[true, true, false, false])));
+        assert!(converged_is_interval(&p(&[false, true, true, false])));
+        assert!(converged_is_interval(&p(&[false, false])));
+        assert!(!converged_is_interval(&p(&[true, false, true])));
+    }
 
     #[test]
     fn parses_ranges_and_rejects_nonsense() {
@@ -242,6 +379,10 @@ mod tests {
         assert_eq!(s.values.len(), 4);
         assert!((s.values[3] - 0.3).abs() < 1e-15);
         assert!("delay=0:0.3".parse::<Sweep>().unwrap_err().contains("start:stop:step"));
+        let l: Sweep = "k1=1,2,5".parse().unwrap();
+        assert_eq!(l.values, [1.0, 2.0, 5.0]);
+        assert!("k1=1,x".parse::<Sweep>().unwrap_err().contains("`x` is not a finite number"));
+        assert_eq!("seed=0:3:1".parse::<Sweep>().unwrap().setting, Setting::Seed);
         assert!("colour=0:1:1".parse::<Sweep>().unwrap_err().contains("cannot sweep `colour`"));
         assert!("k1=1:0:1".parse::<Sweep>().unwrap_err().contains("stop ≥ start"));
         assert!("k1=0:1e9:1".parse::<Sweep>().unwrap_err().contains("at most"));

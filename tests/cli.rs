@@ -76,9 +76,9 @@ fn simulate_fig4_tuned_converges_with_robots_in_line() {
     let o = formation(&["simulate", "examples/fig4-tuned.formation", "--format", "csv"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let csv = Csv::parse(&stdout(&o));
-    let mut expected = vec!["t".to_string(), "s0".into(), "V".into()];
+    let mut expected = vec!["t".to_string(), "s0".into(), "s0_dot".into(), "V".into()];
     for r in ["r1", "r2", "r3"] {
-        for c in ["x", "y", "theta", "s", "xe", "ye", "thetae", "v", "omega"] {
+        for c in ["x", "y", "theta", "s", "s_dot", "xe", "ye", "thetae", "v", "omega"] {
             expected.push(format!("{r}.{c}"));
         }
     }
@@ -289,8 +289,8 @@ fn etsro_dynamic_simulation_writes_torques_and_estimates_and_converges() {
     for c in ["V2", "r1.tau_r", "r1.tau_l", "r3.theta_hat1", "r3.theta_hat6"] {
         csv.col(c);
     }
-    // The nine kinematic columns per robot stay first and in order.
-    assert_eq!(&csv.header[..5], &["t", "s0", "V", "r1.x", "r1.y"]);
+    // The ten kinematic columns per robot stay first and in order.
+    assert_eq!(&csv.header[..6], &["t", "s0", "s0_dot", "V", "r1.x", "r1.y"]);
     // V₂ never increases; the small experimental gains converge slowly (τ ≈ 90 s for y_e).
     let v2 = csv.col("V2");
     assert!(csv.rows.windows(2).all(|w| w[1][v2] <= w[0][v2] + 1e-6));
@@ -426,7 +426,7 @@ fn the_etsro_delay_sweep_finds_the_largest_tolerable_delay() {
     // About 2 ms with a 5 ms host loop — far below the paper's 100 ms (see the file).
     assert!((0.001..0.005).contains(&largest), "{largest}");
     let points = doc["points"].as_array().unwrap();
-    let at = |d: f64| points.iter().find(|p| (p["value"].as_f64().unwrap() - d).abs() < 1e-12).unwrap();
+    let at = |d: f64| points.iter().find(|p| (p["values"][0].as_f64().unwrap() - d).abs() < 1e-12).unwrap();
     assert_eq!(at(0.001)["converged"], true, "well below the limit");
     assert_eq!(at(0.02)["converged"], false, "far past the limit");
     assert!(stderr(&o).contains("largest delay that still converges"));

@@ -455,6 +455,8 @@ pub fn simulate_plant(
                 for (t, yy) in pending_samples {
                     law.sample(t, &yy, &mut sample)?;
                     apply_to_sample(&mut sample, &held, lim, dynamic, &mut saturated);
+                    // The rates the loop applies: ṡ₀ held since t_k like the inputs and ṡᵢ.
+                    sample.s0_dot = s0_dot;
                     tracker.record(&sample);
                     sink(&sample)?;
                 }

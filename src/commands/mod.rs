@@ -16,12 +16,46 @@ use crate::exit;
 pub fn run(cli: Cli) -> u8 {
     match cli.command {
         Command::Check { file, show_derivatives } => check::run(&file, show_derivatives),
-        Command::Simulate { file, out, format, t_end, output_step, rtol, atol, sweep } => {
+        Command::Simulate {
+            file,
+            out,
+            format,
+            t_end,
+            output_step,
+            rtol,
+            atol,
+            layout,
+            meta,
+            from,
+            claim,
+            sweep,
+            converged_below,
+        } => {
             let overrides = SimulationOverrides { t_end, output_step, rtol, atol };
-            match sweep {
-                Some(sw) => sweep::run(&file, out.as_deref(), format, overrides, &sw),
-                None => simulate::run(&file, out.as_deref(), format, overrides),
+            if sweep.is_empty() {
+                let replay = from.as_deref().zip(claim.as_deref());
+                let req = simulate::Request {
+                    file: &file,
+                    out: out.as_deref(),
+                    format,
+                    layout,
+                    meta: meta.as_deref(),
+                    overrides,
+                    replay,
+                };
+                return simulate::run(&req);
             }
+            // A sweep writes a table of points, not a trajectory.
+            let trajectory_only = [
+                ("--layout long", layout == crate::args::Layout::Long),
+                ("--meta", meta.is_some()),
+                ("--from", from.is_some()),
+            ];
+            if let Some((flag, _)) = trajectory_only.iter().find(|(_, given)| *given) {
+                diagnostics::error(format!("{flag} applies to a trajectory, not to --sweep"));
+                return exit::INPUT;
+            }
+            sweep::run(&file, out.as_deref(), format, overrides, &sweep, converged_below)
         }
         Command::Plot { file, out, format, t_end } => {
             let overrides = SimulationOverrides { t_end, ..SimulationOverrides::default() };

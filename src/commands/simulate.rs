@@ -1,4 +1,5 @@
-//! `formation simulate FILE [--out PATH] [--format csv|json] [--t-end T] …`.
+//! `formation simulate FILE [--out PATH] [--format csv|json] [--layout wide|long]
+//! [--meta PATH] [--from REPORT.json --claim ID] [--t-end T] …`.
 
 use std::path::Path;
 
@@ -11,25 +12,71 @@ use formation_core::{CoreError, SimulationSettings};
 use formation_dsl::Compiled;
 
 use super::{print_warnings, report_config_error};
-use crate::args::Format;
+use crate::args::{Format, Layout};
 use crate::config::{self, SimulationOverrides};
 use crate::diagnostics;
 use crate::exit;
-use crate::output::{self, JsonHead, JsonWriter, Output, Summary};
+use crate::meta::{self, HashedFile, Meta};
+use crate::output::{self, JsonHead, JsonWriter, Output, Shape, Summary};
 use crate::progress::Progress;
+use crate::sha256::{Hashing, Sha256};
 
-pub fn run(file: &Path, out: Option<&Path>, format: Format, overrides: SimulationOverrides) -> u8 {
-    let compiled = match config::load(file) {
-        Ok((_, c)) => c,
+/// One `simulate` invocation (without `--sweep`).
+pub struct Request<'a> {
+    /// The .formation file.
+    pub file: &'a Path,
+    /// `--out`.
+    pub out: Option<&'a Path>,
+    /// `--format`.
+    pub format: Format,
+    /// `--layout` (CSV only).
+    pub layout: Layout,
+    /// `--meta`.
+    pub meta: Option<&'a Path>,
+    /// `--t-end` and friends.
+    pub overrides: SimulationOverrides,
+    /// `--from REPORT --claim ID`.
+    pub replay: Option<(&'a Path, &'a str)>,
+}
+
+pub fn run(req: &Request<'_>) -> u8 {
+    let (file, out, format) = (req.file, req.out, req.format);
+    let (source, mut compiled) = match config::load(file) {
+        Ok(c) => c,
         Err(e) => return report_config_error(&e),
     };
-    let settings = match overrides.apply(compiled.simulate) {
+    if req.layout == Layout::Long && format == Format::Json {
+        diagnostics::error(
+            "--layout long applies to CSV output; JSON samples already hold one record per robot",
+        );
+        return exit::INPUT;
+    }
+    let replay = match req.replay {
+        Some((report, claim)) => match crate::replay::prepare(report, claim, file, &mut compiled) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                diagnostics::error(e);
+                return exit::INPUT;
+            }
+        },
+        None => None,
+    };
+    let mut settings = match req.overrides.apply(compiled.simulate) {
         Ok(s) => s,
         Err(e) => return report_config_error(&e),
     };
     if let Err(e) = validate_settings(&settings) {
         diagnostics::error(e);
         return exit::INPUT;
+    }
+    if replay.as_ref().is_some_and(|r| r.t0 != 0.0) {
+        if settings.method == formation_core::Method::Implicit {
+            diagnostics::error(
+                "--from starts the run at the counterexample's time t > 0, where the implicit method cannot start yet: set `method = auto` or `explicit`",
+            );
+            return exit::INPUT;
+        }
+        settings.method = formation_core::Method::Explicit;
     }
     print_warnings(&compiled);
     let formation = &compiled.formation;
@@ -43,43 +90,68 @@ pub fn run(file: &Path, out: Option<&Path>, format: Format, overrides: Simulatio
             return exit::INPUT;
         }
     };
-    let options = plant_options(&compiled);
+    // A replay runs the ideal loop, the one the claims are about.
+    let options = if replay.is_some() { PlantOptions::default() } else { plant_options(&compiled) };
     let progress =
         Progress::new("simulate", output_grid(settings.t_end, settings.output_step).count() as u64);
     let columns = output::Columns { dynamic: compiled.dynamics.is_some(), commanded: options.saturate };
+    let shape = match req.layout {
+        Layout::Wide => Shape::Wide,
+        Layout::Long => Shape::long(&names, columns),
+    };
     let mut distances = output::Distances::new(names.len(), formation.safety_radius);
+    let mut watch = replay.as_ref().map(|r| crate::replay::Watch::new(r.prediction.clone()));
+    let t0 = replay.as_ref().map_or(0.0, |r| r.t0);
+    let mut observe = |s: &Sample| {
+        distances.record(s);
+        if let Some(w) = &mut watch {
+            w.record(s);
+        }
+        progress.tick();
+    };
+    let run_any = |sink: &mut dyn FnMut(&Sample) -> std::io::Result<()>| match &replay {
+        Some(_) => crate::replay::run_from(&compiled, &settings, t0, sink)
+            .map(|stats| RunResult { stats, saturated: None }),
+        None => run_loop(&compiled, &settings, &options, sink),
+    };
+    let mut hashing = Hashing::new(dest.writer(), req.meta.is_some());
     let result = match format {
         Format::Csv => {
-            let w = dest.writer();
-            let mut rows = output::CsvRows::new(columns);
-            output::write_csv_header(w, &names, columns).map_err(SimulationError::from).and_then(|()| {
-                let run = run_loop(&compiled, &settings, &options, |s| {
-                    distances.record(s);
-                    progress.tick();
-                    rows.push(w, s)
-                });
-                // Also after a failure: the samples before it are written.
-                let written = rows.finish(w);
-                let run = run?;
-                written?;
-                Ok(run)
-            })
+            let w = &mut hashing;
+            let mut rows = output::CsvRows::new(columns, shape);
+            output::write_csv_header(w, &names, columns, rows.shape())
+                .map_err(SimulationError::from)
+                .and_then(|()| {
+                    let run = run_any(&mut |s| {
+                        observe(s);
+                        rows.push(w, s)
+                    });
+                    // Also after a failure: the samples before it are written.
+                    let written = rows.finish(w);
+                    let run = run?;
+                    written?;
+                    Ok(run)
+                })
         }
         Format::Json => {
             let head =
                 JsonHead { formation: &formation.name, robots: &names, settings: &settings, plant: &options };
-            let w = dest.writer();
-            JsonWriter::start(w, &head).map_err(SimulationError::from).and_then(|mut jw| {
-                let run = run_loop(&compiled, &settings, &options, |s| {
-                    distances.record(s);
-                    progress.tick();
+            let w = &mut hashing;
+            let json = (|| {
+                let mut jw = JsonWriter::start(w, &head)?;
+                let run = run_any(&mut |s| {
+                    observe(s);
                     jw.sample(w, s)
                 })?;
+                Ok::<_, SimulationError>((run, jw))
+            })();
+            json.and_then(|(run, jw)| {
                 jw.finish(w, &Summary::new(&names, &run, &distances))?;
                 Ok(run)
             })
         }
     };
+    let (hash, bytes) = (hashing.hash.take(), hashing.bytes);
     progress.finish();
     let run = match result {
         Ok(run) => run,
@@ -100,7 +172,58 @@ pub fn run(file: &Path, out: Option<&Path>, format: Format, overrides: Simulatio
         diagnostics::error(format!("writing the trajectory failed: {e}"));
         return exit::INPUT;
     }
+    if let (Some(meta_path), Some(hash)) = (req.meta, hash) {
+        let mut input = Sha256::default();
+        input.update(source.as_bytes());
+        let meta = Meta {
+            tool: "formation simulate",
+            tool_version: env!("CARGO_PKG_VERSION"),
+            input: HashedFile {
+                file: file.display().to_string(),
+                sha256: input.hex(),
+                bytes: source.len() as u64,
+            },
+            output: HashedFile {
+                file: out.map_or("-".into(), |p| p.display().to_string()),
+                sha256: hash.hex(),
+                bytes,
+            },
+            format: match format {
+                Format::Csv => "csv",
+                Format::Json => "json",
+            },
+            layout: (format == Format::Csv).then_some(match req.layout {
+                Layout::Wide => "wide",
+                Layout::Long => "long",
+            }),
+            formation: &formation.name,
+            robots: &names,
+            settings: &settings,
+            plant: &options,
+            replay: replay
+                .as_ref()
+                .map(|r| serde_json::json!({ "report": r.report, "claim": r.claim, "t0": r.t0 })),
+            columns: match format {
+                Format::Csv => meta::csv_columns(&names, columns, req.layout == Layout::Long),
+                Format::Json => meta::json_columns(columns),
+            },
+        };
+        let text = serde_json::to_string_pretty(&meta).unwrap_or_default() + "\n";
+        if let Err(status) = super::write_text(Some(meta_path), &text) {
+            return status;
+        }
+    }
     eprintln!("{}", Summary::new(&names, &run, &distances).render());
+    if let (Some(r), Some(w)) = (&replay, &watch) {
+        eprintln!(
+            "replay of `{}` from `{}`: the run starts at its counterexample, t = {}",
+            r.claim, r.report, r.t0
+        );
+        for n in &r.notes {
+            eprintln!("  note: {n}");
+        }
+        eprintln!("{}", w.verdict(&r.claim, &names, settings.rtol.max(1e-9)));
+    }
     exit::OK
 }
 

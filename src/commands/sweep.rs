@@ -1,4 +1,5 @@
-//! `formation simulate FILE --sweep NAME=start:stop:step [--out PATH] [--format csv|json]`.
+//! `formation simulate FILE --sweep NAME=start:stop:step|NAME=a,b,… [--sweep …]
+//! [--converged-below E] [--out PATH] [--format csv|json]`.
 
 use std::path::Path;
 
@@ -15,15 +16,23 @@ use crate::config::{self, SimulationOverrides};
 use crate::diagnostics;
 use crate::exit;
 use crate::progress::Progress;
-use crate::sweep::{largest_converging, Point, Sweep, Tail, CONVERGED};
+use crate::sweep::{converged_is_interval, grid, largest_converging, FinalError, Point, Reason, Sweep, Tail};
+
+/// Samples of ω₀ over [0, t_end] for the (21) column, as `check` takes them.
+const OMEGA0_SAMPLES: usize = 10_000;
 
 #[derive(Serialize)]
 struct Report<'a> {
     formation: &'a str,
-    setting: &'a str,
+    /// The swept settings, in command-line order (the order of each point's `values`).
+    settings: Vec<&'a str>,
     converged_below: f64,
     points: &'a [Point],
+    converged_points: usize,
+    /// One-dimensional sweeps only.
     largest_converging: Option<f64>,
+    /// One-dimensional sweeps only: is the converged set an interval of the values?
+    converged_is_interval: Option<bool>,
 }
 
 pub fn run(
@@ -31,37 +40,56 @@ pub fn run(
     out: Option<&Path>,
     format: Format,
     overrides: SimulationOverrides,
-    sweep: &Sweep,
+    sweeps: &[Sweep],
+    converged_below: f64,
 ) -> u8 {
+    if !(converged_below.is_finite() && converged_below > 0.0) {
+        diagnostics::error(format!("--converged-below must be positive and finite, got {converged_below}"));
+        return exit::INPUT;
+    }
     let compiled = match config::load(file) {
         Ok((_, c)) => c,
         Err(e) => return report_config_error(&e),
     };
+    let points = match grid(sweeps) {
+        Ok(p) => p,
+        Err(e) => {
+            diagnostics::error(format!("--sweep: {e}"));
+            return exit::INPUT;
+        }
+    };
+    let label = |values: &[f64]| -> String {
+        sweeps.iter().zip(values).map(|(s, v)| format!("{}={v}", s.name)).collect::<Vec<_>>().join(" ")
+    };
     // Every point must be a valid file: check them all before running any.
-    let mut cases = Vec::with_capacity(sweep.values.len());
-    for &v in &sweep.values {
-        let c = match sweep.apply(&compiled, v) {
-            Ok(c) => c,
-            Err(e) => {
-                diagnostics::error(format!("--sweep {}={v}: {e}", sweep.name));
-                return exit::INPUT;
-            }
-        };
+    let mut cases = Vec::with_capacity(points.len());
+    for values in points {
+        let mut c = compiled.clone();
+        for (s, &v) in sweeps.iter().zip(&values) {
+            c = match s.apply(&c, v) {
+                Ok(c) => c,
+                Err(e) => {
+                    diagnostics::error(format!("--sweep {}={v}: {e}", s.name));
+                    return exit::INPUT;
+                }
+            };
+        }
         let settings = match overrides.apply(c.simulate) {
             Ok(s) => s,
             Err(e) => return report_config_error(&e),
         };
         if let Err(e) = validate_settings(&settings) {
-            diagnostics::error(e);
+            diagnostics::error(format!("{}: {e}", label(&values)));
             return exit::INPUT;
         }
-        cases.push((v, c, settings));
+        cases.push((values, c, settings));
     }
     if let Err(e) = sampling::threads_from_env() {
         diagnostics::error(e);
         return exit::INPUT;
     }
-    let progress = Progress::new(format!("sweep {}", sweep.name), cases.len() as u64);
+    let names: Vec<&str> = sweeps.iter().map(|s| s.name.as_str()).collect();
+    let progress = Progress::new(format!("sweep {}", names.join(" × ")), cases.len() as u64);
     // Points run on `threads` threads (FORMATION_THREADS; default: all cores), one at
     // a time as threads come free; each result lands in its own slot, so the report
     // does not depend on the thread count.
@@ -71,84 +99,129 @@ pub fn run(
         threads,
         || (),
         |_, k| {
-            let (value, c, settings) = &cases[k];
-            let point = run_point(*value, c, settings);
+            let (values, c, settings) = &cases[k];
+            let point = run_point(values.clone(), c, settings, converged_below);
             progress.tick();
             point
         },
     );
     progress.finish();
-    let largest = largest_converging(&points);
-    let names: Vec<&str> = compiled.formation.robots.iter().map(|r| r.name.as_str()).collect();
+    let one_dimensional = sweeps.len() == 1;
+    let largest = largest_converging(&points).filter(|_| one_dimensional);
+    let interval = one_dimensional.then(|| converged_is_interval(&points));
+    let converged = points.iter().filter(|p| p.converged).count();
+    let robots: Vec<&str> = compiled.formation.robots.iter().map(|r| r.name.as_str()).collect();
     let text = match format {
         Format::Json => {
             let report = Report {
                 formation: &compiled.formation.name,
-                setting: &sweep.name,
-                converged_below: CONVERGED,
+                settings: names.clone(),
+                converged_below,
                 points: &points,
+                converged_points: converged,
                 largest_converging: largest,
+                converged_is_interval: interval,
             };
             serde_json::to_string_pretty(&report).unwrap_or_default() + "\n"
         }
-        Format::Csv => {
-            let mut s = format!("{},converged,tail_error", sweep.name);
-            for n in &names {
-                s += &format!(",{n}.xe,{n}.ye,{n}.thetae");
-            }
-            s.push('\n');
-            for p in &points {
-                s += &format!("{},{},{}", p.value, p.converged, p.tail_error);
-                for e in &p.final_errors {
-                    s += &format!(",{},{},{}", e[0], e[1], e[2]);
-                }
-                s.push('\n');
-            }
-            s
-        }
+        Format::Csv => csv(&names, &robots, &points),
     };
     if let Err(status) = write_text(out, &text) {
         return status;
     }
+    let rule = format!("every error below {converged_below} over the last 10 % of the run");
     for p in &points {
-        let worst = p.final_errors.iter().flatten().fold(0.0f64, |m, e| m.max(e.abs()));
+        let worst =
+            p.final_errors.iter().fold(0.0f64, |m, e| m.max(e.xe.abs()).max(e.ye.abs()).max(e.thetae.abs()));
         let verdict = if p.converged { "converged" } else { "did not converge" };
+        let eq21 = if p.eq21 { "" } else { "  (21) violated" };
         match &p.failure {
-            Some(f) => eprintln!("{} = {:<10} failed: {f}", sweep.name, p.value),
-            None => {
-                eprintln!("{} = {:<10} {verdict:<17} largest final error {worst:.4}", sweep.name, p.value)
-            }
+            Some(f) => eprintln!("{:<12} failed: {f}", label(&p.values)),
+            None => eprintln!("{:<12} {verdict:<17} largest final error {worst:.4}{eq21}", label(&p.values)),
         }
     }
-    match largest {
-        Some(v) => eprintln!(
-            "largest {} that still converges (every error below {CONVERGED} over the last 10 % of the run): {v}",
-            sweep.name
-        ),
-        None => eprintln!("no value converged (every error below {CONVERGED} over the last 10 % of the run)"),
+    if one_dimensional {
+        let name = &sweeps[0].name;
+        match largest {
+            Some(v) => eprintln!("largest {name} that still converges ({rule}): {v}"),
+            None => eprintln!("no value converged from the first on ({rule})"),
+        }
+        if interval == Some(false) {
+            eprintln!(
+                "note: the converged values of {name} are not an interval: some converge again after a value that did not"
+            );
+        }
+    } else {
+        eprintln!("{converged} of {} points converged ({rule})", points.len());
     }
     exit::OK
 }
 
+/// The CSV table: one column per swept setting (command-line order), then
+/// `converged, reason, eq21, tail_error`, then the final errors per robot.
+fn csv(settings: &[&str], robots: &[&str], points: &[Point]) -> String {
+    let mut s = settings.join(",");
+    s += ",converged,reason,eq21,tail_error";
+    for n in robots {
+        s += &format!(",{n}.xe,{n}.ye,{n}.thetae");
+    }
+    s.push('\n');
+    for p in points {
+        let values: Vec<String> = p.values.iter().map(f64::to_string).collect();
+        s += &format!(
+            "{},{},{},{},{}",
+            values.join(","),
+            p.converged,
+            p.reason.as_str(),
+            p.eq21,
+            p.tail_error
+        );
+        if p.final_errors.is_empty() {
+            // A failed run has no final errors: empty fields keep the columns aligned.
+            s += &",".repeat(3 * robots.len());
+        }
+        for e in &p.final_errors {
+            s += &format!(",{},{},{}", e.xe, e.ye, e.thetae);
+        }
+        s.push('\n');
+    }
+    s
+}
+
 /// Simulates one point of the sweep.
-fn run_point(value: f64, c: &Compiled, settings: &SimulationSettings) -> Point {
+fn run_point(values: Vec<f64>, c: &Compiled, settings: &SimulationSettings, converged_below: f64) -> Point {
     let mut tail = Tail::new(settings.t_end);
     let options = plant_options(c);
+    let sync = &c.formation.sync;
+    let eq21 = sync.forward_margin(sync.sampled_inf_omega0(settings.t_end, OMEGA0_SAMPLES)) > 0.0;
     let result = run_loop(c, settings, &options, |s| {
         tail.record(s);
         Ok(())
     });
     match result {
-        Ok(run) => Point {
-            value,
-            converged: tail.max < CONVERGED,
-            tail_error: tail.max,
-            final_errors: run.stats.last.robots.iter().map(|r| [r.xe, r.ye, r.thetae]).collect(),
-            failure: None,
-        },
+        Ok(run) => {
+            let converged = tail.max < converged_below;
+            Point {
+                values,
+                converged,
+                reason: if converged { Reason::Converged } else { Reason::AboveTolerance },
+                eq21,
+                tail_error: tail.max,
+                final_errors: c
+                    .formation
+                    .robots
+                    .iter()
+                    .zip(&run.stats.last.robots)
+                    .map(|(n, r)| FinalError { robot: n.name.clone(), xe: r.xe, ye: r.ye, thetae: r.thetae })
+                    .collect(),
+                failure: None,
+            }
+        }
         Err(e) => Point {
-            value,
+            values,
             converged: false,
+            reason: Reason::NumericalFailure,
+            eq21,
             tail_error: f64::INFINITY,
             final_errors: Vec::new(),
             failure: Some(e.to_string()),

@@ -34,7 +34,13 @@ pub fn run(file: &Path, json: bool, options: &VerifyOptions, out: Option<&Path>)
                 .into(),
         );
     }
-    let text = if json { report.to_json() + "\n" } else { report.render_human() };
+    let text = if json {
+        report.to_json() + "\n"
+    } else {
+        // Colour only on a terminal: never into a file.
+        let color = out.is_none() && crate::terminal::default_color();
+        report.render(&formation_verify::render::Style { color, width: crate::terminal::width() })
+    };
     if let Err(status) = write_text(out, &text) {
         return status;
     }

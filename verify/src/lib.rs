@@ -47,6 +47,7 @@ mod model;
 pub mod problem;
 pub mod projection_claims;
 mod regularity;
+pub mod render;
 pub mod report;
 mod sampled;
 pub mod sampling;

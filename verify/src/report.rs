@@ -1,8 +1,6 @@
 //! The report of `formation verify`: one result per claim, serialised as JSON by
 //! the schema in `verify/schema/report.schema.json`, or rendered for people.
 
-use std::fmt::Write as _;
-
 use serde::Serialize;
 use serde_json::Value;
 
@@ -130,89 +128,19 @@ impl Report {
         serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
     }
 
-    /// The report for people: one line per claim (status, `(paper)` for the paper's
-    /// claims, id, statement, key number), then the details of every claim not proved,
-    /// held or not applicable, and of every warning; the verdict names the refuted
-    /// paper claims separately, since they never change the exit status.
+    /// The report for people, uncoloured, 100 columns wide: see [`Report::render`].
     pub fn render_human(&self) -> String {
-        let mut out = String::new();
-        let _ = writeln!(
-            out,
-            "formation verify {} — formation \"{}\", seed {}, {} samples, s in [{}, {}], t in [{}, {}]",
-            self.file,
-            self.formation,
-            self.seed,
-            self.samples,
-            self.s_range[0],
-            self.s_range[1],
-            self.t_range[0],
-            self.t_range[1]
-        );
-        for w in &self.warnings {
-            let _ = writeln!(out, "  warning: {w}");
-        }
-        let width = self.claims.iter().map(|c| c.id.len()).max().unwrap_or(0);
-        let tag = |c: &ClaimResult| {
-            let paper = if c.origin == Origin::Paper { " (paper)" } else { "" };
-            format!("{}{paper}", c.status.as_str())
-        };
-        for c in &self.claims {
-            let _ = writeln!(out, "  {:<22} {:<width$}  {} — {}", tag(c), c.id, c.statement, c.summary);
-        }
-        // Details: every claim not proved, held or not applicable, and every warning.
-        for c in &self.claims {
-            let quiet = matches!(c.status, Status::Proved | Status::Held | Status::NotApplicable)
-                && c.warnings.is_empty();
-            if quiet {
-                continue;
-            }
-            let _ = writeln!(out, "\n{} ({}):", c.id, c.status.as_str());
-            if let Some(r) = &c.reason {
-                let _ = writeln!(out, "  {r}");
-            }
-            if let Some(n) = &c.numerical_failure {
-                let _ = writeln!(out, "  numerical failure: {n}");
-            }
-            for w in &c.warnings {
-                let _ = writeln!(out, "  warning: {w}");
-            }
-            if let Some(ce) = &c.counterexample {
-                let text = serde_json::to_string_pretty(ce).unwrap_or_default();
-                let _ = writeln!(out, "  counterexample:");
-                for line in text.lines() {
-                    let _ = writeln!(out, "    {line}");
-                }
-            }
-        }
-        let status = self.exit_status();
-        let verdict = match status {
-            0 => "every toolkit claim proved or held".to_string(),
-            3 => "numerical failure".to_string(),
-            _ => {
-                let bad: Vec<&str> = self
-                    .claims
-                    .iter()
-                    .filter(|c| {
-                        c.origin == Origin::Toolkit
-                            && matches!(c.status, Status::Refuted | Status::Inconclusive)
-                    })
-                    .map(|c| c.id.as_str())
-                    .collect();
-                format!("not verified: {}", bad.join(", "))
-            }
-        };
-        let paper: Vec<&str> = self
-            .claims
-            .iter()
-            .filter(|c| c.origin == Origin::Paper && c.status == Status::Refuted)
-            .map(|c| c.id.as_str())
-            .collect();
-        let paper = if paper.is_empty() {
-            String::new()
-        } else {
-            format!("; the paper's {} refuted (reported, not counted)", paper.join(", "))
-        };
-        let _ = writeln!(out, "\nresult: {verdict}{paper} (exit {status})");
-        out
+        self.render(&crate::render::Style::default())
+    }
+
+    /// The report for people: a tally of the statuses; one line per claim (status,
+    /// `(paper)` for the paper's claims, id, statement, key number), the
+    /// `not_applicable` claims folded into one line; then the details of every
+    /// claim not proved, held or not applicable, and of every warning, with a
+    /// counterexample in one compact paragraph (in full in the JSON); the verdict
+    /// names the refuted paper claims separately, since they never change the exit
+    /// status. Lines wrap at `style.width`; status words are coloured if `style.color`.
+    pub fn render(&self, style: &crate::render::Style) -> String {
+        crate::render::human(self, style)
     }
 }

@@ -1,0 +1,365 @@
+//! `formation simulate FILE --from REPORT.json --claim ID`: start the ideal loop at
+//! the state of a claim's counterexample (poses, sᵢ, s₀ and, for dynamic files, ν
+//! and Θ̂), at the counterexample's time, and say what the claim predicts along the
+//! run and whether the run bears it out.
+
+use std::path::Path;
+
+use formation_core::closed_loop::ROBOT_STATES;
+use formation_core::dynamic_loop::{DynamicLoop, DYNAMIC_ROBOT_STATES};
+use formation_core::integrator::OdeSystem;
+use formation_core::simulate::{simulate_loop, Sample, SimulatedLoop, SimulationError};
+use formation_core::{Formation, NumericalFailure, Pose, SimulationSettings};
+use formation_dsl::Compiled;
+use serde_json::Value;
+use thiserror::Error;
+
+/// Why a counterexample cannot be replayed (all input errors, exit 2).
+#[derive(Debug, Error)]
+pub enum ReplayError {
+    /// The report could not be read.
+    #[error("cannot read the report `{path}`: {message}")]
+    Read {
+        /// The report.
+        path: String,
+        /// Why.
+        message: String,
+    },
+    /// The report is not a `formation verify --json` report.
+    #[error("`{path}` is not a `formation verify --json` report (no `claims` list)")]
+    NotAReport {
+        /// The report.
+        path: String,
+    },
+    /// No claim of that id in the report.
+    #[error("the report `{path}` has no claim `{claim}`; its claims: {known}")]
+    UnknownClaim {
+        /// The report.
+        path: String,
+        /// The id asked for.
+        claim: String,
+        /// The ids it has.
+        known: String,
+    },
+    /// The claim has no counterexample.
+    #[error("claim `{claim}` is {status} in `{path}` and has no counterexample to replay")]
+    NoCounterexample {
+        /// The report.
+        path: String,
+        /// The claim.
+        claim: String,
+        /// Its status.
+        status: String,
+    },
+    /// The counterexample is not a state of the loop (e.g. a gain or a path parameter).
+    #[error("the counterexample of `{claim}` is not a state of the closed loop (it holds {keys}): nothing to simulate from")]
+    NotAState {
+        /// The claim.
+        claim: String,
+        /// Its keys.
+        keys: String,
+    },
+    /// The state does not fit the file.
+    #[error(
+        "the counterexample of `{claim}` does not fit `{file}`: {why} (is the report from another file?)"
+    )]
+    Mismatch {
+        /// The claim.
+        claim: String,
+        /// The .formation file.
+        file: String,
+        /// What differs.
+        why: String,
+    },
+}
+
+/// What a claim predicts along a trajectory, and what the run showed.
+#[derive(Clone, Debug)]
+pub enum Prediction {
+    /// V (or V₂) never increases: (19), (36).
+    NonIncreasing {
+        /// `V` or `V2`.
+        what: &'static str,
+        /// The claim's inequality, for the summary.
+        law: &'static str,
+    },
+    /// ṡᵢ ≥ `bound` for every robot: (22).
+    RateAtLeast {
+        /// ε₂ (or 0 when (21) fails).
+        bound: f64,
+    },
+    /// V₂(t) ≤ V₂(t₀)e^{−δτ} + ρ/δ (1 − e^{−δτ}), τ = t − t₀: (38).
+    Bound38 {
+        /// δ.
+        delta: f64,
+        /// ρ.
+        rho: f64,
+    },
+    /// The claim says nothing about a trajectory: the run is only shown.
+    Nothing,
+}
+
+/// A replay: the file set to the counterexample's state, and its prediction.
+pub struct Replay {
+    /// The claim id.
+    pub claim: String,
+    /// The report's path, as given.
+    pub report: String,
+    /// The counterexample's time: the run starts there.
+    pub t0: f64,
+    /// What the claim predicts along the run.
+    pub prediction: Prediction,
+    /// Things the user should know (e.g. ν and Θ̂ kept from the file).
+    pub notes: Vec<String>,
+}
+
+fn num(v: &Value) -> Option<f64> {
+    v.as_f64()
+}
+
+/// Reads `report`, finds `claim`, and sets `compiled`'s start to its counterexample.
+pub fn prepare(
+    report: &Path,
+    claim: &str,
+    file: &Path,
+    compiled: &mut Compiled,
+) -> Result<Replay, ReplayError> {
+    let path = report.display().to_string();
+    let text = std::fs::read_to_string(report)
+        .map_err(|e| ReplayError::Read { path: path.clone(), message: e.to_string() })?;
+    let doc: Value = serde_json::from_str(&text)
+        .map_err(|e| ReplayError::Read { path: path.clone(), message: format!("not JSON: {e}") })?;
+    let claims = doc["claims"].as_array().ok_or_else(|| ReplayError::NotAReport { path: path.clone() })?;
+    let c = claims.iter().find(|c| c["id"] == claim).ok_or_else(|| ReplayError::UnknownClaim {
+        path: path.clone(),
+        claim: claim.into(),
+        known: claims.iter().filter_map(|c| c["id"].as_str()).collect::<Vec<_>>().join(", "),
+    })?;
+    let status = c["status"].as_str().unwrap_or("?").to_string();
+    let ce = match &c["counterexample"] {
+        Value::Null => {
+            return Err(ReplayError::NoCounterexample { path, claim: claim.into(), status });
+        }
+        v => v,
+    };
+    let mismatch =
+        |why: String| ReplayError::Mismatch { claim: claim.into(), file: file.display().to_string(), why };
+    let state: Option<Vec<f64>> = ce["state"].as_array().map(|a| a.iter().filter_map(num).collect());
+    let (Some(state), Some(t0)) = (state, num(&ce["t"])) else {
+        let keys = ce.as_object().map_or(String::new(), |m| m.keys().cloned().collect::<Vec<_>>().join(", "));
+        return Err(ReplayError::NotAState { claim: claim.into(), keys });
+    };
+    let n = compiled.formation.robots.len();
+    let mut notes = Vec::new();
+    if let Some(robots) = ce["robots"].as_array() {
+        let theirs: Vec<&str> = robots.iter().filter_map(|r| r["robot"].as_str()).collect();
+        let ours: Vec<&str> = compiled.formation.robots.iter().map(|r| r.name.as_str()).collect();
+        if theirs != ours {
+            return Err(mismatch(format!("its robots are {theirs:?}, the file's {ours:?}")));
+        }
+    }
+    let stride = if state.len() == ROBOT_STATES * n + 1 {
+        ROBOT_STATES
+    } else if state.len() == DYNAMIC_ROBOT_STATES * n + 1 {
+        DYNAMIC_ROBOT_STATES
+    } else {
+        return Err(mismatch(format!("its state has {} values, not {} per robot and s₀", state.len(), n)));
+    };
+    if !state.iter().all(|v| v.is_finite()) || !t0.is_finite() {
+        return Err(mismatch("its state is not finite".into()));
+    }
+    for (i, r) in compiled.formation.robots.iter_mut().enumerate() {
+        let b = stride * i;
+        r.start = Pose { x: state[b], y: state[b + 1], theta: state[b + 2] };
+        r.s_start = state[b + 3];
+    }
+    compiled.formation.sync.s0_start = state[state.len() - 1];
+    match (&mut compiled.dynamics, stride) {
+        (Some(dynamics), DYNAMIC_ROBOT_STATES) => {
+            for (i, d) in dynamics.iter_mut().enumerate() {
+                let b = DYNAMIC_ROBOT_STATES * i;
+                d.nu0.x = state[b + 4];
+                d.nu0.y = state[b + 5];
+                for j in 0..6 {
+                    d.initial_estimate[j] = state[b + 6 + j];
+                }
+            }
+        }
+        (Some(_), _) => notes
+            .push(format!("`{claim}` is a claim on the kinematic state: ν and Θ̂ start at the file's values")),
+        (None, DYNAMIC_ROBOT_STATES) => {
+            return Err(mismatch(
+                "it is a state of the dynamic loop; the file's controller is kinematic".into(),
+            ));
+        }
+        (None, _) => {}
+    }
+    let ev = &c["evidence"];
+    let dynamic = compiled.dynamics.is_some();
+    let prediction = match claim {
+        "eq19.lyapunov" if dynamic => Prediction::NonIncreasing {
+            what: "V",
+            law: "V̇ = −Σ(k1 x_e² + k2 θ_e² + ε_ω φ tanh φ) + Σ(x_e ν_ev + θ_e ν_eω)",
+        },
+        "eq19.lyapunov" => Prediction::NonIncreasing { what: "V", law: "V̇ ≤ 0" },
+        "eq36.v2_decrease" => Prediction::NonIncreasing { what: "V2", law: "V̇₂ ≤ 0" },
+        "eq22.s_rate" => Prediction::RateAtLeast { bound: num(&ev["threshold"]).unwrap_or(0.0) },
+        "eq37.intended" => match (num(&ev["delta"]), num(&ev["rho"])) {
+            (Some(delta), Some(rho)) if delta > 0.0 => Prediction::Bound38 { delta, rho },
+            _ => Prediction::Nothing,
+        },
+        _ => Prediction::Nothing,
+    };
+    if !super::commands::simulate::plant_options(compiled).is_ideal() {
+        notes.push(
+            "the claims concern the ideal loop: the replay ignores the file's actuator limits and sampled-data settings"
+                .into(),
+        );
+    }
+    Ok(Replay { claim: claim.into(), report: path, t0, prediction, notes })
+}
+
+/// A loop whose time starts at `t0`: the integrator's time τ is t − t0.
+struct Shifted<L> {
+    inner: L,
+    t0: f64,
+}
+
+impl<L: OdeSystem> OdeSystem for Shifted<L> {
+    fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> Result<(), NumericalFailure> {
+        self.inner.rhs(t + self.t0, y, dy)
+    }
+}
+
+impl<L: SimulatedLoop> SimulatedLoop for Shifted<L> {
+    fn initial_state(&self) -> Vec<f64> {
+        self.inner.initial_state()
+    }
+    fn sample(&mut self, t: f64, y: &[f64], out: &mut Sample) -> Result<(), NumericalFailure> {
+        self.inner.sample(t + self.t0, y, out)
+    }
+}
+
+/// Simulates the ideal loop of `compiled` for `settings.t_end` from time `t0` (the
+/// samples' `t` runs from `t0` to `t0 + t_end`). From t₀ = 0 this is the ordinary
+/// run; from a later time the loop runs with Dormand–Prince (the implicit method
+/// has no start time yet).
+pub fn run_from(
+    compiled: &Compiled,
+    settings: &SimulationSettings,
+    t0: f64,
+    sink: impl FnMut(&Sample) -> std::io::Result<()>,
+) -> Result<formation_core::simulate::RunStats, SimulationError> {
+    let f: &Formation = &compiled.formation;
+    match (&compiled.dynamics, t0 == 0.0) {
+        (Some(d), true) => simulate_loop(DynamicLoop::new(f, d), settings, sink),
+        (None, true) => formation_core::simulate::simulate(f, settings, sink),
+        (Some(d), false) => simulate_loop(Shifted { inner: DynamicLoop::new(f, d), t0 }, settings, sink),
+        (None, false) => {
+            let lp = formation_core::closed_loop::ClosedLoop::new(f);
+            simulate_loop(Shifted { inner: lp, t0 }, settings, sink)
+        }
+    }
+}
+
+/// Follows a run for the claim's prediction.
+pub struct Watch {
+    prediction: Prediction,
+    first: Option<(f64, f64)>,
+    prev: Option<(f64, f64)>,
+    /// Largest increase between samples: (increase, from t, to t).
+    rise: (f64, f64, f64),
+    /// Highest value and when.
+    peak: (f64, f64),
+    /// Smallest ṡᵢ: (value, robot, t).
+    min_rate: (f64, usize, f64),
+    /// Largest excess over (38): (excess, t, value, bound).
+    excess: (f64, f64, f64, f64),
+}
+
+impl Watch {
+    /// A watch for `prediction`.
+    pub fn new(prediction: Prediction) -> Self {
+        Watch {
+            prediction,
+            first: None,
+            prev: None,
+            rise: (0.0, 0.0, 0.0),
+            peak: (f64::NEG_INFINITY, 0.0),
+            min_rate: (f64::INFINITY, 0, 0.0),
+            excess: (f64::NEG_INFINITY, 0.0, 0.0, 0.0),
+        }
+    }
+
+    /// Updates with one sample.
+    pub fn record(&mut self, s: &Sample) {
+        let v = match self.prediction {
+            Prediction::NonIncreasing { what: "V", .. } => s.lyapunov,
+            _ => s.lyapunov2.unwrap_or(s.lyapunov),
+        };
+        let (t0, v0) = *self.first.get_or_insert((s.t, v));
+        if let Some((tp, vp)) = self.prev {
+            if v - vp > self.rise.0 {
+                self.rise = (v - vp, tp, s.t);
+            }
+        }
+        self.prev = Some((s.t, v));
+        if v > self.peak.0 {
+            self.peak = (v, s.t);
+        }
+        for (i, r) in s.robots.iter().enumerate() {
+            if r.s_dot < self.min_rate.0 {
+                self.min_rate = (r.s_dot, i, s.t);
+            }
+        }
+        if let Prediction::Bound38 { delta, rho } = self.prediction {
+            // (38): V₂(t) ≤ V₂(t₀) e^{−δτ} + ρ/δ (1 − e^{−δτ}).
+            let decay = (-delta * (s.t - t0)).exp();
+            let bound = v0 * decay + rho / delta * (1.0 - decay);
+            if v - bound > self.excess.0 {
+                self.excess = (v - bound, s.t, v, bound);
+            }
+        }
+    }
+
+    /// One line: what the claim predicts and what the run did.
+    pub fn verdict(&self, claim: &str, names: &[String], tolerance: f64) -> String {
+        let (t0, v0) = self.first.unwrap_or((0.0, f64::NAN));
+        match &self.prediction {
+            Prediction::NonIncreasing { what, law } => {
+                let (rise, from, to) = self.rise;
+                if rise > tolerance * (1.0 + v0.abs()) {
+                    format!(
+                        "{claim} predicts {law}, so {what} never increases: {what} rose by {rise:.4e} between t = {from} and t = {to} (from {v0:.6e} at t = {t0} to at most {:.6e} at t = {})",
+                        self.peak.0, self.peak.1
+                    )
+                } else {
+                    format!(
+                        "{claim} predicts {law}, so {what} never increases: it did not along this run (largest rise {rise:.2e} between samples)"
+                    )
+                }
+            }
+            Prediction::RateAtLeast { bound } => {
+                let (m, i, t) = self.min_rate;
+                let name = names.get(i).map_or("?", String::as_str);
+                let held = if m >= *bound { "it held" } else { "it failed" };
+                format!("{claim} predicts ṡᵢ ≥ {bound:.6} for every robot: {held}, min ṡᵢ = {m:.6} (`{name}`, t = {t})")
+            }
+            Prediction::Bound38 { delta, rho } => {
+                let (e, t, v, b) = self.excess;
+                if e > tolerance * (1.0 + b.abs()) {
+                    format!(
+                        "{claim} predicts V₂(t) ≤ V₂(t₀)e^(−δ(t − t₀)) + ρ/δ (1 − e^(−δ(t − t₀))) (δ = {delta:.4}, ρ = {rho:.4e}): V₂ = {v:.6e} exceeds the bound {b:.6e} by {e:.4e} at t = {t}"
+                    )
+                } else {
+                    format!(
+                        "{claim} predicts V₂(t) ≤ V₂(t₀)e^(−δ(t − t₀)) + ρ/δ (1 − e^(−δ(t − t₀))) (δ = {delta:.4}, ρ = {rho:.4e}): it held along this run"
+                    )
+                }
+            }
+            Prediction::Nothing => {
+                format!("{claim} makes no prediction along a trajectory: the run is shown as is")
+            }
+        }
+    }
+}

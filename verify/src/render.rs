@@ -1,0 +1,335 @@
+//! The report for people ([`crate::report::Report::render`]): a tally, one line per
+//! claim (the `not_applicable` ones folded into one), details of what needs reading,
+//! counterexamples in one compact paragraph, every line wrapped to the width, the
+//! status words coloured when asked.
+
+use std::fmt::Write as _;
+
+use serde_json::Value;
+
+use crate::report::{ClaimResult, Origin, Report, Status};
+
+/// How to render: colour and line width.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Style {
+    /// ANSI colours on the status words.
+    pub color: bool,
+    /// Wrap lines to this many characters (at least 40).
+    pub width: usize,
+}
+
+impl Default for Style {
+    /// No colour, 100 columns.
+    fn default() -> Self {
+        Style { color: false, width: 100 }
+    }
+}
+
+impl Style {
+    /// `word` in the colour of `status` (green proved/held, red refuted, yellow
+    /// inconclusive, dim not applicable), or as is without colour.
+    fn paint(&self, status: Status, word: &str) -> String {
+        if !self.color {
+            return word.to_string();
+        }
+        let code = match status {
+            Status::Proved => "1;32",
+            Status::Held => "32",
+            Status::Refuted => "1;31",
+            Status::Inconclusive => "33",
+            Status::NotApplicable => "2",
+        };
+        format!("\x1b[{code}m{word}\x1b[0m")
+    }
+}
+
+/// Wraps `text` into lines of at most `width` characters: the first starts with
+/// `first`, the others with `indent`; words longer than a line are cut.
+pub fn wrap(text: &str, first: &str, indent: &str, width: usize) -> Vec<String> {
+    let mut lines = Vec::new();
+    let mut line = first.to_string();
+    let mut len = first.chars().count();
+    let mut empty = true;
+    for word in text.split_whitespace() {
+        let mut word: Vec<char> = word.chars().collect();
+        loop {
+            let need = word.len() + usize::from(!empty);
+            if len + need <= width {
+                if !empty {
+                    line.push(' ');
+                }
+                line.extend(word.iter());
+                len += need;
+                empty = false;
+                break;
+            }
+            if empty {
+                // Alone on a line and still too long: cut it.
+                let room = width.saturating_sub(len).max(1);
+                let rest = word.split_off(room.min(word.len()));
+                line.extend(word.iter());
+                lines.push(std::mem::replace(&mut line, indent.to_string()));
+                len = indent.chars().count();
+                word = rest;
+                if word.is_empty() {
+                    break;
+                }
+                continue;
+            }
+            lines.push(std::mem::replace(&mut line, indent.to_string()));
+            len = indent.chars().count();
+            empty = true;
+        }
+    }
+    if !empty || lines.is_empty() {
+        lines.push(line);
+    }
+    lines
+}
+
+/// A number in at most 6 significant digits.
+fn short(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let a = x.abs();
+    if (1e-4..1e6).contains(&a) {
+        let digits = (5 - a.log10().floor() as i32).clamp(0, 10) as usize;
+        let s = format!("{x:.digits$}");
+        let s = if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s };
+        s
+    } else {
+        format!("{x:.5e}")
+    }
+}
+
+/// A JSON value in one short phrase: numbers shortened, long number lists counted,
+/// nested objects reduced to their numbers.
+fn compact(v: &Value, depth: usize) -> String {
+    match v {
+        Value::Number(n) => n.as_f64().map_or_else(|| n.to_string(), short),
+        Value::String(s) => s.clone(),
+        Value::Array(a) if a.len() > 6 && a.iter().all(Value::is_number) => format!("[{} numbers]", a.len()),
+        Value::Array(a) if depth > 1 => format!("[{} entries]", a.len()),
+        Value::Array(a) => {
+            format!("[{}]", a.iter().map(|x| compact(x, depth + 1)).collect::<Vec<_>>().join(", "))
+        }
+        Value::Object(m) if depth > 1 => format!("{{{} keys}}", m.len()),
+        Value::Object(m) => {
+            let parts: Vec<String> = m
+                .iter()
+                .filter(|(_, x)| !x.is_null())
+                .map(|(k, x)| format!("{k} = {}", compact(x, depth + 1)))
+                .collect();
+            format!("{{{}}}", parts.join(", "))
+        }
+        other => other.to_string(),
+    }
+}
+
+/// The state keys shown per robot in a compact counterexample.
+const ROBOT_KEYS: [(&str, &str); 6] =
+    [("x", "x"), ("y", "y"), ("theta", "θ"), ("s", "s"), ("v", "v"), ("omega", "ω")];
+
+/// A counterexample in one paragraph: its scalars, then per robot its state; the
+/// `state` vector and large nested parts are left to `--json`.
+pub fn compact_counterexample(ce: &Value) -> String {
+    let Value::Object(m) = ce else {
+        return compact(ce, 0);
+    };
+    let mut parts: Vec<String> = Vec::new();
+    for (k, v) in m {
+        match (k.as_str(), v) {
+            ("state", _) | (_, Value::Null) => {}
+            ("robots", Value::Array(robots)) => {
+                for r in robots {
+                    let name = r["robot"].as_str().unwrap_or("?");
+                    let state: Vec<String> = ROBOT_KEYS
+                        .iter()
+                        .filter_map(|(key, shown)| {
+                            r[*key].as_f64().map(|x| format!("{shown} = {}", short(x)))
+                        })
+                        .collect();
+                    parts.push(format!("{name}: {}", state.join(", ")));
+                }
+            }
+            (_, Value::Object(_)) | (_, Value::Array(_)) => {
+                let text = compact(v, 1);
+                if text.chars().count() <= 80 {
+                    parts.push(format!("{k} = {text}"));
+                } else {
+                    parts.push(format!("{k} = {}", compact(v, 2)));
+                }
+            }
+            _ => parts.push(format!("{k} = {}", compact(v, 0))),
+        }
+    }
+    parts.join("; ")
+}
+
+/// The report for people; see [`Report::render`].
+pub fn human(r: &Report, style: &Style) -> String {
+    let width = style.width.max(40);
+    let mut out = String::new();
+    let put = |out: &mut String, lines: Vec<String>| {
+        for l in lines {
+            let _ = writeln!(out, "{l}");
+        }
+    };
+    let head = format!(
+        "formation verify {} — formation \"{}\", seed {}, {} samples, s in [{}, {}], t in [{}, {}]",
+        r.file, r.formation, r.seed, r.samples, r.s_range[0], r.s_range[1], r.t_range[0], r.t_range[1]
+    );
+    put(&mut out, wrap(&head, "", "  ", width));
+    for w in &r.warnings {
+        put(&mut out, wrap(w, "  warning: ", "           ", width));
+    }
+    let count = |s: Status| r.claims.iter().filter(|c| c.status == s).count();
+    let tally = [Status::Proved, Status::Held, Status::Refuted, Status::Inconclusive, Status::NotApplicable]
+        .map(|s| format!("{} {}", count(s), s.as_str().replace('_', " ")))
+        .join(", ");
+    let _ = writeln!(out, "{tally}");
+    let shown: Vec<&ClaimResult> = r.claims.iter().filter(|c| c.status != Status::NotApplicable).collect();
+    let id_width = shown.iter().map(|c| c.id.chars().count()).max().unwrap_or(0);
+    let tag = |c: &ClaimResult| {
+        let paper = if c.origin == Origin::Paper { " (paper)" } else { "" };
+        format!("{}{paper}", c.status.as_str())
+    };
+    let tag_width = shown.iter().map(|c| tag(c).len()).max().unwrap_or(0);
+    for c in &shown {
+        let t = tag(c);
+        // Pad first, then paint: the escape codes take no columns.
+        let first = format!(
+            "  {}{} {:<id_width$}  ",
+            style.paint(c.status, &t),
+            " ".repeat(tag_width - t.len()),
+            c.id
+        );
+        let visible = 2 + tag_width + 1 + id_width + 2;
+        let text = format!("{} — {}", c.statement, c.summary);
+        if visible + 30 <= width {
+            // The text in a column beside the ids.
+            let indent = " ".repeat(visible);
+            let mut lines = wrap(&text, &indent, &indent, width);
+            lines[0] = format!("{first}{}", &lines[0][visible..]);
+            put(&mut out, lines);
+        } else {
+            // Too narrow for a column: the text under the id.
+            let _ = writeln!(out, "{}", first.trim_end());
+            put(&mut out, wrap(&text, "      ", "      ", width));
+        }
+    }
+    let na: Vec<&ClaimResult> = r.claims.iter().filter(|c| c.status == Status::NotApplicable).collect();
+    if !na.is_empty() {
+        let ids: Vec<&str> = na.iter().map(|c| c.id.as_str()).collect();
+        let reason =
+            na[0].reason.as_deref().filter(|first| na.iter().all(|c| c.reason.as_deref() == Some(first)));
+        let text = match reason {
+            Some(why) => format!("{} ({why})", ids.join(", ")),
+            None => ids.join(", "),
+        };
+        let word = Status::NotApplicable.as_str();
+        let first = format!("  {word}: ");
+        let mut lines = wrap(&text, &first, "    ", width);
+        lines[0] = lines[0].replacen(word, &style.paint(Status::NotApplicable, word), 1);
+        put(&mut out, lines);
+    }
+    // Details: every claim not proved, held or not applicable, and every warning.
+    for c in &r.claims {
+        let quiet = matches!(c.status, Status::Proved | Status::Held | Status::NotApplicable)
+            && c.warnings.is_empty();
+        if quiet {
+            continue;
+        }
+        let _ = writeln!(out, "\n{} ({}):", c.id, style.paint(c.status, c.status.as_str()));
+        if let Some(reason) = &c.reason {
+            put(&mut out, wrap(reason, "  ", "  ", width));
+        }
+        if let Some(n) = &c.numerical_failure {
+            put(&mut out, wrap(n, "  numerical failure: ", "    ", width));
+        }
+        for w in &c.warnings {
+            put(&mut out, wrap(w, "  warning: ", "    ", width));
+        }
+        if let Some(ce) = &c.counterexample {
+            put(&mut out, wrap(&compact_counterexample(ce), "  counterexample: ", "    ", width));
+            let replay = if ce.get("state").is_some_and(Value::is_array) {
+                format!(
+                    "(in full with --json; replay it: formation verify {f} --json --out REPORT.json, then formation simulate {f} --from REPORT.json --claim {})",
+                    c.id,
+                    f = r.file
+                )
+            } else {
+                "(in full with --json)".to_string()
+            };
+            put(&mut out, wrap(&replay, "    ", "    ", width));
+        }
+    }
+    let status = r.exit_status();
+    let verdict = match status {
+        0 => "every toolkit claim proved or held".to_string(),
+        3 => "numerical failure".to_string(),
+        _ => {
+            let bad: Vec<&str> = r
+                .claims
+                .iter()
+                .filter(|c| {
+                    c.origin == Origin::Toolkit && matches!(c.status, Status::Refuted | Status::Inconclusive)
+                })
+                .map(|c| c.id.as_str())
+                .collect();
+            format!("not verified: {}", bad.join(", "))
+        }
+    };
+    let paper: Vec<&str> = r
+        .claims
+        .iter()
+        .filter(|c| c.origin == Origin::Paper && c.status == Status::Refuted)
+        .map(|c| c.id.as_str())
+        .collect();
+    let paper = if paper.is_empty() {
+        String::new()
+    } else {
+        format!("; the paper's {} refuted (reported, not counted)", paper.join(", "))
+    };
+    let _ = writeln!(out);
+    put(&mut out, wrap(&format!("result: {verdict}{paper} (exit {status})"), "", "  ", width));
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_keeps_every_word_within_the_width() {
+        let text = "a bb ccc dddd eeeee ffffff ggggggg hhhhhhhh iiiiiiiii jjjjjjjjjj";
+        for width in [12, 20, 33] {
+            let lines = wrap(text, "> ", "  ", width);
+            assert!(lines.iter().all(|l| l.chars().count() <= width), "{width}: {lines:?}");
+            let joined: Vec<&str> =
+                lines.iter().flat_map(|l| l.split_whitespace()).filter(|w| *w != ">").collect();
+            assert_eq!(joined.join(" "), text);
+        }
+        // A word longer than a line is cut, not lost.
+        let lines = wrap("abcdefghijklmnopqrstuvwxyz", "", "", 10);
+        assert_eq!(lines.concat(), "abcdefghijklmnopqrstuvwxyz");
+        assert!(lines.iter().all(|l| l.chars().count() <= 10));
+    }
+
+    #[test]
+    fn compact_counterexamples_show_the_state_per_robot() {
+        let ce = serde_json::json!({
+            "t": 0.0, "s0": 2.0, "state": [1.0, 2.0, 3.0, 4.0, 5.0],
+            "robots": [{"robot": "r1", "x": 1.0, "y": 2.0, "theta": 3.0, "s": 4.0, "xe": 9.0}],
+            "judged": {"badness": 12.5, "state_derivative": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]},
+        });
+        let text = compact_counterexample(&ce);
+        assert!(text.contains("r1: x = 1, y = 2, θ = 3, s = 4"), "{text}");
+        assert!(text.contains("judged = {badness = 12.5, state_derivative = [7 numbers]}"), "{text}");
+        assert!(!text.contains("xe"), "{text}");
+        assert_eq!(short(0.123456789), "0.123457");
+        assert_eq!(short(-1234.5678), "-1234.57");
+        assert_eq!(short(1.5e-7), "1.50000e-7");
+    }
+}
