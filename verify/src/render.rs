@@ -87,6 +87,42 @@ pub fn wrap(text: &str, first: &str, indent: &str, width: usize) -> Vec<String> 
     lines
 }
 
+/// Wraps `parts` joined by `; ` like [`wrap`], but breaks lines only between parts
+/// (so `x = 1` stays together), except inside a part longer than a whole line.
+pub fn wrap_parts(parts: &[String], first: &str, indent: &str, width: usize) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    let mut line = first.to_string();
+    let mut len = first.chars().count();
+    let mut empty = true;
+    for (k, part) in parts.iter().enumerate() {
+        let text = if k + 1 < parts.len() { format!("{part};") } else { part.clone() };
+        let n = text.chars().count();
+        if !empty && len + 1 + n > width {
+            lines.push(std::mem::replace(&mut line, indent.to_string()));
+            len = indent.chars().count();
+            empty = true;
+        }
+        if len + n + usize::from(!empty) <= width {
+            if !empty {
+                line.push(' ');
+                len += 1;
+            }
+            line.push_str(&text);
+            len += n;
+            empty = false;
+        } else {
+            // Longer than a line: wrapped by words, continuing on the last line.
+            let mut wrapped = wrap(&text, &line, indent, width);
+            line = wrapped.pop().unwrap_or_default();
+            len = line.chars().count();
+            lines.extend(wrapped);
+            empty = false;
+        }
+    }
+    lines.push(line);
+    lines
+}
+
 /// A number in at most 6 significant digits.
 fn short(x: f64) -> String {
     if x == 0.0 || !x.is_finite() {
@@ -134,8 +170,13 @@ const ROBOT_KEYS: [(&str, &str); 6] =
 /// A counterexample in one paragraph: its scalars, then per robot its state; the
 /// `state` vector and large nested parts are left to `--json`.
 pub fn compact_counterexample(ce: &Value) -> String {
+    counterexample_parts(ce).join("; ")
+}
+
+/// The parts of [`compact_counterexample`].
+fn counterexample_parts(ce: &Value) -> Vec<String> {
     let Value::Object(m) = ce else {
-        return compact(ce, 0);
+        return vec![compact(ce, 0)];
     };
     let mut parts: Vec<String> = Vec::new();
     for (k, v) in m {
@@ -164,7 +205,7 @@ pub fn compact_counterexample(ce: &Value) -> String {
             _ => parts.push(format!("{k} = {}", compact(v, 0))),
         }
     }
-    parts.join("; ")
+    parts
 }
 
 /// The report for people; see [`Report::render`].
@@ -188,7 +229,7 @@ pub fn human(r: &Report, style: &Style) -> String {
     let tally = [Status::Proved, Status::Held, Status::Refuted, Status::Inconclusive, Status::NotApplicable]
         .map(|s| format!("{} {}", count(s), s.as_str().replace('_', " ")))
         .join(", ");
-    let _ = writeln!(out, "{tally}");
+    put(&mut out, wrap(&tally, "", "  ", width));
     let shown: Vec<&ClaimResult> = r.claims.iter().filter(|c| c.status != Status::NotApplicable).collect();
     let id_width = shown.iter().map(|c| c.id.chars().count()).max().unwrap_or(0);
     let tag = |c: &ClaimResult| {
@@ -252,7 +293,7 @@ pub fn human(r: &Report, style: &Style) -> String {
             put(&mut out, wrap(w, "  warning: ", "    ", width));
         }
         if let Some(ce) = &c.counterexample {
-            put(&mut out, wrap(&compact_counterexample(ce), "  counterexample: ", "    ", width));
+            put(&mut out, wrap_parts(&counterexample_parts(ce), "  counterexample: ", "    ", width));
             let replay = if ce.get("state").is_some_and(Value::is_array) {
                 format!(
                     "(in full with --json; replay it: formation verify {f} --json --out REPORT.json, then formation simulate {f} --from REPORT.json --claim {})",
@@ -315,6 +356,29 @@ mod tests {
         let lines = wrap("abcdefghijklmnopqrstuvwxyz", "", "", 10);
         assert_eq!(lines.concat(), "abcdefghijklmnopqrstuvwxyz");
         assert!(lines.iter().all(|l| l.chars().count() <= 10));
+    }
+
+    #[test]
+    fn parts_stay_whole_unless_longer_than_a_line() {
+        let parts: Vec<String> =
+            ["a = 1", "bb = 22", "ccc = 333", "a very long part that cannot fit on any line at all"]
+                .map(String::from)
+                .into();
+        let lines = wrap_parts(&parts, "ce: ", "  ", 22);
+        assert!(lines.iter().all(|l| l.chars().count() <= 22), "{lines:?}");
+        assert_eq!(lines[0], "ce: a = 1; bb = 22;");
+        // A part longer than a line starts a line of its own and wraps by words.
+        assert_eq!(lines[1], "  ccc = 333;");
+        assert!(lines[2].starts_with("  a very long"), "{lines:?}");
+        let words: Vec<&str> = lines.iter().flat_map(|l| l.split_whitespace()).collect();
+        assert_eq!(words.join(" "), format!("ce: {}", parts.join("; ")));
+    }
+
+    #[test]
+    fn colour_wraps_only_the_status_word() {
+        let s = Style { color: true, width: 80 };
+        assert_eq!(s.paint(Status::Refuted, "refuted"), "\x1b[1;31mrefuted\x1b[0m");
+        assert_eq!(Style::default().paint(Status::Refuted, "refuted"), "refuted");
     }
 
     #[test]
