@@ -95,6 +95,13 @@ pub enum Prediction {
         /// ρ.
         rho: f64,
     },
+    /// An identity at every state, not a sign: the run shows how `what` went.
+    Identity {
+        /// `V`.
+        what: &'static str,
+        /// The identity, for the summary.
+        law: &'static str,
+    },
     /// The claim says nothing about a trajectory: the run is only shown.
     Nothing,
 }
@@ -197,7 +204,8 @@ pub fn prepare(
     let ev = &c["evidence"];
     let dynamic = compiled.dynamics.is_some();
     let prediction = match claim {
-        "eq19.lyapunov" if dynamic => Prediction::NonIncreasing {
+        // With the dynamics (19) gains the coupling terms: an identity, no sign.
+        "eq19.lyapunov" if dynamic => Prediction::Identity {
             what: "V",
             law: "V̇ = −Σ(k1 x_e² + k2 θ_e² + ε_ω φ tanh φ) + Σ(x_e ν_ev + θ_e ν_eω)",
         },
@@ -294,7 +302,7 @@ impl Watch {
     /// Updates with one sample.
     pub fn record(&mut self, s: &Sample) {
         let v = match self.prediction {
-            Prediction::NonIncreasing { what: "V", .. } => s.lyapunov,
+            Prediction::NonIncreasing { what: "V", .. } | Prediction::Identity { .. } => s.lyapunov,
             _ => s.lyapunov2.unwrap_or(s.lyapunov),
         };
         let (t0, v0) = *self.first.get_or_insert((s.t, v));
@@ -357,6 +365,10 @@ impl Watch {
                     )
                 }
             }
+            Prediction::Identity { what, law } => format!(
+                "{claim} predicts the identity {law} at every state, not a sign: along this run {what} went from {v0:.6e} (t = {t0}) to at most {:.6e} (t = {})",
+                self.peak.0, self.peak.1
+            ),
             Prediction::Nothing => {
                 format!("{claim} makes no prediction along a trajectory: the run is shown as is")
             }

@@ -227,6 +227,26 @@ fn a_dynamic_counterexample_replays_with_nu_and_estimates_and_reproduces_verifys
     let replay_t: f64 = by.rsplit("t = ").next().unwrap().parse().unwrap();
     assert_relative_eq!(replay_excess, excess, max_relative = 1e-3);
     assert_relative_eq!(replay_t, when, epsilon = 1e-9);
+    // With the dynamics (19) is an identity with coupling terms, not a sign: the
+    // replay of a state under that claim does not predict a decrease.
+    let as_eq19 = serde_json::json!({ "claims": [{
+        "id": "eq19.lyapunov", "status": "refuted", "evidence": {}, "counterexample": ce,
+    }]});
+    let crafted = dir.join("eq19.json");
+    std::fs::write(&crafted, as_eq19.to_string()).unwrap();
+    let o = formation(&[
+        "simulate",
+        file,
+        "--from",
+        crafted.to_str().unwrap(),
+        "--claim",
+        "eq19.lyapunov",
+        "--t-end",
+        "1",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stderr(&o).contains("eq19.lyapunov predicts the identity V̇ = −Σ("), "{}", stderr(&o));
+    assert!(stderr(&o).contains("not a sign"), "{}", stderr(&o));
     std::fs::remove_dir_all(dir).ok();
 }
 
