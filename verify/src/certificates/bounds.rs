@@ -168,7 +168,7 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         out.reason = Some(m);
         return out;
     }
-    if !(horizon > 0.0) {
+    if horizon.is_nan() || horizon <= 0.0 {
         out.status = Status::Inconclusive;
         out.summary = "no positive horizon".into();
         out.reason = Some(format!(

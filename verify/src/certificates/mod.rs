@@ -358,7 +358,7 @@ fn c2_upper(p: &Problem, dynamics: &[formation_core::dynamic_loop::RobotDynamics
             let q = Interval::new(q - 1e-9 * q.abs(), q + 1e-9 * q.abs());
             best = best.max(((m + q) * 0.5).hi());
         }
-        extra = extra + best;
+        extra += best;
     }
     (Interval::point(c) + extra).hi()
 }
