@@ -196,7 +196,7 @@ fn quiet_drops_the_summary_but_not_the_output_or_warnings() {
     ] {
         let o = formation(args);
         assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-        assert!(stdout(&o).starts_with("t,s0,V"), "{args:?}");
+        assert!(stdout(&o).starts_with("t,s0,s0_dot,V"), "{args:?}");
         let err = stderr(&o);
         assert!(!err.contains("final errors"), "{args:?}: {err}");
         assert!(err.contains("gain condition (21)"), "warnings stay: {err}");
@@ -217,7 +217,7 @@ fn out_extension_chooses_the_format() {
     let csv = dir.join("run.CSV");
     let o = formation(&["simulate", LONG, "--t-end", "0.1", "--out", csv.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    assert!(std::fs::read_to_string(&csv).unwrap().starts_with("t,s0,V"));
+    assert!(std::fs::read_to_string(&csv).unwrap().starts_with("t,s0,s0_dot,V"));
     // An unknown extension needs --format.
     let txt = dir.join("run.txt");
     let o = formation(&["simulate", LONG, "--t-end", "0.1", "--out", txt.to_str().unwrap()]);
@@ -424,7 +424,7 @@ fn sweep_gives_the_gain_condition_warning_as_simulate_does() {
     // Sweeping ε_ω itself: the values that violate (21) are named.
     let o = formation(&["simulate", LONG, "--sweep", "eps_omega=0.1:0.5:0.2", "--t-end", "0.2"]);
     let err = stderr(&o);
-    assert!(err.contains("violated at eps_omega = 0.3, 0.5"), "{err}");
+    assert!(err.contains("violated at eps_omega=0.3, eps_omega=0.5"), "{err}");
 }
 
 #[test]

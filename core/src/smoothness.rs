@@ -1,4 +1,4 @@
-//! Whether a function is smooth on a box, primitive by primitive (spec section 9).
+//! Whether a function is smooth on a box, primitive by primitive (docs/theory.md section 9).
 //!
 //! Interval enclosures of a derivative are enclosures of the *derivative formula*;
 //! they enclose the derivative of the function only where the function is

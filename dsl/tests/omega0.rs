@@ -40,10 +40,11 @@ fn a_positive_omega0_is_proved_and_a_tiny_margin_is_a_warning() {
     let c = formation_dsl::compile("ok.formation", &with_omega0("2 + sin(t)", 30.0)).unwrap();
     assert_eq!(c.omega0_bounds.positive, Positivity::Proved);
     assert!(c.warnings.is_empty());
-    // sin² + cos² − 1 + 1e-20: positive, but rounding hides it from the interval bound.
-    let c =
-        formation_dsl::compile("undecided.formation", &with_omega0("sin(t)^2 + cos(t)^2 - 1 + 1e-20", 30.0))
-            .unwrap();
+    // 1 + 1e20 (sin² + cos² − 1) is 1, but the rounding of sin² + cos² − 1 (a few 1e-16),
+    // magnified, hides its sign from the interval bound: undecided, a warning.
+    let src = with_omega0("1 + 1e20*(sin(t)^2 + cos(t)^2 - 1)", 30.0);
+    let c = formation_dsl::compile("undecided.formation", &src)
+        .unwrap_or_else(|d| panic!("{}", d.render_plain()));
     assert!(matches!(c.omega0_bounds.positive, Positivity::Undecided { .. }), "{:?}", c.omega0_bounds);
     let w: Vec<String> = c.warnings.iter().map(|w| w.to_string()).collect();
     assert!(

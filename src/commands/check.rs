@@ -15,9 +15,6 @@ use crate::exit;
 /// Robots listed one by one in the summary.
 const SUMMARY_ROBOTS: usize = 50;
 
-/// Samples used for the (21) estimate in the summary (verify bounds it rigorously).
-const OMEGA0_SAMPLES: usize = 10_000;
-
 pub fn run(file: &Path, show_derivatives: bool, json: bool) -> u8 {
     let compiled = match config::load(file) {
         Ok((_, c)) => c,
@@ -150,9 +147,10 @@ fn summary(file: &Path, c: &Compiled, show_derivatives: bool) -> String {
         opt(gl.safety_radius, "m")
     );
     let t_end = c.simulate.t_end;
-    let inf_omega0 = sy.sampled_inf_omega0(t_end, OMEGA0_SAMPLES);
-    let bound = inf_omega0 * (1.0 - sy.kappa1) * (1.0 - sy.kappa3);
-    let margin = sy.forward_margin(inf_omega0);
+    // inf ω₀ bracketed by the language's branch and bound (never sampled).
+    let inf = c.omega0_bounds.inf;
+    let bound = inf.lower * (1.0 - sy.kappa1) * (1.0 - sy.kappa3);
+    let (margin, margin_upper) = (sy.forward_margin(inf.lower), sy.forward_margin(inf.upper));
     let _ = writeln!(
         s,
         "sync: ε_ω = {}, κ1 = {}, κ2 = {}, κ3 = {}, weights (Γx, Γy, Γθ) = ({}, {}, {}), s₀(0) = {}",
@@ -165,13 +163,21 @@ fn summary(file: &Path, c: &Compiled, show_derivatives: bool) -> String {
         sy.weights.gtheta,
         sy.s0_start
     );
-    let verdict = if margin > 0.0 { "holds" } else { "is VIOLATED" };
+    let verdict = if margin > 0.0 {
+        "holds"
+    } else if margin_upper <= 0.0 {
+        "is VIOLATED"
+    } else {
+        "is undecided"
+    };
     let _ = writeln!(
         s,
-        "gain condition (21) {verdict}: ε_ω = {} {} inf ω₀ (1 − κ1)(1 − κ3) = {bound:.6} \
-         (inf ω₀ ≈ {inf_omega0} on [0, {t_end}], sampled; `formation verify` bounds it rigorously), ε₂ = {margin:.6}",
+        "gain condition (21) {verdict}: ε_ω = {} {} inf ω₀ (1 − κ1)(1 − κ3) ≥ {bound:.6} \
+         (inf ω₀ in [{}, {}] on [0, {t_end}], by branch and bound), ε₂ ≥ {margin:.6}",
         sy.eps_omega,
-        if margin > 0.0 { "<" } else { "≥" },
+        if margin > 0.0 { "<" } else { "vs" },
+        inf.lower,
+        inf.upper,
     );
     let st = &c.simulate;
     let _ = writeln!(
@@ -220,7 +226,7 @@ fn summary_json(file: &Path, c: &Compiled) -> serde_json::Value {
         })
         .collect();
     let sy = &f.sync;
-    let inf_omega0 = sy.sampled_inf_omega0(c.simulate.t_end, OMEGA0_SAMPLES);
+    let inf = c.omega0_bounds.inf;
     json!({
         "file": file.display().to_string(),
         "valid": true,
@@ -231,8 +237,8 @@ fn summary_json(file: &Path, c: &Compiled) -> serde_json::Value {
         "robots": robots,
         "sync": {
             "eps_omega": sy.eps_omega, "kappa1": sy.kappa1, "kappa2": sy.kappa2, "kappa3": sy.kappa3,
-            "s0_start": sy.s0_start, "inf_omega0_sampled": inf_omega0,
-            "gain_condition_margin": sy.forward_margin(inf_omega0),
+            "s0_start": sy.s0_start, "inf_omega0": [inf.lower, inf.upper],
+            "gain_condition_margin_lower": sy.forward_margin(inf.lower),
         },
         "limits": {
             "v_max": c.limits.v_max, "omega_max": c.limits.omega_max, "tau_max": c.limits.tau_max,

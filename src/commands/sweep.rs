@@ -80,14 +80,14 @@ pub fn run(
             Err(e) => return report_config_error(&e),
         };
         if let Err(e) = validate_settings(&settings) {
-            diagnostics::error(format!("{}: {e}", label(&values)));
+            diagnostics::error(format!("--sweep {}: {e}", label(&values)));
             return exit::INPUT;
         }
         // A swept sample period or delay (or t_end) must leave the sampled run bounded.
         if let Some(period) = c.sampled.sample_period {
             let sc = SampledControl { period, delay: c.sampled.delay.unwrap_or(0.0), noise: None, seed: 0 };
             if let Err(e) = check_sampled_work(&sc, settings.t_end) {
-                diagnostics::error(format!("{}: {e}", label(&values)));
+                diagnostics::error(format!("--sweep {}: {e}", label(&values)));
                 return exit::INPUT;
             }
         }

@@ -1,4 +1,4 @@
-//! Derivative enclosures only where they are derivatives (spec section 9).
+//! Derivative enclosures only where they are derivatives (docs/theory.md section 9).
 //!
 //! An [`IntervalPath`] returns, with its enclosures, whether the path is C^∞ on the
 //! box ([`Smoothness`]). Every bound whose statement presupposes differentiability

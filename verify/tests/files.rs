@@ -109,7 +109,9 @@ fn singular_functions_in_paths_are_neither_proved_nor_refuted_by_accident() {
         let c = claim(&r, id);
         assert_ne!(c.status, Status::Proved, "{id}: {}", r.render_human());
     }
-    assert!(r.render_human().contains("V̄ and Ω̄ are not certified"), "{}", r.render_human());
+    // The readable report wraps long lines: compare with the whitespace collapsed.
+    let human = r.render_human().split_whitespace().collect::<Vec<_>>().join(" ");
+    assert!(human.contains("V̄ and Ω̄ are not certified"), "{}", r.render_human());
 
     // (s, exp s) over (0, 150): |ξ'|² ≥ 1, max ≈ 1e130; used to be refuted at s = 0.
     let r = run_only("tests/verify/exp-long-range.formation", &[regular]);

@@ -54,17 +54,12 @@ const SAMPLES: u64 = 64;
 /// Holes of issue 12 whose fix is on another branch (8: new, see `hole_of`): a falsification the classifier puts
 /// in one of these classes is printed but tolerated in the random slice. The lead
 /// empties this list when the fixes are merged (then every such case fails the test).
-const KNOWN_OPEN_HOLES: &[u8] = &[1];
+const KNOWN_OPEN_HOLES: &[u8] = &[];
 
 /// Regression files (under `tests/soundness/regressions/`) that still fail on this
 /// branch because their fix is on another one, with the hole number. The replay test
 /// asserts that they still fail, so the list cannot go stale: empty it when merging.
-const KNOWN_OPEN: &[(&str, u8)] = &[
-    ("hole1-atan2-cut.formation", 1),
-    ("hole1-gen-1-65.formation", 1),
-    ("hole1-gen-1-208-discontinuous-bounds.formation", 1),
-    ("hole1-gen-2-387-sanity.formation", 1),
-];
+const KNOWN_OPEN: &[(&str, u8)] = &[];
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -430,7 +425,7 @@ fn the_oracles_falsify_planted_false_claims() {
         // Below what the start itself shows (every robot starts off its path, turned).
         (ids::BOUNDS, tweak(ids::BOUNDS, &|e| e["robots"][0]["ye"] = 1e-3.into())),
         (ids::BOUNDS, tweak(ids::BOUNDS, &|e| e["robots"][1]["thetae"] = 1e-3.into())),
-        (ids::BOUNDS, tweak(ids::BOUNDS, &|e| e["robots"][2]["v_bound"] = 1e-3.into())),
+        (ids::INPUT_BOUNDS, tweak(ids::INPUT_BOUNDS, &|e| e["robots"][2]["v_bound"] = 1e-3.into())),
     ];
     for (id, r) in planted {
         let f = oracles::all(&p, &r, &[], &[], Effort::FAST, 1);
