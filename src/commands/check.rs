@@ -163,21 +163,22 @@ fn summary(file: &Path, c: &Compiled, show_derivatives: bool) -> String {
         sy.weights.gtheta,
         sy.s0_start
     );
-    let verdict = if margin > 0.0 {
-        "holds"
+    let factor = (1.0 - sy.kappa1) * (1.0 - sy.kappa3);
+    let relation = if margin > 0.0 {
+        format!("holds: ε_ω = {} < {bound:.6} ≤ inf ω₀ (1 − κ1)(1 − κ3)", sy.eps_omega)
     } else if margin_upper <= 0.0 {
-        "is VIOLATED"
+        format!("is VIOLATED: ε_ω = {} ≥ {:.6} ≥ inf ω₀ (1 − κ1)(1 − κ3)", sy.eps_omega, inf.upper * factor)
     } else {
-        "is undecided"
+        format!(
+            "is undecided: ε_ω = {} against inf ω₀ (1 − κ1)(1 − κ3) in [{bound:.6}, {:.6}]",
+            sy.eps_omega,
+            inf.upper * factor
+        )
     };
     let _ = writeln!(
         s,
-        "gain condition (21) {verdict}: ε_ω = {} {} inf ω₀ (1 − κ1)(1 − κ3) ≥ {bound:.6} \
-         (inf ω₀ in [{}, {}] on [0, {t_end}], by branch and bound), ε₂ ≥ {margin:.6}",
-        sy.eps_omega,
-        if margin > 0.0 { "<" } else { "vs" },
-        inf.lower,
-        inf.upper,
+        "gain condition (21) {relation} (inf ω₀ in [{}, {}] on [0, {t_end}], by branch and bound), ε₂ ≥ {margin:.6}",
+        inf.lower, inf.upper,
     );
     let st = &c.simulate;
     let _ = writeln!(
