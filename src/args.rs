@@ -132,7 +132,13 @@ pub enum Command {
         sweep: Vec<crate::sweep::Sweep>,
         /// Sweeps: a point converged when every |x_e|, |y_e|, |θ_e| stays below this
         /// over the last 10 % of the run.
-        #[arg(long, value_name = "ERROR", default_value_t = crate::sweep::CONVERGED, allow_negative_numbers = true)]
+        #[arg(
+            long,
+            value_name = "ERROR",
+            default_value_t = crate::sweep::CONVERGED,
+            allow_negative_numbers = true,
+            requires = "sweep"
+        )]
         converged_below: f64,
     },
     /// Check every claim of the paper on the file's paths and gains.

@@ -537,3 +537,11 @@ fn seed_sweeps_are_noise_ensembles_and_independent_of_threads() {
     assert!(stderr(&o).contains("`k1` is swept twice"), "{}", stderr(&o));
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+fn converged_below_without_a_sweep_is_a_usage_error() {
+    let o = formation(&["simulate", "examples/fig4.formation", "--converged-below", "0.1"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--sweep"), "{}", stderr(&o));
+    assert!(o.stdout.is_empty());
+}
