@@ -118,6 +118,12 @@ pub(crate) fn v_term_upper(
     (sum * 0.5).hi()
 }
 
+/// The kinematic level: `max(c_start, c_box)` — a start outside its box is an input
+/// error of the language, but a problem built in code may have one.
+fn kinematic_level(c_start: f64, c_box: Option<f64>) -> f64 {
+    c_box.map_or(c_start, |b| b.max(c_start))
+}
+
 /// The common inputs of section 8.
 #[derive(Clone, Debug)]
 pub(crate) struct Common {
@@ -152,13 +158,7 @@ impl Common {
     /// The level c that bounds V along the run: the largest V(t₀) over every initial
     /// state the file declares (its start and its start boxes), and for a dynamic file c₂.
     pub fn c(&self) -> f64 {
-        self.c2.unwrap_or_else(|| self.c_kinematic())
-    }
-
-    /// The kinematic level: `max(c_start, c_box)` (a start outside its box is an input
-    /// error of the language, but a problem built in code may have one).
-    fn c_kinematic(&self) -> f64 {
-        self.c_box.map_or(self.c_start, |b| b.max(self.c_start))
+        self.c2.unwrap_or_else(|| kinematic_level(self.c_start, self.c_box))
     }
 
     /// `sqrt(2c)`, rounded up.
@@ -210,8 +210,7 @@ impl Common {
         }
         let c_start = Interval::point(c_start).hi().next_up();
         let c_box = any_box.then(|| c_box.next_up());
-        let c_kin = c_box.map_or(c_start, |b: f64| b.max(c_start));
-        let c2 = p.dynamics.as_ref().map(|d| c2_upper(p, d, c_kin));
+        let c2 = p.dynamics.as_ref().map(|d| c2_upper(p, d, kinematic_level(c_start, c_box)));
         let reach = (Interval::point(w_hi) + f.sync.eps_omega).hi();
         let t_star = f
             .robots
