@@ -176,6 +176,11 @@ pub enum Positivity {
 }
 
 impl Positivity {
+    /// Whether positivity is proved.
+    pub fn is_proved(&self) -> bool {
+        matches!(self, Positivity::Proved)
+    }
+
     /// Decides from a bracket of the minimum. A refutation is re-checked: `f` is
     /// evaluated again on the point interval of the witness.
     pub fn of(m: &Minimum, f: impl Fn(Interval) -> Interval) -> Positivity {

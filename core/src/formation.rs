@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use crate::path::{Path, ScalarFunction};
+use crate::path::{ConstantFunction, Path, ScalarFunction};
 
 /// A planar pose `(x, y, θ)` of a unicycle (1).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -27,6 +27,13 @@ pub struct KinematicGains {
     pub k2: f64,
     /// Path-parameter coupling γ of (14), (18).
     pub gamma: f64,
+}
+
+impl KinematicGains {
+    /// Gains `k1`, `k2` with `γ = 1` (the language's default).
+    pub fn new(k1: f64, k2: f64) -> Self {
+        KinematicGains { k1, k2, gamma: 1.0 }
+    }
 }
 
 /// Actuator limits of one robot; `None` where the file sets none.
@@ -55,6 +62,37 @@ pub struct Robot {
     pub gains: KinematicGains,
     /// Actuator limits (the file's global ones unless overridden).
     pub limits: ActuatorLimits,
+}
+
+impl Robot {
+    /// A robot on `path` starting at `start` with `gains`, `sᵢ(0) = 0` and no limits.
+    pub fn new(
+        name: impl Into<String>,
+        path: impl Path + 'static,
+        start: Pose,
+        gains: KinematicGains,
+    ) -> Self {
+        Robot {
+            name: name.into(),
+            path: Arc::new(path),
+            start,
+            s_start: 0.0,
+            gains,
+            limits: ActuatorLimits::default(),
+        }
+    }
+
+    /// The same robot with `sᵢ(0) = s`.
+    pub fn with_s_start(mut self, s: f64) -> Self {
+        self.s_start = s;
+        self
+    }
+
+    /// The same robot with actuator limits.
+    pub fn with_limits(mut self, limits: ActuatorLimits) -> Self {
+        self.limits = limits;
+        self
+    }
 }
 
 /// Diagonal weights `Γx = gx I, Γy = gy I, Γθ = gθ I` of (20).
@@ -92,8 +130,31 @@ pub struct SyncLaw {
     pub s0_start: f64,
 }
 
+impl SyncLaw {
+    /// The law with `ε_ω` and `ω₀(t)`, and the language's defaults: `κ1 = κ2 = κ3 = 0`,
+    /// identity weights, `s₀(0) = 0`.
+    pub fn new(eps_omega: f64, omega0: impl ScalarFunction + 'static) -> Self {
+        SyncLaw {
+            eps_omega,
+            omega0: Arc::new(omega0),
+            kappa1: 0.0,
+            kappa2: 0.0,
+            kappa3: 0.0,
+            weights: Weights::IDENTITY,
+            s0_start: 0.0,
+        }
+    }
+}
+
+impl Default for SyncLaw {
+    /// `ε_ω` is NaN: it has no default, and validation says so unless it is set.
+    fn default() -> Self {
+        SyncLaw::new(f64::NAN, ConstantFunction(1.0))
+    }
+}
+
 /// A formation problem: robots and the synchronisation law.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct Formation {
     /// The name given by `formation "name"`.
     pub name: String,

@@ -4,7 +4,11 @@
 //! Mehrjerdi, Saad and Mnif, 2010), independent of any file format. Equation numbers
 //! refer to the project's reference, `docs/theory.md`.
 //!
-//! - [`path`]: planar paths ξ(s) with analytic derivatives, and the world-frame,
+//! - [`scenario`]: one validated [`Scenario`] (formation, controller, plant and the
+//!   settings of simulation, `verify` and `tune`) that every run takes, with the one
+//!   table of allowed ranges;
+//! - [`path`], [`paths`], [`enclosure`]: planar paths ξ(s) with analytic derivatives
+//!   and interval enclosures — lines, circles, sinusoids, and the world-frame,
 //!   body-frame and explicit robot paths of section 1;
 //! - [`quantities`]: θ_d, v̄_d, ω̄_d and their s-derivatives (3)–(10);
 //! - [`tracking`]: the tracking errors (7);
@@ -29,6 +33,7 @@ pub mod closed_loop;
 pub mod controller;
 pub mod dynamic_loop;
 pub mod dynamics;
+pub mod enclosure;
 pub mod errors;
 pub mod formation;
 pub mod implicit;
@@ -36,19 +41,24 @@ pub mod integrator;
 pub mod interval;
 pub mod jet;
 pub mod path;
+pub mod paths;
 pub mod plant;
+pub mod prelude;
 pub mod projection;
 pub mod quantities;
 pub mod random;
 pub mod resolution;
+pub mod scenario;
 pub mod simulate;
 pub mod smoothness;
 pub mod stiffness;
 pub mod sync;
 pub mod tracking;
 
+pub use enclosure::{IntervalFunction, IntervalPath};
 pub use errors::{CoreError, NumericalFailure};
 pub use formation::{
     ActuatorLimits, Formation, KinematicGains, Method, Pose, Robot, SimulationSettings, SyncLaw, Weights,
 };
 pub use path::{Path, ScalarFunction};
+pub use scenario::{Controller, Scenario, ScenarioBuilder, ScenarioSpec, ValidationError};

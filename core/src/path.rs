@@ -10,6 +10,8 @@ use std::fmt::Debug;
 
 use nalgebra::Vector2;
 
+use crate::enclosure::{IntervalFunction, IntervalJet, IntervalPath, Smoothness};
+use crate::interval::Interval;
 use crate::jet::Jet;
 
 /// The highest derivative order any path in the toolkit is asked for:
@@ -36,6 +38,13 @@ pub trait Path: Send + Sync + Debug {
         None
     }
 
+    /// The path's interval enclosure, if it has one (docs/theory.md section 9). The
+    /// rigorous claims on a path without one are inconclusive; every path of this
+    /// crate has one, and so has every path the language compiles.
+    fn enclosure(&self) -> Option<&dyn IntervalPath> {
+        None
+    }
+
     /// `ξ⁽ᵏ⁾(s)` for `k = 0 ..= order`, allocated (for tests and reports, not hot loops).
     fn derivatives(&self, s: f64, order: usize) -> Vec<Vector2<f64>> {
         let mut out = vec![Vector2::zeros(); order + 1];
@@ -51,6 +60,12 @@ pub trait ScalarFunction: Send + Sync + Debug {
 
     /// Writes `f⁽ᵏ⁾(t)` into `out[k]` for `k = 0 .. out.len()`.
     fn eval_into(&self, t: f64, out: &mut [f64]);
+
+    /// The function's interval enclosure, if it has one (needed to prove ω₀ > 0 and
+    /// the gain condition (21)).
+    fn enclosure(&self) -> Option<&dyn IntervalFunction> {
+        None
+    }
 
     /// `f(t)` alone.
     fn value(&self, t: f64) -> f64 {
@@ -74,6 +89,19 @@ impl ScalarFunction for ConstantFunction {
             *v = self.0;
         }
     }
+    fn enclosure(&self) -> Option<&dyn IntervalFunction> {
+        Some(self)
+    }
+}
+
+impl IntervalFunction for ConstantFunction {
+    fn eval_interval(&self, _t: Interval) -> Interval {
+        Interval::point(self.0)
+    }
+    fn eval_derivative_interval(&self, _t: Interval, order: usize) -> Option<(Interval, Smoothness)> {
+        let v = if order == 0 { Interval::point(self.0) } else { Interval::ZERO };
+        Some((v, Smoothness::Smooth))
+    }
 }
 
 /// A straight line `ξ(s) = origin + s · direction`.
@@ -83,6 +111,13 @@ pub struct LinePath {
     pub origin: Vector2<f64>,
     /// `ξ'(s)`, constant.
     pub direction: Vector2<f64>,
+}
+
+impl LinePath {
+    /// The constant path `ξ(s) = c`, e.g. a fixed offset.
+    pub fn constant(c: Vector2<f64>) -> Self {
+        LinePath { origin: c, direction: Vector2::zeros() }
+    }
 }
 
 impl Path for LinePath {
@@ -97,6 +132,23 @@ impl Path for LinePath {
                 _ => Vector2::zeros(),
             };
         }
+    }
+    fn enclosure(&self) -> Option<&dyn IntervalPath> {
+        Some(self)
+    }
+}
+
+impl IntervalPath for LinePath {
+    fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) -> Smoothness {
+        let (o, d) = (self.origin, self.direction);
+        for (k, e) in out.iter_mut().enumerate() {
+            *e = match k {
+                0 => [Interval::point(o.x) + s * d.x, Interval::point(o.y) + s * d.y],
+                1 => [Interval::point(d.x), Interval::point(d.y)],
+                _ => [Interval::ZERO; 2],
+            };
+        }
+        Smoothness::Smooth
     }
 }
 
@@ -122,6 +174,24 @@ impl<C: Path, L: Path> Path for WorldOffsetPath<C, L> {
         for (o, lk) in out.iter_mut().zip(&l) {
             *o += lk;
         }
+    }
+    fn enclosure(&self) -> Option<&dyn IntervalPath> {
+        (self.centre.enclosure().is_some() && self.offset.enclosure().is_some()).then_some(self as _)
+    }
+}
+
+impl<C: Path, L: Path> IntervalPath for WorldOffsetPath<C, L> {
+    fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) -> Smoothness {
+        let (Some(centre), Some(offset)) = (self.centre.enclosure(), self.offset.enclosure()) else {
+            return crate::enclosure::unknown(out);
+        };
+        let n = out.len().min(MAX_ORDER + 1);
+        let mut l = [[Interval::ZERO; 2]; MAX_ORDER + 1];
+        let flag = centre.eval_interval(s, &mut out[..n]).and(offset.eval_interval(s, &mut l[..n]));
+        for (o, lk) in out.iter_mut().zip(&l) {
+            *o = [o[0] + lk[0], o[1] + lk[1]];
+        }
+        flag
     }
 }
 
@@ -163,6 +233,49 @@ impl<C: Path, L: Path> Path for BodyOffsetPath<C, L> {
             *o = c[k] + Vector2::new(rx.derivative(k), ry.derivative(k));
         }
     }
+    fn enclosure(&self) -> Option<&dyn IntervalPath> {
+        (self.centre.enclosure().is_some() && self.offset.enclosure().is_some()).then_some(self as _)
+    }
+}
+
+impl<C: Path, L: Path> IntervalPath for BodyOffsetPath<C, L> {
+    /// The same formula as [`Path::eval_into`] in interval Taylor arithmetic; not
+    /// smooth (and unbounded) where the centre's speed `|ξ₀'|` may vanish.
+    fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) -> Smoothness {
+        let (Some(centre), Some(offset)) = (self.centre.enclosure(), self.offset.enclosure()) else {
+            return crate::enclosure::unknown(out);
+        };
+        let n = out.len().min(MAX_ORDER);
+        if n == 0 {
+            return Smoothness::Smooth;
+        }
+        let mut c = [[Interval::ZERO; 2]; MAX_ORDER + 1];
+        let mut l = [[Interval::ZERO; 2]; MAX_ORDER + 1];
+        let flag = centre.eval_interval(s, &mut c[..n + 1]).and(offset.eval_interval(s, &mut l[..n]));
+        let jet = |f: &dyn Fn(usize) -> Interval| IntervalJet::from_derivatives(n - 1, f);
+        let dx0 = jet(&|k| c[k + 1][0]);
+        let dy0 = jet(&|k| c[k + 1][1]);
+        let lx = jet(&|k| l[k][0]);
+        let ly = jet(&|k| l[k][1]);
+        let Some(inv_norm) = dx0.mul(dx0).add(dy0.mul(dy0)).rsqrt() else {
+            let _ = crate::enclosure::unknown(out);
+            return Smoothness::NotSmooth(crate::smoothness::Singularity::DivisionByZero);
+        };
+        let rx = dx0.mul(lx).sub(dy0.mul(ly)).mul(inv_norm);
+        let ry = dy0.mul(lx).add(dx0.mul(ly)).mul(inv_norm);
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = if k < n {
+                [c[k][0] + rx.derivative(k), c[k][1] + ry.derivative(k)]
+            } else {
+                // Orders beyond the body-frame limit are not derivatives.
+                [Interval::ENTIRE; 2]
+            };
+        }
+        if out.len() > n {
+            return flag.and(Smoothness::NotSmooth(crate::smoothness::Singularity::Undefined));
+        }
+        flag
+    }
 }
 
 impl<P: Path + ?Sized> Path for &P {
@@ -174,6 +287,9 @@ impl<P: Path + ?Sized> Path for &P {
     }
     fn split_offset(&self) -> Option<(&dyn Path, Vector2<f64>)> {
         (**self).split_offset()
+    }
+    fn enclosure(&self) -> Option<&dyn IntervalPath> {
+        (**self).enclosure()
     }
 }
 
@@ -187,6 +303,9 @@ impl<P: Path + ?Sized> Path for std::sync::Arc<P> {
     fn split_offset(&self) -> Option<(&dyn Path, Vector2<f64>)> {
         (**self).split_offset()
     }
+    fn enclosure(&self) -> Option<&dyn IntervalPath> {
+        (**self).enclosure()
+    }
 }
 
 impl<P: Path + ?Sized> Path for Box<P> {
@@ -198,6 +317,9 @@ impl<P: Path + ?Sized> Path for Box<P> {
     }
     fn split_offset(&self) -> Option<(&dyn Path, Vector2<f64>)> {
         (**self).split_offset()
+    }
+    fn enclosure(&self) -> Option<&dyn IntervalPath> {
+        (**self).enclosure()
     }
 }
 
