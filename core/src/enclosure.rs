@@ -121,7 +121,7 @@ impl IntervalJet {
     /// on the whole box (then the path is not regular there).
     pub(crate) fn rsqrt(self) -> Option<Self> {
         let f0 = self.c[0];
-        if !(f0.lo() > 0.0) {
+        if f0.lo().is_nan() || f0.lo() <= 0.0 {
             return None;
         }
         let alpha = -0.5;

@@ -73,7 +73,7 @@ impl IntervalPath for CirclePath {
             if k == 0 {
                 *o = [o[0] + self.centre.x, o[1] + self.centre.y];
             }
-            scale = scale * self.rate;
+            scale *= self.rate;
         }
         Smoothness::Smooth
     }
@@ -137,7 +137,7 @@ impl IntervalPath for SinusoidPath {
                 1 => *o = [o[0] + d.x, o[1] + d.y],
                 _ => {}
             }
-            scale = scale * self.wavenumber;
+            scale *= self.wavenumber;
         }
         Smoothness::Smooth
     }
