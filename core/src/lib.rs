@@ -40,6 +40,7 @@ pub mod implicit;
 pub mod integrator;
 pub mod interval;
 pub mod jet;
+pub mod parallel;
 pub mod path;
 pub mod paths;
 pub mod plant;
@@ -52,6 +53,7 @@ pub mod scenario;
 pub mod simulate;
 pub mod smoothness;
 pub mod stiffness;
+pub mod sweep;
 pub mod sync;
 pub mod tracking;
 

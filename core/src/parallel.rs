@@ -1,0 +1,157 @@
+//! Independent jobs on several threads with results in job order, and the thread
+//! count (`FORMATION_THREADS`): the machinery of `verify`'s sampled claims and of
+//! sweeps. Results never depend on the thread count.
+
+use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// The environment variable that sets how many threads the sampled claims of
+/// `verify` and the points of a sweep run on: a positive integer (1: serial). Unset
+/// or empty: the machine's parallelism. Results never depend on it.
+pub const THREADS_ENV: &str = "FORMATION_THREADS";
+
+thread_local! {
+    /// The thread count installed by [`with_threads`] on this thread.
+    static INSTALLED: Cell<Option<usize>> = const { Cell::new(None) };
+}
+
+/// Parses a thread count as [`THREADS_ENV`] takes it: `Ok(None)` when empty.
+pub fn parse_threads(value: &str) -> Result<Option<usize>, String> {
+    let v = value.trim();
+    if v.is_empty() {
+        return Ok(None);
+    }
+    match v.parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(Some(n)),
+        _ => Err(format!("{THREADS_ENV} = `{value}`: expected a positive number of threads")),
+    }
+}
+
+/// The thread count [`THREADS_ENV`] asks for: `Ok(None)` when it is unset or empty,
+/// an error message when it is not a positive integer.
+pub fn threads_from_env() -> Result<Option<usize>, String> {
+    match std::env::var(THREADS_ENV) {
+        Ok(v) => parse_threads(&v),
+        Err(std::env::VarError::NotPresent) => Ok(None),
+        Err(std::env::VarError::NotUnicode(v)) => Err(format!("{THREADS_ENV} = {v:?}: not a number")),
+    }
+}
+
+/// Runs `f` with `threads` (at least 1) as the thread count of every
+/// [`thread_count`] called from this thread during `f`,
+/// overriding [`THREADS_ENV`] (tests use it to compare serial and parallel runs).
+pub fn with_threads<T>(threads: usize, f: impl FnOnce() -> T) -> T {
+    struct Restore(Option<usize>);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            INSTALLED.with(|c| c.set(self.0));
+        }
+    }
+    let _restore = Restore(INSTALLED.with(|c| c.replace(Some(threads.max(1)))));
+    f()
+}
+
+/// Threads to use for `jobs` independent jobs: the count installed by
+/// [`with_threads`], else [`THREADS_ENV`] (an invalid value counts as unset; callers
+/// report it up front with [`threads_from_env`]), else the machine's parallelism; at
+/// most `jobs`, at least 1.
+pub fn thread_count(jobs: usize) -> usize {
+    let wanted = INSTALLED.with(Cell::get).or_else(|| threads_from_env().ok().flatten());
+    let n = wanted.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    n.min(jobs).max(1)
+}
+
+/// `run(worker, k)` for every `k` in `0..jobs`, on `threads` threads (1: on the
+/// calling thread), each with its own worker state from `make`; jobs are handed out
+/// one at a time, and the results come back in job order, so they do not depend on
+/// the thread count as long as `run` depends only on `k` (not on what the worker
+/// did before). A panic in a job is resumed on the calling thread.
+pub fn parallel_map<W, R, M, F>(jobs: usize, threads: usize, make: M, run: F) -> Vec<R>
+where
+    R: Send,
+    M: Fn() -> W + Sync,
+    F: Fn(&mut W, usize) -> R + Sync,
+{
+    let threads = threads.min(jobs).max(1);
+    if threads == 1 {
+        let mut worker = make();
+        return (0..jobs).map(|k| run(&mut worker, k)).collect();
+    }
+    let next = AtomicUsize::new(0);
+    let work = || {
+        let mut worker = make();
+        let mut done = Vec::new();
+        loop {
+            let k = next.fetch_add(1, Ordering::Relaxed);
+            if k >= jobs {
+                break done;
+            }
+            done.push((k, run(&mut worker, k)));
+        }
+    };
+    let mut slots: Vec<Option<R>> = std::iter::repeat_with(|| None).take(jobs).collect();
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads).map(|_| scope.spawn(work)).collect();
+        for h in handles {
+            match h.join() {
+                Ok(done) => done.into_iter().for_each(|(k, r)| slots[k] = Some(r)),
+                Err(panic) => std::panic::resume_unwind(panic),
+            }
+        }
+    });
+    slots.into_iter().map(|r| r.expect("every job ran")).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parallel_map_is_in_job_order_for_any_thread_count() {
+        let serial = parallel_map(
+            37,
+            1,
+            || 0u64,
+            |calls, k| {
+                *calls += 1;
+                crate::random::Xoshiro256::seed_from(5 + k as u64).next_u64()
+            },
+        );
+        for threads in [2, 3, 8, 100] {
+            let parallel = parallel_map(
+                37,
+                threads,
+                || 0u64,
+                |calls, k| {
+                    *calls += 1;
+                    crate::random::Xoshiro256::seed_from(5 + k as u64).next_u64()
+                },
+            );
+            assert_eq!(parallel, serial, "{threads} threads");
+        }
+        assert!(parallel_map(0, 4, || (), |_, k| k).is_empty());
+    }
+
+    #[test]
+    fn thread_count_follows_with_threads_and_is_restored() {
+        let outside = thread_count(1000);
+        assert_eq!(with_threads(3, || thread_count(1000)), 3);
+        assert_eq!(with_threads(3, || thread_count(2)), 2, "never more threads than jobs");
+        assert_eq!(with_threads(0, || thread_count(5)), 1);
+        assert_eq!(with_threads(4, || with_threads(1, || thread_count(9))), 1);
+        let caught = std::panic::catch_unwind(|| with_threads(7, || panic!("inside")));
+        assert!(caught.is_err());
+        assert_eq!(thread_count(1000), outside, "restored after a panic too");
+    }
+
+    #[test]
+    fn thread_counts_parse() {
+        assert_eq!(parse_threads(""), Ok(None));
+        assert_eq!(parse_threads(" 4 "), Ok(Some(4)));
+        assert_eq!(parse_threads("1"), Ok(Some(1)));
+        for bad in ["0", "-2", "two", "1.5"] {
+            let e = parse_threads(bad).unwrap_err();
+            assert!(e.contains("FORMATION_THREADS") && e.contains(bad), "{e}");
+        }
+    }
+}
