@@ -129,13 +129,13 @@ pub enum Command {
         /// slowest. The points run in parallel on FORMATION_THREADS threads
         /// (default: every core), with the same output whatever the count.
         #[arg(long, value_name = "NAME=START:STOP:STEP|NAME=A,B,…")]
-        sweep: Vec<crate::sweep::Sweep>,
+        sweep: Vec<formation_core::sweep::Sweep>,
         /// Sweeps: a point converged when every |x_e|, |y_e|, |θ_e| stays below this
         /// over the last 10 % of the run.
         #[arg(
             long,
             value_name = "ERROR",
-            default_value_t = crate::sweep::CONVERGED,
+            default_value_t = formation_core::sweep::CONVERGED,
             allow_negative_numbers = true,
             requires = "sweep"
         )]

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use formation_core::resolution::{MAX_OUTPUT_SAMPLES, MIN_RELATIVE_TOLERANCE};
 use formation_core::simulate::output_count;
-use formation_core::SimulationSettings;
+use formation_core::{Scenario, SimulationSettings, ValidationError};
 use formation_dsl::Compiled;
 use thiserror::Error;
 
@@ -46,6 +46,9 @@ pub enum ConfigError {
     /// The file does not compile.
     #[error("{0}")]
     Compile(Box<formation_dsl::Diagnostics>),
+    /// The scenario (with the command-line overrides) is not valid.
+    #[error("{0}")]
+    Invalid(#[from] ValidationError),
     /// A command-line value is out of range.
     #[error("--{name} must be {expected}, got {value}")]
     BadOverride {
@@ -126,6 +129,24 @@ pub fn load(path: &Path) -> Result<(String, Compiled), ConfigError> {
     Ok((source, compiled))
 }
 
+/// A file read, compiled and validated: the one run configuration every command
+/// takes.
+pub struct Loaded {
+    /// The file's text.
+    pub source: String,
+    /// The compiled file (spans, symbolic derivatives, warnings).
+    pub compiled: Compiled,
+    /// The validated scenario.
+    pub scenario: Scenario,
+}
+
+/// Reads, compiles and validates a `.formation` file.
+pub fn load_scenario(path: &Path) -> Result<Loaded, ConfigError> {
+    let (source, compiled) = load(path)?;
+    let scenario = compiled.scenario()?;
+    Ok(Loaded { source, compiled, scenario })
+}
+
 /// Command-line overrides of `simulate { ... }`.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct SimulationOverrides {
@@ -144,6 +165,15 @@ impl SimulationOverrides {
     /// finite, `--rtol` in `[1e-14, 1)`, and `--t-end`/`--output-step` must ask for at
     /// most [`MAX_OUTPUT_SAMPLES`] samples (the file's own settings are checked by the
     /// language, at the setting).
+    /// `scenario` with the overrides applied, validated again.
+    pub fn apply_to(&self, scenario: &Scenario) -> Result<Scenario, ConfigError> {
+        let settings = self.apply(*scenario.simulation())?;
+        if settings == *scenario.simulation() {
+            return Ok(scenario.clone());
+        }
+        Ok(scenario.modify(|spec| spec.simulation = settings)?)
+    }
+
     pub fn apply(&self, mut s: SimulationSettings) -> Result<SimulationSettings, ConfigError> {
         let fields: [(&'static str, Option<f64>, &mut f64); 4] = [
             ("t-end", self.t_end, &mut s.t_end),

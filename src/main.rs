@@ -14,7 +14,6 @@ mod plot;
 mod progress;
 mod replay;
 mod sha256;
-mod sweep;
 mod terminal;
 mod ui;
 

@@ -551,7 +551,7 @@ impl<'a> Summary<'a> {
     /// The summary of a finished run.
     pub fn new(
         names: &'a [String],
-        run: &crate::commands::simulate::RunResult,
+        run: &formation_core::scenario::RunResult,
         distances: &Distances,
     ) -> Self {
         let stats = &run.stats;

@@ -218,7 +218,8 @@ pub fn prepare(
         },
         _ => Prediction::Nothing,
     };
-    if !super::commands::simulate::plant_options(compiled).is_ideal() {
+    let realistic = compiled.scenario().is_ok_and(|s| !s.plant().is_ideal());
+    if realistic {
         notes.push(
             "the claims concern the ideal loop: the replay ignores the file's actuator limits and sampled-data settings"
                 .into(),

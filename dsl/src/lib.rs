@@ -38,6 +38,7 @@
 
 pub mod ast;
 pub mod compile;
+pub mod enclosure;
 pub mod errors;
 pub mod graph;
 pub mod interval_eval;
@@ -48,6 +49,7 @@ pub mod print;
 pub mod program;
 pub mod resolve;
 pub mod scalar;
+pub mod scenario;
 
 pub use compile::{
     compile, Compiled, Limits, RobotSpans, SampledData, SourceInfo, SymbolicPath, SymbolicScalar,

@@ -1197,6 +1197,10 @@ impl formation_core::Path for CompiledPath {
             HotPath::Body { .. } => None,
         }
     }
+
+    fn enclosure(&self) -> Option<&dyn formation_core::IntervalPath> {
+        Some(self)
+    }
 }
 
 /// A path code shared by robots: groups `[x⁽ᵏ⁾, y⁽ᵏ⁾]`, evaluated as a
@@ -1226,6 +1230,11 @@ impl CompiledScalar {
     pub fn new(program: Arc<Program>) -> CompiledScalar {
         CompiledScalar { program }
     }
+
+    /// The program it evaluates.
+    pub fn program(&self) -> &Arc<Program> {
+        &self.program
+    }
 }
 
 impl std::fmt::Debug for CompiledScalar {
@@ -1251,5 +1260,9 @@ impl formation_core::ScalarFunction for CompiledScalar {
                 *o = r.get(k, 0);
             }
         })
+    }
+
+    fn enclosure(&self) -> Option<&dyn formation_core::IntervalFunction> {
+        Some(self)
     }
 }

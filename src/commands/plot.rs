@@ -2,10 +2,10 @@
 
 use std::path::Path;
 
-use formation_core::simulate::{validate_settings, SimulationError};
+use formation_core::scenario::RunOptions;
+use formation_core::simulate::SimulationError;
 use formation_core::CoreError;
 
-use super::simulate::run_loop;
 use super::{print_warnings, report_config_error};
 use crate::args::PlotFormat;
 use crate::config::{self, SimulationOverrides};
@@ -14,18 +14,14 @@ use crate::exit;
 use crate::plot::{write_figures, ImageFormat, Run};
 
 pub fn run(file: &Path, out: &Path, formats: &[PlotFormat], overrides: SimulationOverrides) -> u8 {
-    let compiled = match config::load(file) {
-        Ok((_, c)) => c,
+    let config::Loaded { compiled, scenario, .. } = match config::load_scenario(file) {
+        Ok(c) => c,
         Err(e) => return report_config_error(&e),
     };
-    let settings = match overrides.apply(compiled.simulate) {
+    let scenario = match overrides.apply_to(&scenario) {
         Ok(s) => s,
         Err(e) => return report_config_error(&e),
     };
-    if let Err(e) = validate_settings(&settings) {
-        diagnostics::error(e);
-        return exit::INPUT;
-    }
     // The directory must be writable before the run starts.
     if let Err(e) = std::fs::create_dir_all(out) {
         diagnostics::error(format!("cannot write `{}`: {e}", out.display()));
@@ -33,8 +29,7 @@ pub fn run(file: &Path, out: &Path, formats: &[PlotFormat], overrides: Simulatio
     }
     print_warnings(&compiled);
     let mut samples = Vec::new();
-    let options = super::simulate::plant_options(&compiled);
-    let result = run_loop(&compiled, &settings, &options, |s| {
+    let result = scenario.simulate(&RunOptions::default(), |s| {
         samples.push(s.clone());
         Ok(())
     });

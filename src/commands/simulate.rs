@@ -3,13 +3,10 @@
 
 use std::path::Path;
 
-use formation_core::dynamic_loop::DynamicLoop;
-use formation_core::plant::{simulate_plant, PlantOptions, SampledControl};
-use formation_core::simulate::{
-    output_count, simulate, simulate_loop, validate_settings, RunStats, Sample, SimulationError,
-};
-use formation_core::{CoreError, SimulationSettings};
-use formation_dsl::Compiled;
+use formation_core::plant::PlantOptions;
+use formation_core::scenario::{RunOptions, RunResult};
+use formation_core::simulate::{output_count, Sample, SimulationError};
+use formation_core::CoreError;
 
 use super::{print_warnings, report_config_error};
 use crate::args::{Format, Layout};
@@ -41,7 +38,7 @@ pub struct Request<'a> {
 
 pub fn run(req: &Request<'_>) -> u8 {
     let (file, out, format) = (req.file, req.out, req.format);
-    let (source, mut compiled) = match config::load(file) {
+    let config::Loaded { source, mut compiled, scenario } = match config::load_scenario(file) {
         Ok(c) => c,
         Err(e) => return report_config_error(&e),
     };
@@ -61,14 +58,11 @@ pub fn run(req: &Request<'_>) -> u8 {
         },
         None => None,
     };
-    let mut settings = match req.overrides.apply(compiled.simulate) {
+    let scenario = match req.overrides.apply_to(&scenario) {
         Ok(s) => s,
         Err(e) => return report_config_error(&e),
     };
-    if let Err(e) = validate_settings(&settings) {
-        diagnostics::error(e);
-        return exit::INPUT;
-    }
+    let mut settings = *scenario.simulation();
     if replay.as_ref().is_some_and(|r| r.t0 != 0.0) {
         if settings.method == formation_core::Method::Implicit {
             diagnostics::error(
@@ -89,7 +83,7 @@ pub fn run(req: &Request<'_>) -> u8 {
         }
     };
     // A replay runs the ideal loop, the one the claims are about.
-    let options = if replay.is_some() { PlantOptions::default() } else { plant_options(&compiled) };
+    let options = if replay.is_some() { PlantOptions::default() } else { scenario.plant() };
     // Counted, never walked: the grid is bounded by validate_settings, but counting it
     // by iteration would still cost as much as the run's bookkeeping.
     let progress = Progress::new("simulate", output_count(settings.t_end, settings.output_step) as u64);
@@ -109,9 +103,13 @@ pub fn run(req: &Request<'_>) -> u8 {
         progress.tick();
     };
     let run_any = |sink: &mut dyn FnMut(&Sample) -> std::io::Result<()>| match &replay {
-        Some(_) => crate::replay::run_from(&compiled, &settings, t0, sink)
-            .map(|stats| RunResult { stats, saturated: None }),
-        None => run_loop(&compiled, &settings, &options, sink),
+        Some(_) => crate::replay::run_from(&compiled, &settings, t0, sink).map(|stats| RunResult {
+            stats,
+            saturated: None,
+            control_updates: None,
+            plant: PlantOptions::default(),
+        }),
+        None => scenario.simulate(&RunOptions::default(), sink),
     };
     let mut hashing = Hashing::new(dest.writer(), req.meta.is_some());
     let result = match format {
@@ -231,47 +229,4 @@ pub fn run(req: &Request<'_>) -> u8 {
         }
     }
     exit::OK
-}
-
-/// The plant the file asks for: saturation when robots have limits, sampled-data
-/// control when `simulate { sample_period }` is set (`verify` never uses these).
-pub fn plant_options(c: &Compiled) -> PlantOptions {
-    let saturate = c.formation.robots.iter().any(|r| {
-        let l = r.limits;
-        l.v_max.is_some() || l.omega_max.is_some() || l.tau_max.is_some()
-    });
-    let sampled = c.sampled.sample_period.map(|period| SampledControl {
-        period,
-        delay: c.sampled.delay.unwrap_or(0.0),
-        noise: c.sampled.noise,
-        seed: c.sampled.seed.unwrap_or(0),
-    });
-    PlantOptions { saturate, sampled }
-}
-
-/// A finished run: the loop's statistics and, for a realistic plant, its own.
-pub struct RunResult {
-    /// Steps, V, ṡᵢ, the last sample.
-    pub stats: RunStats,
-    /// Per robot, samples with a saturated input (saturation active only).
-    pub saturated: Option<Vec<u64>>,
-}
-
-/// Simulates the file's loop — dynamic (29)–(35) for `controller dynamic`, else
-/// kinematic — ideal, or with the plant of [`plant_options`].
-pub fn run_loop(
-    compiled: &Compiled,
-    settings: &SimulationSettings,
-    options: &PlantOptions,
-    sink: impl FnMut(&Sample) -> std::io::Result<()>,
-) -> Result<RunResult, SimulationError> {
-    if !options.is_ideal() {
-        let p = simulate_plant(&compiled.formation, compiled.dynamics.as_deref(), settings, options, sink)?;
-        return Ok(RunResult { stats: p.run, saturated: options.saturate.then_some(p.saturated_samples) });
-    }
-    let stats = match &compiled.dynamics {
-        Some(d) => simulate_loop(DynamicLoop::new(&compiled.formation, d), settings, sink),
-        None => simulate(&compiled.formation, settings, sink),
-    }?;
-    Ok(RunResult { stats, saturated: None })
 }

@@ -3,24 +3,16 @@
 
 use std::path::Path;
 
-use formation_core::plant::{check_sampled_work, SampledControl};
-use formation_core::simulate::validate_settings;
-use formation_core::SimulationSettings;
-use formation_dsl::Compiled;
+use formation_core::sweep::{gain_condition, Point, Sweep, SweepError, SweepPlan};
 use formation_verify::sampling;
 use serde::Serialize;
 
-use super::simulate::{plant_options, run_loop};
 use super::{print_warnings, report_config_error, write_text};
 use crate::args::Format;
 use crate::config::{self, SimulationOverrides};
 use crate::diagnostics;
 use crate::exit;
 use crate::progress::Progress;
-use crate::sweep::{converged_is_interval, grid, largest_converging, FinalError, Point, Reason, Sweep, Tail};
-
-/// Samples of ω₀ over [0, t_end] for the (21) column, as `check` takes them.
-const OMEGA0_SAMPLES: usize = 10_000;
 
 #[derive(Serialize)]
 struct Report<'a> {
@@ -48,78 +40,43 @@ pub fn run(
         diagnostics::error(format!("--converged-below must be positive and finite, got {converged_below}"));
         return exit::INPUT;
     }
-    let compiled = match config::load(file) {
-        Ok((_, c)) => c,
+    let config::Loaded { compiled, scenario, .. } = match config::load_scenario(file) {
+        Ok(c) => c,
         Err(e) => return report_config_error(&e),
     };
-    let points = match grid(sweeps) {
+    let base = match overrides.apply_to(&scenario) {
+        Ok(s) => s,
+        Err(e) => return report_config_error(&e),
+    };
+    // Every point must be a valid scenario: all are checked before any runs.
+    let plan = match SweepPlan::new(&base, sweeps) {
         Ok(p) => p,
-        Err(e) => {
+        Err(e @ SweepError::Grid { .. }) => {
             diagnostics::error(format!("--sweep: {e}"));
             return exit::INPUT;
         }
-    };
-    let label = |values: &[f64]| -> String {
-        sweeps.iter().zip(values).map(|(s, v)| format!("{}={v}", s.name)).collect::<Vec<_>>().join(" ")
-    };
-    // Every point must be a valid file: check them all before running any.
-    let mut cases = Vec::with_capacity(points.len());
-    for values in points {
-        let mut c = compiled.clone();
-        for (s, &v) in sweeps.iter().zip(&values) {
-            c = match s.apply(&c, v) {
-                Ok(c) => c,
-                Err(e) => {
-                    diagnostics::error(format!("--sweep {}={v}: {e}", s.name));
-                    return exit::INPUT;
-                }
-            };
-        }
-        let settings = match overrides.apply(c.simulate) {
-            Ok(s) => s,
-            Err(e) => return report_config_error(&e),
-        };
-        if let Err(e) = validate_settings(&settings) {
-            diagnostics::error(format!("--sweep {}: {e}", label(&values)));
+        // `--sweep k1=0: k1 must be positive, got 0`, `--sweep t_end=…: <why the point is invalid>`.
+        Err(e) => {
+            diagnostics::error(format!("--sweep {e}"));
             return exit::INPUT;
         }
-        // A swept sample period or delay (or t_end) must leave the sampled run bounded.
-        if let Some(period) = c.sampled.sample_period {
-            let sc = SampledControl { period, delay: c.sampled.delay.unwrap_or(0.0), noise: None, seed: 0 };
-            if let Err(e) = check_sampled_work(&sc, settings.t_end) {
-                diagnostics::error(format!("--sweep {}: {e}", label(&values)));
-                return exit::INPUT;
-            }
-        }
-        cases.push((values, c, settings));
-    }
-    warn_gain_condition(&compiled, &label, &cases);
+    };
+    warn_gain_condition(&compiled, &plan);
     if let Err(e) = sampling::threads_from_env() {
         diagnostics::error(e);
         return exit::INPUT;
     }
     let names: Vec<&str> = sweeps.iter().map(|s| s.name.as_str()).collect();
-    let progress = Progress::new(format!("sweep {}", names.join(" × ")), cases.len() as u64);
-    // Points run on `threads` threads (FORMATION_THREADS; default: all cores), one at
-    // a time as threads come free; each result lands in its own slot, so the report
-    // does not depend on the thread count.
-    let threads = sampling::thread_count(cases.len());
-    let points = sampling::parallel_map(
-        cases.len(),
-        threads,
-        || (),
-        |_, k| {
-            let (values, c, settings) = &cases[k];
-            let point = run_point(values.clone(), c, settings, converged_below);
-            progress.tick();
-            point
-        },
-    );
+    let progress = Progress::new(format!("sweep {}", names.join(" × ")), plan.points().len() as u64);
+    // Points run on FORMATION_THREADS threads (default: all cores); each result lands
+    // in its own slot, so the report does not depend on the thread count.
+    let result = plan.run(converged_below, &|| progress.tick());
     progress.finish();
+    let points = result.points;
     let one_dimensional = sweeps.len() == 1;
-    let largest = largest_converging(&points).filter(|_| one_dimensional);
-    let interval = one_dimensional.then(|| converged_is_interval(&points));
-    let converged = points.iter().filter(|p| p.converged).count();
+    let (largest, interval, converged) =
+        (result.largest_converging, result.converged_is_interval, result.converged_points);
+    let label = |values: &[f64]| plan.label(values);
     let robots: Vec<&str> = compiled.formation.robots.iter().map(|r| r.name.as_str()).collect();
     let text = match format {
         Format::Json => {
@@ -202,19 +159,16 @@ fn csv(settings: &[&str], robots: &[&str], points: &[Point]) -> String {
 }
 
 /// The (21) warning `simulate` gives, for a sweep: the file's own when every point
-/// violates (21) as the file does, else one line naming the points that violate it.
-fn warn_gain_condition(
-    base: &Compiled,
-    label: &dyn Fn(&[f64]) -> String,
-    cases: &[(Vec<f64>, Compiled, SimulationSettings)],
-) {
-    let violates = |c: &Compiled, t_end: f64| {
-        let sy = &c.formation.sync;
-        sy.forward_margin(sy.sampled_inf_omega0(t_end, OMEGA0_SAMPLES)) <= 0.0
-    };
-    let bad: Vec<String> =
-        cases.iter().filter(|(_, c, s)| violates(c, s.t_end)).map(|(v, _, _)| label(v)).collect();
-    if !base.warnings.is_empty() && bad.len() == cases.len() {
+/// violates (21) as the file does, else one line naming the points that surely
+/// violate it (the certified bracket of inf ω₀ fails even at its upper end).
+fn warn_gain_condition(base: &formation_dsl::Compiled, plan: &SweepPlan) {
+    let bad: Vec<String> = plan
+        .points()
+        .iter()
+        .filter(|(_, s)| gain_condition(s) == Some(false))
+        .map(|(v, _)| plan.label(v))
+        .collect();
+    if !base.warnings.is_empty() && bad.len() == plan.points().len() {
         print_warnings(base);
     } else if !bad.is_empty() {
         diagnostics::warning(format!(
@@ -222,46 +176,5 @@ fn warn_gain_condition(
              `verify` reports claim (21) refuted there",
             bad.join(", ")
         ));
-    }
-}
-
-/// Simulates one point of the sweep.
-fn run_point(values: Vec<f64>, c: &Compiled, settings: &SimulationSettings, converged_below: f64) -> Point {
-    let mut tail = Tail::new(settings.t_end);
-    let options = plant_options(c);
-    let sync = &c.formation.sync;
-    let eq21 = sync.forward_margin(sync.sampled_inf_omega0(settings.t_end, OMEGA0_SAMPLES)) > 0.0;
-    let result = run_loop(c, settings, &options, |s| {
-        tail.record(s);
-        Ok(())
-    });
-    match result {
-        Ok(run) => {
-            let converged = tail.max < converged_below;
-            Point {
-                values,
-                converged,
-                reason: if converged { Reason::Converged } else { Reason::AboveTolerance },
-                eq21,
-                tail_error: tail.max,
-                final_errors: c
-                    .formation
-                    .robots
-                    .iter()
-                    .zip(&run.stats.last.robots)
-                    .map(|(n, r)| FinalError { robot: n.name.clone(), xe: r.xe, ye: r.ye, thetae: r.thetae })
-                    .collect(),
-                failure: None,
-            }
-        }
-        Err(e) => Point {
-            values,
-            converged: false,
-            reason: Reason::NumericalFailure,
-            eq21,
-            tail_error: f64::INFINITY,
-            final_errors: Vec::new(),
-            failure: Some(e.to_string()),
-        },
     }
 }

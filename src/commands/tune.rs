@@ -11,13 +11,13 @@ use crate::config;
 use crate::diagnostics;
 
 pub fn run(file: &Path, json: bool, write: Option<&Path>) -> u8 {
-    let (source, compiled) = match config::load(file) {
+    let config::Loaded { source, compiled, scenario } = match config::load_scenario(file) {
         Ok(x) => x,
         Err(e) => return report_config_error(&e),
     };
     print_warnings(&compiled);
     let ticker = crate::progress::Ticker::start("tune");
-    let outcome = tune(&compiled);
+    let outcome = tune(&scenario);
     drop(ticker);
     let outcome = match outcome {
         Ok(o) => o,

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use formation_core::resolution::MAX_VERIFY_SAMPLES;
-use formation_verify::{verify_with_progress, Problem, VerifyOptions, CLAIMS};
+use formation_verify::{verify_with_progress, VerifyOptions, CLAIMS};
 
 use super::{print_warnings, report_config_error, write_text};
 use crate::config;
@@ -14,15 +14,14 @@ pub fn run(file: &Path, json: bool, options: &VerifyOptions, out: Option<&Path>)
     if let Some(samples) = options.samples.filter(|&n| n > MAX_VERIFY_SAMPLES) {
         return report_config_error(&config::ConfigError::TooManyCases { samples, cap: MAX_VERIFY_SAMPLES });
     }
-    let compiled = match config::load(file) {
-        Ok((_, c)) => c,
+    let config::Loaded { compiled, scenario, .. } = match config::load_scenario(file) {
+        Ok(c) => c,
         Err(e) => return report_config_error(&e),
     };
     print_warnings(&compiled);
     let total = options.only.as_ref().map_or(CLAIMS.len(), Vec::len) as u64;
     let progress = Progress::new("verify", total);
-    let result =
-        verify_with_progress(&Problem::from_compiled(&compiled), options, &mut |_, _, _| progress.tick());
+    let result = verify_with_progress(&scenario, options, &mut |_, _, _| progress.tick());
     progress.finish();
     let mut report = match result {
         Ok(r) => r,
@@ -31,7 +30,7 @@ pub fn run(file: &Path, json: bool, options: &VerifyOptions, out: Option<&Path>)
             return e.exit_status();
         }
     };
-    if !super::simulate::plant_options(&compiled).is_ideal() {
+    if !scenario.plant().is_ideal() {
         report.warnings.push(
             "verify analyses the ideal loop: the file's actuator limits and sampled-data settings \
              apply to `simulate` and `plot` only"

@@ -7,13 +7,10 @@ use serde_json::json;
 use formation_core::interval::Interval;
 use formation_core::Formation;
 
-use crate::bounds::{maximise, minimise, Budget, Minimum};
+use crate::bounds::Minimum;
 use crate::claims::{Context, Outcome};
 use crate::problem::Problem;
 use crate::report::Status;
-
-/// Grid points of the fallback estimate when ω₀ has no enclosure.
-const GRID: usize = 10_000;
 
 /// Bounds on ω₀ over the time range.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -26,37 +23,17 @@ pub(crate) struct Omega0Bounds {
     pub certified: bool,
 }
 
-/// Brackets inf and sup of ω₀ over `[t0, t1]`: by branch and bound on its enclosure,
-/// or, without one, estimated on a grid (not certified).
+/// Brackets inf and sup of ω₀ over `[0, t1]` with core's one bracket
+/// ([`formation_core::scenario::Omega0Bounds`]): by branch and bound on the problem's
+/// enclosure or, without one, estimated on a grid (not certified).
 pub(crate) fn omega0_bounds(p: &Problem, (t0, t1): (f64, f64)) -> Omega0Bounds {
-    let budget = Budget { rel: 1e-9, abs: 1e-12, max_boxes: 20_000 };
-    if let Some(w) = &p.interval_omega0 {
-        let f = |t: Interval| w.eval_interval(t);
-        return Omega0Bounds {
-            inf: minimise(t0, t1, f, budget),
-            sup: maximise(t0, t1, f, budget),
-            certified: true,
-        };
-    }
-    let omega0 = &p.formation.sync.omega0;
-    let (mut lo, mut hi) = ((f64::INFINITY, t0), (f64::NEG_INFINITY, t0));
-    for k in 0..=GRID {
-        let t = t0 + (t1 - t0) * k as f64 / GRID as f64;
-        let v = omega0.value(t);
-        if v < lo.0 {
-            lo = (v, t);
-        }
-        if v > hi.0 {
-            hi = (v, t);
-        }
-    }
-    let estimate =
-        |lower, upper, arg| Minimum { lower, upper, arg, boxes: GRID as u64 + 1, converged: false };
-    Omega0Bounds {
-        inf: estimate(f64::NEG_INFINITY, lo.0, lo.1),
-        sup: estimate(hi.0, f64::INFINITY, hi.1),
-        certified: false,
-    }
+    debug_assert_eq!(t0, 0.0, "ω₀ is bracketed over [0, t_end]");
+    let omega0 = p.formation.sync.omega0.as_ref();
+    let b = match &p.interval_omega0 {
+        Some(w) => formation_core::scenario::Omega0Bounds::of_enclosure(w.as_ref(), omega0, t1),
+        None => formation_core::scenario::Omega0Bounds::of(omega0, t1),
+    };
+    Omega0Bounds { inf: b.inf, sup: b.sup, certified: b.certified }
 }
 
 /// `(1 − κ1)(1 − κ3)`, enclosed.

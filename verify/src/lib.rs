@@ -38,7 +38,6 @@ pub(crate) use formation_core::bounds;
 pub mod cases;
 pub mod certificates;
 pub mod claims;
-mod compiled;
 mod dual;
 pub mod dynamic;
 mod eq37;
@@ -60,6 +59,7 @@ mod smooth;
 
 use std::time::Instant;
 
+use formation_core::Scenario;
 use thiserror::Error;
 
 pub use certificates::tune::{tune, write_gains, write_k1, TuneError, TuneOutcome, TunedGains, TunedK1};
@@ -183,7 +183,8 @@ pub(crate) fn context<'a>(
     let s_range = match settings.s_range {
         Some(r) => r,
         None => {
-            // docs/language.md: from the smallest start parameter to the largest plus (sup ω₀ + ε_ω) t_end.
+            // docs/language.md (and Scenario::default_s_range): from the smallest robot
+            // start parameter to the largest plus (sup ω₀ + ε_ω) t_end.
             let reach = (margin.sup_omega0 + problem.formation.sync.eps_omega) * t_end;
             if !reach.is_finite() {
                 return Err(VerifyError::Numerical {
@@ -213,24 +214,31 @@ pub(crate) fn context<'a>(
     Ok((cx, warnings))
 }
 
-/// [`verify`] on a compiled `.formation` file ([`Problem::from_compiled`]).
-pub fn verify_compiled(
-    compiled: &formation_dsl::Compiled,
-    options: &VerifyOptions,
-) -> Result<Report, VerifyError> {
-    verify(&Problem::from_compiled(compiled), options)
-}
-
-/// Checks every selected claim on `problem` and reports. Claim failures, including
+/// Checks every selected claim on `scenario` and reports. Claim failures, including
 /// numerical ones, are in the report ([`Report::exit_status`]); an `Err` means no
 /// report could be made.
-pub fn verify(problem: &Problem, options: &VerifyOptions) -> Result<Report, VerifyError> {
-    verify_with_progress(problem, options, &mut |_, _, _| {})
+pub fn verify(scenario: &Scenario, options: &VerifyOptions) -> Result<Report, VerifyError> {
+    verify_problem(&Problem::from_scenario(scenario), options)
 }
 
 /// [`verify`], calling `on_claim(done, total, id)` after each claim (for a progress
 /// display; it does not change the report).
 pub fn verify_with_progress(
+    scenario: &Scenario,
+    options: &VerifyOptions,
+    on_claim: &mut dyn FnMut(usize, usize, &str),
+) -> Result<Report, VerifyError> {
+    verify_problem_with_progress(&Problem::from_scenario(scenario), options, on_claim)
+}
+
+/// [`verify`] on a [`Problem`]: a scenario's data with the vector fields and
+/// operators under test replaceable (the mutation tests plant wrong ones).
+pub fn verify_problem(problem: &Problem, options: &VerifyOptions) -> Result<Report, VerifyError> {
+    verify_problem_with_progress(problem, options, &mut |_, _, _| {})
+}
+
+/// [`verify_problem`] with a progress callback, as [`verify_with_progress`].
+pub fn verify_problem_with_progress(
     problem: &Problem,
     options: &VerifyOptions,
     on_claim: &mut dyn FnMut(usize, usize, &str),

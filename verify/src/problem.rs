@@ -8,42 +8,12 @@ use formation_core::closed_loop::ClosedLoop;
 use formation_core::dynamic_loop::{DynamicLoop, RobotDynamics};
 use formation_core::interval::Interval;
 use formation_core::projection::ProjectionBounds;
-use formation_core::{Formation, NumericalFailure, SimulationSettings};
+use formation_core::{Formation, NumericalFailure, Path, ScalarFunction, Scenario, SimulationSettings};
 use nalgebra::Vector2;
 
-pub use formation_core::smoothness::{Singularity, Smoothness};
-
-/// Encloses a robot path and its s-derivatives over an interval of s (docs/theory.md section 9).
-pub trait IntervalPath: Send + Sync + Debug {
-    /// Writes enclosures of `(x⁽ᵏ⁾, y⁽ᵏ⁾)` over every s in `s` into `out[k]`,
-    /// `k = 0 .. out.len()` (at most 4 entries are asked for), and returns whether
-    /// the path is smooth on `s`.
-    ///
-    /// **The flag.** [`Smoothness::Smooth`]: the path is C^∞ on `s`, so `out[k + 1]`
-    /// encloses the derivative of `out[k]` there. [`Smoothness::NotSmooth`]: it may
-    /// not be (a jump, a kink, a pole or a domain edge may lie in `s`, e.g. `atan2`
-    /// across its branch cut); `out[0]` still encloses the path, but the higher
-    /// entries enclose derivative *formulas* only, and callers must not use them as
-    /// derivatives (no mean-value form, no bound on ξ' or ξ''). Implementations must
-    /// never return `Smooth` on a box where the path is not C^∞; returning
-    /// `NotSmooth` where it is smooth costs only precision (closed-form paths that
-    /// are smooth everywhere return `Smooth`).
-    fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) -> Smoothness;
-}
-
-/// Encloses a scalar function such as ω₀(t) over an interval of its argument.
-pub trait IntervalFunction: Send + Sync + Debug {
-    /// An enclosure of `f(t)` over every t in `t`.
-    fn eval_interval(&self, t: Interval) -> Interval;
-
-    /// An enclosure of the derivative `f⁽ᵏ⁾(t)` over `t` (`order` = k ≤ 2), if known
-    /// (the dynamic G certificate needs ω₀' for s̈₀), with f's smoothness on `t`: as
-    /// for [`IntervalPath::eval_interval`], the enclosure is a derivative only where
-    /// the flag is [`Smoothness::Smooth`]. `None` by default.
-    fn eval_derivative_interval(&self, _t: Interval, _order: usize) -> Option<(Interval, Smoothness)> {
-        None
-    }
-}
+// The enclosure traits are core's: paths carry their own (docs/theory.md section 9).
+pub use formation_core::enclosure::{IntervalFunction, IntervalPath, Singularity, Smoothness};
+pub use formation_core::scenario::{TuneSettings, VerifySettings};
 
 /// The closed-loop vector field whose Lyapunov identity (19) and rate (22) the
 /// sampled claims test. Pluggable so that a test can plant an error in a variant.
@@ -142,9 +112,6 @@ impl ProjectionOperator for ImplementedProjection {
     }
 }
 
-/// The file's `verify { ... }` block, with the defaults of `docs/language.md` (the language's own type).
-pub use formation_dsl::VerifySettings;
-
 /// A formation problem as `verify` sees it.
 #[derive(Clone, Debug)]
 pub struct Problem {
@@ -172,7 +139,7 @@ pub struct Problem {
     /// for the certificates (issue 8), or `None`.
     pub start_boxes: Vec<Option<[(f64, f64); 3]>>,
     /// The file's `tune { ... }` search boxes, as given (certificate G and `tune`).
-    pub tune: formation_dsl::TuneSettings,
+    pub tune: TuneSettings,
 }
 
 impl Problem {
@@ -191,7 +158,7 @@ impl Problem {
             dynamic_field: Arc::new(ImplementedDynamicField),
             projection: Arc::new(ImplementedProjection),
             start_boxes: vec![None; n],
-            tune: formation_dsl::TuneSettings::default(),
+            tune: TuneSettings::default(),
         }
     }
 
@@ -230,13 +197,65 @@ impl Problem {
         self
     }
 
-    /// The smallest and largest start parameter, sᵢ(0) and s₀(0).
+    /// The smallest and largest robot start parameter sᵢ(0) (the paths are evaluated
+    /// at the sᵢ only; s₀ is the centre's parameter).
     pub fn start_parameters(&self) -> (f64, f64) {
-        let f = &self.formation;
-        f.robots
+        self.formation
+            .robots
             .iter()
             .map(|r| r.s_start)
-            .chain([f.sync.s0_start])
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| (lo.min(s), hi.max(s)))
+    }
+
+    /// The problem of a validated scenario: its formation, settings, dynamics and start
+    /// boxes, the paths' and ω₀'s own enclosures, and the toolkit's vector fields.
+    pub fn from_scenario(scenario: &Scenario) -> Problem {
+        let formation = scenario.formation().clone();
+        let paths = formation.robots.iter().map(|r| enclosure_of(&r.path)).collect();
+        let omega0 = formation.sync.omega0.enclosure().is_some().then(|| {
+            Arc::new(OwnEnclosure(formation.sync.omega0.clone())) as Arc<dyn IntervalFunction>
+        });
+        let mut p = Problem::new(formation, *scenario.simulation());
+        p.interval_paths = paths;
+        p.interval_omega0 = omega0;
+        p.settings = scenario.verify_settings().clone();
+        p.dynamics = scenario.dynamics().map(<[_]>::to_vec);
+        p.start_boxes = scenario.start_boxes();
+        p.tune = *scenario.tune_settings();
+        p
+    }
+}
+
+/// A path's own enclosure, shared.
+fn enclosure_of(path: &Arc<dyn Path>) -> Option<Arc<dyn IntervalPath>> {
+    path.enclosure().is_some().then(|| Arc::new(OwnEnclosure(path.clone())) as Arc<dyn IntervalPath>)
+}
+
+/// A path or function whose [`Path::enclosure`] (or [`ScalarFunction::enclosure`]) is
+/// `Some`, as the enclosure trait object the claims hold.
+#[derive(Debug)]
+struct OwnEnclosure<T: ?Sized>(Arc<T>);
+
+impl IntervalPath for OwnEnclosure<dyn Path> {
+    fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) -> Smoothness {
+        match self.0.enclosure() {
+            Some(e) => e.eval_interval(s, out),
+            None => {
+                out.fill([Interval::ENTIRE; 2]);
+                Smoothness::NotSmooth(Singularity::Undefined)
+            }
+        }
+    }
+}
+
+impl IntervalFunction for OwnEnclosure<dyn ScalarFunction> {
+    fn eval_interval(&self, t: Interval) -> Interval {
+        self.0.enclosure().map_or(Interval::ENTIRE, |e| e.eval_interval(t))
+    }
+    fn eval_derivative_interval(&self, t: Interval, order: usize) -> Option<(Interval, Smoothness)> {
+        self.0.enclosure()?.eval_derivative_interval(t, order)
+    }
+    fn cost(&self) -> usize {
+        self.0.enclosure().map_or(1, |e| e.cost())
     }
 }

@@ -6,6 +6,7 @@
 
 pub use crate::bounds::Positivity;
 use crate::bounds::{maximise, minimise, Budget, Minimum};
+use crate::enclosure::IntervalFunction;
 use crate::interval::Interval;
 use crate::path::ScalarFunction;
 
@@ -43,10 +44,16 @@ impl Omega0Bounds {
     /// Brackets ω₀ over `[0, t_end]`: by branch and bound on its enclosure or, without
     /// one, estimated on a grid (not certified; positivity then undecided).
     pub fn of(omega0: &dyn ScalarFunction, t_end: f64) -> Omega0Bounds {
+        match omega0.enclosure() {
+            Some(enclosure) => Self::of_enclosure(enclosure, omega0, t_end),
+            None => Self::estimate(omega0, t_end),
+        }
+    }
+
+    /// Brackets ω₀ over `[0, t_end]` by branch and bound on `enclosure` (which must
+    /// enclose `omega0`; tests plant enclosures apart from the function).
+    pub fn of_enclosure(enclosure: &dyn IntervalFunction, omega0: &dyn ScalarFunction, t_end: f64) -> Omega0Bounds {
         let grid = (0..FINITE_GRID).map(|k| t_end * k as f64 / (FINITE_GRID - 1) as f64);
-        let Some(enclosure) = omega0.enclosure() else {
-            return Self::estimate(omega0, t_end);
-        };
         let f = |t: Interval| enclosure.eval_interval(t);
         let boxes = (WORK / enclosure.cost().max(1)).clamp(200, BUDGET.max_boxes as usize);
         let budget = Budget { max_boxes: boxes as u64, ..BUDGET };

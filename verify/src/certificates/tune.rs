@@ -12,6 +12,7 @@ use thiserror::Error;
 
 use formation_core::interval::Interval;
 use formation_dsl::Compiled;
+use formation_core::Scenario;
 
 use super::gains::{GainAnswer, GainProblem, Objective, EPS_LO, K_BOX, MARGIN};
 use super::local_rate::{certify, Linearisation, Rate};
@@ -284,10 +285,11 @@ fn grid(lo: f64, hi: f64, n: usize) -> Vec<f64> {
     (0..n).map(|k| lo * (hi / lo).powf(k as f64 / (n - 1) as f64)).collect()
 }
 
-/// Runs `tune` on a compiled file.
-pub fn tune(compiled: &Compiled) -> Result<TuneOutcome, TuneError> {
-    let problem = Problem::from_compiled(compiled);
-    let options = VerifyOptions { file: compiled.source.file_name.clone(), ..VerifyOptions::default() };
+/// Runs `tune` on a scenario: returns the gains (writing them into a file is the
+/// language's job).
+pub fn tune(scenario: &Scenario) -> Result<TuneOutcome, TuneError> {
+    let problem = Problem::from_scenario(scenario);
+    let options = VerifyOptions::default();
     let (cx, _) = crate::context(&problem, &options)?;
     if problem.dynamics.is_none() {
         return tune_in(&cx);
