@@ -12,7 +12,7 @@ use formation_core::closed_loop::ClosedLoop;
 use formation_verify::cases::{Case, Domain, Scratch};
 use formation_verify::lyapunov::lyapunov_rate;
 use formation_verify::sampling::Xoshiro256;
-use formation_verify::{verify_compiled, VerifyOptions};
+use formation_verify::{verify, VerifyOptions};
 
 const FIG4: &str = include_str!("../examples/fig4.formation");
 const BATCH: u64 = 10_000;
@@ -55,12 +55,14 @@ fn bench_verify(c: &mut Criterion) {
             seed: Some(0),
             only: Some(vec![id.into()]),
         };
-        let report = verify_compiled(&compiled, &opts).expect("verify runs");
+        let report = verify(&compiled.scenario().expect("valid scenario"), &opts).expect("verify runs");
         println!("{id}: {:?}", report.claims.iter().map(|c| format!("{:?}", c.status)).collect::<Vec<_>>());
         if samples > 1 {
             g.throughput(Throughput::Elements(samples));
         }
-        g.bench_function(id, |b| b.iter(|| verify_compiled(&compiled, &opts).expect("verify runs")));
+        g.bench_function(id, |b| {
+            b.iter(|| verify(&compiled.scenario().expect("valid scenario"), &opts).expect("verify runs"))
+        });
         g.finish();
     }
 }

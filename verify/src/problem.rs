@@ -212,9 +212,12 @@ impl Problem {
     pub fn from_scenario(scenario: &Scenario) -> Problem {
         let formation = scenario.formation().clone();
         let paths = formation.robots.iter().map(|r| enclosure_of(&r.path)).collect();
-        let omega0 = formation.sync.omega0.enclosure().is_some().then(|| {
-            Arc::new(OwnEnclosure(formation.sync.omega0.clone())) as Arc<dyn IntervalFunction>
-        });
+        let omega0 = formation
+            .sync
+            .omega0
+            .enclosure()
+            .is_some()
+            .then(|| Arc::new(OwnEnclosure(formation.sync.omega0.clone())) as Arc<dyn IntervalFunction>);
         let mut p = Problem::new(formation, *scenario.simulation());
         p.interval_paths = paths;
         p.interval_omega0 = omega0;

@@ -5,9 +5,7 @@
 use std::path::PathBuf;
 
 use formation_core::simulate::simulate_to_vec;
-use formation_verify::{
-    tune, verify_compiled, write_gains, ClaimResult, Report, Status, TuneOutcome, VerifyOptions,
-};
+use formation_verify::{tune, verify, write_gains, ClaimResult, Report, Status, TuneOutcome, VerifyOptions};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -25,7 +23,7 @@ fn only(text: &str, ids: &[&str]) -> Report {
         only: Some(ids.iter().map(|s| s.to_string()).collect()),
         ..VerifyOptions::default()
     };
-    verify_compiled(&compiled, &options).unwrap()
+    verify(&compiled.scenario().expect("valid scenario"), &options).unwrap()
 }
 
 fn claim<'a>(r: &'a Report, id: &str) -> &'a ClaimResult {
@@ -115,7 +113,7 @@ fn an_infeasible_speed_limit_is_explained() {
     assert!(reason.contains("v_max = 0.5 is below the feed-forward speed 0.559"), "{reason}");
     assert_eq!(g.evidence["feasible"], serde_json::json!(false));
     let compiled = formation_dsl::compile("t.formation", &text).unwrap();
-    let out = tune(&compiled).unwrap();
+    let out = tune(&compiled.scenario().expect("valid scenario")).unwrap();
     assert_eq!(out.exit_status(), 1);
     let TuneOutcome::Infeasible(why) = out else { panic!() };
     assert!(why[0].contains("feed-forward speed"), "{why:?}");
@@ -129,7 +127,9 @@ fn tune_with_realistic_limits_keeps_the_commanded_inputs_inside() {
     let r = only(&text, &["cert.gains"]);
     // The printed gains (150, 70) are far outside the certified set.
     assert_eq!(claim(&r, "cert.gains").status, Status::Inconclusive);
-    let TuneOutcome::Found(g) = tune(&compiled).unwrap() else { panic!() };
+    let TuneOutcome::Found(g) = tune(&compiled.scenario().expect("valid scenario")).unwrap() else {
+        panic!()
+    };
     assert!(g.alpha > 0.0);
     let tuned = write_gains(&compiled, &text, &g).unwrap();
     let c2 = formation_dsl::compile("t.formation", &tuned).unwrap();
@@ -154,7 +154,9 @@ fn tune_with_realistic_limits_keeps_the_commanded_inputs_inside() {
 fn tune_on_fig4_finds_a_far_larger_rate_that_converges() {
     let text = read("examples/fig4.formation");
     let compiled = formation_dsl::compile("fig4.formation", &text).unwrap();
-    let TuneOutcome::Found(g) = tune(&compiled).unwrap() else { panic!() };
+    let TuneOutcome::Found(g) = tune(&compiled.scenario().expect("valid scenario")).unwrap() else {
+        panic!()
+    };
     assert!(g.alpha > 20.0 * 0.00089, "{g:?}");
     assert!(g.alpha_file.unwrap() < 0.00089 * 1.01, "{g:?}");
     let tuned = write_gains(&compiled, &text, &g).unwrap();

@@ -7,7 +7,7 @@ use formation_core::closed_loop::{ClosedLoop, ROBOT_STATES};
 use formation_core::controller::sinc;
 use formation_core::{NumericalFailure, Pose};
 use formation_verify::fixtures::{cusp_problem, fig4_problem, fig5_paths, fig5_problem, paper_problem};
-use formation_verify::{verify, Problem, Report, Status, VectorField, VerifyError, VerifyOptions};
+use formation_verify::{verify_problem, Problem, Report, Status, VectorField, VerifyError, VerifyOptions};
 use serde_json::Value;
 
 mod common;
@@ -41,7 +41,7 @@ fn assert_all_pass(r: &Report) {
 
 #[test]
 fn fig4_every_claim_proved_or_held() {
-    let r = verify(&fig4_problem(), &options(4000)).unwrap();
+    let r = verify_problem(&fig4_problem(), &options(4000)).unwrap();
     assert_eq!(r.claims.len(), formation_verify::CLAIMS.len());
     assert_all_pass(&r);
     assert_eq!(claim(&r, "assumption1.regular").status, Status::Proved);
@@ -64,7 +64,7 @@ fn fig4_every_claim_proved_or_held() {
 
 #[test]
 fn fig5_every_claim_proved_or_held() {
-    let r = verify(&fig5_problem(), &options(4000)).unwrap();
+    let r = verify_problem(&fig5_problem(), &options(4000)).unwrap();
     assert_all_pass(&r);
     let closest = &claim(&r, "formation.sanity").evidence["closest_desired"];
     // Robots 1 and 2 (or 1 and 3) come within 0.5 m of each other at 0.1 s = π/2 + kπ.
@@ -75,14 +75,14 @@ fn fig5_every_claim_proved_or_held() {
 #[test]
 fn tuned_fig4_converges_without_warnings() {
     let p = paper_problem("fig4-tuned", formation_verify::fixtures::fig4_paths(), 2.0, 1.0, 0.5);
-    let r = verify(&p, &options(1000)).unwrap();
+    let r = verify_problem(&p, &options(1000)).unwrap();
     assert_all_pass(&r);
     assert!(claim(&r, "theorem2.simulation").warnings.is_empty());
 }
 
 #[test]
 fn cusp_refutes_assumption1_at_zero() {
-    let r = verify(&cusp_problem(), &options(500)).unwrap();
+    let r = verify_problem(&cusp_problem(), &options(500)).unwrap();
     let c = claim(&r, "assumption1.regular");
     assert_eq!(c.status, Status::Refuted, "{}", r.render_human());
     let ce = c.counterexample.as_ref().unwrap();
@@ -96,7 +96,7 @@ fn cusp_refutes_assumption1_at_zero() {
 fn eps_omega_too_large_refutes_21() {
     // 1.3 > 5 · 0.5 · 0.5 = 1.25.
     let p = paper_problem("eps-too-large", formation_verify::fixtures::fig4_paths(), 150.0, 70.0, 1.3);
-    let r = verify(&p, &options(4000)).unwrap();
+    let r = verify_problem(&p, &options(4000)).unwrap();
     let c = claim(&r, "eq21.gain_condition");
     assert_eq!(c.status, Status::Refuted);
     assert_eq!(c.counterexample.as_ref().unwrap()["eps_omega"].as_f64(), Some(1.3));
@@ -145,7 +145,7 @@ fn planted_sign_error_is_caught_with_a_shrunk_counterexample() {
     let p = fig4_problem().with_field(Arc::new(SignError));
     let mut o = options(2000);
     o.only = Some(vec!["eq19.lyapunov".into()]);
-    let r = verify(&p, &o).unwrap();
+    let r = verify_problem(&p, &o).unwrap();
     assert_eq!(r.claims.len(), 1);
     let c = &r.claims[0];
     assert_eq!(c.status, Status::Refuted);
@@ -167,7 +167,7 @@ fn planted_sign_error_is_caught_with_a_shrunk_counterexample() {
     assert!(ce["judged"]["badness"].as_f64().unwrap() > 1.0);
     assert_eq!(ce["state"].as_array().unwrap().len(), 13);
     // The implemented loop passes the same check.
-    let ok = verify(&fig4_problem(), &o).unwrap();
+    let ok = verify_problem(&fig4_problem(), &o).unwrap();
     assert_eq!(ok.claims[0].status, Status::Held);
 }
 
@@ -175,11 +175,11 @@ fn planted_sign_error_is_caught_with_a_shrunk_counterexample() {
 fn same_seed_same_report_apart_from_timings() {
     let mut o = options(5000);
     o.seed = Some(42);
-    let a = verify(&fig4_problem(), &o).unwrap();
-    let b = verify(&fig4_problem(), &o).unwrap();
+    let a = verify_problem(&fig4_problem(), &o).unwrap();
+    let b = verify_problem(&fig4_problem(), &o).unwrap();
     assert_eq!(strip(&a), strip(&b));
     o.seed = Some(43);
-    let c = verify(&fig4_problem(), &o).unwrap();
+    let c = verify_problem(&fig4_problem(), &o).unwrap();
     assert_ne!(strip(&a)["claims"][2]["evidence"], strip(&c)["claims"][2]["evidence"]);
 }
 
@@ -220,7 +220,7 @@ fn reports_do_not_depend_on_the_thread_count() {
         ("eps too large", eps_too_large),
     ];
     for (what, p) in problems {
-        let serial = with_threads(1, || verify(&p, &o).unwrap());
+        let serial = with_threads(1, || verify_problem(&p, &o).unwrap());
         let statuses: Vec<Status> = serial.claims.iter().map(|c| c.status).collect();
         match what {
             "fig4" => assert_eq!(statuses, [Status::Held, Status::Held]),
@@ -235,7 +235,7 @@ fn reports_do_not_depend_on_the_thread_count() {
             assert!(serial.claims[0].evidence["failures"].as_u64().unwrap() >= 3);
         }
         for threads in [2, 3] {
-            let parallel = with_threads(threads, || verify(&p, &o).unwrap());
+            let parallel = with_threads(threads, || verify_problem(&p, &o).unwrap());
             assert_eq!(strip(&parallel), strip(&serial), "{what}: {threads} threads");
         }
     }
@@ -244,13 +244,13 @@ fn reports_do_not_depend_on_the_thread_count() {
 #[test]
 fn report_validates_against_the_schema() {
     for p in [fig4_problem(), cusp_problem()] {
-        let r = verify(&p, &options(500)).unwrap();
+        let r = verify_problem(&p, &options(500)).unwrap();
         let v: Value = serde_json::from_str(&r.to_json()).unwrap();
         let errs = formation_verify::schema::validate_report(&v);
         assert!(errs.is_empty(), "{errs:#?}");
     }
     let planted = fig4_problem().with_field(Arc::new(SignError));
-    let r = verify(&planted, &options(300)).unwrap();
+    let r = verify_problem(&planted, &options(300)).unwrap();
     let v = serde_json::to_value(&r).unwrap();
     assert!(formation_verify::schema::validate_report(&v).is_empty());
     // And the validator rejects a broken report.
@@ -265,11 +265,11 @@ fn report_validates_against_the_schema() {
 fn only_selects_and_rejects_unknown_ids() {
     let mut o = options(100);
     o.only = Some(vec!["formation.sanity".into(), "eq21.gain_condition".into()]);
-    let r = verify(&fig4_problem(), &o).unwrap();
+    let r = verify_problem(&fig4_problem(), &o).unwrap();
     let ids: Vec<&str> = r.claims.iter().map(|c| c.id.as_str()).collect();
     assert_eq!(ids, ["eq21.gain_condition", "formation.sanity"]);
     o.only = Some(vec!["eq99.nothing".into()]);
-    match verify(&fig4_problem(), &o) {
+    match verify_problem(&fig4_problem(), &o) {
         Err(e @ VerifyError::UnknownClaim { .. }) => {
             let msg = e.to_string();
             assert!(msg.contains("eq99.nothing") && msg.contains("eq19.lyapunov"), "{msg}");
@@ -281,7 +281,7 @@ fn only_selects_and_rejects_unknown_ids() {
 
 #[test]
 fn exit_status_counts_toolkit_claims_only() {
-    let mut r = verify(&fig4_problem(), &options(100)).unwrap();
+    let mut r = verify_problem(&fig4_problem(), &options(100)).unwrap();
     assert_eq!(r.exit_status(), 0);
     r.claims[0].origin = formation_verify::Origin::Paper;
     r.claims[0].status = Status::Refuted;
@@ -300,7 +300,7 @@ fn with_sanity(mut p: Problem, edit: impl FnOnce(&mut Problem)) -> Report {
     edit(&mut p);
     let mut o = options(100);
     o.only = Some(vec!["formation.sanity".into()]);
-    verify(&p, &o).unwrap()
+    verify_problem(&p, &o).unwrap()
 }
 
 #[test]
@@ -326,7 +326,7 @@ fn sanity_catches_coincident_starts_and_the_safety_radius() {
 
 #[test]
 fn human_output_lists_every_claim() {
-    let r = verify(&fig4_problem(), &options(200)).unwrap();
+    let r = verify_problem(&fig4_problem(), &options(200)).unwrap();
     let text = r.render_human();
     for c in &r.claims {
         assert!(text.contains(&c.id), "{text}");
@@ -338,10 +338,10 @@ fn human_output_lists_every_claim() {
 #[ignore = "prints reports for a person to read"]
 fn print_reports() {
     let o = options(10_000);
-    println!("{}", verify(&fig4_problem(), &o).unwrap().render_human());
-    let r = verify(&fig4_problem().with_field(Arc::new(SignError)), &o).unwrap();
+    println!("{}", verify_problem(&fig4_problem(), &o).unwrap().render_human());
+    let r = verify_problem(&fig4_problem().with_field(Arc::new(SignError)), &o).unwrap();
     println!("{}", r.render_human());
-    println!("{}", verify(&cusp_problem(), &o).unwrap().to_json());
+    println!("{}", verify_problem(&cusp_problem(), &o).unwrap().to_json());
 }
 
 /// A vector field that always fails, as a NaN deep in a user's path would.
@@ -359,7 +359,7 @@ fn numerical_failures_are_reported_with_exit_3() {
     let p = fig4_problem().with_field(Arc::new(AlwaysFails));
     let mut o = options(100);
     o.only = Some(vec!["eq19.lyapunov".into(), "eq22.s_rate".into()]);
-    let r = verify(&p, &o).unwrap();
+    let r = verify_problem(&p, &o).unwrap();
     for c in &r.claims {
         assert_eq!(c.status, Status::Inconclusive);
         assert!(c.numerical_failure.as_ref().unwrap().contains("ω̄_d"));
@@ -375,7 +375,7 @@ fn numerical_failures_are_reported_with_exit_3() {
 fn lyapunov_throughput() {
     let mut o = options(1_000_000);
     o.only = Some(vec!["eq19.lyapunov".into()]);
-    let r = verify(&fig4_problem(), &o).unwrap();
+    let r = verify_problem(&fig4_problem(), &o).unwrap();
     let ms = r.claims[0].elapsed_ms;
     println!("1e6 Lyapunov checks on Fig. 4 in {ms:.1} ms: {:.2e} checks/s", 1e9 / ms);
 }

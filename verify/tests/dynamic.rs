@@ -10,7 +10,7 @@ use formation_core::projection::ProjectionBounds;
 use formation_core::NumericalFailure;
 use formation_verify::fixtures::{etsro_problem, fig4_problem};
 use formation_verify::{
-    verify, ClaimResult, DynamicVectorField, Origin, Problem, ProjectionOperator, Report, Status,
+    verify_problem, ClaimResult, DynamicVectorField, Origin, Problem, ProjectionOperator, Report, Status,
     VerifyOptions, CLAIMS,
 };
 use nalgebra::Vector2;
@@ -50,7 +50,7 @@ fn schema_ok(r: &Report) {
 
 #[test]
 fn etsro_toolkit_claims_pass_and_the_intended_eq37_is_refuted() {
-    let r = verify(&etsro_problem(), &options(2000)).unwrap();
+    let r = verify_problem(&etsro_problem(), &options(2000)).unwrap();
     assert_eq!(r.claims.len(), CLAIMS.len());
     for c in &r.claims {
         // cert.gains: the dynamic LP over diag(K1) is not implemented (not applicable).
@@ -114,7 +114,7 @@ fn etsro_toolkit_claims_pass_and_the_intended_eq37_is_refuted() {
 
 #[test]
 fn kinematic_files_mark_the_dynamic_claims_not_applicable() {
-    let r = verify(&fig4_problem(), &options(200)).unwrap();
+    let r = verify_problem(&fig4_problem(), &options(200)).unwrap();
     for id in DYNAMIC {
         let c = claim(&r, id);
         assert_eq!(c.status, Status::NotApplicable, "{id}");
@@ -131,7 +131,7 @@ fn a_non_diagonal_gain_refutes_projection_a_with_a_found_counterexample() {
         d.gain[(1, 3)] = 10.0;
         d.gain[(3, 1)] = 10.0;
     }
-    let r = verify(&p, &only(2000, &["projection.a", "projection.b", "eq36.v2_decrease"])).unwrap();
+    let r = verify_problem(&p, &only(2000, &["projection.a", "projection.b", "eq36.v2_decrease"])).unwrap();
     let c = claim(&r, "projection.a");
     assert_eq!(c.status, Status::Refuted, "{}", r.render_human());
     let ce = c.counterexample.as_ref().unwrap();
@@ -186,7 +186,7 @@ fn each_planted_projection_breaks_its_own_property() {
         (Planted::ScalesInward, "projection.d"),
     ] {
         let p = etsro_problem().with_projection(Arc::new(planted));
-        let r = verify(&p, &only(3000, &ids)).unwrap();
+        let r = verify_problem(&p, &only(3000, &ids)).unwrap();
         for id in ids {
             let c = claim(&r, id);
             if id == broken {
@@ -205,7 +205,7 @@ fn each_planted_projection_breaks_its_own_property() {
     }
     // The forgotten factor lets the estimate leave its set in the adversarial run.
     let p = etsro_problem().with_projection(Arc::new(Planted::ForgetsFactor));
-    let r = verify(&p, &only(100, &["projection.a"])).unwrap();
+    let r = verify_problem(&p, &only(100, &["projection.a"])).unwrap();
     let ce = r.claims[0].counterexample.as_ref().unwrap();
     assert!(ce["boundary"]["max_outward_over_pi_max"].as_f64().unwrap() > 0.5, "{ce}");
     let sim = &r.claims[0].evidence["parameters"][0]["simulation"][0];
@@ -268,7 +268,7 @@ fn planted_loop_errors_are_caught_by_the_claim_they_break() {
     let ids = ["eq19.lyapunov", "eq36.v2_decrease"];
     // A torque sign error breaks (36); (19) does not involve τ and still holds.
     let p = etsro_problem().with_dynamic_field(Arc::new(TorqueSignError));
-    let r = verify(&p, &only(2000, &ids)).unwrap();
+    let r = verify_problem(&p, &only(2000, &ids)).unwrap();
     assert_eq!(claim(&r, "eq36.v2_decrease").status, Status::Refuted, "{}", r.render_human());
     assert_eq!(claim(&r, "eq19.lyapunov").status, Status::Held, "{}", r.render_human());
     let ce = claim(&r, "eq36.v2_decrease").counterexample.as_ref().unwrap();
@@ -277,7 +277,7 @@ fn planted_loop_errors_are_caught_by_the_claim_they_break() {
     schema_ok(&r);
     // Pose rates from α drop the coupling terms x_e ν_ev + θ_e ν_eω: (19) fails.
     let p = etsro_problem().with_dynamic_field(Arc::new(PoseFromAlpha));
-    let r = verify(&p, &only(2000, &ids)).unwrap();
+    let r = verify_problem(&p, &only(2000, &ids)).unwrap();
     let c = claim(&r, "eq19.lyapunov");
     assert_eq!(c.status, Status::Refuted, "{}", r.render_human());
     let ce = c.counterexample.as_ref().unwrap();
@@ -294,11 +294,11 @@ fn same_seed_same_dynamic_report() {
     let mut o = options(1500);
     o.seed = Some(11);
     let p: Problem = etsro_problem();
-    let a = verify(&p, &o).unwrap();
-    let b = verify(&p, &o).unwrap();
+    let a = verify_problem(&p, &o).unwrap();
+    let b = verify_problem(&p, &o).unwrap();
     assert_eq!(strip(&a), strip(&b));
     o.seed = Some(12);
-    let c = verify(&p, &o).unwrap();
+    let c = verify_problem(&p, &o).unwrap();
     let i = CLAIMS.iter().position(|c| c.id == "eq36.v2_decrease").unwrap();
     assert_ne!(strip(&a)["claims"][i]["evidence"], strip(&c)["claims"][i]["evidence"]);
 }
@@ -323,7 +323,7 @@ fn dynamic_reports_do_not_depend_on_the_thread_count() {
         ("hard cutoff", etsro_problem().with_projection(Arc::new(Planted::HardCutoff))),
     ];
     for (what, p) in problems {
-        let serial = with_threads(1, || verify(&p, &o).unwrap());
+        let serial = with_threads(1, || verify_problem(&p, &o).unwrap());
         let refuted = |id| claim(&serial, id).status == Status::Refuted;
         assert!(refuted("eq37.intended"), "{what}: {}", serial.render_human());
         match what {
@@ -332,7 +332,7 @@ fn dynamic_reports_do_not_depend_on_the_thread_count() {
             _ => assert!(!refuted("eq36.v2_decrease") && !refuted("projection.b")),
         }
         for threads in [2, 3] {
-            let parallel = with_threads(threads, || verify(&p, &o).unwrap());
+            let parallel = with_threads(threads, || verify_problem(&p, &o).unwrap());
             assert_eq!(strip(&parallel), strip(&serial), "{what}: {threads} threads");
         }
     }
@@ -342,7 +342,7 @@ fn dynamic_reports_do_not_depend_on_the_thread_count() {
 fn coincident_start_poses_are_a_model_warning() {
     let mut p = etsro_problem();
     p.formation.robots[2].start = p.formation.robots[0].start;
-    let r = verify(&p, &only(100, &["model.structure"])).unwrap();
+    let r = verify_problem(&p, &only(100, &["model.structure"])).unwrap();
     let c = &r.claims[0];
     assert_eq!(c.status, Status::Proved);
     assert!(
@@ -355,7 +355,7 @@ fn coincident_start_poses_are_a_model_warning() {
 #[test]
 #[ignore = "prints reports for a person to read"]
 fn print_reports() {
-    let r = verify(&etsro_problem(), &options(2000)).unwrap();
+    let r = verify_problem(&etsro_problem(), &options(2000)).unwrap();
     println!("{}", r.render_human());
     for c in &r.claims {
         println!("{} {:.1} ms", c.id, c.elapsed_ms);

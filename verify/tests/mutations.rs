@@ -13,7 +13,8 @@ use formation_core::projection::ProjectionBounds;
 use formation_core::NumericalFailure;
 use formation_verify::fixtures::{etsro_problem, fig4_problem};
 use formation_verify::{
-    verify, DynamicVectorField, Problem, ProjectionOperator, Report, Status, VectorField, VerifyOptions,
+    verify_problem, DynamicVectorField, Problem, ProjectionOperator, Report, Status, VectorField,
+    VerifyOptions,
 };
 use nalgebra::Vector2;
 
@@ -172,7 +173,7 @@ fn run(p: &Problem, ids: &[&str], samples: u64) -> Report {
         seed: Some(7),
         only: Some(ids.iter().map(|s| s.to_string()).collect()),
     };
-    verify(p, &o).unwrap()
+    verify_problem(p, &o).unwrap()
 }
 
 fn status(r: &Report, id: &str) -> Status {

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use formation_verify::{verify_compiled, Report, Status, VerifyOptions};
+use formation_verify::{verify, Report, Status, VerifyOptions};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -18,7 +18,7 @@ fn run_text(name: &str, text: &str, only: Option<&[&str]>) -> Report {
         only: only.map(|o| o.iter().map(|s| s.to_string()).collect()),
         ..VerifyOptions::default()
     };
-    verify_compiled(&compiled, &options).unwrap()
+    verify(&compiled.scenario().expect("valid scenario"), &options).unwrap()
 }
 
 fn run(rel: &str) -> Report {

@@ -9,7 +9,7 @@ use formation_core::{
     ActuatorLimits, Formation, KinematicGains, Path, Pose, Robot, SimulationSettings, SyncLaw, Weights,
 };
 use formation_verify::fixtures::{ConstantOmega0, Trig, TrigPath};
-use formation_verify::{verify, Problem, Status, VerifyOptions};
+use formation_verify::{verify_problem, Problem, Status, VerifyOptions};
 use nalgebra::Vector2;
 use proptest::prelude::*;
 
@@ -155,7 +155,7 @@ proptest! {
             seed: Some(seed),
             only: Some(vec!["eq19.lyapunov".into(), "eq22.s_rate".into()]),
         };
-        let r = verify(&p, &options).unwrap();
+        let r = verify_problem(&p, &options).unwrap();
         for c in &r.claims {
             prop_assert_eq!(c.status, Status::Held, "{}", r.render_human());
         }

@@ -37,7 +37,7 @@ mod soundness {
 use std::path::PathBuf;
 use std::time::Instant;
 
-use formation_verify::{verify, Problem, Report, VerifyOptions};
+use formation_verify::{verify_problem, Problem, Report, VerifyOptions};
 use soundness::gen::{self, Case};
 use soundness::oracles::{self, Effort, Falsified};
 
@@ -98,11 +98,11 @@ fn attack(
         Err(e) => return Outcome::Rejected(format!("{e}").lines().next().unwrap_or("").to_string()),
     };
     let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        let p = Problem::from_compiled(&compiled);
+        let p = Problem::from_scenario(&compiled.scenario().expect("valid scenario"));
         let o =
             VerifyOptions { file: name.into(), samples: Some(SAMPLES), seed: Some(seed), only: only.clone() };
         let t0 = Instant::now();
-        match verify(&p, &o) {
+        match verify_problem(&p, &o) {
             Err(_) => Outcome::Refused,
             Ok(report) => {
                 let t1 = Instant::now();
@@ -396,10 +396,10 @@ fn the_oracles_falsify_planted_false_claims() {
     let text = std::fs::read_to_string(root().join("examples/fig4-tuned.formation")).unwrap();
     let text = text.replace("t_end = 30", "t_end = 4");
     let compiled = formation_dsl::compile("fig4-tuned", &text).unwrap();
-    let mut p = Problem::from_compiled(&compiled);
+    let mut p = Problem::from_scenario(&compiled.scenario().expect("valid scenario"));
     p.formation.safety_radius = Some(0.5);
     let o = VerifyOptions { file: "fig4-tuned".into(), samples: Some(SAMPLES), seed: Some(1), only: None };
-    let report = verify(&p, &o).unwrap();
+    let report = verify_problem(&p, &o).unwrap();
     let honest = oracles::all(&p, &report, &[], &[], Effort::FAST, 1);
     assert!(honest.is_empty(), "the true report is falsified: {honest:?}");
     use soundness::ids;

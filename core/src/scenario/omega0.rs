@@ -52,7 +52,11 @@ impl Omega0Bounds {
 
     /// Brackets ω₀ over `[0, t_end]` by branch and bound on `enclosure` (which must
     /// enclose `omega0`; tests plant enclosures apart from the function).
-    pub fn of_enclosure(enclosure: &dyn IntervalFunction, omega0: &dyn ScalarFunction, t_end: f64) -> Omega0Bounds {
+    pub fn of_enclosure(
+        enclosure: &dyn IntervalFunction,
+        omega0: &dyn ScalarFunction,
+        t_end: f64,
+    ) -> Omega0Bounds {
         let grid = (0..FINITE_GRID).map(|k| t_end * k as f64 / (FINITE_GRID - 1) as f64);
         let f = |t: Interval| enclosure.eval_interval(t);
         let boxes = (WORK / enclosure.cost().max(1)).clamp(200, BUDGET.max_boxes as usize);

@@ -11,8 +11,8 @@ use serde_json::{json, Value};
 use thiserror::Error;
 
 use formation_core::interval::Interval;
-use formation_dsl::Compiled;
 use formation_core::Scenario;
+use formation_dsl::Compiled;
 
 use super::gains::{GainAnswer, GainProblem, Objective, EPS_LO, K_BOX, MARGIN};
 use super::local_rate::{certify, Linearisation, Rate};
