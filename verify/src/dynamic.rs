@@ -1,5 +1,5 @@
-//! The dynamic sampled claims: `eq19.lyapunov` in its dynamic form (the identity
-//! with the coupling terms) and `eq36.v2_decrease`. Random states of the dynamic
+//! The machinery of the dynamic sampled claims (`eq19.lyapunov` in its dynamic form,
+//! `eq36.v2_decrease`, the search of `eq37.intended`). Random states of the dynamic
 //! loop extend those of [`crate::cases`] with `ν_e = ν − α` and an estimate Θ̂ inside
 //! the projection set; α and α̇ (30) are computed here by forward-mode
 //! differentiation ([`crate::dual`]), independently of `formation-core`, and V̇, V̇₂
@@ -13,11 +13,10 @@ use formation_core::tracking::wrap_angle;
 use formation_core::{Formation, NumericalFailure};
 
 use crate::cases::{shrink_by, Case, Coordinates, Domain};
-use crate::claims::{Context, Outcome};
+use crate::context::{Context, Outcome};
 use crate::dual::Dual;
 use crate::lyapunov::lyapunov_rate_in;
 use crate::problem::DynamicVectorField;
-use crate::report::Status;
 use crate::sampled::Judged;
 use crate::sampling::{run_batches, salt, Xoshiro256};
 
@@ -541,32 +540,8 @@ pub(crate) fn domain(cx: &Context<'_>, data: &DynData<'_>) -> DynamicDomain {
     DynamicDomain::new(Domain::new(cx.t_range, cx.s_range), data.dynamics)
 }
 
-/// Dynamic (19): `V̇ = rhs(19) + Σ (x_e ν_ev + θ_e ν_eω)` within `tol · (1 + Σ|terms|)`.
-struct Eq19Judge {
-    tol: f64,
-}
-
-impl DynJudge for Eq19Judge {
-    fn judge(&self, r: &DynamicRates) -> Judged {
-        let res = (r.v_dot - r.rhs19_coupled).abs() / r.scale19;
-        Judged { badness: res / self.tol, metric: res }
-    }
-}
-
-/// (36): `V̇₂ ≤ −Σ (k1 x_e² + k2 θ_e² + ε_ω φ tanh φ + ν_eᵀ (D̄ + K1) ν_e)` within `tol · scale`.
-struct Eq36Judge {
-    tol: f64,
-}
-
-impl DynJudge for Eq36Judge {
-    fn judge(&self, r: &DynamicRates) -> Judged {
-        let excess = (r.v2_dot - r.bound36) / r.scale36;
-        Judged { badness: excess / self.tol, metric: excess }
-    }
-}
-
 /// Status and common evidence of a dynamic sampled claim.
-fn outcome(
+pub(crate) fn outcome(
     cx: &Context<'_>,
     data: &DynData<'_>,
     d: &DynamicDomain,
@@ -592,76 +567,6 @@ fn outcome(
     )
 }
 
-/// Claim `eq19.lyapunov` on a dynamic problem.
-pub(crate) fn run_lyapunov(cx: &Context<'_>, data: &DynData<'_>, id: &str) -> Outcome {
-    let judge = Eq19Judge { tol: cx.tol.lyapunov };
-    let d = domain(cx, data);
-    let run = sample(data, cx.samples, cx.seed, id, &d, &judge);
-    let worst = run.worst.as_ref().map(|(m, _)| *m);
-    let evidence = json!({
-        "tolerance": cx.tol.lyapunov,
-        "max_relative_residual": worst,
-        "controller": "dynamic",
-        "identity": "V̇ = rhs(19) + Σ (x_e ν_ev + θ_e ν_eω), ν_e = ν − α",
-    });
-    let mut out = outcome(cx, data, &d, id, &run, &judge, evidence);
-    out.summary = match out.status {
-        Status::Held => format!(
-            "{} dynamic states, max |V̇ − rhs(19) − coupling| / (1 + Σ|terms|) = {:.2e}",
-            run.cases,
-            worst.unwrap_or(0.0)
-        ),
-        _ => format!("{} of {} cases failed", run.failures + run.nonfinite, run.cases),
-    };
-    out
-}
-
-/// Is every true parameter of every robot inside its bounds `|Θⱼ − cⱼ| ≤ µ_Mⱼ`?
-/// Returns the first that is not: (robot, parameter, value).
-pub(crate) fn true_parameters_outside(data: &DynData<'_>) -> Option<(usize, usize, f64)> {
-    data.dynamics.iter().enumerate().find_map(|(i, d)| {
-        let theta = d.plant.theta();
-        (0..6).find(|&j| !d.bounds[j].contains_true(theta[j])).map(|j| (i, j, theta[j]))
-    })
-}
-
-/// Claim `eq36.v2_decrease`.
-pub(crate) fn run_v2_decrease(cx: &Context<'_>, data: &DynData<'_>, id: &str) -> Outcome {
-    let judge = Eq36Judge { tol: cx.tol.lyapunov };
-    let d = domain(cx, data);
-    let run = sample(data, cx.samples, cx.seed, id, &d, &judge);
-    let worst = run.worst.as_ref().map(|(m, _)| *m);
-    let outside = true_parameters_outside(data);
-    let evidence = json!({
-        "tolerance": cx.tol.lyapunov,
-        "max_relative_excess": worst,
-        "true_parameters_inside_bounds": outside.is_none(),
-        "bound": "−Σ (k1 x_e² + k2 θ_e² + ε_ω φ tanh φ + ν_eᵀ (D̄ + K1) ν_e)",
-    });
-    let mut out = outcome(cx, data, &d, id, &run, &judge, evidence);
-    out.summary = match out.status {
-        Status::Held => format!(
-            "{} dynamic states, max (V̇₂ − bound(36)) / (1 + Σ|terms|) = {:.2e}",
-            run.cases,
-            worst.unwrap_or(0.0)
-        ),
-        _ => format!("{} of {} cases failed", run.failures + run.nonfinite, run.cases),
-    };
-    if let Some((i, j, v)) = outside {
-        let msg = format!(
-            "the true {} = {v} of `{}` lies outside its bounds, so projection property (d) and with it (36) are not guaranteed",
-            PARAMETER_NAMES[j], data.f.robots[i].name
-        );
-        if out.status == Status::Held {
-            out.status = Status::Inconclusive;
-            out.reason = Some(msg);
-        } else {
-            out.warnings.push(msg);
-        }
-    }
-    out
-}
-
 /// V₂ (33) at the state `y` (dynamic layout) and time `t`, computed here; `sc` is scratch.
 pub(crate) fn lyapunov2_at(data: &DynData<'_>, t: f64, y: &[f64], sc: &mut DynScratch) -> f64 {
     let f = data.f;
@@ -677,9 +582,9 @@ pub(crate) fn lyapunov2_at(data: &DynData<'_>, t: f64, y: &[f64], sc: &mut DynSc
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::claims::Tolerances;
     use crate::fixtures::etsro_problem;
     use crate::gain::{omega0_bounds, Margin};
+    use crate::tolerances::Tolerances;
 
     /// The independent α, α̇, V₂ and V̇₂ agree with `formation-core`'s dynamic loop
     /// (α̇, V₂, and V̇₂ = bound(36) + Σ Θ̃ᵀ(π − proj π)) on random states.

@@ -31,121 +31,73 @@
 //! the thread count (`FORMATION_THREADS`, or [`sampling::with_threads`]; default:
 //! the machine's parallelism); a failing case is shrunk to a readable counterexample.
 //! The [`Report`] serialises to the JSON of `verify/schema/report.schema.json`.
+//!
+//! # Modules
+//!
+//! Imports run one way, from the claims down to the shared machinery; no shared
+//! module uses a claim module, and no two modules use each other:
+//!
+//! - the crate root: [`verify`] and its options, re-exports;
+//! - [`claims`]: the ids ([`ClaimId`], one exhaustive dispatch) and the table
+//!   [`CLAIMS`], and one module per claim (`claims::regular`, `gain_condition`,
+//!   `lyapunov`, `s_rate`, `simulation`, `sanity`, `model`, [`claims::projection`]
+//!   with `a` … `d`, `v2_decrease`, `eq37` with `printed` and `intended`, `bounds`,
+//!   `input_bounds`, `gains`, `local_rate`), each with its `run` and what only it uses;
+//! - `premises`: the premise rule (a claim is at most as strong as its weakest premise);
+//! - shared by the claims: [`dynamic`] (the dynamic loop evaluated independently,
+//!   its random cases and sampled runs), `sampled` (the kinematic sampled runs),
+//!   [`certificates`] (section 8 machinery: the gain SOCP, the torque LP, the
+//!   local-rate LMI, SOCP helpers over Clarabel, interval Cholesky; and `tune`);
+//! - below them: `context` (what every claim reads and returns), `cert_inputs`
+//!   (the certificates' common inputs, cached in the context), `gain` (bounds on ω₀
+//!   and the margin ε₂), [`lyapunov`] (V̇ by the chain rule), [`cases`] (random
+//!   states and shrinking), `smooth` (path derivatives with their smoothness),
+//!   `dual` (forward-mode numbers), `tolerances`, `options`;
+//! - leaves: [`sampling`] (seeded streams, batches across threads), [`problem`] (what
+//!   is verified), [`report`], [`render`] (the report for people), [`schema`],
+//!   [`fixtures`], and branch and bound (`formation_core::bounds`).
 #![warn(missing_docs)]
 
 // Branch and bound over interval enclosures lives in core (shared with the language).
 pub(crate) use formation_core::bounds;
 pub mod cases;
+mod cert_inputs;
 pub mod certificates;
 pub mod claims;
 mod compiled;
+mod context;
 mod dual;
 pub mod dynamic;
-mod eq37;
 pub mod fixtures;
 mod gain;
 pub mod lyapunov;
-mod model;
+mod options;
+mod premises;
 pub mod problem;
-pub mod projection_claims;
-mod regularity;
 pub mod render;
 pub mod report;
 mod sampled;
 pub mod sampling;
-mod sanity;
 pub mod schema;
-mod simulation;
 mod smooth;
+mod tolerances;
 
 use std::time::Instant;
 
-use thiserror::Error;
-
 pub use certificates::tune::{tune, write_gains, write_k1, TuneError, TuneOutcome, TunedGains, TunedK1};
-pub use claims::{claim_ids, premises, ClaimInfo, Tolerances, CLAIMS};
+/// The projection claims (a)–(d) (was a module of its own; now [`claims::projection`]).
+pub use claims::projection as projection_claims;
+pub use claims::{claim_ids, premises, premises_of, ClaimId, ClaimInfo, UnknownClaimId, CLAIMS};
+pub use options::{VerifyError, VerifyOptions};
 pub use problem::{
     DynamicVectorField, ImplementedDynamicField, ImplementedField, ImplementedProjection, IntervalFunction,
     IntervalPath, Problem, ProjectionOperator, Singularity, Smoothness, VectorField, VerifySettings,
 };
 pub use report::{ClaimResult, Origin, Report, Status};
+pub use tolerances::Tolerances;
 
-use claims::Context;
-use gain::{omega0_bounds, Margin};
-
-/// What the caller (the `formation verify` program) asks for.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct VerifyOptions {
-    /// The file's name as the user gave it (for the report).
-    pub file: String,
-    /// Cases per sampled claim; overrides the file's `verify { samples }`.
-    pub samples: Option<u64>,
-    /// Seed; overrides the file's `verify { seed }`.
-    pub seed: Option<u64>,
-    /// Run only these claim ids (in the fixed order); `None`: all.
-    pub only: Option<Vec<String>>,
-}
-
-/// Why `verify` could not produce a report.
-#[derive(Clone, Debug, Error, PartialEq)]
-pub enum VerifyError {
-    /// An id in `--only` that names no claim (input error, exit 2).
-    #[error("unknown claim `{id}`; valid ids: {valid}")]
-    UnknownClaim {
-        /// The unknown id.
-        id: String,
-        /// The valid ids, comma-separated.
-        valid: String,
-    },
-    /// A range that is empty or not finite (input error, exit 2).
-    #[error("{what} = ({lo}, {hi}) must be finite with lo < hi")]
-    InvalidRange {
-        /// `s_range` or `[0, t_end]`.
-        what: &'static str,
-        /// Its lower end.
-        lo: f64,
-        /// Its upper end.
-        hi: f64,
-    },
-    /// A given s_range that misses a start parameter (input error, exit 2).
-    #[error("s_range = ({lo}, {hi}) does not contain the start parameter {start}")]
-    RangeMissesStart {
-        /// Lower end of s_range.
-        lo: f64,
-        /// Upper end of s_range.
-        hi: f64,
-        /// The start parameter outside it.
-        start: f64,
-    },
-    /// More cases per sampled claim than
-    /// [`formation_core::resolution::MAX_VERIFY_SAMPLES`] (input error, exit 2).
-    #[error("samples = {samples} is above the cap of {cap} cases per sampled claim")]
-    TooManySamples {
-        /// The cases asked for.
-        samples: u64,
-        /// The cap.
-        cap: u64,
-    },
-    /// `FORMATION_THREADS` is set but not a positive integer (input error, exit 2).
-    #[error("{0}")]
-    InvalidThreads(String),
-    /// A quantity every claim needs is not finite (numerical failure, exit 3).
-    #[error("numerical failure: {what}")]
-    Numerical {
-        /// What failed.
-        what: String,
-    },
-}
-
-impl VerifyError {
-    /// The exit status the program should use: 2 for input errors, 3 for numerical failures.
-    pub fn exit_status(&self) -> u8 {
-        match self {
-            VerifyError::Numerical { .. } => 3,
-            _ => 2,
-        }
-    }
-}
+// `tune` calls `crate::context(..)`; the context lives in its own module.
+pub(crate) use context::context;
 
 /// The claims selected by `only`, in the fixed order.
 fn selected(only: &Option<Vec<String>>) -> Result<Vec<&'static ClaimInfo>, VerifyError> {
@@ -156,61 +108,6 @@ fn selected(only: &Option<Vec<String>>) -> Result<Vec<&'static ClaimInfo>, Verif
         return Err(VerifyError::UnknownClaim { id: bad.clone(), valid: claim_ids().join(", ") });
     }
     Ok(CLAIMS.iter().filter(|c| only.iter().any(|id| id == c.id)).collect())
-}
-
-/// The shared context of every claim (and of `tune`): seed, samples, tolerances,
-/// bounds on ω₀ and the s_range, with the input warnings.
-pub(crate) fn context<'a>(
-    problem: &'a Problem,
-    options: &VerifyOptions,
-) -> Result<(Context<'a>, Vec<String>), VerifyError> {
-    let settings = &problem.settings;
-    let seed = options.seed.unwrap_or(settings.seed);
-    let samples = options.samples.unwrap_or(settings.samples);
-    let cap = formation_core::resolution::MAX_VERIFY_SAMPLES;
-    if samples > cap {
-        return Err(VerifyError::TooManySamples { samples, cap });
-    }
-    let (tol, warnings) = Tolerances::from_named(&settings.tolerances);
-    let t_end = problem.simulate.t_end;
-    let t_range = (0.0, t_end);
-    if !(t_end.is_finite() && t_end > 0.0) {
-        return Err(VerifyError::InvalidRange { what: "[0, t_end]", lo: 0.0, hi: t_end });
-    }
-    let omega0 = omega0_bounds(problem, t_range);
-    let margin = Margin::new(&problem.formation, &omega0);
-    let (start_lo, start_hi) = problem.start_parameters();
-    let s_range = match settings.s_range {
-        Some(r) => r,
-        None => {
-            // docs/language.md: from the smallest start parameter to the largest plus (sup ω₀ + ε_ω) t_end.
-            let reach = (margin.sup_omega0 + problem.formation.sync.eps_omega) * t_end;
-            if !reach.is_finite() {
-                return Err(VerifyError::Numerical {
-                    what: format!("sup ω₀ over [0, {t_end}] is not finite ({})", margin.sup_omega0),
-                });
-            }
-            (start_lo, start_hi + reach.max(0.0))
-        }
-    };
-    if !(s_range.0.is_finite() && s_range.1.is_finite() && s_range.0 < s_range.1) {
-        return Err(VerifyError::InvalidRange { what: "s_range", lo: s_range.0, hi: s_range.1 });
-    }
-    if let Some(&s) = [start_lo, start_hi].iter().find(|s| !(s_range.0..=s_range.1).contains(*s)) {
-        return Err(VerifyError::RangeMissesStart { lo: s_range.0, hi: s_range.1, start: s });
-    }
-    let cx = Context {
-        problem,
-        seed,
-        samples,
-        s_range,
-        t_range,
-        tol,
-        omega0,
-        margin,
-        cert: std::sync::OnceLock::new(),
-    };
-    Ok((cx, warnings))
 }
 
 /// [`verify`] on a compiled `.formation` file ([`Problem::from_compiled`]).

@@ -208,6 +208,25 @@ fn counterexample_parts(ce: &Value) -> Vec<String> {
     parts
 }
 
+// The report's human rendering lives here, so report does not depend on render.
+impl Report {
+    /// The report for people, uncoloured, 100 columns wide: see [`Report::render`].
+    pub fn render_human(&self) -> String {
+        self.render(&Style::default())
+    }
+
+    /// The report for people: a tally of the statuses; one line per claim (status,
+    /// `(paper)` for the paper's claims, id, statement, key number), the
+    /// `not_applicable` claims folded into one line; then the details of every
+    /// claim not proved, held or not applicable, and of every warning, with a
+    /// counterexample in one compact paragraph (in full in the JSON); the verdict
+    /// names the refuted paper claims separately, since they never change the exit
+    /// status. Lines wrap at `style.width`; status words are coloured if `style.color`.
+    pub fn render(&self, style: &Style) -> String {
+        human(self, style)
+    }
+}
+
 /// The report for people; see [`Report::render`].
 pub fn human(r: &Report, style: &Style) -> String {
     let width = style.width.max(40);

@@ -130,20 +130,4 @@ impl Report {
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
     }
-
-    /// The report for people, uncoloured, 100 columns wide: see [`Report::render`].
-    pub fn render_human(&self) -> String {
-        self.render(&crate::render::Style::default())
-    }
-
-    /// The report for people: a tally of the statuses; one line per claim (status,
-    /// `(paper)` for the paper's claims, id, statement, key number), the
-    /// `not_applicable` claims folded into one line; then the details of every
-    /// claim not proved, held or not applicable, and of every warning, with a
-    /// counterexample in one compact paragraph (in full in the JSON); the verdict
-    /// names the refuted paper claims separately, since they never change the exit
-    /// status. Lines wrap at `style.width`; status words are coloured if `style.color`.
-    pub fn render(&self, style: &crate::render::Style) -> String {
-        crate::render::human(self, style)
-    }
 }

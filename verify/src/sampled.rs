@@ -1,5 +1,6 @@
-//! The sampled claims `eq19.lyapunov` and `eq22.s_rate`: random states, the vector
-//! field under test at each, a per-case judgement, and shrinking of a failure.
+//! The machinery of the kinematic sampled claims (`eq19.lyapunov`, `eq22.s_rate`):
+//! random states in batches, the vector field under test at each, a per-case
+//! judgement ([`Judge`]), the merged run, shrinking of a failure, and the outcome.
 
 use serde_json::{json, Value};
 
@@ -7,8 +8,7 @@ use formation_core::closed_loop::{ClosedLoop, ROBOT_STATES};
 use formation_core::{Formation, NumericalFailure};
 
 use crate::cases::{case_json, shrink, Case, Domain, Scratch};
-use crate::claims::{Context, Outcome};
-use crate::lyapunov::lyapunov_rate;
+use crate::context::{Context, Outcome};
 use crate::report::Status;
 use crate::sampling::{run_batches, salt};
 
@@ -168,38 +168,14 @@ pub(crate) fn judged_json(cx: &Context<'_>, case: &Case, judge: &dyn Judge) -> V
     }
 }
 
-/// (19): V̇ along the field equals `−Σ(k1 x_e² + k2 θ_e² + ε_ω φ tanh φ)` within
-/// `tol · (1 + Σ|terms|)`, and is ≤ 0 within the same tolerance.
-pub(crate) struct LyapunovJudge {
-    pub tol: f64,
-}
-
-impl Judge for LyapunovJudge {
-    fn judge(&self, f: &Formation, scratch: &Scratch) -> Judged {
-        let r = lyapunov_rate(f, scratch);
-        let allowed = self.tol * r.scale;
-        let err = (r.v_dot - r.rhs19).abs().max(r.v_dot);
-        Judged { badness: err / allowed, metric: r.residual() }
-    }
-}
-
-/// (22): `ṡᵢ ≥ threshold` for every robot, within `tol · (1 + |ṡ₀| + ε_ω)`.
-pub(crate) struct RateJudge {
-    pub threshold: f64,
-    pub tol: f64,
-}
-
-impl Judge for RateJudge {
-    fn judge(&self, f: &Formation, scratch: &Scratch) -> Judged {
-        let dy = &scratch.dy;
-        let min = (0..f.robots.len()).map(|i| dy[ROBOT_STATES * i + 3]).fold(f64::INFINITY, f64::min);
-        let allowed = self.tol * (1.0 + dy[dy.len() - 1].abs() + f.sync.eps_omega);
-        Judged { badness: (self.threshold - min) / allowed, metric: -min }
-    }
-}
-
 /// Common evidence and status of a sampled claim.
-fn outcome(cx: &Context<'_>, id: &str, run: &SampleRun, judge: &dyn Judge, evidence: Value) -> Outcome {
+pub(crate) fn outcome(
+    cx: &Context<'_>,
+    id: &str,
+    run: &SampleRun,
+    judge: &dyn Judge,
+    evidence: Value,
+) -> Outcome {
     let f = &cx.problem.formation;
     outcome_of_run(
         cx.seed,
@@ -252,63 +228,6 @@ pub(crate) fn outcome_of_run<C>(
         out.numerical_failure = Some(format!("{msg} (case {k} of claim {id})"));
         out.reason = Some(format!("{} of {} cases gave a non-finite vector field", run.nonfinite, run.cases));
         out.counterexample = Some(case_json(case));
-    }
-    out
-}
-
-/// Runs claim `eq19.lyapunov`.
-pub(crate) fn run_lyapunov(cx: &Context<'_>, id: &str) -> Outcome {
-    let judge = LyapunovJudge { tol: cx.tol.lyapunov };
-    let run = sample(cx, id, &judge);
-    let worst = run.worst.as_ref().map(|(m, _)| *m);
-    let evidence = json!({
-        "tolerance": cx.tol.lyapunov,
-        "max_relative_residual": worst,
-        "position_box": crate::cases::POSITION_BOX,
-    });
-    let mut out = outcome(cx, id, &run, &judge, evidence);
-    out.summary = match out.status {
-        Status::Held => {
-            format!("{} cases, max |V̇ − rhs(19)| / (1 + Σ|terms|) = {:.2e}", run.cases, worst.unwrap_or(0.0))
-        }
-        _ => format!("{} of {} cases failed", run.failures + run.nonfinite, run.cases),
-    };
-    out
-}
-
-/// Runs claim `eq22.s_rate`.
-pub(crate) fn run_rate(cx: &Context<'_>, id: &str) -> Outcome {
-    let m = &cx.margin;
-    let positive = m.eps2 > 0.0;
-    let judge = RateJudge { threshold: if positive { m.eps2 } else { 0.0 }, tol: cx.tol.s_rate };
-    let run = sample(cx, id, &judge);
-    let min_s_dot = run.worst.as_ref().map(|(m, _)| -m);
-    let evidence = json!({
-        "eps2": crate::gain::finite(m.eps2),
-        "eps2_certified": m.certified,
-        "threshold": judge.threshold,
-        "min_s_dot": min_s_dot,
-        "tolerance": cx.tol.s_rate,
-    });
-    let mut out = outcome(cx, id, &run, &judge, evidence);
-    out.summary = format!(
-        "min ṡᵢ = {:.6} ≥ {:.6} over {} cases",
-        min_s_dot.unwrap_or(f64::NAN),
-        judge.threshold,
-        run.cases
-    );
-    if out.status == Status::Held {
-        if !positive {
-            out.status = Status::Inconclusive;
-            out.reason = Some(format!(
-                "(21) fails (ε₂ = {:.6} ≤ 0), so (22) gives no positive lower bound; the sampled ṡᵢ stayed positive",
-                m.eps2
-            ));
-        } else if !m.certified {
-            out.warnings.push("ε₂ is estimated, not certified: ω₀ has no interval enclosure".into());
-        }
-    } else if out.status == Status::Refuted {
-        out.summary = format!("ṡᵢ < {:.6} in {} of {} cases", judge.threshold, run.failures, run.cases);
     }
     out
 }

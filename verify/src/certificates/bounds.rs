@@ -1,5 +1,6 @@
-//! Certificate B (docs/theory.md section 8, "bounds along the run"), as two claims with their
-//! own premises (issue 12):
+//! What the two claims of certificate B (docs/theory.md section 8, "bounds along the
+//! run", each with its own premises, issue 12) share: the level and its evidence, the
+//! bound on ν_e, and the SOCP of the |ω| bound. The claims:
 //!
 //! - `cert.bounds`: V (14) — V₂ (33) for a dynamic controller — never increases, so
 //!   every state stays in `{V ≤ c}` with `c` the largest V(t₀) over every declared start
@@ -19,9 +20,8 @@ use formation_core::interval::Interval;
 
 use super::socp::{Affine, Cone, Socp, SolveError};
 use super::Common;
-use crate::claims::{Context, Outcome};
-use crate::gain::finite;
-use crate::report::Status;
+use crate::context::finite;
+use crate::context::Context;
 
 /// The maximum of `k θ + a y` over `θ² + y² ≤ r²`, `0 ≤ θ ≤ π`, `y ≥ 0`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -72,15 +72,9 @@ pub(crate) fn linear_max_over_ball_box(k: f64, a: f64, r: f64) -> Result<LinearM
     Ok(LinearMax { upper: dual.min(closed_form), lower, closed_form })
 }
 
-/// The error bounds of one robot from the level c: `(|x_e|, |y_e|, |θ_e|, |sᵢ − s₀|)`.
-fn error_bounds(c: f64, r: f64, gamma: f64) -> (f64, f64, f64, f64) {
-    let sigma = ((Interval::point(c) * 2.0) / gamma).sqrt().hi();
-    (r, r, r.min(Interval::PI.hi()), sigma)
-}
-
 /// Dynamic: `|ν_ek| ≤ sqrt(2c₂ / M̄_kk)` with the smallest true M̄_kk of the parameter
 /// box (Θ₂ = M̄11, Θ₃ = M̄22), since V₂ (33) holds the true M̄.
-fn nu_e_bounds(d: &formation_core::dynamic_loop::RobotDynamics, c2: f64) -> [f64; 2] {
+pub(crate) fn nu_e_bounds(d: &formation_core::dynamic_loop::RobotDynamics, c2: f64) -> [f64; 2] {
     let nb = |m: f64| {
         if m > 0.0 {
             ((Interval::point(c2) * 2.0) / Interval::point(m).lo()).sqrt().hi()
@@ -92,7 +86,7 @@ fn nu_e_bounds(d: &formation_core::dynamic_loop::RobotDynamics, c2: f64) -> [f64
 }
 
 /// The evidence both claims share: the level and where it comes from.
-fn level_evidence(cx: &Context<'_>, common: &Common) -> serde_json::Map<String, Value> {
+pub(crate) fn level_evidence(cx: &Context<'_>, common: &Common) -> serde_json::Map<String, Value> {
     let p = cx.problem;
     let c = common.c();
     let mut m = serde_json::Map::new();
@@ -108,201 +102,12 @@ fn level_evidence(cx: &Context<'_>, common: &Common) -> serde_json::Map<String, 
 }
 
 /// Why the level c is not certified, if it is not.
-fn level_failure(common: &Common) -> Option<String> {
+pub(crate) fn level_failure(common: &Common) -> Option<String> {
     if let Some(m) = &common.missing_level {
         return Some(m.clone());
     }
     let c = common.c();
     (!c.is_finite()).then(|| format!("the level c = V(t₀) is not finite ({c})"))
-}
-
-/// Runs `cert.bounds`: the error bounds from `{V ≤ c}` (they need only V̇ ≤ 0, so no
-/// horizon and no path bounds).
-pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
-    let p = cx.problem;
-    let f = &p.formation;
-    let c = common.c();
-    let r = common.radius();
-    let mut robots = Vec::new();
-    let mut gamma_warnings = Vec::new();
-    for (i, robot) in f.robots.iter().enumerate() {
-        let (xe, ye, th, sigma) = error_bounds(c, r, robot.gains.gamma);
-        let mut entry = json!({ "robot": robot.name, "xe": xe, "ye": ye, "thetae": th, "s_minus_s0": sigma });
-        if let (Some(d), Some(c2)) = (p.dynamics.as_ref().map(|d| &d[i]), common.c2) {
-            let nu = nu_e_bounds(d, c2);
-            let theta_hat: Vec<Value> = d
-                .bounds
-                .iter()
-                .map(|b| {
-                    let w = Interval::point(b.radius) + b.layer;
-                    json!([(Interval::point(b.centre) - w).lo(), (Interval::point(b.centre) + w).hi()])
-                })
-                .collect();
-            // Projection (a) bounds Θ̂ only for a diagonal Γ (section 5).
-            let diagonal = (0..6).all(|a| (0..6).all(|b| a == b || d.gain[(a, b)] == 0.0));
-            if !diagonal {
-                gamma_warnings.push(format!(
-                    "the adaptation gain Γ of {} is not diagonal: projection (a) may fail, so Θ̂ has no certified box (theta_hat is null)",
-                    robot.name
-                ));
-            }
-            let obj = entry.as_object_mut().expect("object");
-            obj.insert("nu_ev".into(), json!(finite(nu[0])));
-            obj.insert("nu_eomega".into(), json!(finite(nu[1])));
-            obj.insert("theta_hat".into(), if diagonal { Value::Array(theta_hat) } else { Value::Null });
-        }
-        robots.push(entry);
-    }
-    let t_end = cx.t_range.1;
-    let horizon = common.t_stay;
-    let mut evidence = level_evidence(cx, common);
-    evidence.insert("horizon".into(), json!(finite(horizon)));
-    evidence.insert("t_end".into(), json!(t_end));
-    evidence.insert("horizon_covers_t_end".into(), json!(horizon >= t_end * (1.0 - 1e-12)));
-    evidence.insert("s_range".into(), json!([cx.s_range.0, cx.s_range.1]));
-    evidence.insert("robots".into(), Value::Array(robots));
-    let mut out = Outcome::new(Status::Proved, Value::Object(evidence));
-    if let Some(m) = level_failure(common) {
-        out.status = Status::Inconclusive;
-        out.summary = "level c not certified".into();
-        out.reason = Some(m);
-        return out;
-    }
-    if horizon.is_nan() || horizon <= 0.0 {
-        out.status = Status::Inconclusive;
-        out.summary = "no positive horizon".into();
-        out.reason = Some(format!(
-            "some sᵢ starts at the end of s_range = ({}, {}) and may leave it at once (without (21) with a certified margin, sᵢ may run backwards), where the paths are not known to be regular",
-            cx.s_range.0, cx.s_range.1
-        ));
-        return out;
-    }
-    let level = if p.dynamics.is_some() { "V₂(t₀) ≤ c₂" } else { "V(t₀) ≤ c" };
-    out.summary = format!(
-        "{level} = {c:.4}: |x_e|, |y_e| ≤ {r:.4}, |θ_e| ≤ {:.4} for t ≤ {:.1}",
-        r.min(Interval::PI.hi()),
-        horizon
-    );
-    if horizon < t_end * (1.0 - 1e-12) {
-        out.warnings.push(format!(
-            "the horizon {horizon:.3} (while every sᵢ surely stays in s_range, where the paths are regular) is shorter than t_end = {t_end}"
-        ));
-    }
-    if p.dynamics.is_some() {
-        out.warnings.push(
-            "dynamic controller: Θ̃ᵀΓ⁻¹Θ̃ uses a float Γ⁻¹ with a relative margin of 1e-9 (ν_e(t₀) is enclosed over the start boxes)".into(),
-        );
-    }
-    out.warnings.extend(gamma_warnings);
-    out
-}
-
-/// Runs `cert.input_bounds`: the bounds on vᵢ, ωᵢ from (12), (18) with the path bounds
-/// over s_range and W̄ = sup ω₀, valid for t ≤ T* (while every sᵢ stays in s_range).
-pub(crate) fn run_inputs(cx: &Context<'_>, common: &Common) -> Outcome {
-    let p = cx.problem;
-    let f = &p.formation;
-    let r = common.radius();
-    let rint = Interval::point(r);
-    let t_end = cx.t_range.1;
-    let mut robots = Vec::new();
-    let mut failure: Option<String> = None;
-    let w_hi = common.w_hi;
-    for (i, robot) in f.robots.iter().enumerate() {
-        let g = robot.gains;
-        let Some(pr) = common.paths[i] else {
-            robots.push(json!({ "robot": robot.name, "v_bound": null, "omega_bound": null }));
-            continue;
-        };
-        // Dynamic: v = α_v + ν_ev, ω = α_ω + ν_eω with α the kinematic law (30).
-        let nu = match (p.dynamics.as_ref().map(|d| &d[i]), common.c2) {
-            (Some(d), Some(c2)) => nu_e_bounds(d, c2),
-            _ => [0.0, 0.0],
-        };
-        // |v| ≤ k1 |x_e| + V̄ W̄ (12); |ω| ≤ max(k2|θ_e| + V̄W̄|y_e|) + Ω̄W̄ (18), |sinc| ≤ 1.
-        let ff_v = (Interval::point(pr.v_max()) * w_hi).hi();
-        let ff_w = (Interval::point(pr.w_abs_max()) * w_hi).hi();
-        let v_bound = (rint * g.k1 + ff_v + nu[0]).hi();
-        let cross = (Interval::point(pr.v_max()) * w_hi).hi();
-        match linear_max_over_ball_box(g.k2, cross, r) {
-            Ok(m) if m.lower <= m.upper && m.upper - m.lower <= 1e-6 * (1.0 + m.upper.abs()) => {
-                let w_bound = (Interval::point(m.upper) + ff_w + nu[1]).hi();
-                robots.push(json!({
-                    "robot": robot.name,
-                    "v_bound": finite(v_bound),
-                    "omega_bound": finite(w_bound),
-                    "omega_bound_closed_form": finite((Interval::point(m.closed_form) + ff_w + nu[1]).hi()),
-                    "omega_socp_gap": m.upper - m.lower,
-                    "feed_forward_v": finite(ff_v),
-                    "feed_forward_omega": finite(ff_w),
-                }));
-            }
-            Ok(m) => {
-                failure.get_or_insert(format!(
-                    "re-check of the |ω| SOCP of robot {} failed: dual bound {} vs primal value {}",
-                    robot.name, m.upper, m.lower
-                ));
-            }
-            Err(e) => {
-                failure.get_or_insert(format!("|ω| SOCP of robot {}: {e}", robot.name));
-            }
-        }
-    }
-    // The default s_range is computed in floating point from the same W̄: allow its rounding.
-    let covers = common.t_star >= t_end * (1.0 - 1e-12);
-    let mut evidence = level_evidence(cx, common);
-    for (k, v) in [
-        ("horizon_t_star", json!(finite(common.t_star))),
-        ("t_end", json!(t_end)),
-        ("horizon_covers_t_end", json!(covers)),
-        ("s_range", json!([cx.s_range.0, cx.s_range.1])),
-        ("w_lo", json!(finite(common.w_lo))),
-        ("w_hi", json!(finite(common.w_hi))),
-        ("periodic", json!("not checked: the bounds hold for t ≤ T*")),
-        ("robots", Value::Array(robots)),
-    ] {
-        evidence.insert(k.into(), v);
-    }
-    let mut out = Outcome::new(Status::Proved, Value::Object(evidence));
-    if let Some(m) = level_failure(common).or_else(|| common.missing.clone()) {
-        out.status = Status::Inconclusive;
-        out.summary = "inputs not certified".into();
-        out.reason = Some(m);
-        return out;
-    }
-    if let Some(m) = failure {
-        out.status = Status::Inconclusive;
-        out.summary = "solver answer not re-checked".into();
-        out.reason = Some(m);
-        return out;
-    }
-    if !(common.t_star.is_finite() && common.t_star > 0.0) {
-        out.status = Status::Inconclusive;
-        out.summary = format!("T* = {}", common.t_star);
-        out.reason = Some("the horizon T* is not finite and positive".into());
-        return out;
-    }
-    let worst = |key: &str| {
-        out.evidence["robots"]
-            .as_array()
-            .into_iter()
-            .flatten()
-            .filter_map(|r| r[key].as_f64())
-            .fold(0.0_f64, f64::max)
-    };
-    out.summary = format!(
-        "|v| ≤ {:.4}, |ω| ≤ {:.4} for t ≤ T* = {:.1}",
-        worst("v_bound"),
-        worst("omega_bound"),
-        common.t_star
-    );
-    if !covers {
-        out.warnings.push(format!(
-            "the horizon T* = {:.3} is shorter than t_end = {t_end}: s_range ends before the run does",
-            common.t_star
-        ));
-    }
-    out
 }
 
 #[cfg(test)]

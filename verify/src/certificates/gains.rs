@@ -6,15 +6,11 @@
 //! in interval arithmetic, and an infeasibility certificate (dual ray) is translated
 //! into the limit that cannot be met and by how much. Dynamic files: `torque`.
 
-use serde_json::{json, Value};
-
 use formation_core::interval::Interval;
 
 use super::socp::{Affine, Cone, Socp, SolveError};
 use super::Common;
-use crate::claims::{Context, Outcome};
-use crate::gain::finite;
-use crate::report::Status;
+use crate::context::Context;
 
 /// docs/language.md defaults of `tune { }`.
 pub(crate) const K_BOX: (f64, f64) = (0.01, 100.0);
@@ -373,93 +369,6 @@ impl GainProblem {
             _ => None,
         }
     }
-}
-
-/// Runs the claim.
-pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
-    let p = cx.problem;
-    let na = |why: &str| {
-        let mut out = Outcome::new(Status::NotApplicable, json!({ "section": "8 (G)" }));
-        out.summary = why.into();
-        out.reason = Some(why.into());
-        out
-    };
-    if p.dynamics.is_some() {
-        return super::torque::run(cx, common);
-    }
-    let Some(g) = GainProblem::of(cx, common) else {
-        return na("no limits { v_max, omega_max } in the file");
-    };
-    let mut evidence = json!({
-        "section": "8 (G)",
-        "controller": "kinematic",
-        "radius": finite(g.r),
-        "w_hi": finite(g.w_hi),
-        "limit21": finite(g.limit21),
-        "margin": g.margin,
-        "k1_box": [g.k1_box.0, g.k1_box.1],
-        "k2_box": [g.k2_box.0, g.k2_box.1],
-        "eps_box": [g.eps_box.0, g.eps_box.1],
-        "horizon_t_star": finite(common.t_star),
-    });
-    let mut out = Outcome::new(Status::Inconclusive, Value::Null);
-    if let Some(m) = &common.missing {
-        out.summary = "inputs not certified".into();
-        out.reason = Some(m.clone());
-        out.evidence = evidence;
-        return out;
-    }
-    let file_point: Vec<(f64, f64)> = g.robots.iter().map(|r| r.file).collect();
-    let file_ok = g.holds(&file_point, g.eps_file);
-    let obj = evidence.as_object_mut().expect("object");
-    obj.insert("file_gains_feasible".into(), json!(file_ok));
-    match g.solve(Objective::NearestFile) {
-        Err(e) => {
-            out.summary = "solver answer not re-checked".into();
-            out.reason = Some(e.to_string());
-        }
-        Ok(GainAnswer::Feasible(fs)) => {
-            obj.insert("feasible".into(), json!(true));
-            let robots: Vec<Value> = g
-                .robots
-                .iter()
-                .zip(&fs.ranges)
-                .zip(&fs.point.0)
-                .map(|((rb, (k1, k2)), pt)| {
-                    json!({ "robot": rb.name, "k1": [k1.0, k1.1], "k2": [k2.0, k2.1], "chosen": { "k1": pt.0, "k2": pt.1 }, "v_max": rb.v_max, "omega_max": rb.omega_max, "v_bar": rb.v_bar, "omega_bar": rb.w_bar })
-                })
-                .collect();
-            obj.insert("robots".into(), Value::Array(robots));
-            obj.insert("eps_omega".into(), json!([fs.eps.0, fs.eps.1]));
-            obj.insert("chosen_eps_omega".into(), json!(fs.point.1));
-            if file_ok {
-                out.status = Status::Proved;
-                out.summary = format!(
-                    "the file's gains keep |v| and |ω| within the limits for t ≤ T* = {:.1}",
-                    common.t_star
-                );
-            } else {
-                let pt = &fs.point;
-                out.summary = "the file's gains are outside the certified set".into();
-                out.reason = Some(format!(
-                    "the file's gains do not satisfy G; the nearest certified gains are {} with ε_ω = {:.6} (see `formation tune`)",
-                    g.robots.iter().zip(&pt.0).map(|(r, k)| format!("{}: k1 = {:.4}, k2 = {:.4}", r.name, k.0, k.1)).collect::<Vec<_>>().join("; "),
-                    pt.1
-                ));
-            }
-        }
-        Ok(GainAnswer::Infeasible(cs)) => {
-            obj.insert("feasible".into(), json!(false));
-            obj.insert(
-                "conflicts".into(),
-                Value::Array(cs.iter().map(|c| json!({ "limit": c.limit, "robot": c.robot, "value": c.value, "needed": c.needed, "message": c.message })).collect()),
-            );
-            out.summary = format!("no gains meet the limits: {}", cs[0].message);
-            out.reason = Some(cs.iter().map(|c| c.message.clone()).collect::<Vec<_>>().join("; "));
-        }
-    }
-    out.evidence = evidence;
-    out
 }
 
 #[cfg(test)]

@@ -9,7 +9,6 @@
 //! about large errors.
 
 use nalgebra::{Matrix4, SymmetricEigen};
-use serde_json::{json, Value};
 
 use formation_core::closed_loop::ClosedLoop;
 use formation_core::interval::Interval;
@@ -18,10 +17,7 @@ use formation_core::{Formation, Pose};
 
 use super::cholesky::is_positive_definite;
 use super::socp::{constrain_sdd, psd2_rows, Affine, AffineMatrix, Cone, Socp, SolveError};
-use super::{Common, PathRanges};
-use crate::claims::{Context, Outcome};
-use crate::gain::finite;
-use crate::report::Status;
+use super::PathRanges;
 
 /// Bisection steps per pass.
 const BISECTION_STEPS: usize = 14;
@@ -496,128 +492,6 @@ pub(crate) fn sampled_decay(
             })
         })
         .collect())
-}
-
-/// Runs the claim.
-pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
-    let p = cx.problem;
-    let f = &p.formation;
-    let varpi = ((Interval::point(common.w_lo) * (Interval::ONE - f.sync.kappa1)).lo(), common.w_hi);
-    let mut robots = Vec::new();
-    let mut rates: Vec<Option<(f64, Matrix4<f64>)>> = Vec::new();
-    let mut failure: Option<String> = None;
-    let mut cache: Vec<(Linearisation, Result<Rate, RateFailure>)> = Vec::new();
-    let mut min_alpha = f64::INFINITY;
-    for (i, robot) in f.robots.iter().enumerate() {
-        let Some(pr) = common.paths[i] else {
-            rates.push(None);
-            continue;
-        };
-        let g = robot.gains;
-        let lin = Linearisation::new(g.k1, g.k2, g.gamma, f.sync.eps_omega, &pr, varpi);
-        let res = match cache.iter().find(|(l, _)| *l == lin) {
-            Some((_, r)) => r.clone(),
-            None => {
-                let r = certify(&lin, true);
-                cache.push((lin, r.clone()));
-                r
-            }
-        };
-        match res {
-            Ok(rate) => {
-                min_alpha = min_alpha.min(rate.alpha);
-                let pm: Vec<Vec<f64>> = (0..4).map(|a| (0..4).map(|b| rate.p[(a, b)]).collect()).collect();
-                robots.push(json!({
-                    "robot": robot.name,
-                    "alpha": rate.alpha,
-                    "candidate_alpha_sdd": rate.alpha_plain,
-                    "candidate_alpha_sdd_basis": rate.alpha_basis,
-                    "eigenvalue_cap": rate.eigenvalue_cap,
-                    "eigenvalue_cap_q_vertices": rate.vertex_bound,
-                    "vertices": rate.vertices,
-                    "q_box": lin.q.iter().map(|(a, b)| json!([a, b])).collect::<Vec<Value>>(),
-                    "p": pm,
-                    "ultimate_bound_per_unit_d": rate.ultimate.map(|u| json!({
-                        "xe": u[0], "ye": u[1], "thetae": u[2], "s_minus_s0": u[3], "alpha_used": 0.9 * rate.alpha,
-                    })),
-                    "rechecked": true,
-                }));
-                rates.push(Some((rate.alpha, rate.p)));
-            }
-            Err(e) => {
-                failure.get_or_insert(format!("robot {}: {e}", robot.name));
-                robots.push(json!({ "robot": robot.name, "alpha": null, "failure": e.to_string() }));
-                rates.push(None);
-            }
-        }
-    }
-    let horizon = cx.t_range.1.min(30.0);
-    let sampled = if failure.is_none() && common.missing.is_none() {
-        sampled_decay(f, &p.simulate, &rates, horizon, 1e-3)
-    } else {
-        Err("not run".into())
-    };
-    let mut warnings = vec![
-        "U is local: it certifies the linearisation at zero error (section 8), not the decay of large errors"
-            .to_string(),
-    ];
-    if p.dynamics.is_some() {
-        warnings.push(
-            "dynamic controller: U is computed on the kinematic part (12), (18), with ν_e = 0; the sampled check runs the kinematic loop".into(),
-        );
-    }
-    let mut sampled_json = Vec::new();
-    match &sampled {
-        Ok(v) => {
-            for (i, s) in v.iter().enumerate() {
-                if let Some((ratio, bound)) = s {
-                    let ok = *ratio <= bound + 1e-3;
-                    if !ok {
-                        warnings.push(format!(
-                            "sampled check: robot {} decayed by {ratio:.6} over {horizon} s, slower than e^(−αT) = {bound:.6}",
-                            f.robots[i].name
-                        ));
-                    }
-                    sampled_json.push(
-                        json!({ "robot": f.robots[i].name, "ratio": ratio, "bound": bound, "held": ok }),
-                    );
-                }
-            }
-        }
-        Err(e) if failure.is_none() && common.missing.is_none() => {
-            warnings.push(format!("sampled check could not run: {e}"));
-        }
-        Err(_) => {}
-    }
-    let evidence = json!({
-        "section": "8 (U)",
-        "method": "SDD inner approximation (2×2 SOC blocks), basis change from the first solution; bisection on α",
-        "recheck": "interval Cholesky of P and of −(AⱼᵀP + PAⱼ + 2αP) at every vertex",
-        "varpi": [varpi.0, varpi.1],
-        "labels": {
-            "certified": ["alpha", "p", "q_box", "ultimate_bound_per_unit_d"],
-            "candidate": ["candidate_alpha_sdd", "candidate_alpha_sdd_basis"],
-            "cap": ["eigenvalue_cap", "eigenvalue_cap_q_vertices"],
-            "meaning": "certified: re-checked in interval arithmetic; candidate: the solver's value before the re-check, not certified; cap: an upper bound no P can beat (p-box grid and q-box vertices, floating point)",
-        },
-        "alpha": finite(min_alpha),
-        "robots": robots,
-        "sampled_check": { "horizon": horizon, "offset_ye": 1e-3, "tolerance": 1e-3, "robots": sampled_json },
-    });
-    let mut out = Outcome::new(Status::Proved, evidence);
-    out.warnings = warnings;
-    if let Some(m) = &common.missing {
-        out.status = Status::Inconclusive;
-        out.summary = "inputs not certified".into();
-        out.reason = Some(m.clone());
-    } else if let Some(m) = failure {
-        out.status = Status::Inconclusive;
-        out.summary = "no certified rate".into();
-        out.reason = Some(m);
-    } else {
-        out.summary = format!("local rate α ≥ {min_alpha:.6} (linearisation, re-checked)");
-    }
-    out
 }
 
 #[cfg(test)]

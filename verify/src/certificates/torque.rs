@@ -27,17 +27,13 @@
 //! limits do not involve K1: `|v| ≤ k1 sqrt(2c₂) + V̄W̄ + sup|ν_ev|`,
 //! `|ω| ≤ max(k2|θ_e| + V̄W̄|y_e|) + Ω̄W̄ + sup|ν_eω|` (|α| + |ν_e|).
 
-use serde_json::{json, Value};
-
 use formation_core::interval::Interval;
 
 use super::bounds::linear_max_over_ball_box;
 use super::gains::{Conflict, K_BOX};
 use super::socp::{Affine, Cone, Socp, SolveError};
 use super::Common;
-use crate::claims::{Context, Outcome};
-use crate::gain::finite;
-use crate::report::Status;
+use crate::context::Context;
 
 /// The K1 box: docs/language.md's `tune` has none, so its default gain box (0.01, 100).
 pub(crate) const K1_BOX: (f64, f64) = K_BOX;
@@ -46,7 +42,7 @@ const S_PIECES: usize = 512;
 /// Pieces of [0, t_end] for the enclosure of ω₀'.
 const T_PIECES: usize = 256;
 /// τ = (τ_R, τ_L).
-const WHEELS: [&str; 2] = ["right", "left"];
+pub(crate) const WHEELS: [&str; 2] = ["right", "left"];
 /// Relative margin taken off the closed-form optimum before the re-check.
 const MARGIN: f64 = 1e-9;
 
@@ -664,138 +660,6 @@ pub(crate) fn has_limits(cx: &Context<'_>) -> bool {
         .robots
         .iter()
         .any(|r| r.limits.tau_max.is_some() || r.limits.v_max.is_some() || r.limits.omega_max.is_some())
-}
-
-/// Runs the claim for a dynamic file.
-pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
-    if !has_limits(cx) {
-        let mut out =
-            Outcome::new(Status::NotApplicable, json!({ "section": "8 (G)", "controller": "dynamic" }));
-        out.summary = "no limits { tau_max, v_max, omega_max } in the file".into();
-        out.reason = Some(out.summary.clone());
-        return out;
-    }
-    let t_end = cx.t_range.1;
-    let horizon = common.t_star.min(t_end);
-    let mut evidence = json!({
-        "section": "8 (G)",
-        "controller": "dynamic",
-        "radius": finite(common.radius()),
-        "c2": common.c2.and_then(finite),
-        "horizon_t_star": finite(common.t_star),
-        "t_end": t_end,
-        "K1_box": [K1_BOX.0, K1_BOX.1],
-    });
-    let mut out = Outcome::new(Status::Inconclusive, Value::Null);
-    let inp = match inputs(cx, common) {
-        Ok(x) => x,
-        Err(m) => {
-            out.summary = "inputs not certified".into();
-            out.reason = Some(m);
-            out.evidence = evidence;
-            return out;
-        }
-    };
-    let obj = evidence.as_object_mut().expect("object");
-    obj.insert("s0_ddot".into(), json!([inp.s0_ddot.0, inp.s0_ddot.1]));
-    obj.insert("omega0_prime".into(), json!([inp.omega0_prime.0, inp.omega0_prime.1]));
-    obj.insert("q_dot_bound".into(), json!(inp.q_dot));
-    let speed = speed_conflicts(&inp);
-    let answer = inp.lp.solve();
-    let choices = match &answer {
-        Ok(TorqueAnswer::Feasible(c)) => Some(c.clone()),
-        _ => None,
-    };
-    let robots: Vec<Value> = inp
-        .lp
-        .robots
-        .iter()
-        .zip(&inp.extras)
-        .enumerate()
-        .map(|(i, (rb, ex))| {
-            let wheels: Vec<Value> = (0..2)
-                .map(|j| {
-                    json!({
-                        "wheel": WHEELS[j],
-                        "k1_coefficients": rb.coef(j),
-                        "constant": rb.constant(j),
-                        "feed_forward": rb.feed_forward(j),
-                        "feedback": rb.feedback(j),
-                        "file_torque_bound": rb.torque_bound(j, rb.file_k1),
-                    })
-                })
-                .collect();
-            let mut e = json!({
-                "robot": rb.name,
-                "tau_max": rb.tau_max,
-                "v_max": ex.v_max,
-                "omega_max": ex.omega_max,
-                "nu_e": rb.nu_e,
-                "alpha": ex.alpha,
-                "alpha_dot": ex.alpha_dot,
-                "phi_theta_hat": rb.phi_theta,
-                "errors": rb.err,
-                "b_bar_inverse_abs": rb.binv,
-                "wheels": wheels,
-                "v_bound": finite(ex.v_bound),
-                "omega_bound": finite(ex.omega_bound),
-                "file_K1": rb.file_k1,
-                "file_K1_feasible": rb.holds(rb.file_k1),
-                "feasible_set": rb.tau_max.map(|t| format!(
-                    "K1 = diag(a, b), a, b in [{}, {}], with {:.6} a + {:.6} b ≤ {:.6} (right) and {:.6} a + {:.6} b ≤ {:.6} (left)",
-                    K1_BOX.0, K1_BOX.1, rb.coef(0)[0], rb.coef(0)[1], t - rb.constant(0), rb.coef(1)[0], rb.coef(1)[1], t - rb.constant(1)
-                )),
-            });
-            if let Some(c) = choices.as_ref().map(|c| c[i]) {
-                let o = e.as_object_mut().expect("object");
-                o.insert("largest_min_K1".into(), json!(c.t_star));
-                o.insert("lp_optimum".into(), json!(c.lp));
-                o.insert("chosen_K1".into(), json!(c.chosen));
-            }
-            e
-        })
-        .collect();
-    obj.insert("robots".into(), Value::Array(robots));
-    let file_ok = inp.lp.robots.iter().all(|r| r.holds(r.file_k1)) && speed.is_empty();
-    obj.insert("file_gains_feasible".into(), json!(file_ok));
-    match answer {
-        Err(e) => {
-            out.summary = "solver answer not re-checked".into();
-            out.reason = Some(e.to_string());
-        }
-        Ok(a) => {
-            let mut conflicts = speed.clone();
-            if let TorqueAnswer::Infeasible(cs) = a {
-                conflicts.extend(cs);
-            }
-            obj.insert("feasible".into(), json!(conflicts.is_empty()));
-            if !conflicts.is_empty() {
-                obj.insert(
-                    "conflicts".into(),
-                    Value::Array(conflicts.iter().map(|c| json!({ "limit": c.limit, "robot": c.robot, "value": c.value, "needed": c.needed, "message": c.message })).collect()),
-                );
-                out.summary = format!("no K1 meets the limits: {}", conflicts[0].message);
-                out.reason = Some(conflicts.iter().map(|c| c.message.clone()).collect::<Vec<_>>().join("; "));
-            } else if file_ok {
-                out.status = Status::Proved;
-                out.summary = format!(
-                    "the file's K1 keeps every wheel torque within tau_max (and v, ω within their limits) for t ≤ {horizon:.1}"
-                );
-            } else {
-                let cs = choices.unwrap_or_default();
-                out.summary = "the file's K1 is outside the certified set".into();
-                out.reason = Some(format!(
-                    "the file's K1 does not satisfy G; the certified set is non-empty, with largest min diag(K1): {} (see `formation tune`)",
-                    inp.lp.robots.iter().zip(&cs).map(|(r, c)| format!("{}: K1 = diag({}, {})", r.name, c.chosen[0], c.chosen[1])).collect::<Vec<_>>().join("; ")
-                ));
-            }
-        }
-    }
-    out.warnings.push(
-        "dynamic G bounds |τ| through B (V₂ ≤ c₂): valid for the ideal loop with the true parameters inside the declared box, not under saturation or sampled control".into(),
-    );
-    out.evidence = evidence;
-    out
 }
 
 #[cfg(test)]

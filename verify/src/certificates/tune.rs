@@ -17,9 +17,9 @@ use super::gains::{GainAnswer, GainProblem, Objective, EPS_LO, K_BOX, MARGIN};
 use super::local_rate::{certify, Linearisation, Rate};
 use super::torque::{self, TorqueAnswer};
 use super::Common;
-use crate::claims::Context;
+use crate::context::Context;
+use crate::options::{VerifyError, VerifyOptions};
 use crate::problem::Problem;
-use crate::{VerifyError, VerifyOptions};
 
 /// Grid points per gain axis of the search.
 const GRID: usize = 14;

@@ -1,15 +1,7 @@
-//! Claims `eq37.printed` and `eq37.intended`: the paper's Eq. (37)–(38), origin
-//! `paper` (docs/theory.md erratum 5). As printed, `V̇₂ ≤ δV₂ + ρ` is true but vacuous; as
-//! intended, `V̇₂ ≤ −δV₂ + ρ` is false, and the search below finds a state where it
-//! fails, then shows (38) failing along the trajectory from there.
-//!
-//! `δ = min(1, 2µ₁, …, 2µ_N)` with `µᵢ = min(k1ᵢ, k2ᵢ, ε_ω)` (the paper prints
-//! `min(1, 2µ₁, …, µ_N)`; we read the factor 2 as applying to every µᵢ, and the
-//! refutation holds for any δ > 0), and ρ the maximum of `½ Σ Θ̃ᵀΓ⁻¹Θ̃` over
-//! `Θ ∈ [c ± µ_M]`, `Θ̂ ∈ [c ± (µ_M + k)]`, i.e. over the box `|Θ̃ⱼ| ≤ 2µ_Mⱼ + kⱼ`:
-//! a convex quadratic, so the maximum is at one of the 2⁶ vertices.
+//! Claim `eq37.intended`: (37)–(38) as intended, `V̇₂ ≤ −δV₂ + ρ`, is false: a search
+//! for a violating state, then (38) failing along the trajectory from there
+//! (docs/theory.md erratum 5).
 
-use nalgebra::{Matrix6, Vector6};
 use serde_json::{json, Value};
 
 use formation_core::dynamic_loop::DynamicLoop;
@@ -17,8 +9,9 @@ use formation_core::integrator::{Dopri5, OdeSystem, Tolerances};
 use formation_core::simulate::output_grid;
 use formation_core::NumericalFailure;
 
+use super::{delta, rho};
 use crate::cases::POSITION_BOX;
-use crate::claims::{Context, Outcome};
+use crate::context::{Context, Outcome};
 use crate::dynamic::{
     case_json, domain, lyapunov2_at, rates_json, sample, shrink_failure, DynData, DynJudge, DynScratch,
     DynamicCase, DynamicRates,
@@ -28,83 +21,6 @@ use crate::sampled::Judged;
 
 /// Rounds of the search; round r draws positions within ±5 · 4ʳ m of the desired ones.
 const ROUNDS: u32 = 6;
-
-/// `(δ, µᵢ)`.
-fn delta(data: &DynData<'_>) -> (f64, Vec<f64>) {
-    let f = data.f;
-    let eps = f.sync.eps_omega;
-    let mu: Vec<f64> = f.robots.iter().map(|r| r.gains.k1.min(r.gains.k2).min(eps)).collect();
-    let d = mu.iter().fold(1.0f64, |a, m| a.min(2.0 * m));
-    (d, mu)
-}
-
-/// ρ per robot by vertex enumeration (`method` says whether Γ is diagonal, where the
-/// per-coordinate sum `½ Σ wⱼ² / Γⱼⱼ` gives the same).
-fn rho(data: &DynData<'_>) -> (f64, Vec<Value>) {
-    let mut total = 0.0;
-    let mut per = Vec::new();
-    for ((robot, d), g) in data.f.robots.iter().zip(data.dynamics).zip(&data.gain_inv_sym) {
-        let w = Vector6::from_fn(|j, _| 2.0 * d.bounds[j].radius + d.bounds[j].layer);
-        let mut best = 0.0f64;
-        let mut v = Vector6::zeros();
-        for mask in 0..64u32 {
-            for j in 0..6 {
-                v[j] = if mask & (1 << j) != 0 { w[j] } else { -w[j] };
-            }
-            best = best.max(0.5 * v.dot(&(g * v)));
-        }
-        let diagonal = is_diagonal(&d.gain);
-        let per_coordinate =
-            diagonal.then(|| 0.5 * (0..6).map(|j| w[j] * w[j] / d.gain[(j, j)]).sum::<f64>());
-        total += best;
-        per.push(json!({
-            "robot": robot.name,
-            "rho": best,
-            "method": if diagonal { "vertex enumeration; Γ diagonal, equal to ½ Σ wⱼ²/Γⱼⱼ" } else { "vertex enumeration (2⁶ vertices)" },
-            "per_coordinate": per_coordinate,
-            "half_widths": w.as_slice(),
-        }));
-    }
-    (total, per)
-}
-
-fn is_diagonal(g: &Matrix6<f64>) -> bool {
-    (0..6).all(|i| (0..6).all(|j| i == j || g[(i, j)] == 0.0))
-}
-
-/// Is V₂ ≥ 0 everywhere: M̄ ⪰ 0 and Γ⁻¹ ⪰ 0 (symmetric parts)?
-fn v2_nonnegative(data: &DynData<'_>) -> bool {
-    data.dynamics.iter().zip(&data.gain_inv_sym).all(|(d, gs)| {
-        let m = (d.plant.m_bar + d.plant.m_bar.transpose()) * 0.5;
-        let m_ok = m[(0, 0)] >= 0.0 && m[(1, 1)] >= 0.0 && m.determinant() >= 0.0;
-        m_ok && gs.cholesky().is_some()
-    })
-}
-
-/// Claim `eq37.printed`.
-pub(crate) fn run_printed(_cx: &Context<'_>, data: &DynData<'_>) -> Outcome {
-    let (d, mu) = delta(data);
-    let (r, per) = rho(data);
-    let nonneg = v2_nonnegative(data);
-    let evidence = json!({
-        "delta": d, "mu": mu, "rho": r, "rho_per_robot": per,
-        "v2_nonnegative": nonneg,
-        "argument": "V̇₂ ≤ 0 by (36) (claim eq36.v2_decrease) and δV₂ + ρ ≥ 0 since V₂ ≥ 0, δ > 0, ρ ≥ 0",
-    });
-    let mut out = Outcome::new(Status::Proved, evidence);
-    if nonneg && d > 0.0 && r >= 0.0 {
-        out.summary = format!("true but vacuous: V̇₂ ≤ 0 ≤ δV₂ + ρ (δ = {d:.4}, ρ = {r:.4e})");
-        out.warnings.push(
-            "as printed, (37) V̇₂ ≤ δV₂ + ρ is true but vacuous: V̇₂ ≤ 0 ≤ δV₂ + ρ, so it gives no decay rate and (38) does not follow from it; the intended sign is eq37.intended (docs/theory.md erratum 5)"
-                .into(),
-        );
-    } else {
-        out.status = Status::Inconclusive;
-        out.summary = "V₂ is not shown non-negative".into();
-        out.reason = Some("M̄ or Γ⁻¹ is not positive semidefinite, so δV₂ + ρ ≥ 0 is not shown".into());
-    }
-    out
-}
 
 /// The intended (37): `V̇₂ + δV₂ − ρ ≤ 0`; badness `1 + (V̇₂ + δV₂ − ρ)/(1 + ρ)`.
 struct IntendedJudge {
@@ -176,7 +92,7 @@ fn trajectory(cx: &Context<'_>, data: &DynData<'_>, case: &DynamicCase, d: f64, 
         "bound_limit": r / d,
         "tolerance": tol,
         "first_violation_after": first,
-        "max_violation": crate::gain::finite(worst.0),
+        "max_violation": crate::context::finite(worst.0),
         "at_elapsed": worst.1,
         "v2_at_max_violation": worst.2,
         "bound_at_max_violation": worst.3,
@@ -246,7 +162,7 @@ fn search(
             "cases": run.cases,
             "violations": run.failures,
             "non_finite": run.nonfinite,
-            "max_scaled_excess": worst.and_then(crate::gain::finite),
+            "max_scaled_excess": worst.and_then(crate::context::finite),
         }));
         if run.failures > 0 {
             if let Some((_, c)) = run.worst {
@@ -277,7 +193,7 @@ fn search(
 }
 
 /// Claim `eq37.intended`.
-pub(crate) fn run_intended(cx: &Context<'_>, data: &DynData<'_>, id: &str) -> Outcome {
+pub(crate) fn run(cx: &Context<'_>, data: &DynData<'_>, id: &str) -> Outcome {
     let (d, mu) = delta(data);
     let (r, per) = rho(data);
     let judge = IntendedJudge { delta: d, rho: r };

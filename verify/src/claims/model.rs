@@ -12,7 +12,7 @@ use serde_json::{json, Value};
 use formation_core::dynamics::BodyModel;
 use formation_core::interval::Interval;
 
-use crate::claims::{Context, Outcome};
+use crate::context::{Context, Outcome};
 use crate::dynamic::DynData;
 use crate::report::Status;
 

@@ -10,7 +10,7 @@ use formation_core::interval::Interval;
 use formation_core::smoothness::Smoothness;
 
 use crate::bounds::{centred, minimise, Budget, Minimum};
-use crate::claims::{Context, Outcome};
+use crate::context::{Context, Outcome};
 use crate::problem::IntervalPath;
 use crate::report::Status;
 use crate::smooth::{derivatives, Rough};

@@ -22,7 +22,7 @@ use formation_core::smoothness::Smoothness;
 
 use crate::bounds::{centred, maximise, minimise, Budget, Minimum};
 use crate::cases::readable_candidates;
-use crate::claims::{Context, Outcome};
+use crate::context::{Context, Outcome};
 use crate::problem::IntervalPath;
 use crate::report::Status;
 use crate::smooth::{derivatives, Rough};

@@ -10,7 +10,7 @@ use formation_core::dynamic_loop::DynamicLoop;
 use formation_core::simulate::{simulate, simulate_loop, Sample, SimulationError};
 use formation_core::CoreError;
 
-use crate::claims::{Context, Outcome};
+use crate::context::{Context, Outcome};
 use crate::report::Status;
 
 /// Where the worst increase of V and the smallest ṡᵢ were seen.
@@ -102,13 +102,13 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
         "v_increase_tolerance": v_tol,
         "min_s_dot": stats.min_s_dot,
         "t_of_min_s_dot": tr.min_s_dot.1,
-        "eps2": crate::gain::finite(m.eps2),
+        "eps2": crate::context::finite(m.eps2),
         "sync_error": last.sync_error(),
         "final_errors": finals,
     });
     let mut evidence = evidence;
     if p.dynamics.is_some() {
-        evidence["max_estimate_excess"] = json!(crate::gain::finite(estimate_excess));
+        evidence["max_estimate_excess"] = json!(crate::context::finite(estimate_excess));
     }
     let mut out = Outcome::new(Status::Held, evidence);
     let vname = if p.dynamics.is_some() { "V₂" } else { "V" };

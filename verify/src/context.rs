@@ -1,0 +1,120 @@
+//! What every claim reads ([`Context`]: seed, samples, tolerances, the bounds on ω₀
+//! and the ranges, the certificates' common inputs on first use) and what each
+//! returns before its fixed description is attached ([`Outcome`]).
+
+use serde_json::Value;
+
+use crate::cert_inputs::Common;
+use crate::gain::{omega0_bounds, Margin, Omega0Bounds};
+use crate::options::{VerifyError, VerifyOptions};
+use crate::problem::Problem;
+use crate::report::Status;
+use crate::tolerances::Tolerances;
+
+/// What every claim reads.
+#[derive(Debug)]
+pub(crate) struct Context<'a> {
+    pub problem: &'a Problem,
+    pub seed: u64,
+    pub samples: u64,
+    pub s_range: (f64, f64),
+    pub t_range: (f64, f64),
+    pub tol: Tolerances,
+    pub omega0: Omega0Bounds,
+    pub margin: Margin,
+    /// The certificates' common inputs, computed on first use.
+    pub cert: std::sync::OnceLock<Common>,
+}
+
+impl Context<'_> {
+    /// The certificates' common inputs (section 8), computed once.
+    pub(crate) fn common(&self) -> &Common {
+        self.cert.get_or_init(|| Common::of(self.problem, self.s_range, &self.omega0, &self.margin))
+    }
+}
+
+/// A claim's outcome before its fixed description is attached.
+#[derive(Clone, Debug)]
+pub(crate) struct Outcome {
+    pub status: Status,
+    pub summary: String,
+    pub reason: Option<String>,
+    pub warnings: Vec<String>,
+    pub evidence: Value,
+    pub counterexample: Option<Value>,
+    pub numerical_failure: Option<String>,
+}
+
+impl Outcome {
+    pub(crate) fn new(status: Status, evidence: Value) -> Self {
+        Outcome {
+            status,
+            summary: String::new(),
+            reason: None,
+            warnings: Vec::new(),
+            evidence,
+            counterexample: None,
+            numerical_failure: None,
+        }
+    }
+}
+
+/// The shared context of every claim (and of `tune`): seed, samples, tolerances,
+/// bounds on ω₀ and the s_range, with the input warnings.
+pub(crate) fn context<'a>(
+    problem: &'a Problem,
+    options: &VerifyOptions,
+) -> Result<(Context<'a>, Vec<String>), VerifyError> {
+    let settings = &problem.settings;
+    let seed = options.seed.unwrap_or(settings.seed);
+    let samples = options.samples.unwrap_or(settings.samples);
+    let cap = formation_core::resolution::MAX_VERIFY_SAMPLES;
+    if samples > cap {
+        return Err(VerifyError::TooManySamples { samples, cap });
+    }
+    let (tol, warnings) = Tolerances::from_named(&settings.tolerances);
+    let t_end = problem.simulate.t_end;
+    let t_range = (0.0, t_end);
+    if !(t_end.is_finite() && t_end > 0.0) {
+        return Err(VerifyError::InvalidRange { what: "[0, t_end]", lo: 0.0, hi: t_end });
+    }
+    let omega0 = omega0_bounds(problem, t_range);
+    let margin = Margin::new(&problem.formation, &omega0);
+    let (start_lo, start_hi) = problem.start_parameters();
+    let s_range = match settings.s_range {
+        Some(r) => r,
+        None => {
+            // docs/language.md: from the smallest start parameter to the largest plus (sup ω₀ + ε_ω) t_end.
+            let reach = (margin.sup_omega0 + problem.formation.sync.eps_omega) * t_end;
+            if !reach.is_finite() {
+                return Err(VerifyError::Numerical {
+                    what: format!("sup ω₀ over [0, {t_end}] is not finite ({})", margin.sup_omega0),
+                });
+            }
+            (start_lo, start_hi + reach.max(0.0))
+        }
+    };
+    if !(s_range.0.is_finite() && s_range.1.is_finite() && s_range.0 < s_range.1) {
+        return Err(VerifyError::InvalidRange { what: "s_range", lo: s_range.0, hi: s_range.1 });
+    }
+    if let Some(&s) = [start_lo, start_hi].iter().find(|s| !(s_range.0..=s_range.1).contains(*s)) {
+        return Err(VerifyError::RangeMissesStart { lo: s_range.0, hi: s_range.1, start: s });
+    }
+    let cx = Context {
+        problem,
+        seed,
+        samples,
+        s_range,
+        t_range,
+        tol,
+        omega0,
+        margin,
+        cert: std::sync::OnceLock::new(),
+    };
+    Ok((cx, warnings))
+}
+
+/// `v`, or `None` (JSON null) when not finite.
+pub(crate) fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}

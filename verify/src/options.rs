@@ -1,0 +1,77 @@
+//! What the caller asks of [`crate::verify`] and why it may produce no report.
+
+use thiserror::Error;
+
+/// What the caller (the `formation verify` program) asks for.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct VerifyOptions {
+    /// The file's name as the user gave it (for the report).
+    pub file: String,
+    /// Cases per sampled claim; overrides the file's `verify { samples }`.
+    pub samples: Option<u64>,
+    /// Seed; overrides the file's `verify { seed }`.
+    pub seed: Option<u64>,
+    /// Run only these claim ids (in the fixed order); `None`: all.
+    pub only: Option<Vec<String>>,
+}
+
+/// Why `verify` could not produce a report.
+#[derive(Clone, Debug, Error, PartialEq)]
+pub enum VerifyError {
+    /// An id in `--only` that names no claim (input error, exit 2).
+    #[error("unknown claim `{id}`; valid ids: {valid}")]
+    UnknownClaim {
+        /// The unknown id.
+        id: String,
+        /// The valid ids, comma-separated.
+        valid: String,
+    },
+    /// A range that is empty or not finite (input error, exit 2).
+    #[error("{what} = ({lo}, {hi}) must be finite with lo < hi")]
+    InvalidRange {
+        /// `s_range` or `[0, t_end]`.
+        what: &'static str,
+        /// Its lower end.
+        lo: f64,
+        /// Its upper end.
+        hi: f64,
+    },
+    /// A given s_range that misses a start parameter (input error, exit 2).
+    #[error("s_range = ({lo}, {hi}) does not contain the start parameter {start}")]
+    RangeMissesStart {
+        /// Lower end of s_range.
+        lo: f64,
+        /// Upper end of s_range.
+        hi: f64,
+        /// The start parameter outside it.
+        start: f64,
+    },
+    /// More cases per sampled claim than
+    /// [`formation_core::resolution::MAX_VERIFY_SAMPLES`] (input error, exit 2).
+    #[error("samples = {samples} is above the cap of {cap} cases per sampled claim")]
+    TooManySamples {
+        /// The cases asked for.
+        samples: u64,
+        /// The cap.
+        cap: u64,
+    },
+    /// `FORMATION_THREADS` is set but not a positive integer (input error, exit 2).
+    #[error("{0}")]
+    InvalidThreads(String),
+    /// A quantity every claim needs is not finite (numerical failure, exit 3).
+    #[error("numerical failure: {what}")]
+    Numerical {
+        /// What failed.
+        what: String,
+    },
+}
+
+impl VerifyError {
+    /// The exit status the program should use: 2 for input errors, 3 for numerical failures.
+    pub fn exit_status(&self) -> u8 {
+        match self {
+            VerifyError::Numerical { .. } => 3,
+            _ => 2,
+        }
+    }
+}
