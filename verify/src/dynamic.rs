@@ -2,7 +2,7 @@
 //! `eq36.v2_decrease`, the search of `eq37.intended`). Random states of the dynamic
 //! loop extend those of [`crate::cases`] with `ν_e = ν − α` and an estimate Θ̂ inside
 //! the projection set; α and α̇ (30) are computed here by forward-mode
-//! differentiation ([`crate::dual`]), independently of `formation-core`, and V̇, V̇₂
+//! differentiation (`crate::dual`), independently of `formation-core`, and V̇, V̇₂
 //! by the exact chain rule through V (14) and V₂ (33).
 
 use nalgebra::{Matrix2, Matrix6, Vector2, Vector6};

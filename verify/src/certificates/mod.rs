@@ -7,7 +7,7 @@
 //! of `torque`.
 //!
 //! The common inputs of section 8 — `c = V(t₀)` (or V₂), the path bounds V̄ᵢ, Ω̄ᵢ,
-//! the q-box of U and W̲, W̄ — are computed once per run ([`Common`]) with interval
+//! the q-box of U and W̲, W̄ — are computed once per run (`cert_inputs::Common`) with interval
 //! arithmetic (section 9).
 
 pub(crate) mod bounds;
