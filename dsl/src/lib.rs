@@ -38,6 +38,7 @@
 
 pub mod ast;
 pub mod compile;
+pub mod compiled;
 pub mod errors;
 pub mod graph;
 pub mod interval_eval;
@@ -49,8 +50,9 @@ pub mod program;
 pub mod resolve;
 pub mod scalar;
 
-pub use compile::{
-    compile, Compiled, Limits, RobotSpans, SampledData, SourceInfo, SymbolicPath, SymbolicScalar,
+pub use compile::compile;
+pub use compiled::{
+    Compiled, GainSpans, Limits, RobotSpans, SampledData, SourceInfo, SymbolicPath, SymbolicScalar,
     TuneSettings, VerifySettings, OMEGA0_ORDER, PATH_ORDER,
 };
 pub use errors::{Diagnostic, Diagnostics, ErrorKind};

@@ -5,7 +5,7 @@
 
 use std::collections::HashMap;
 
-use crate::compile::Compiled;
+use crate::compiled::Compiled;
 use crate::errors::{Diagnostic, ErrorKind};
 use crate::print::number;
 

@@ -11,7 +11,11 @@ use formation_core::dynamics::WheelParameters;
 use formation_core::projection::ProjectionBounds;
 use nalgebra::{Matrix2, Matrix6, Vector2, Vector6};
 
-use super::{list, suggest, Gains, Resolver, RobotDraft};
+use super::items::ControllerDraft;
+use super::names::suggest;
+use super::robots::RobotDraft;
+use super::values::list;
+use super::{Gains, Resolver};
 use crate::ast::{BinOp, Block, Entry, EntryKind, Expr, ExprKind, Span};
 use crate::errors::ErrorKind;
 use crate::print::number;
@@ -113,6 +117,8 @@ struct Adapt {
 pub(super) struct DynamicDraft {
     kind: Span,
     k1: Option<Matrix2<f64>>,
+    /// `K1 = ...`'s value.
+    k1_span: Option<Span>,
     k1_given: bool,
     model: Option<WheelParameters>,
     model_span: Span,
@@ -122,13 +128,39 @@ pub(super) struct DynamicDraft {
 }
 
 impl DynamicDraft {
-    /// The `dynamic` of `controller dynamic`.
-    pub(super) fn kind(&self) -> Span {
-        self.kind
+    /// The value span of the controller's `K1 = ...`, if given.
+    pub(super) fn k1_span(&self) -> Option<Span> {
+        self.k1_span
     }
 }
 
 impl Resolver {
+    /// The robots' dynamics under `controller dynamic`; under `controller kinematic`,
+    /// each dynamic-only robot setting is an error.
+    pub(super) fn dynamics(
+        &mut self,
+        controller: Option<&ControllerDraft>,
+        robots: &[RobotDraft],
+    ) -> Option<Vec<RobotDynamics>> {
+        match controller.and_then(|c| c.dynamic.as_ref()) {
+            Some(d) => {
+                let r = self.robot_dynamics(d, robots);
+                if r.is_none() && self.errors.is_empty() {
+                    // Every failure above reports itself; this keeps a dynamic file from
+                    // ever compiling without its dynamics.
+                    self.invalid(d.kind, "the dynamic controller could not be resolved", "here", None);
+                }
+                r
+            }
+            None => {
+                if controller.is_some_and(|c| c.kinematic) {
+                    self.dynamic_keys_in_kinematic(robots);
+                }
+                None
+            }
+        }
+    }
+
     /// `controller dynamic { ... }`: its kinematic gains go into `gains`.
     pub(super) fn dynamic_controller(
         &mut self,
@@ -139,6 +171,7 @@ impl Resolver {
         let mut d = DynamicDraft {
             kind,
             k1: None,
+            k1_span: None,
             k1_given: false,
             model: None,
             model_span: kind,
@@ -168,6 +201,7 @@ impl Resolver {
                     };
                     if key == "K1" {
                         d.k1_given = true;
+                        d.k1_span = Some(e.span);
                         d.k1 = self.big_k1(e);
                     } else {
                         // A present but invalid gain is reported once, not also as missing.
@@ -689,11 +723,7 @@ impl Resolver {
     }
 
     /// One [`RobotDynamics`] per robot, or `None` after reporting what is wrong.
-    pub(super) fn robot_dynamics(
-        &mut self,
-        d: &DynamicDraft,
-        robots: &[RobotDraft],
-    ) -> Option<Vec<RobotDynamics>> {
+    fn robot_dynamics(&mut self, d: &DynamicDraft, robots: &[RobotDraft]) -> Option<Vec<RobotDynamics>> {
         let k1_everywhere =
             !robots.is_empty() && robots.iter().all(|r| r.dynamic_entries.iter().any(|e| e.key.name == "K1"));
         let mut missing = Vec::new();
@@ -793,7 +823,7 @@ impl Resolver {
     }
 
     /// Dynamic-only settings in a file with `controller kinematic`.
-    pub(super) fn dynamic_keys_in_kinematic(&mut self, robots: &[RobotDraft]) {
+    fn dynamic_keys_in_kinematic(&mut self, robots: &[RobotDraft]) {
         for r in robots {
             for entry in &r.dynamic_entries {
                 let key = &entry.key.name;

@@ -13,9 +13,11 @@ use formation_core::simulate::output_count;
 use formation_core::{CoreError, SimulationSettings, Weights};
 use nalgebra::Matrix6;
 
-use super::{Resolver, RobotDraft, SyncDraft};
+use super::blocks::SyncDraft;
+use super::robots::RobotDraft;
+use super::Resolver;
 use crate::ast::Span;
-use crate::compile::SampledData;
+use crate::compiled::SampledData;
 use crate::errors::ErrorKind;
 use crate::print::number;
 

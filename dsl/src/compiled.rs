@@ -1,0 +1,232 @@
+//! What a compiled file is: the [`Compiled`] formation with its settings, symbolic
+//! nodes and source spans. Plain data built by [`crate::resolve`] and returned by
+//! [`crate::compile()`]; kept apart so neither of those modules depends on the other.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use crate::ast::Span;
+use crate::errors::{Diagnostic, ErrorKind, Source};
+use crate::graph::NodeId;
+use crate::program::Program;
+
+/// The highest derivative order compiled for every robot path
+/// ([`formation_core::path::MAX_ORDER`]).
+pub const PATH_ORDER: usize = formation_core::path::MAX_ORDER;
+
+/// The highest derivative order compiled for ω₀(t).
+pub const OMEGA0_ORDER: usize = 2;
+
+/// The global `limits { ... }` block.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Limits {
+    /// Largest |v| (m/s).
+    pub v_max: Option<f64>,
+    /// Largest |ω| (rad/s).
+    pub omega_max: Option<f64>,
+    /// Largest wheel torque (N m).
+    pub tau_max: Option<f64>,
+    /// Minimum distance between robots (m).
+    pub safety_radius: Option<f64>,
+}
+
+/// The `verify { ... }` block.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VerifySettings {
+    /// Number of samples (default 10000).
+    pub samples: u64,
+    /// Random seed (default 0).
+    pub seed: u64,
+    /// `s_range = (lo, hi)` as given; see [`Compiled::default_s_range`].
+    pub s_range: Option<(f64, f64)>,
+    /// Every other `name = value` of the block: named tolerances (positive).
+    pub tolerances: BTreeMap<String, f64>,
+}
+
+impl Default for VerifySettings {
+    fn default() -> Self {
+        VerifySettings { samples: 10_000, seed: 0, s_range: None, tolerances: BTreeMap::new() }
+    }
+}
+
+/// The `tune { ... }` block, as given (defaults are applied by `tune`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TuneSettings {
+    /// Search box for k1.
+    pub k1: Option<(f64, f64)>,
+    /// Search box for k2.
+    pub k2: Option<(f64, f64)>,
+    /// Search box for ε_ω.
+    pub eps_omega: Option<(f64, f64)>,
+    /// Margin for (21).
+    pub margin: Option<f64>,
+}
+
+/// The sampled-data settings of `simulate { ... }`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SampledData {
+    /// Controller sample period (s).
+    pub sample_period: Option<f64>,
+    /// Measurement-to-actuation delay (s); requires `sample_period`.
+    pub delay: Option<f64>,
+    /// Measurement noise standard deviations `(σ_xy, σ_θ)`.
+    pub noise: Option<(f64, f64)>,
+    /// Noise seed.
+    pub seed: Option<u64>,
+}
+
+/// Node ids of a robot path's derivatives in [`Program::graph`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SymbolicPath {
+    /// `x⁽ᵏ⁾` for `k = 0 ..= PATH_ORDER`.
+    pub x: [NodeId; PATH_ORDER + 1],
+    /// `y⁽ᵏ⁾` for `k = 0 ..= PATH_ORDER`.
+    pub y: [NodeId; PATH_ORDER + 1],
+    /// `x'² + y'²` = v̄_d².
+    pub speed_sq: NodeId,
+    /// `ω̄_d = (x' y'' − x'' y') / (x'² + y'²)`.
+    pub turn_rate: NodeId,
+}
+
+/// Node ids of ω₀ and its derivatives.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SymbolicScalar {
+    /// `ω₀⁽ᵏ⁾` for `k = 0 ..= OMEGA0_ORDER`.
+    pub f: [NodeId; OMEGA0_ORDER + 1],
+}
+
+/// The value spans of the gains a block sets itself (`None`: not in that block), so
+/// [`crate::edit`] can replace them without reading the text again.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct GainSpans {
+    /// `k1 = ...`'s value.
+    pub k1: Option<Span>,
+    /// `k2 = ...`'s value.
+    pub k2: Option<Span>,
+    /// `K1 = diag(a, b)`'s value (the dynamic controller's torque-loop gain).
+    pub k1_matrix: Option<Span>,
+}
+
+/// Where a robot's items are in the source.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RobotSpans {
+    /// The robot's name.
+    pub name: Span,
+    /// Its `path = ...` value.
+    pub path: Span,
+    /// Its `start = ...` value.
+    pub start: Span,
+    /// The gains it sets itself.
+    pub gains: GainSpans,
+}
+
+/// The source and the spans of its main items, so later stages can point at them.
+#[derive(Clone, Debug)]
+pub struct SourceInfo {
+    /// The file name given to [`crate::compile()`].
+    pub file_name: String,
+    /// The file's text, shared with every diagnostic.
+    pub source: Source,
+    /// `formation "name"`.
+    pub formation: Span,
+    /// Each robot, in file order.
+    pub robots: Vec<RobotSpans>,
+    /// The `controller` item, if any.
+    pub controller: Option<Span>,
+    /// The gains the `controller` block sets.
+    pub controller_gains: GainSpans,
+    /// The `sync` block's name.
+    pub sync: Span,
+    /// `eps_omega`'s value.
+    pub eps_omega: Span,
+    /// `omega0(t)`'s body.
+    pub omega0: Span,
+    /// `s_range`'s value, if given.
+    pub s_range: Option<Span>,
+}
+
+impl SourceInfo {
+    /// A diagnostic pointing into this file.
+    pub fn diagnostic(&self, kind: ErrorKind) -> Diagnostic {
+        Diagnostic::new(kind, self.source.clone())
+    }
+
+    /// A custom error or note at `span`.
+    pub fn custom(&self, span: Span, message: &str, label: &str, help: Option<&str>) -> Diagnostic {
+        self.diagnostic(ErrorKind::Custom {
+            message: message.to_string(),
+            span: span.into(),
+            label: label.to_string(),
+            help: help.map(str::to_string),
+        })
+    }
+}
+
+/// A compiled `.formation` file.
+#[derive(Clone, Debug)]
+pub struct Compiled {
+    /// The formation: robot paths are [`crate::CompiledPath`], ω₀ a [`crate::CompiledScalar`].
+    pub formation: formation_core::Formation,
+    /// `simulate { ... }` with defaults.
+    pub simulate: formation_core::SimulationSettings,
+    /// The sampled-data settings of `simulate { ... }`.
+    pub sampled: SampledData,
+    /// The global `limits { ... }`.
+    pub limits: Limits,
+    /// `verify { ... }` with defaults.
+    pub verify: VerifySettings,
+    /// `tune { ... }` as given.
+    pub tune: TuneSettings,
+    /// The shared expression graph and instruction lists.
+    pub program: Arc<Program>,
+    /// Per robot, in file order: the nodes of its derivatives.
+    pub robot_paths: Vec<SymbolicPath>,
+    /// The nodes of ω₀, ω₀', ω₀''.
+    pub omega0: SymbolicScalar,
+    /// Per robot, in file order, for `controller dynamic`: the true plant and the
+    /// adaptive controller. `None` for `controller kinematic`.
+    pub dynamics: Option<Vec<formation_core::dynamic_loop::RobotDynamics>>,
+    /// Per robot: `start_box = ((xlo, xhi), (ylo, yhi), (thlo, thhi))`, if given.
+    pub start_boxes: Vec<Option<[(f64, f64); 3]>>,
+    /// Warnings, e.g. a violated gain condition (21).
+    pub warnings: Vec<Diagnostic>,
+    /// inf and sup of ω₀ over `[0, t_end]`, bracketed by branch and bound on its
+    /// interval enclosure, and whether `ω₀ > 0` there is proved.
+    pub omega0_bounds: crate::omega0::Omega0Bounds,
+    /// The source and item spans.
+    pub source: SourceInfo,
+}
+
+impl Compiled {
+    /// The `s` range for path bounds when `verify { s_range }` is not given: from
+    /// the smallest start parameter to the largest plus `(sup ω₀ + ε_ω) · t_end`.
+    pub fn default_s_range(&self) -> (f64, f64) {
+        let starts = self.formation.robots.iter().map(|r| r.s_start);
+        let lo = starts.clone().fold(f64::INFINITY, f64::min);
+        let hi = starts.fold(f64::NEG_INFINITY, f64::max);
+        let travel = (self.omega0_bounds.sup.upper + self.formation.sync.eps_omega) * self.simulate.t_end;
+        (lo, hi + travel)
+    }
+
+    /// The `s` range to use: the given `s_range` or the default.
+    pub fn s_range(&self) -> (f64, f64) {
+        self.verify.s_range.unwrap_or_else(|| self.default_s_range())
+    }
+
+    /// Readable infix text of `x⁽ᵏ⁾` and `y⁽ᵏ⁾` of robot `robot`, `k = order`.
+    pub fn derivatives_text(&self, robot: usize, order: usize) -> (String, String) {
+        let p = &self.robot_paths[robot];
+        let g = self.program.graph();
+        (crate::print::infix(g, p.x[order]), crate::print::infix(g, p.y[order]))
+    }
+
+    /// Readable infix text of `ω₀⁽ᵏ⁾`, `k = order ≤ 2`.
+    pub fn omega0_text(&self, order: usize) -> String {
+        crate::print::infix(self.program.graph(), self.omega0.f[order])
+    }
+
+    /// Index of the robot with this name.
+    pub fn robot_index(&self, name: &str) -> Option<usize> {
+        self.formation.robots.iter().position(|r| r.name == name)
+    }
+}

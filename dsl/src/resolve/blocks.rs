@@ -1,0 +1,283 @@
+//! The settings blocks: `sync`, `limits`, `simulate`, `verify` and `tune`.
+
+use std::collections::HashMap;
+
+use formation_core::{Method, SimulationSettings, Weights};
+
+use crate::ast::{Block, EntryKind, Expr, ExprKind, Span};
+use crate::compiled::{Limits, SampledData, TuneSettings, VerifySettings};
+use crate::errors::ErrorKind;
+use crate::graph::NodeId;
+
+use super::names::{suggest, Scope};
+use super::{limits, Resolver};
+
+#[derive(Default)]
+pub(super) struct SyncDraft {
+    pub(super) span: Span,
+    pub(super) eps_omega: Option<(f64, Span)>,
+    pub(super) eps_failed: bool,
+    pub(super) omega0: Option<(NodeId, Span)>,
+    pub(super) omega0_failed: bool,
+    pub(super) kappa1: f64,
+    pub(super) kappa2: f64,
+    pub(super) kappa3: f64,
+    pub(super) weights: Option<Weights>,
+    pub(super) s_start: f64,
+    pub(super) s_start_span: Option<Span>,
+}
+
+impl Resolver {
+    pub(super) fn sync(&mut self, span: Span, block: &Block) -> SyncDraft {
+        const KEYS: [&str; 7] = ["eps_omega", "omega0", "kappa1", "kappa2", "kappa3", "weights", "s_start"];
+        let mut d = SyncDraft { span, ..SyncDraft::default() };
+        for entry in self.entries(&block.entries, "sync", &KEYS) {
+            let key = entry.key.name.as_str();
+            if key == "omega0" {
+                match &entry.kind {
+                    EntryKind::Function { param, body } => {
+                        if param.name != "t" {
+                            self.invalid(
+                                param.span,
+                                format!("omega0's parameter must be `t`, not `{}`", param.name),
+                                "write `t` here",
+                                None,
+                            );
+                            d.omega0_failed = true;
+                            continue;
+                        }
+                        match self.expr(body, Scope::Omega0) {
+                            Some(n) => d.omega0 = Some((n, body.span)),
+                            None => d.omega0_failed = true,
+                        }
+                    }
+                    _ => {
+                        self.invalid(
+                            entry.span,
+                            "omega0 is a function of time: write `omega0(t) = ...`",
+                            "not a function",
+                            None,
+                        );
+                        d.omega0_failed = true;
+                    }
+                }
+                continue;
+            }
+            let Some(e) = self.setting(entry) else { continue };
+            match key {
+                "eps_omega" => match self.positive(key, e) {
+                    Some(v) => d.eps_omega = Some((v, e.span)),
+                    None => d.eps_failed = true,
+                },
+                "kappa1" => {
+                    d.kappa1 = self.unit(key, e).and_then(|v| self.below_one(key, v, e.span)).unwrap_or(0.0)
+                }
+                "kappa2" => d.kappa2 = self.non_negative(key, e).unwrap_or(0.0),
+                "kappa3" => {
+                    d.kappa3 = self.unit(key, e).and_then(|v| self.below_one(key, v, e.span)).unwrap_or(0.0)
+                }
+                "weights" => d.weights = self.weights(e).and_then(|w| self.weight_ratio(w, e.span)),
+                _ => {
+                    d.s_start = self.number(e).unwrap_or(0.0);
+                    d.s_start_span = Some(e.span);
+                }
+            }
+        }
+        d
+    }
+
+    pub(super) fn weights(&mut self, e: &Expr) -> Option<Weights> {
+        match &e.kind {
+            ExprKind::Name(id) if id.name == "identity" => Some(Weights::IDENTITY),
+            ExprKind::Call { func, args } if func.name == "diag" => {
+                if args.len() != 3 {
+                    self.error(ErrorKind::Arity {
+                        name: "diag".into(),
+                        expected: "3 arguments (gx, gy, gtheta)".into(),
+                        got: args.len(),
+                        span: e.span.into(),
+                    });
+                    return None;
+                }
+                let v: Vec<Option<f64>> = args.iter().map(|a| self.non_negative("weights", a)).collect();
+                let v: Vec<f64> = v.into_iter().collect::<Option<_>>()?;
+                Some(Weights { gx: v[0], gy: v[1], gtheta: v[2] })
+            }
+            _ => {
+                self.invalid(
+                    e.span,
+                    "`weights` must be `identity` or `diag(gx, gy, gtheta)`",
+                    "not a weight",
+                    None,
+                );
+                None
+            }
+        }
+    }
+
+    pub(super) fn limits(&mut self, block: &Block) -> Limits {
+        let mut l = Limits::default();
+        for entry in
+            self.entries(&block.entries, "limits", &["v_max", "omega_max", "tau_max", "safety_radius"])
+        {
+            let Some(e) = self.setting(entry) else { continue };
+            let key = entry.key.name.as_str();
+            let v = self.positive(key, e);
+            match key {
+                "v_max" => l.v_max = v,
+                "omega_max" => l.omega_max = v,
+                "tau_max" => l.tau_max = v,
+                _ => l.safety_radius = v,
+            }
+        }
+        l
+    }
+
+    pub(super) fn simulate(&mut self, block: &Block) -> (SimulationSettings, SampledData) {
+        const KEYS: [&str; 9] =
+            ["t_end", "output_step", "rtol", "atol", "method", "sample_period", "delay", "noise", "seed"];
+        let mut s = SimulationSettings::default();
+        let mut d = SampledData::default();
+        let mut delay_span = None;
+        let mut spans = limits::SimulateSpans::default();
+        for entry in self.entries(&block.entries, "simulate", &KEYS) {
+            let Some(e) = self.setting(entry) else { continue };
+            let key = entry.key.name.as_str();
+            spans.record(key, e.span);
+            match key {
+                "t_end" => s.t_end = self.positive(key, e).unwrap_or(s.t_end),
+                "output_step" => s.output_step = self.positive_unscaled(key, e).unwrap_or(s.output_step),
+                "rtol" => s.rtol = self.positive(key, e).unwrap_or(s.rtol),
+                "atol" => s.atol = self.positive(key, e).unwrap_or(s.atol),
+                "method" => {
+                    let methods = ["auto", "explicit", "implicit"];
+                    match &e.kind {
+                        ExprKind::Name(id) if methods.contains(&id.name.as_str()) => {
+                            s.method = match id.name.as_str() {
+                                "auto" => Method::Auto,
+                                "explicit" => Method::Explicit,
+                                _ => Method::Implicit,
+                            }
+                        }
+                        ExprKind::Name(id) => self.error(ErrorKind::Unknown {
+                            what: "method".into(),
+                            context: String::new(),
+                            name: id.name.clone(),
+                            span: id.span.into(),
+                            help: suggest(&id.name, methods)
+                                .or_else(|| Some("the methods are `auto`, `explicit` and `implicit`".into())),
+                        }),
+                        _ => self.invalid(
+                            e.span,
+                            "`method` must be `auto`, `explicit` or `implicit`",
+                            "not a method",
+                            None,
+                        ),
+                    }
+                }
+                "sample_period" => d.sample_period = self.positive(key, e),
+                "delay" => {
+                    delay_span = Some(entry.key.span);
+                    d.delay = self.non_negative(key, e);
+                }
+                "noise" => {
+                    if let Some(v) = self.numbers("noise", e, 2, "(sigma_xy, sigma_theta)") {
+                        let a = self.check("noise", v[0], e.span, v[0] >= 0.0, "non-negative");
+                        let b = self.check("noise", v[1], e.span, v[1] >= 0.0, "non-negative");
+                        if let (Some(a), Some(b)) = (a, b) {
+                            d.noise = Some((a, b));
+                        }
+                    }
+                }
+                _ => d.seed = self.integer(key, e, 0),
+            }
+        }
+        self.simulate_limits(&mut s, &mut d, &spans);
+        if let (Some(span), None) = (delay_span, d.sample_period) {
+            if !self.errors.iter().any(|e| matches!(e, ErrorKind::OutOfRange { message, .. } if message.starts_with("sample_period"))) {
+                self.invalid(
+                    span,
+                    "`delay` needs `sample_period`",
+                    "delay without a sample period",
+                    Some("add `sample_period = ...` to `simulate`".into()),
+                );
+            }
+        }
+        (s, d)
+    }
+
+    pub(super) fn verify(&mut self, block: &Block) -> (VerifySettings, Option<Span>) {
+        let mut v = VerifySettings::default();
+        let mut span = None;
+        let known = ["samples", "seed", "s_range"];
+        let mut seen: HashMap<&str, Span> = HashMap::new();
+        for entry in &block.entries {
+            let key = entry.key.name.as_str();
+            if !known.contains(&key) && !limits::TOLERANCE_NAMES.contains(&key) {
+                // Any other key is a named tolerance, unless it looks like a typo.
+                if let Some(help) = suggest(key, known) {
+                    self.error(ErrorKind::Unknown {
+                        what: "setting".into(),
+                        context: " in `verify`".into(),
+                        name: key.into(),
+                        span: entry.key.span.into(),
+                        help: Some(help),
+                    });
+                    continue;
+                }
+            }
+            if let Some(&first) = seen.get(key) {
+                self.error(ErrorKind::Duplicate {
+                    what: "setting".into(),
+                    name: key.into(),
+                    span: entry.key.span.into(),
+                    first: first.into(),
+                });
+                continue;
+            }
+            seen.insert(key, entry.key.span);
+            let Some(e) = self.setting(entry) else { continue };
+            match key {
+                "samples" => {
+                    v.samples =
+                        self.integer(key, e, 1).and_then(|n| self.samples_cap(n, e.span)).unwrap_or(v.samples)
+                }
+                "seed" => v.seed = self.integer(key, e, 0).unwrap_or(v.seed),
+                "s_range" => {
+                    v.s_range = self.range(key, e, false).and_then(|r| self.range_resolution(key, r, e.span));
+                    span = Some(e.span);
+                }
+                _ => {
+                    if let Some(x) = self.positive(key, e).and_then(|x| self.tolerance(key, x, e.span)) {
+                        v.tolerances.insert(key.to_string(), x);
+                    }
+                }
+            }
+        }
+        (v, span)
+    }
+
+    pub(super) fn tune(&mut self, block: &Block) -> TuneSettings {
+        let mut t = TuneSettings::default();
+        for entry in self.entries(&block.entries, "tune", &["k1", "k2", "eps_omega", "margin"]) {
+            let Some(e) = self.setting(entry) else { continue };
+            let key = entry.key.name.as_str();
+            if key == "margin" {
+                t.margin = self.positive(key, e);
+                continue;
+            }
+            let r = self.range(key, e, false).and_then(|(lo, hi)| {
+                let what = format!("the lower end of `{key}`");
+                self.check(&what, lo, e.span, lo > 0.0, "positive")?;
+                self.scale(&what, lo, e.span)?;
+                self.range_resolution(key, (lo, hi), e.span)
+            });
+            match key {
+                "k1" => t.k1 = r,
+                "k2" => t.k2 = r,
+                _ => t.eps_omega = r,
+            }
+        }
+        t
+    }
+}
