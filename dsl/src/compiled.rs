@@ -95,8 +95,9 @@ pub struct SymbolicScalar {
     pub f: [NodeId; OMEGA0_ORDER + 1],
 }
 
-/// The value spans of the gains a block sets itself (`None`: not in that block), so
-/// [`crate::edit`] can replace them without reading the text again.
+/// The value spans of the gains a block sets itself (`None`: not in that block), as
+/// the parser gives them ([`SourceInfo::value_span`] drops what trails them), so
+/// [`crate::edit`] can replace them without scanning the text.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct GainSpans {
     /// `k1 = ...`'s value.
@@ -149,6 +150,22 @@ impl SourceInfo {
     /// A diagnostic pointing into this file.
     pub fn diagnostic(&self, kind: ErrorKind) -> Diagnostic {
         Diagnostic::new(kind, self.source.clone())
+    }
+
+    /// `span` without the blanks and `//` comment that trail a value: the parser's
+    /// span of an expression ends after them (comments are blanked before parsing).
+    /// An expression holds no string, so a `//` on its last line starts a comment.
+    pub fn value_span(&self, span: Span) -> Span {
+        let text: &str = self.source.inner();
+        let mut end = span.end;
+        loop {
+            let t = text[span.start..end].trim_end();
+            let line = t.rfind('\n').map_or(0, |i| i + 1);
+            match t[line..].find("//") {
+                Some(i) => end = span.start + line + i,
+                None => return Span::new(span.start, span.start + t.len()),
+            }
+        }
     }
 
     /// A custom error or note at `span`.

@@ -21,8 +21,9 @@
 use formation_core::interval::Interval;
 use formation_core::smoothness::{self, Smoothness};
 
+use crate::code::{Code, Op};
 use crate::graph::Const;
-use crate::program::{Code, Op, Program};
+use crate::program::Program;
 use crate::scalar::Scalar;
 
 impl Scalar for Interval {

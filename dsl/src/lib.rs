@@ -5,12 +5,17 @@
 //! programs with symbolic derivatives.
 //!
 //! Stages, one module each: [`parser`] (pest grammar → [`ast`], every node with
-//! its span), [`resolve`] (names, checks, building the [`graph`]), [`graph`]
-//! (hash-consed expression DAG with simplifying constructors and symbolic d/ds),
-//! [`program`] (flat instruction lists evaluated in one pass over any
-//! [`Scalar`]), [`interval_eval`] (the same lists over outward-rounded intervals,
-//! constants entering as enclosures), [`print`] (readable infix) and [`errors`]
-//! (one diagnostic type for syntax and semantic errors, rendered by miette).
+//! its span), [`resolve`] (names, checks, building the [`graph`]; one submodule per
+//! role), [`graph`] (hash-consed expression DAG with simplifying constructors and
+//! symbolic d/ds), [`code`] (flat instruction lists evaluated in one pass over any
+//! [`Scalar`]), [`program`] (a file's graph with the codes of its paths and ω₀, as
+//! [`CompiledPath`] and [`CompiledScalar`]), [`interval_eval`] (the same lists over
+//! outward-rounded intervals, constants entering as enclosures), [`print`] (readable
+//! infix) and [`errors`] (one diagnostic type for syntax and semantic errors,
+//! rendered by miette). [`compiled`] holds what a compiled file is ([`Compiled`] and
+//! its plain-data settings), built by `resolve` and returned by [`compile()`] (module
+//! [`compile`]), so neither of those two uses the other. [`edit`] writes gains back
+//! into the source at the recorded spans, comments and layout kept.
 //!
 //! Defaults where the file says nothing (docs/language.md): `gamma = 1`, `kappa1 = kappa2 =
 //! kappa3 = 0`, `weights = identity`, `s_start = 0` (and each robot's `s` defaults
@@ -37,8 +42,10 @@
 #![warn(missing_docs)]
 
 pub mod ast;
+pub mod code;
 pub mod compile;
 pub mod compiled;
+pub mod edit;
 pub mod errors;
 pub mod graph;
 pub mod interval_eval;
@@ -50,6 +57,7 @@ pub mod program;
 pub mod resolve;
 pub mod scalar;
 
+pub use code::{Code, Outputs};
 pub use compile::compile;
 pub use compiled::{
     Compiled, GainSpans, Limits, RobotSpans, SampledData, SourceInfo, SymbolicPath, SymbolicScalar,
@@ -58,5 +66,5 @@ pub use compiled::{
 pub use errors::{Diagnostic, Diagnostics, ErrorKind};
 pub use formation_core::interval::Interval;
 pub use graph::{Graph, NodeId, Var};
-pub use program::{Code, CompiledPath, CompiledScalar, Outputs, PathCode, PathNodes, Program};
+pub use program::{CompiledPath, CompiledScalar, PathCode, PathNodes, Program};
 pub use scalar::Scalar;

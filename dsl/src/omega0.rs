@@ -8,7 +8,7 @@ pub use formation_core::bounds::Positivity;
 use formation_core::bounds::{maximise, minimise, Budget, Minimum};
 use formation_core::interval::Interval;
 
-use crate::program::Code;
+use crate::code::Code;
 
 /// The budget: a narrow dip must be found, so up to 20,000 boxes per bound.
 const BUDGET: Budget = Budget { rel: 1e-9, abs: 1e-12, max_boxes: 20_000 };

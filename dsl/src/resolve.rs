@@ -12,10 +12,11 @@
 use std::collections::HashMap;
 
 use crate::ast::{File, ItemKind, Span};
+use crate::code::Code;
 use crate::compiled::{Compiled, SymbolicScalar};
 use crate::errors::{ErrorKind, Source};
 use crate::graph::{Graph, NodeId, Var};
-use crate::program::{BodyFrame, Code};
+use crate::program::BodyFrame;
 
 mod assemble;
 mod blocks;

@@ -1,4 +1,4 @@
-//! The number types a [`crate::program::Code`] can be evaluated over.
+//! The number types a [`crate::Code`] can be evaluated over.
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 

@@ -4,7 +4,8 @@
 
 use std::path::Path;
 
-use formation_verify::{tune, write_gains, write_k1, TuneOutcome};
+use formation_dsl::edit::{write_gains, GainEdit};
+use formation_verify::{tune, TuneOutcome, TunedGains, TunedK1};
 
 use super::{print_warnings, report_config_error, write_text};
 use crate::config;
@@ -36,16 +37,16 @@ pub fn run(file: &Path, json: bool, write: Option<&Path>) -> u8 {
         return status;
     }
     if let Some(path) = write {
-        let copy = match &outcome {
-            TuneOutcome::Found(g) => write_gains(&compiled, &source, g),
-            TuneOutcome::Dynamic(g) => write_k1(&compiled, &source, g),
+        let edit = match &outcome {
+            TuneOutcome::Found(g) => kinematic_edit(g),
+            TuneOutcome::Dynamic(g) => dynamic_edit(g),
             TuneOutcome::Infeasible(_) => return outcome.exit_status(),
         };
-        let copy = match copy {
+        let copy = match write_gains(&compiled, &source, &edit) {
             Ok(c) => c,
             Err(e) => {
                 diagnostics::error(&e);
-                return e.exit_status();
+                return 2;
             }
         };
         if let Err(status) = write_text(Some(path), &copy) {
@@ -53,4 +54,17 @@ pub fn run(file: &Path, json: bool, write: Option<&Path>) -> u8 {
         }
     }
     outcome.exit_status()
+}
+
+/// `--write` after a kinematic tune: k1, k2 (controller) and ε_ω.
+fn kinematic_edit(g: &TunedGains) -> GainEdit {
+    GainEdit { k1: Some(g.k1), k2: Some(g.k2), eps_omega: Some(g.eps_omega), k1_diag: None }
+}
+
+/// `--write` after a dynamic tune: K1 (controller and every robot that sets its own),
+/// and k1, k2, ε_ω when U chose them. Without tau_max the file's K1 is kept.
+fn dynamic_edit(g: &TunedK1) -> GainEdit {
+    let kinematic = g.tuned.as_ref().map(kinematic_edit).unwrap_or_default();
+    let k1_bounded = g.robots.iter().any(|r| r.1.is_some());
+    GainEdit { k1_diag: k1_bounded.then_some(g.k1_diag), ..kinematic }
 }

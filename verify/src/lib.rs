@@ -62,7 +62,7 @@ use std::time::Instant;
 
 use thiserror::Error;
 
-pub use certificates::tune::{tune, write_gains, write_k1, TuneError, TuneOutcome, TunedGains, TunedK1};
+pub use certificates::tune::{tune, TuneError, TuneOutcome, TunedGains, TunedK1};
 pub use claims::{claim_ids, premises, ClaimInfo, Tolerances, CLAIMS};
 pub use problem::{
     DynamicVectorField, ImplementedDynamicField, ImplementedField, ImplementedProjection, IntervalFunction,

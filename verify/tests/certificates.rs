@@ -5,9 +5,15 @@
 use std::path::PathBuf;
 
 use formation_core::simulate::simulate_to_vec;
+use formation_dsl::edit::{write_gains, GainEdit};
 use formation_verify::{
-    tune, verify_compiled, write_gains, ClaimResult, Report, Status, TuneOutcome, VerifyOptions,
+    tune, verify_compiled, ClaimResult, Report, Status, TuneOutcome, TunedGains, VerifyOptions,
 };
+
+/// `--write`'s edit for tuned kinematic gains.
+fn edit(g: &TunedGains) -> GainEdit {
+    GainEdit { k1: Some(g.k1), k2: Some(g.k2), eps_omega: Some(g.eps_omega), k1_diag: None }
+}
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -131,7 +137,7 @@ fn tune_with_realistic_limits_keeps_the_commanded_inputs_inside() {
     assert_eq!(claim(&r, "cert.gains").status, Status::Inconclusive);
     let TuneOutcome::Found(g) = tune(&compiled).unwrap() else { panic!() };
     assert!(g.alpha > 0.0);
-    let tuned = write_gains(&compiled, &text, &g).unwrap();
+    let tuned = write_gains(&compiled, &text, &edit(&g)).unwrap();
     let c2 = formation_dsl::compile("t.formation", &tuned).unwrap();
     assert_eq!(c2.formation.robots[0].gains.k1, g.k1);
     let r = only(&tuned, &["cert.gains"]);
@@ -157,7 +163,7 @@ fn tune_on_fig4_finds_a_far_larger_rate_that_converges() {
     let TuneOutcome::Found(g) = tune(&compiled).unwrap() else { panic!() };
     assert!(g.alpha > 20.0 * 0.00089, "{g:?}");
     assert!(g.alpha_file.unwrap() < 0.00089 * 1.01, "{g:?}");
-    let tuned = write_gains(&compiled, &text, &g).unwrap();
+    let tuned = write_gains(&compiled, &text, &edit(&g)).unwrap();
     // Only the gain values changed.
     assert_eq!(tuned.lines().count(), text.lines().count());
     let changed: Vec<_> = text.lines().zip(tuned.lines()).filter(|(a, b)| a != b).collect();

@@ -7,9 +7,8 @@
 use std::path::PathBuf;
 
 use formation_core::plant::{simulate_plant, PlantOptions};
-use formation_verify::{
-    tune, verify_compiled, write_k1, ClaimResult, Report, Status, TuneOutcome, VerifyOptions,
-};
+use formation_dsl::edit::{write_gains, GainEdit};
+use formation_verify::{tune, verify_compiled, ClaimResult, Report, Status, TuneOutcome, VerifyOptions};
 
 fn read(rel: &str) -> String {
     std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..").join(rel)).unwrap()
@@ -63,7 +62,9 @@ fn tune_k1_keeps_the_commanded_torques_inside_tau_max() {
     // k1, k2, ε_ω by U on the kinematic part: a far larger local rate than the file's.
     let t = k.tuned.as_ref().expect("kinematic gains tuned");
     assert!(t.alpha > 5.0 * t.alpha_file.unwrap(), "{t:?}");
-    let written = write_k1(&compiled, &source, &k).unwrap();
+    let edit =
+        GainEdit { k1: Some(t.k1), k2: Some(t.k2), eps_omega: Some(t.eps_omega), k1_diag: Some(k.k1_diag) };
+    let written = write_gains(&compiled, &source, &edit).unwrap();
     let want = source
         .replace("k1 = 0.5; k2 = 1;", &format!("k1 = {}; k2 = {};", t.k1, t.k2))
         .replace("K1 = diag(2, 2)", &format!("K1 = diag({}, {})", k.k1_diag[0], k.k1_diag[1]))

@@ -5,10 +5,11 @@ use std::sync::Arc;
 use formation_core::dynamic_loop::RobotDynamics;
 use formation_core::{ActuatorLimits, Formation, KinematicGains, Robot, SyncLaw, Weights};
 
+use crate::code::Code;
 use crate::compiled::{Compiled, GainSpans, RobotSpans, SourceInfo, SymbolicPath, SymbolicScalar};
 use crate::errors::{Diagnostic, Source};
 use crate::omega0::Omega0Bounds;
-use crate::program::{Code, CompiledPath, CompiledScalar, PathNodes, Program};
+use crate::program::{CompiledPath, CompiledScalar, PathNodes, Program};
 
 use super::blocks::SyncDraft;
 use super::items::Items;

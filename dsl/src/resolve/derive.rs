@@ -1,12 +1,12 @@
 //! After the checks: the symbolic derivatives of the robot paths and of ω₀, the proof
 //! of `ω₀ > 0` on `[0, t_end]`, and the gain condition (21).
 
+use crate::code::Code;
 use crate::compiled::{SymbolicPath, OMEGA0_ORDER, PATH_ORDER};
 use crate::errors::{Diagnostic, ErrorKind, Source};
 use crate::graph::{NodeId, Var};
 use crate::omega0::{Omega0Bounds, Positivity};
 use crate::print::number;
-use crate::program::Code;
 
 use super::blocks::SyncDraft;
 use super::robots::RobotDraft;

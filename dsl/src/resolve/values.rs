@@ -6,10 +6,10 @@ use std::collections::HashMap;
 use formation_core::resolution::within_magnitude;
 
 use crate::ast::{Entry, EntryKind, Expr, ExprKind, Span};
+use crate::code::Code;
 use crate::errors::ErrorKind;
 use crate::graph::{NodeId, Var};
 use crate::print::number;
-use crate::program::Code;
 
 use super::names::{closest, Scope};
 use super::{limits, Resolver};

@@ -46,12 +46,6 @@ pub enum TuneError {
         /// The last failure.
         what: String,
     },
-    /// The file's gains could not be located in its text for `--write`.
-    #[error("cannot write the gains: {what}")]
-    Write {
-        /// What was not found.
-        what: String,
-    },
 }
 
 impl TuneError {
@@ -59,7 +53,7 @@ impl TuneError {
     pub fn exit_status(&self) -> u8 {
         match self {
             TuneError::Verify(e) => e.exit_status(),
-            TuneError::Write { .. } | TuneError::Uncertified { .. } => 2,
+            TuneError::Uncertified { .. } => 2,
             TuneError::NoCertificate { .. } => 3,
         }
     }
@@ -580,127 +574,6 @@ fn tune_dynamic(cx: &Context<'_>, common: &Common) -> Result<TuneOutcome, TuneEr
     }))
 }
 
-/// The byte range `(open, close)` of the first `{ ... }` block at or after `from`.
-fn block_at(source: &str, from: usize) -> Option<(usize, usize)> {
-    let open = source.get(from..)?.find('{')? + from;
-    let mut depth = 0usize;
-    for (i, ch) in source[open..].char_indices() {
-        match ch {
-            '{' => depth += 1,
-            '}' => {
-                depth -= 1;
-                if depth == 0 {
-                    return Some((open, open + i));
-                }
-            }
-            _ => {}
-        }
-    }
-    None
-}
-
-/// A copy of `source` with only the gain values replaced: `K1 = diag(..)` in the
-/// `controller` block and in every robot block that sets its own, and k1, k2, ε_ω
-/// when `tune` chose them.
-pub fn write_k1(compiled: &Compiled, source: &str, g: &TunedK1) -> Result<String, TuneError> {
-    let info = &compiled.source;
-    let err = |what: &str| TuneError::Write { what: what.into() };
-    let value = format!("diag({}, {})", fmt(g.k1_diag[0]), fmt(g.k1_diag[1]));
-    let mut edits = match &g.tuned {
-        Some(t) => gain_edits(compiled, source, t)?,
-        None => Vec::new(),
-    };
-    // Without tau_max the file's K1 is kept: leave every `K1 = ` as it is.
-    if g.robots.iter().all(|r| r.1.is_none()) {
-        return Ok(apply(source, edits));
-    }
-    let ctrl = info.controller.ok_or_else(|| err("no controller block"))?;
-    let (open, close) = block_at(source, ctrl.start).ok_or_else(|| err("unbalanced controller block"))?;
-    let (s, e) =
-        find_value(&source[open..close], "K1").ok_or_else(|| err("no `K1 = ` in the controller block"))?;
-    edits.push((open + s, open + e, value.clone()));
-    for r in &info.robots {
-        if let Some((open, close)) = block_at(source, r.name.end) {
-            if let Some((s, e)) = find_value(&source[open..close], "K1") {
-                edits.push((open + s, open + e, value.clone()));
-            }
-        }
-    }
-    Ok(apply(source, edits))
-}
-
-/// A copy of `source` with only the gain values replaced: `k1`, `k2` inside the
-/// `controller` block and `eps_omega` at its span.
-pub fn write_gains(compiled: &Compiled, source: &str, g: &TunedGains) -> Result<String, TuneError> {
-    Ok(apply(source, gain_edits(compiled, source, g)?))
-}
-
-/// Applies `(start, end, replacement)` edits from the back, so earlier spans stay valid.
-fn apply(source: &str, mut edits: Vec<(usize, usize, String)>) -> String {
-    edits.sort_by_key(|e| std::cmp::Reverse(e.0));
-    let mut out = source.to_string();
-    for (s, e, r) in edits {
-        out.replace_range(s..e, &r);
-    }
-    out
-}
-
-/// The edits of [`write_gains`].
-fn gain_edits(
-    compiled: &Compiled,
-    source: &str,
-    g: &TunedGains,
-) -> Result<Vec<(usize, usize, String)>, TuneError> {
-    let info = &compiled.source;
-    let err = |what: &str| TuneError::Write { what: what.into() };
-    let ctrl = info.controller.ok_or_else(|| err("no controller block"))?;
-    let (open, close) = block_at(source, ctrl.start).ok_or_else(|| err("unbalanced controller block"))?;
-    // (start, end, replacement), applied from the back so earlier spans stay valid.
-    let mut edits = vec![(info.eps_omega.start, info.eps_omega.end, fmt(g.eps_omega))];
-    for (name, value) in [("k1", g.k1), ("k2", g.k2)] {
-        let (s, e) = find_value(&source[open..close], name)
-            .ok_or_else(|| err(&format!("no `{name} = ` in the controller block")))?;
-        edits.push((open + s, open + e, fmt(value)));
-    }
-    Ok(edits)
-}
-
-/// The byte range of the value of `name = value` in `block` (a whole-word, case-sensitive
-/// name outside comments, the value up to `;`, `}` or the end of the line).
-fn find_value(block: &str, name: &str) -> Option<(usize, usize)> {
-    let bytes = block.as_bytes();
-    let mut i = 0;
-    while i < block.len() {
-        if block[i..].starts_with("//") {
-            i += block[i..].find('\n').unwrap_or(block.len() - i);
-            continue;
-        }
-        let word = |c: u8| c.is_ascii_alphanumeric() || c == b'_';
-        if block[i..].starts_with(name)
-            && (i == 0 || !word(bytes[i - 1]))
-            && !bytes.get(i + name.len()).is_some_and(|&c| word(c))
-        {
-            let rest = &block[i + name.len()..];
-            let trimmed = rest.trim_start();
-            if let Some(after) = trimmed.strip_prefix('=') {
-                let vstart = i + name.len() + (rest.len() - trimmed.len()) + 1;
-                let lead = after.len() - after.trim_start().len();
-                let vstart = vstart + lead;
-                let tail = &block[vstart..];
-                let end = tail.find([';', '}', '\n']).unwrap_or(tail.len());
-                let value = tail[..end].trim_end();
-                if value.contains("//") {
-                    let v = &tail[..tail.find("//").unwrap_or(end)];
-                    return Some((vstart, vstart + v.trim_end().len()));
-                }
-                return Some((vstart, vstart + value.len()));
-            }
-        }
-        i += block[i..].chars().next().map_or(1, char::len_utf8);
-    }
-    None
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -710,15 +583,5 @@ mod tests {
         assert_eq!(round_down(2.345678, 0.01), 2.345);
         assert_eq!(round_down(0.0123456, 0.01), 0.01234);
         assert_eq!(round_down(0.0100001, 0.0100001), 0.0100001);
-    }
-
-    #[test]
-    fn finds_whole_word_values_only() {
-        let b = "{ K1 = diag(1, 2); k1 = 150; k2 = 70 // note k1 = 3\n gamma = 1 }";
-        let (s, e) = find_value(b, "k1").unwrap();
-        assert_eq!(&b[s..e], "150");
-        let (s, e) = find_value(b, "k2").unwrap();
-        assert_eq!(&b[s..e], "70");
-        assert!(find_value("{ kk1 = 2 }", "k1").is_none());
     }
 }
