@@ -7,7 +7,7 @@
 //! subexpressions are computed once.
 //!
 //! The f64 hot path ([`Code::with_f64`], [`crate::CompiledPath`]) runs a second lowering of
-//! the same list, [`Fast`]: constants become immediates (no register loads), the
+//! the same list, `Fast`: constants become immediates (no register loads), the
 //! register file is a fixed-size array indexed by masked indices (no bounds checks),
 //! and a product used once is fused into the sum that consumes it. Every fast
 //! instruction rounds exactly like the generic ones it replaces, so both give the

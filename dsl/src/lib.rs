@@ -1,6 +1,6 @@
 //! # formation-dsl
 //!
-//! The `.formation` language of `docs/language.md`: [`compile`] turns a file into
+//! The `.formation` language of `docs/language.md`: [`compile()`] turns a file into
 //! a [`formation_core::Formation`] whose robot paths are compiled expression
 //! programs with symbolic derivatives.
 //!
@@ -10,11 +10,11 @@
 //! symbolic d/ds), [`code`] (flat instruction lists evaluated in one pass over any
 //! [`Scalar`]), [`program`] (a file's graph with the codes of its paths and ω₀, as
 //! [`CompiledPath`] and [`CompiledScalar`]), [`interval_eval`] (the same lists over
-//! outward-rounded intervals, constants entering as enclosures), [`print`] (readable
+//! outward-rounded intervals, constants entering as enclosures), [`print`](mod@print) (readable
 //! infix) and [`errors`] (one diagnostic type for syntax and semantic errors,
 //! rendered by miette). [`compiled`] holds what a compiled file is ([`Compiled`] and
 //! its plain-data settings), built by `resolve` and returned by [`compile()`] (module
-//! [`compile`]), so neither of those two uses the other. [`edit`] writes gains back
+//! [`compile`](mod@compile)), so neither of those two uses the other. [`edit`] writes gains back
 //! into the source at the recorded spans, comments and layout kept.
 //!
 //! Defaults where the file says nothing (docs/language.md): `gamma = 1`, `kappa1 = kappa2 =

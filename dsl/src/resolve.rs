@@ -7,7 +7,7 @@
 //! settings, per-robot gains), `blocks` (`sync`, `limits`, `simulate`, `verify`,
 //! `tune`), `dynamic` (`controller dynamic`), `limits` (the resolution limits of the
 //! settings), `derive` (symbolic derivatives, `ω₀ > 0`, (21)) and `assemble` (the
-//! [`Compiled`] value). [`Resolver::file`] runs them in order.
+//! [`Compiled`] value), run in that order.
 
 use std::collections::HashMap;
 
