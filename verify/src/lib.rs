@@ -85,7 +85,7 @@ use std::time::Instant;
 
 use formation_core::Scenario;
 
-pub use certificates::tune::{tune, write_gains, write_k1, TuneError, TuneOutcome, TunedGains, TunedK1};
+pub use certificates::tune::{tune, TuneError, TuneOutcome, TunedGains, TunedK1};
 /// The projection claims (a)–(d) (was a module of its own; now [`claims::projection`]).
 pub use claims::projection as projection_claims;
 pub use claims::{claim_ids, premises, premises_of, ClaimId, ClaimInfo, UnknownClaimId, CLAIMS};
