@@ -11,9 +11,12 @@
 //! - [`controller`]: the kinematic law (12), (18);
 //! - [`sync`]: the synchronisation law (20), (22);
 //! - [`closed_loop`]: the formation's vector field, V (14) and the right-hand side of (19);
-//! - [`integrator`], [`simulate`]: adaptive integration with dense output;
-//! - [`implicit`], [`stiffness`]: the stiffly stable Radau IIA method and the
-//!   formation's O(N) structured Newton solves, chosen by `method = auto | implicit`;
+//! - [`integrator`], [`simulate`]: adaptive integration with dense output —
+//!   Dormand–Prince, the stiffly stable Radau IIA method (chosen by
+//!   `method = auto | implicit`) and its Newton solvers;
+//! - [`closed_loop_jacobian`]: the kinematic loop's Jacobian in the
+//!   block-diagonal-plus-rank-two form behind its O(N) Newton solves;
+//! - [`cancel`]: cancelling and watching a run ([`cancel::RunControl`]);
 //! - [`dynamics`], [`projection`], [`dynamic_loop`]: the dynamic model (29), the
 //!   projection operator (section 5) and the adaptive torque controller (30)–(35);
 //! - [`resolution`]: the scales double precision resolves, and the work caps;
@@ -24,17 +27,20 @@
 //!   variable by branch and bound on interval enclosures (section 9).
 #![warn(missing_docs)]
 
+mod body_offset;
 pub mod bounds;
+pub mod cancel;
 pub mod closed_loop;
+pub mod closed_loop_jacobian;
 pub mod controller;
 pub mod dynamic_loop;
 pub mod dynamics;
 pub mod errors;
 pub mod formation;
-pub mod implicit;
 pub mod integrator;
 pub mod interval;
 pub mod jet;
+mod order;
 pub mod path;
 pub mod plant;
 pub mod projection;
@@ -43,10 +49,10 @@ pub mod random;
 pub mod resolution;
 pub mod simulate;
 pub mod smoothness;
-pub mod stiffness;
 pub mod sync;
 pub mod tracking;
 
+pub use cancel::{Cancel, Cancelled, RunControl};
 pub use errors::{CoreError, NumericalFailure};
 pub use formation::{
     ActuatorLimits, Formation, KinematicGains, Method, Pose, Robot, SimulationSettings, SyncLaw, Weights,

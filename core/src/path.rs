@@ -12,9 +12,8 @@ use nalgebra::Vector2;
 
 use crate::jet::Jet;
 
-/// The highest derivative order any path in the toolkit is asked for:
-/// the dynamic controller needs ξ''' and a body-frame offset one more of ξ₀.
-pub const MAX_ORDER: usize = 4;
+pub use crate::body_offset::body_offset_into;
+pub use crate::order::MAX_ORDER;
 
 /// A planar path `ξ(s) = (x(s), y(s))` with analytic derivatives.
 pub trait Path: Send + Sync + Debug {

@@ -9,6 +9,7 @@
 use nalgebra::{Vector2, Vector6};
 use serde::Serialize;
 
+use crate::cancel::RunControl;
 use crate::closed_loop::{ClosedLoop, ROBOT_STATES};
 use crate::dynamic_loop::{DynamicLoop, RobotDynamics, DYNAMIC_ROBOT_STATES};
 use crate::errors::{CoreError, NumericalFailure};
@@ -371,6 +372,19 @@ pub fn simulate_plant(
     dynamics: Option<&[RobotDynamics]>,
     settings: &SimulationSettings,
     options: &PlantOptions,
+    sink: impl FnMut(&Sample) -> std::io::Result<()>,
+) -> Result<PlantStats, SimulationError> {
+    simulate_plant_with(formation, dynamics, settings, options, RunControl::default(), sink)
+}
+
+/// [`simulate_plant`] under `control`, as [`crate::simulate::simulate_loop_with`]:
+/// cancellable before every integration step, progress after every accepted one.
+pub fn simulate_plant_with(
+    formation: &Formation,
+    dynamics: Option<&[RobotDynamics]>,
+    settings: &SimulationSettings,
+    options: &PlantOptions,
+    mut control: RunControl<'_>,
     mut sink: impl FnMut(&Sample) -> std::io::Result<()>,
 ) -> Result<PlantStats, SimulationError> {
     validate_settings(settings)?;
@@ -395,13 +409,14 @@ pub fn simulate_plant(
             let mut commanded = vec![Inputs::default(); n];
             let mut work = Dopri5::new(y0.len());
             let grid = output_grid(settings.t_end, settings.output_step);
-            let (_, st) = work.integrate(
+            let (_, st) = work.integrate_monitored(
                 &mut sys,
                 0.0,
                 &y0,
                 settings.t_end,
                 &tol,
                 grid,
+                &mut control,
                 |sys: &mut Saturated<'_>, t, y| -> Result<(), SimulationError> {
                     sys.law.control(t, y, &mut commanded)?;
                     sys.law.sample(t, y, &mut sample)?;
@@ -469,13 +484,14 @@ pub fn simulate_plant(
                 let mut idx = 0;
                 let mut sys = Held { law: &law, limits: lim, inputs: &held, s0_dot };
                 let mut pending_samples: Vec<(f64, Vec<f64>)> = Vec::new();
-                let (y_end, st) = work.integrate(
+                let (y_end, st) = work.integrate_monitored(
                     &mut sys,
                     t_k,
                     &y,
                     t_next,
                     &tol,
                     times.iter().map(|p| p.0).collect::<Vec<_>>(),
+                    &mut control,
                     |_: &mut Held<'_, '_>, t, yy| -> Result<(), SimulationError> {
                         let (_, tag) = times[idx];
                         idx += 1;

@@ -3,14 +3,16 @@
 
 use serde::Serialize;
 
+use crate::cancel::{Cancelled, RunControl};
 use crate::closed_loop::{pose, s0_param, s_param, ClosedLoop};
 use crate::dynamic_loop::{dynamic_pose, DynamicLoop, DYNAMIC_ROBOT_STATES};
 use crate::errors::{CoreError, NumericalFailure};
 use crate::formation::{Formation, Method, SimulationSettings};
-use crate::implicit::{ImplicitStats, NewtonSolver, Radau5};
-use crate::integrator::{Dopri5, OdeSystem, StepStats, StiffnessProbe, StiffnessWatch, Tolerances};
+use crate::integrator::{
+    BlockRankTwoNewton, Dopri5, ImplicitStats, NewtonSolver, OdeSystem, Radau5, StepStats, StiffnessProbe,
+    StiffnessWatch, Tolerances,
+};
 use crate::resolution::{MAX_OUTPUT_SAMPLES, MIN_RELATIVE_TOLERANCE};
-use crate::stiffness::FormationNewton;
 
 /// One robot at one output time.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -134,7 +136,7 @@ impl SimulatedLoop for ClosedLoop<'_> {
         ClosedLoop::initial_state(self)
     }
     fn newton_solver(&self) -> Option<Box<dyn NewtonSolver<Self>>> {
-        Some(Box::new(FormationNewton::new(self.robots().len())))
+        Some(Box::new(BlockRankTwoNewton::new(self.robots().len())))
     }
     fn sample(&mut self, t: f64, y: &[f64], out: &mut Sample) -> Result<(), NumericalFailure> {
         self.evaluate(t, y)?;
@@ -356,13 +358,36 @@ pub fn simulate(
     settings: &SimulationSettings,
     sink: impl FnMut(&Sample) -> std::io::Result<()>,
 ) -> Result<RunStats, SimulationError> {
-    simulate_loop(ClosedLoop::new(formation), settings, sink)
+    simulate_with(formation, settings, RunControl::default(), sink)
+}
+
+/// [`simulate`] under `control`: cancellable, with progress.
+pub fn simulate_with(
+    formation: &Formation,
+    settings: &SimulationSettings,
+    control: RunControl<'_>,
+    sink: impl FnMut(&Sample) -> std::io::Result<()>,
+) -> Result<RunStats, SimulationError> {
+    simulate_loop_with(ClosedLoop::new(formation), settings, control, sink)
 }
 
 /// Runs any closed loop (kinematic or dynamic) like [`simulate`].
 pub fn simulate_loop<L: SimulatedLoop>(
+    lp: L,
+    settings: &SimulationSettings,
+    sink: impl FnMut(&Sample) -> std::io::Result<()>,
+) -> Result<RunStats, SimulationError> {
+    simulate_loop_with(lp, settings, RunControl::default(), sink)
+}
+
+/// [`simulate_loop`] under `control`: the integrators check its cancel flag before
+/// every step (the run then stops with [`SimulationError::Cancelled`]) and report
+/// the time of every accepted step to its progress callback. With the default
+/// control the run is [`simulate_loop`]'s, bit for bit.
+pub fn simulate_loop_with<L: SimulatedLoop>(
     mut lp: L,
     settings: &SimulationSettings,
+    mut control: RunControl<'_>,
     mut sink: impl FnMut(&Sample) -> std::io::Result<()>,
 ) -> Result<RunStats, SimulationError> {
     validate_settings(settings)?;
@@ -408,8 +433,17 @@ pub fn simulate_loop<L: SimulatedLoop>(
         let mut work = Dopri5::new(y.len());
         let watch = (method == Method::Auto)
             .then_some(StiffnessWatch { steps: STIFFNESS_PROBE_STEPS, stop_after: false });
-        let run =
-            work.integrate_watching(&mut lp, t0, &y, settings.t_end, &tol, &mut grid, watch, &mut on_output)?;
+        let run = work.integrate_watching(
+            &mut lp,
+            t0,
+            &y,
+            settings.t_end,
+            &tol,
+            &mut grid,
+            watch,
+            &mut control,
+            &mut on_output,
+        )?;
         steps = run.stats;
         probe = run.probe;
         method = Method::Explicit;
@@ -424,8 +458,17 @@ pub fn simulate_loop<L: SimulatedLoop>(
         let nw = newton.as_deref_mut().ok_or(CoreError::Unsupported { what: NO_NEWTON_SOLVER })?;
         let mut work = Radau5::new(y.len());
         work.set_initial_step(handover.map(|(_, h)| h));
-        let (_, radau, newton_stats) =
-            work.integrate(&mut lp, nw, t0, &y, settings.t_end, &tol, &mut grid, &mut on_output)?;
+        let (_, radau, newton_stats) = work.integrate_monitored(
+            &mut lp,
+            nw,
+            t0,
+            &y,
+            settings.t_end,
+            &tol,
+            &mut grid,
+            &mut control,
+            &mut on_output,
+        )?;
         steps.accepted += radau.accepted;
         steps.rejected += radau.rejected;
         steps.rhs_evaluations += radau.rhs_evaluations;
@@ -455,6 +498,19 @@ pub enum SimulationError {
     /// The sample sink failed to write.
     #[error("writing the trajectory failed: {0}")]
     Io(#[from] std::io::Error),
+    /// The run's [`crate::cancel::Cancel`] flag was set: stopped on request, not a
+    /// numerical failure.
+    #[error("the simulation was cancelled at t = {t}")]
+    Cancelled {
+        /// The time reached.
+        t: f64,
+    },
+}
+
+impl From<Cancelled> for SimulationError {
+    fn from(c: Cancelled) -> Self {
+        SimulationError::Cancelled { t: c.t }
+    }
 }
 
 /// Runs [`simulate`] and keeps every sample.

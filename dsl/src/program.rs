@@ -915,7 +915,7 @@ enum Hot {
     /// identity of f64, where there is none).
     Direct { code: usize, offset: [f64; 2] },
     /// `ξ₀ + R(θ₀) l` by Taylor jets on the centre's derivatives
-    /// ([`formation_core::jet::body_offset_into`]): far fewer operations than the
+    /// ([`formation_core::path::body_offset_into`]): far fewer operations than the
     /// symbolic derivatives of the quotient. `centre` has one order more than the path.
     Body { centre: usize, offset: BodyOffset },
 }
@@ -1184,7 +1184,7 @@ impl formation_core::Path for CompiledPath {
                     Err([x, y]) => l[0] = nalgebra::Vector2::new(*x, *y),
                     Ok(code) => code.0.eval_pairs(s, &mut l[..n]),
                 }
-                formation_core::jet::body_offset_into(&c[..n + 1], &l[..n], out);
+                formation_core::path::body_offset_into(&c[..n + 1], &l[..n], out);
             }
         }
     }

@@ -168,6 +168,11 @@ pub fn run(req: &Request<'_>) -> u8 {
             diagnostics::error(format!("writing the trajectory failed: {e}"));
             return exit::INPUT;
         }
+        // No cancel handle is installed yet: unreachable until the binary has one.
+        Err(e @ SimulationError::Cancelled { .. }) => {
+            diagnostics::error(e);
+            return exit::INPUT;
+        }
     };
     if let Err(e) = dest.commit() {
         if super::is_closed_pipe(&e) {

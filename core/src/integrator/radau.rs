@@ -1,7 +1,8 @@
 //! An implicit, stiffly accurate integrator: the three-stage Radau IIA method of
 //! order 5 with its embedded error estimate and cubic dense output, as in Hairer and
 //! Wanner's code RADAU5 (*Solving ODEs II*, IV.8, "Implementation of Implicit
-//! Runge–Kutta Methods"), for problems `y' = f(t, y)` (mass matrix I).
+//! Runge–Kutta Methods"), for problems `y' = f(t, y)` (mass matrix I). The
+//! coefficients are [`RADAU_IIA`]'s.
 //!
 //! Why Radau IIA and not a BDF: the closed loop at the paper's k1 = 150 has fast,
 //! strongly damped modes (eigenvalues near −150 and −70) next to a slow motion along
@@ -15,36 +16,21 @@
 //! The linear algebra is supplied by a [`NewtonSolver`]: the simplified Newton
 //! iteration on the transformed stage system needs one real system `(γ/h I − J) x = b`
 //! and one complex system `((α + iβ)/h I − J) x = b` per iteration (IV.8, (8.15)).
-//! The formation's solver ([`crate::stiffness::FormationNewton`]) exploits the
-//! block-diagonal-plus-rank-two structure of J; [`DenseNewton`] is a dense reference
-//! for small systems and tests.
+//! The formation's solver ([`super::BlockRankTwoNewton`]) exploits the
+//! block-diagonal-plus-rank-two structure of its J; [`super::DenseNewton`] is a dense
+//! reference for small systems and tests.
 
-// Index loops mirror the published algorithms (radau5.f, LU by rows) entry by entry.
+// Index loops mirror the published algorithms (radau5.f) entry by entry.
 #![allow(clippy::needless_range_loop)]
 
-use nalgebra::{Complex, DMatrix, DVector};
 use serde::Serialize;
 
+use super::newton::NewtonSolver;
+use super::tableau::RADAU_IIA;
+use super::{
+    check_step, deliver_initial, deliver_step, OdeSystem, StepMonitor, StepStats, Tolerances, Unmonitored,
+};
 use crate::errors::NumericalFailure;
-use crate::integrator::{OdeSystem, StepStats, Tolerances};
-
-/// The linear algebra of the simplified Newton iteration: a Jacobian `J ≈ ∂f/∂y` at
-/// the start of a step and the factorisations of the two shifted matrices.
-pub trait NewtonSolver<S: ?Sized> {
-    /// Forms J at `(t, y)`, where `fy = f(t, y)`; returns the right-hand-side
-    /// evaluations it spent.
-    fn jacobian(&mut self, sys: &mut S, t: f64, y: &[f64], fy: &[f64]) -> Result<u64, NumericalFailure>;
-    /// Factorises `γ I − J`; `false` if it is singular.
-    fn factor_real(&mut self, gamma: f64) -> bool;
-    /// Factorises `(α + iβ) I − J`; `false` if it is singular.
-    fn factor_complex(&mut self, alpha: f64, beta: f64) -> bool;
-    /// Solves `(γ I − J) x = b` in place.
-    fn solve_real(&mut self, b: &mut [f64]);
-    /// Solves `((α + iβ) I − J) (x_re + i x_im) = b_re + i b_im` in place.
-    fn solve_complex(&mut self, re: &mut [f64], im: &mut [f64]);
-    /// An estimate of the spectral radius of the last Jacobian (for `method = auto`).
-    fn spectral_radius(&self) -> f64;
-}
 
 /// Counters of an implicit integration.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
@@ -55,153 +41,6 @@ pub struct ImplicitStats {
     pub factorisations: u64,
     /// Simplified Newton iterations (each solves one real and one complex system).
     pub newton_iterations: u64,
-}
-
-/// Radau IIA (order 5) nodes: `c₁,₂ = (4 ∓ √6)/10`, `c₃ = 1` (IV.5, Table 5.6).
-fn nodes() -> [f64; 3] {
-    let sq6 = 6f64.sqrt();
-    [(4.0 - sq6) / 10.0, (4.0 + sq6) / 10.0, 1.0]
-}
-
-/// The Radau IIA coefficient matrix A (IV.5, Table 5.6).
-pub fn radau_iia_matrix() -> [[f64; 3]; 3] {
-    let sq6 = 6f64.sqrt();
-    [
-        [(88.0 - 7.0 * sq6) / 360.0, (296.0 - 169.0 * sq6) / 1800.0, (-2.0 + 3.0 * sq6) / 225.0],
-        [(296.0 + 169.0 * sq6) / 1800.0, (88.0 + 7.0 * sq6) / 360.0, (-2.0 - 3.0 * sq6) / 225.0],
-        [(16.0 - sq6) / 36.0, (16.0 + sq6) / 36.0, 1.0 / 9.0],
-    ]
-}
-
-/// RADAU5's transformation T (columns: real eigenvector of A⁻¹, then the real and
-/// imaginary parts of a complex one), so that `T⁻¹ A⁻¹ T = [[γ,0,0],[0,α,−β],[0,β,α]]`.
-#[allow(clippy::excessive_precision)] // RADAU5's constants, digits as published
-pub const T: [[f64; 3]; 3] = [
-    [9.123_239_487_089_294_279_2e-2, -0.141_255_295_020_954_208_43, -3.002_919_410_514_742_449_2e-2],
-    [0.241_717_932_707_107_018_96, 0.204_129_352_293_799_931_99, 0.382_942_112_757_261_937_79],
-    [0.966_048_182_615_092_936_19, 1.0, 0.0],
-];
-
-/// T⁻¹ (RADAU5's TI).
-#[allow(clippy::excessive_precision)] // RADAU5's constants, digits as published
-pub const T_INV: [[f64; 3]; 3] = [
-    [4.325_579_890_063_155_351, 0.339_199_251_815_809_869_54, 0.541_770_539_935_874_871_19],
-    [-4.178_718_591_551_904_727_3, -0.327_682_820_761_062_387_08, 0.476_623_554_500_550_451_96],
-    [-0.502_872_634_945_786_875_95, 2.571_926_949_855_605_429_2, -0.596_039_204_828_224_924_97],
-];
-
-/// The eigenvalues of A⁻¹: `γ` (real) and `α ± iβ` (RADAU5's U1, ALPH, BETA after
-/// inversion), from the closed forms of the eigenvalues of A.
-pub fn eigenvalues_of_a_inverse() -> (f64, f64, f64) {
-    let c81 = 81f64.cbrt();
-    let c9 = 9f64.cbrt();
-    let u1 = (6.0 + c81 - c9) / 30.0;
-    let alph = (12.0 - c81 + c9) / 60.0;
-    let beta = (c81 + c9) * 3f64.sqrt() / 60.0;
-    let cno = alph * alph + beta * beta;
-    (1.0 / u1, alph / cno, beta / cno)
-}
-
-/// The dense reference solver: J by forward differences (n evaluations), LU
-/// factorisations of the full matrices (nalgebra). O(n³) per factorisation and it
-/// allocates: for small systems and for testing the structured solvers.
-#[derive(Clone, Debug)]
-pub struct DenseNewton {
-    jac: DMatrix<f64>,
-    real: Option<nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>>,
-    complex: Option<nalgebra::LU<Complex<f64>, nalgebra::Dyn, nalgebra::Dyn>>,
-    y_pert: Vec<f64>,
-    f_pert: Vec<f64>,
-}
-
-impl DenseNewton {
-    /// A solver for systems of dimension `n`.
-    pub fn new(n: usize) -> Self {
-        DenseNewton {
-            jac: DMatrix::zeros(n, n),
-            real: None,
-            complex: None,
-            y_pert: vec![0.0; n],
-            f_pert: vec![0.0; n],
-        }
-    }
-
-    /// The last Jacobian.
-    pub fn matrix(&self) -> &DMatrix<f64> {
-        &self.jac
-    }
-
-    /// Sets the Jacobian directly (for systems with a known one).
-    pub fn set_matrix(&mut self, jac: DMatrix<f64>) {
-        self.jac = jac;
-    }
-}
-
-/// The forward-difference increment of RADAU5: `√(u · max(1e-5, |y|))`.
-#[inline]
-pub(crate) fn fd_increment(y: f64) -> f64 {
-    (f64::EPSILON * y.abs().max(1e-5)).sqrt()
-}
-
-impl<S: OdeSystem + ?Sized> NewtonSolver<S> for DenseNewton {
-    fn jacobian(&mut self, sys: &mut S, t: f64, y: &[f64], fy: &[f64]) -> Result<u64, NumericalFailure> {
-        let n = y.len();
-        self.y_pert.copy_from_slice(y);
-        for j in 0..n {
-            let d = fd_increment(y[j]);
-            self.y_pert[j] = y[j] + d;
-            sys.rhs(t, &self.y_pert, &mut self.f_pert)?;
-            self.y_pert[j] = y[j];
-            for i in 0..n {
-                self.jac[(i, j)] = (self.f_pert[i] - fy[i]) / d;
-            }
-        }
-        Ok(n as u64)
-    }
-
-    fn factor_real(&mut self, gamma: f64) -> bool {
-        let n = self.jac.nrows();
-        let m = DMatrix::identity(n, n) * gamma - &self.jac;
-        let lu = m.lu();
-        let ok = lu.is_invertible();
-        self.real = Some(lu);
-        ok
-    }
-
-    fn factor_complex(&mut self, alpha: f64, beta: f64) -> bool {
-        let n = self.jac.nrows();
-        let shift = Complex::new(alpha, beta);
-        let m = DMatrix::from_fn(n, n, |i, j| {
-            let d = if i == j { shift } else { Complex::new(0.0, 0.0) };
-            d - Complex::new(self.jac[(i, j)], 0.0)
-        });
-        let lu = m.lu();
-        let ok = lu.is_invertible();
-        self.complex = Some(lu);
-        ok
-    }
-
-    fn solve_real(&mut self, b: &mut [f64]) {
-        let lu = self.real.as_ref().expect("factor_real before solve_real");
-        let mut v = DVector::from_column_slice(b);
-        lu.solve_mut(&mut v);
-        b.copy_from_slice(v.as_slice());
-    }
-
-    fn solve_complex(&mut self, re: &mut [f64], im: &mut [f64]) {
-        let lu = self.complex.as_ref().expect("factor_complex before solve_complex");
-        let mut v = DVector::from_fn(re.len(), |i, _| Complex::new(re[i], im[i]));
-        lu.solve_mut(&mut v);
-        for (i, z) in v.iter().enumerate() {
-            re[i] = z.re;
-            im[i] = z.im;
-        }
-    }
-
-    fn spectral_radius(&self) -> f64 {
-        // The ∞-norm bounds every eigenvalue's modulus.
-        self.jac.row_iter().map(|r| r.iter().map(|x| x.abs()).sum::<f64>()).fold(0.0, f64::max)
-    }
 }
 
 // Step-size and Newton constants of RADAU5 (its defaults: NIT = 7, SAFE = 0.9,
@@ -277,7 +116,7 @@ impl Radau5 {
         }
     }
 
-    /// Integrates from `(t0, y0)` to `t_end` like [`crate::integrator::Dopri5::integrate`]:
+    /// Integrates from `(t0, y0)` to `t_end` like [`super::Dopri5::integrate`]:
     /// `on_output` at each time of `outputs` with the dense-output state (the
     /// collocation polynomial), the final step's end point at exactly `t_end`.
     /// Returns the final state, the step counters and the Newton counters.
@@ -291,12 +130,37 @@ impl Radau5 {
         t_end: f64,
         tol: &Tolerances,
         outputs: impl IntoIterator<Item = f64>,
+        on_output: impl FnMut(&mut S, f64, &[f64]) -> Result<(), E>,
+    ) -> Result<(Vec<f64>, StepStats, ImplicitStats), E>
+    where
+        S: OdeSystem,
+        N: NewtonSolver<S> + ?Sized,
+        E: From<NumericalFailure>,
+    {
+        self.integrate_monitored(sys, newton, t0, y0, t_end, tol, outputs, &mut Unmonitored, on_output)
+    }
+
+    /// [`Radau5::integrate`] under a [`StepMonitor`] (e.g. a
+    /// [`crate::cancel::RunControl`]): asked before every attempted step whether to
+    /// go on, told the time after every accepted one.
+    #[allow(clippy::too_many_arguments)] // Radau5::integrate plus the monitor
+    pub fn integrate_monitored<S, N, E, M>(
+        &mut self,
+        sys: &mut S,
+        newton: &mut N,
+        t0: f64,
+        y0: &[f64],
+        t_end: f64,
+        tol: &Tolerances,
+        outputs: impl IntoIterator<Item = f64>,
+        monitor: &mut M,
         mut on_output: impl FnMut(&mut S, f64, &[f64]) -> Result<(), E>,
     ) -> Result<(Vec<f64>, StepStats, ImplicitStats), E>
     where
         S: OdeSystem,
         N: NewtonSolver<S> + ?Sized,
         E: From<NumericalFailure>,
+        M: StepMonitor<E> + ?Sized,
     {
         let n = y0.len();
         let mut stats = StepStats::default();
@@ -304,13 +168,7 @@ impl Radau5 {
         let mut outputs = outputs.into_iter().peekable();
         self.y.copy_from_slice(y0);
         let mut t = t0;
-        while let Some(&to) = outputs.peek() {
-            if to > t0 {
-                break;
-            }
-            on_output(sys, to, &self.y)?;
-            outputs.next();
-        }
+        deliver_initial(sys, &mut outputs, t0, &self.y, &mut on_output)?;
         if t_end <= t0 {
             return Ok((self.y.clone(), stats, istats));
         }
@@ -319,11 +177,12 @@ impl Radau5 {
         let rtol = 0.1 * tol.rtol.powf(2.0 / 3.0);
         let atol = rtol * (tol.atol / tol.rtol);
         let fnewt = (10.0 * f64::EPSILON / rtol).max(0.03f64.min(rtol.sqrt()));
-        let [c1, c2, _] = nodes();
+        let nodes = RADAU_IIA.tableau.c;
+        let [c1, c2, _] = nodes;
         let (c1m1, c2m1, c1mc2) = (c1 - 1.0, c2 - 1.0, c1 - c2);
-        let sq6 = 6f64.sqrt();
-        let (dd1, dd2, dd3) = (-(13.0 + 7.0 * sq6) / 3.0, (-13.0 + 7.0 * sq6) / 3.0, -1.0 / 3.0);
-        let (u1, alph, beta) = eigenvalues_of_a_inverse();
+        let [dd1, dd2, dd3] = RADAU_IIA.error;
+        let (u1, alph, beta) = (RADAU_IIA.gamma, RADAU_IIA.alpha, RADAU_IIA.beta);
+        let (t_mat, t_inv) = (&RADAU_IIA.t, &RADAU_IIA.t_inv);
         let span = t_end - t0;
         let h_max = tol.h_max.min(span);
 
@@ -365,6 +224,7 @@ impl Radau5 {
         let mut jac_fresh = false;
         let mut stage_failures = 0u32;
         loop {
+            monitor.before_step(t)?;
             if need_jacobian {
                 stats.rhs_evaluations += newton.jacobian(sys, t, &self.y, &self.f0)?;
                 istats.jacobians += 1;
@@ -372,12 +232,7 @@ impl Radau5 {
                 jac_fresh = true;
                 need_factor = true;
             }
-            if stats.accepted + stats.rejected >= tol.max_steps as u64 {
-                return Err(NumericalFailure::TooManySteps { t, max_steps: tol.max_steps }.into());
-            }
-            if crate::integrator::step_too_small(h, t, t_end - t0) {
-                return Err(NumericalFailure::StepUnderflow { t, h }.into());
-            }
+            check_step(&stats, tol, t, h, t_end - t0)?;
             if need_factor {
                 istats.factorisations += 1;
                 let ok = newton.factor_real(u1 / h) && newton.factor_complex(alph / h, beta / h);
@@ -411,7 +266,7 @@ impl Radau5 {
                     self.z[1][i] = z2;
                     self.z[2][i] = z3;
                     for k in 0..3 {
-                        self.w[k][i] = T_INV[k][0] * z1 + T_INV[k][1] * z2 + T_INV[k][2] * z3;
+                        self.w[k][i] = t_inv[k][0] * z1 + t_inv[k][1] * z2 + t_inv[k][2] * z3;
                     }
                 }
             }
@@ -427,7 +282,7 @@ impl Radau5 {
                     break Some(0.5);
                 }
                 let mut failed = None;
-                for (k, &ck) in nodes().iter().enumerate() {
+                for (k, &ck) in nodes.iter().enumerate() {
                     for i in 0..n {
                         self.stage[i] = self.y[i] + self.z[k][i];
                     }
@@ -451,9 +306,9 @@ impl Radau5 {
                     let [w1, w2, w3] = &self.w;
                     for i in 0..n {
                         let (a1, a2, a3) = (z1[i], z2[i], z3[i]);
-                        let r1 = T_INV[0][0] * a1 + T_INV[0][1] * a2 + T_INV[0][2] * a3;
-                        let r2 = T_INV[1][0] * a1 + T_INV[1][1] * a2 + T_INV[1][2] * a3;
-                        let r3 = T_INV[2][0] * a1 + T_INV[2][1] * a2 + T_INV[2][2] * a3;
+                        let r1 = t_inv[0][0] * a1 + t_inv[0][1] * a2 + t_inv[0][2] * a3;
+                        let r2 = t_inv[1][0] * a1 + t_inv[1][1] * a2 + t_inv[1][2] * a3;
+                        let r3 = t_inv[2][0] * a1 + t_inv[2][1] * a2 + t_inv[2][2] * a3;
                         z1[i] = r1 - fac1 * w1[i];
                         z2[i] = r2 - alphn * w2[i] + betan * w3[i];
                         z3[i] = r3 - alphn * w3[i] - betan * w2[i];
@@ -500,9 +355,9 @@ impl Radau5 {
                     self.w[0][i] = w1;
                     self.w[1][i] = w2;
                     self.w[2][i] = w3;
-                    self.z[0][i] = T[0][0] * w1 + T[0][1] * w2 + T[0][2] * w3;
-                    self.z[1][i] = T[1][0] * w1 + T[1][1] * w2 + T[1][2] * w3;
-                    self.z[2][i] = T[2][0] * w1 + w2;
+                    self.z[0][i] = t_mat[0][0] * w1 + t_mat[0][1] * w2 + t_mat[0][2] * w3;
+                    self.z[1][i] = t_mat[1][0] * w1 + t_mat[1][1] * w2 + t_mat[1][2] * w3;
+                    self.z[2][i] = t_mat[2][0] * w1 + w2;
                 }
                 if faccon * dyno <= fnewt {
                     break None;
@@ -582,19 +437,19 @@ impl Radau5 {
                     self.cont[3][i] = self.cont[2][i] - acont3;
                     self.cont[0][i] = self.y[i];
                 }
-                while let Some(&to) = outputs.peek() {
-                    if to > t_new {
-                        break;
-                    }
-                    if to >= t_end {
-                        on_output(sys, t_end, &self.y)?;
-                    } else {
-                        self.interpolate((to - t_new) / h, c1m1, c2m1);
-                        on_output(sys, to, &self.dense)?;
-                    }
-                    outputs.next();
-                }
+                let Radau5 { y, cont, dense, .. } = self;
+                deliver_step(
+                    sys,
+                    &mut outputs,
+                    t_new,
+                    t_end,
+                    y,
+                    dense,
+                    |to, d| interpolate(cont, (to - t_new) / h, c1m1, c2m1, d),
+                    &mut on_output,
+                )?;
                 t = t_new;
+                monitor.after_accepted(t);
                 jac_fresh = false;
                 self.update_scale(rtol, atol);
                 if last {
@@ -635,192 +490,18 @@ impl Radau5 {
             }
         }
     }
+}
 
-    /// The collocation polynomial at `s = (t − t_new)/h ∈ [−1, 0]` (radau5.f, CONTR5).
-    fn interpolate(&mut self, s: f64, c1m1: f64, c2m1: f64) {
-        let [c0, c1, c2, c3] = &self.cont;
-        for (i, d) in self.dense.iter_mut().enumerate() {
-            *d = c0[i] + s * (c1[i] + (s - c2m1) * (c2[i] + (s - c1m1) * c3[i]));
-        }
+/// The collocation polynomial at `s = (t − t_new)/h ∈ [−1, 0]` (radau5.f, CONTR5),
+/// into `out`.
+fn interpolate(cont: &[Vec<f64>; 4], s: f64, c1m1: f64, c2m1: f64, out: &mut [f64]) {
+    let [c0, c1, c2, c3] = cont;
+    for (i, d) in out.iter_mut().enumerate() {
+        *d = c0[i] + s * (c1[i] + (s - c2m1) * (c2[i] + (s - c1m1) * c3[i]));
     }
 }
 
 fn scaled_rms(e: &[f64], scal: &[f64]) -> f64 {
     let sum: f64 = e.iter().zip(scal).map(|(e, s)| (e / s).powi(2)).sum();
     (sum / e.len() as f64).sqrt()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::integrator::Dopri5;
-    use nalgebra::Matrix3;
-
-    fn m3(a: [[f64; 3]; 3]) -> Matrix3<f64> {
-        Matrix3::from_fn(|i, j| a[i][j])
-    }
-
-    #[test]
-    fn transformation_block_diagonalises_a_inverse() {
-        let a = m3(radau_iia_matrix());
-        let t = m3(T);
-        let ti = m3(T_INV);
-        assert!((t * ti - Matrix3::identity()).abs().max() < 1e-14);
-        let lam = ti * a.try_inverse().unwrap() * t;
-        let (g, al, be) = eigenvalues_of_a_inverse();
-        let expect = Matrix3::new(g, 0.0, 0.0, 0.0, al, -be, 0.0, be, al);
-        assert!((lam - expect).abs().max() < 1e-12, "{lam}");
-        // The nodes are A's row sums (consistency), c₃ = 1 (stiffly accurate).
-        let c = nodes();
-        for i in 0..3 {
-            assert!((a.row(i).sum() - c[i]).abs() < 1e-15);
-        }
-    }
-
-    /// Prothero–Robinson: `y' = λ (y − g(t)) + g'(t)`, `g = sin t`, solution `y = sin t`.
-    struct ProtheroRobinson(f64);
-    impl OdeSystem for ProtheroRobinson {
-        fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> Result<(), NumericalFailure> {
-            dy[0] = self.0 * (y[0] - t.sin()) + t.cos();
-            Ok(())
-        }
-    }
-
-    /// `y' = cos(t) y`, `y = exp(sin t)`.
-    struct Exponential;
-    impl OdeSystem for Exponential {
-        fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> Result<(), NumericalFailure> {
-            dy[0] = t.cos() * y[0];
-            Ok(())
-        }
-    }
-
-    /// A stiff linear system with eigenvalues −1 and −10⁴:
-    /// `y = (e^{−t} + e^{−10⁴ t}, e^{−t} − e^{−10⁴ t})` after the rotation by 45°.
-    struct StiffLinear;
-    impl OdeSystem for StiffLinear {
-        fn rhs(&mut self, _t: f64, y: &[f64], dy: &mut [f64]) -> Result<(), NumericalFailure> {
-            let (a, b) = (-1.0, -1e4);
-            dy[0] = 0.5 * (a + b) * y[0] + 0.5 * (a - b) * y[1];
-            dy[1] = 0.5 * (a - b) * y[0] + 0.5 * (a + b) * y[1];
-            Ok(())
-        }
-    }
-
-    fn run<S: OdeSystem>(
-        sys: &mut S,
-        y0: &[f64],
-        t_end: f64,
-        tol: Tolerances,
-        w: Radau5,
-    ) -> (Vec<f64>, StepStats) {
-        let mut w = w;
-        let mut nw = DenseNewton::new(y0.len());
-        let (y, s, _) = w
-            .integrate(sys, &mut nw, 0.0, y0, t_end, &tol, [], |_, _, _| Ok::<(), NumericalFailure>(()))
-            .unwrap();
-        (y, s)
-    }
-
-    #[test]
-    fn fifth_order_at_the_step_ends() {
-        // Fixed steps h, h/2, h/4: the error at t = 2 falls by 2⁵ per halving.
-        let tol = Tolerances::new(1e-13, 1e-13);
-        let errs: Vec<f64> = [0.2, 0.1, 0.05]
-            .iter()
-            .map(|&h| {
-                let (y, _) = run(&mut Exponential, &[1.0], 2.0, tol, Radau5::new(1).with_fixed_step(h));
-                (y[0] - 2f64.sin().exp()).abs()
-            })
-            .collect();
-        for k in 0..2 {
-            let order = (errs[k] / errs[k + 1]).log2();
-            assert!((4.6..5.6).contains(&order), "observed order {order}, errors {errs:?}");
-        }
-    }
-
-    #[test]
-    fn stiff_prothero_robinson_is_accurate_in_few_steps() {
-        let lambda = -1e6;
-        for &rtol in &[1e-4, 1e-6, 1e-8] {
-            let tol = Tolerances::new(rtol, rtol);
-            let (y, s) = run(&mut ProtheroRobinson(lambda), &[0.0], 10.0, tol, Radau5::new(1));
-            // RADAU5 controls its local error at 0.1 rtol^(2/3) (its tolerance transformation).
-            let err = (y[0] - 10f64.sin()).abs();
-            assert!(err < rtol.powf(2.0 / 3.0), "rtol {rtol}: error {err}");
-            // An explicit method would need |λ| t / 3.3 ≈ 3·10⁶ steps.
-            assert!(s.accepted < 400, "{s:?}");
-        }
-    }
-
-    #[test]
-    fn stiff_linear_matches_closed_form_with_dense_output() {
-        let mut w = Radau5::new(2);
-        let mut nw = DenseNewton::new(2);
-        let grid: Vec<f64> = (0..=50).map(|k| k as f64 * 0.1).collect();
-        let mut max_err: f64 = 0.0;
-        let mut count = 0;
-        let (y, stats, _) = w
-            .integrate(
-                &mut StiffLinear,
-                &mut nw,
-                0.0,
-                &[2.0, 0.0],
-                5.0,
-                &Tolerances::new(1e-9, 1e-12),
-                grid,
-                |_, t, y| {
-                    let (f, s) = ((-t).exp(), (-1e4 * t).exp());
-                    max_err = max_err.max((y[0] - f - s).abs()).max((y[1] - f + s).abs());
-                    count += 1;
-                    Ok::<(), NumericalFailure>(())
-                },
-            )
-            .unwrap();
-        assert_eq!(count, 51);
-        assert!(max_err < 1e-7, "dense output error {max_err}");
-        assert!((y[0] - (-5f64).exp()).abs() < 1e-9);
-        // Dormand–Prince needs about 10⁴ · 5 / 3.3 steps here.
-        let mut dp = Dopri5::new(2);
-        let (_, dps) = dp
-            .integrate(
-                &mut StiffLinear,
-                0.0,
-                &[2.0, 0.0],
-                5.0,
-                &Tolerances::new(1e-9, 1e-12),
-                [],
-                |_, _, _| Ok::<(), NumericalFailure>(()),
-            )
-            .unwrap();
-        assert!(stats.accepted * 20 < dps.accepted, "radau {stats:?}, dopri {dps:?}");
-    }
-
-    struct Blowup;
-    impl OdeSystem for Blowup {
-        fn rhs(&mut self, _t: f64, y: &[f64], dy: &mut [f64]) -> Result<(), NumericalFailure> {
-            dy[0] = y[0] * y[0];
-            Ok(())
-        }
-    }
-
-    #[test]
-    fn blow_up_is_a_failure_not_a_hang() {
-        let mut w = Radau5::new(1);
-        let mut nw = DenseNewton::new(1);
-        let r = w.integrate(
-            &mut Blowup,
-            &mut nw,
-            0.0,
-            &[1.0],
-            2.0,
-            &Tolerances::new(1e-8, 1e-10),
-            [],
-            |_, _, _| Ok::<(), NumericalFailure>(()),
-        );
-        assert!(
-            matches!(r, Err(NumericalFailure::StepUnderflow { t, .. }) | Err(NumericalFailure::TooManySteps { t, .. }) if (t - 1.0).abs() < 1e-2),
-            "{r:?}"
-        );
-    }
 }
