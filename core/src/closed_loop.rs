@@ -183,7 +183,7 @@ impl<'a> ClosedLoop<'a> {
     /// Like [`ClosedLoop::evaluate`], but with the centre rate ṡ₀ = ϖ of (20) frozen
     /// at `s0_dot` instead of computed from Q: every robot's rates then depend on its
     /// own state and s₀ only, so the per-robot Jacobian blocks can be formed by
-    /// coloured finite differences (see [`crate::stiffness`]).
+    /// coloured finite differences (see [`crate::closed_loop_jacobian`]).
     pub fn evaluate_with_centre_rate(
         &mut self,
         t: f64,

@@ -252,7 +252,7 @@ impl Dopri5 {
     /// detection"; dopri5.f, NSTIFF): integrates like [`Dopri5::integrate`] without
     /// output for at most `max_accepted` accepted steps, estimating `h|λ|` after each
     /// one by `h ‖k₇ − k₆‖ / ‖y₇ − y₆‖` (the last two stages share t + h). The loop is
-    /// stiff when that exceeds [`STIFF_H_LAMBDA`] on [`STIFF_STEPS`] accepted steps
+    /// stiff when that exceeds [`super::STIFF_H_LAMBDA`] on [`super::STIFF_STEPS`] accepted steps
     /// without 6 non-stiff ones in between. DOPRI5 uses 3.25 and 15, the boundary on
     /// the negative real axis; the formation's fast modes are complex, and there the
     /// PI controller holds the step at h|λ| ≈ 2.9 (Fig. 4, k1 = 150), so we test
