@@ -31,6 +31,10 @@
 //! the thread count (`FORMATION_THREADS`, or [`sampling::with_threads`]; default:
 //! the machine's parallelism); a failing case is shrunk to a readable counterexample.
 //! The [`Report`] serialises to the JSON of `verify/schema/report.schema.json`.
+//!
+//! With the feature `proptest`, `testing` is a property-test kit: strategies
+//! and assertions that run these conditions on a user's own scenarios in their own
+//! `cargo test` (README, "Property tests in your CI").
 #![warn(missing_docs)]
 
 // Branch and bound over interval enclosures lives in core (shared with the language).
@@ -56,6 +60,8 @@ mod sanity;
 pub mod schema;
 mod simulation;
 mod smooth;
+#[cfg(feature = "proptest")]
+pub mod testing;
 
 use std::time::Instant;
 

@@ -49,7 +49,7 @@ fn params(data: &DynData<'_>) -> Vec<Param> {
 }
 
 /// `µ_M + k`, the half-width of the projection set.
-fn outer(b: &ProjectionBounds) -> f64 {
+pub(crate) fn outer(b: &ProjectionBounds) -> f64 {
     b.radius + b.layer
 }
 
@@ -65,7 +65,7 @@ fn lipschitz_constant(b: &ProjectionBounds, p: f64) -> f64 {
 
 /// The relative error of Ξ at a rounded boundary point: `e` is off by an ulp of
 /// `|c| + µ_M + k`, which Ξ' = 2e/(k² + 2kµ_M) amplifies; a thousandfold margin.
-fn boundary_tolerance(b: &ProjectionBounds) -> f64 {
+pub(crate) fn boundary_tolerance(b: &ProjectionBounds) -> f64 {
     1e3 * f64::EPSILON * (1.0 + (b.centre.abs() + outer(b)) * 2.0 * outer(b) / scale(b))
 }
 
@@ -101,7 +101,7 @@ impl Coordinates for ProjCase {
 
 /// Which property a sampled run tests.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Property {
+pub(crate) enum Property {
     B,
     C,
     D,
@@ -177,7 +177,7 @@ impl Property {
     }
 
     /// `(badness, metric)`: badness > 1 fails; metric is what the evidence reports.
-    fn judge(self, op: &dyn ProjectionOperator, b: &ProjectionBounds, v: &[f64; 4]) -> (f64, f64) {
+    pub(crate) fn judge(self, op: &dyn ProjectionOperator, b: &ProjectionBounds, v: &[f64; 4]) -> (f64, f64) {
         let tiny = f64::MIN_POSITIVE;
         match self {
             Property::B => {
