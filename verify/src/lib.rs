@@ -32,6 +32,10 @@
 //! the machine's parallelism); a failing case is shrunk to a readable counterexample.
 //! The [`Report`] serialises to the JSON of `verify/schema/report.schema.json`.
 //!
+//! With the feature `proptest`, `testing` is a property-test kit: strategies
+//! and assertions that run these conditions on a user's own scenarios in their own
+//! `cargo test` (README, "Property tests in your CI").
+//!
 //! # Modules
 //!
 //! Imports run one way, from the claims down to the shared machinery; no shared
@@ -79,6 +83,8 @@ mod sampled;
 pub mod sampling;
 pub mod schema;
 mod smooth;
+#[cfg(feature = "proptest")]
+pub mod testing;
 mod tolerances;
 
 use std::time::Instant;

@@ -23,7 +23,7 @@ mod gain_condition;
 mod gains;
 mod input_bounds;
 mod local_rate;
-mod lyapunov;
+pub(crate) mod lyapunov;
 mod model;
 pub mod projection;
 mod regular;

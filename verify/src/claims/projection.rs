@@ -27,7 +27,7 @@ pub const PI_MAX: f64 = 100.0;
 
 /// One adapted parameter: robot, index in Θ, bounds, and its diagonal gain Γⱼⱼ.
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct Param {
+pub(crate) struct Param {
     robot: usize,
     j: usize,
     bounds: ProjectionBounds,
@@ -45,7 +45,7 @@ fn params(data: &DynData<'_>) -> Vec<Param> {
 }
 
 /// `µ_M + k`, the half-width of the projection set.
-fn outer(b: &ProjectionBounds) -> f64 {
+pub(crate) fn outer(b: &ProjectionBounds) -> f64 {
     b.radius + b.layer
 }
 
@@ -67,7 +67,7 @@ fn param_json(data: &DynData<'_>, p: &Param) -> Value {
 /// A case of (b)–(d): parameter index and up to four coordinates
 /// (b: µ̂₁, π₁, µ̂₂, π₂; c: µ̂, π; d: µ̂, π, µ).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-struct ProjCase {
+pub(crate) struct ProjCase {
     p: usize,
     v: [f64; 4],
 }
@@ -127,7 +127,7 @@ const PI_RANGE: ((f64, f64), f64) = ((-PI_MAX, PI_MAX), 0.0);
 const UNUSED: ((f64, f64), f64) = ((0.0, 0.0), 0.0);
 
 /// One of the properties (b)–(d), tested on cases `[µ̂, π, …]`.
-trait Property: Sync {
+pub(crate) trait Property: Sync {
     /// The evidence key of the reported metric.
     const METRIC: &'static str;
 

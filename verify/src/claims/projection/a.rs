@@ -23,7 +23,7 @@ use crate::sampling::{salt, Xoshiro256};
 
 /// The relative error of Ξ at a rounded boundary point: `e` is off by an ulp of
 /// `|c| + µ_M + k`, which Ξ' = 2e/(k² + 2kµ_M) amplifies; a thousandfold margin.
-fn boundary_tolerance(b: &ProjectionBounds) -> f64 {
+pub(crate) fn boundary_tolerance(b: &ProjectionBounds) -> f64 {
     1e3 * f64::EPSILON * (1.0 + (b.centre.abs() + outer(b)) * 2.0 * outer(b) / scale(b))
 }
 

@@ -21,7 +21,7 @@ fn lipschitz_constant(b: &ProjectionBounds, p: f64) -> f64 {
 }
 
 /// (b) on cases `[µ̂₁, π₁, µ̂₂, π₂]`.
-struct Lipschitz;
+pub(crate) struct Lipschitz;
 
 impl Property for Lipschitz {
     const METRIC: &'static str = "max_ratio_to_bound";

@@ -12,7 +12,7 @@ use crate::problem::ProjectionOperator;
 use crate::sampling::Xoshiro256;
 
 /// (c) on cases `[µ̂, π]`.
-struct NoLarger;
+pub(crate) struct NoLarger;
 
 impl Property for NoLarger {
     const METRIC: &'static str = "max_ratio";

@@ -12,7 +12,7 @@ use crate::problem::ProjectionOperator;
 use crate::sampling::Xoshiro256;
 
 /// (d) on cases `[µ̂, π, µ]`.
-struct TowardsTruth;
+pub(crate) struct TowardsTruth;
 
 impl Property for TowardsTruth {
     const METRIC: &'static str = "max_relative_excess";
