@@ -65,16 +65,16 @@ impl Resolver {
             }
             let Some(e) = self.setting(entry) else { continue };
             match key {
-                "eps_omega" => match self.positive(key, e) {
+                "eps_omega" => match self.ranged(key, e) {
                     Some(v) => d.eps_omega = Some((v, e.span)),
                     None => d.eps_failed = true,
                 },
                 "kappa1" => {
-                    d.kappa1 = self.unit(key, e).and_then(|v| self.below_one(key, v, e.span)).unwrap_or(0.0)
+                    d.kappa1 = self.ranged(key, e).and_then(|v| self.below_one(key, v, e.span)).unwrap_or(0.0)
                 }
-                "kappa2" => d.kappa2 = self.non_negative(key, e).unwrap_or(0.0),
+                "kappa2" => d.kappa2 = self.ranged(key, e).unwrap_or(0.0),
                 "kappa3" => {
-                    d.kappa3 = self.unit(key, e).and_then(|v| self.below_one(key, v, e.span)).unwrap_or(0.0)
+                    d.kappa3 = self.ranged(key, e).and_then(|v| self.below_one(key, v, e.span)).unwrap_or(0.0)
                 }
                 "weights" => d.weights = self.weights(e).and_then(|w| self.weight_ratio(w, e.span)),
                 _ => {
@@ -122,7 +122,7 @@ impl Resolver {
         {
             let Some(e) = self.setting(entry) else { continue };
             let key = entry.key.name.as_str();
-            let v = self.positive(key, e);
+            let v = self.ranged(key, e);
             match key {
                 "v_max" => l.v_max = v,
                 "omega_max" => l.omega_max = v,
@@ -145,10 +145,10 @@ impl Resolver {
             let key = entry.key.name.as_str();
             spans.record(key, e.span);
             match key {
-                "t_end" => s.t_end = self.positive(key, e).unwrap_or(s.t_end),
+                "t_end" => s.t_end = self.ranged(key, e).unwrap_or(s.t_end),
                 "output_step" => s.output_step = self.positive_unscaled(key, e).unwrap_or(s.output_step),
-                "rtol" => s.rtol = self.positive(key, e).unwrap_or(s.rtol),
-                "atol" => s.atol = self.positive(key, e).unwrap_or(s.atol),
+                "rtol" => s.rtol = self.ranged(key, e).unwrap_or(s.rtol),
+                "atol" => s.atol = self.ranged(key, e).unwrap_or(s.atol),
                 "method" => {
                     let methods = ["auto", "explicit", "implicit"];
                     match &e.kind {
@@ -175,10 +175,10 @@ impl Resolver {
                         ),
                     }
                 }
-                "sample_period" => d.sample_period = self.positive(key, e),
+                "sample_period" => d.sample_period = self.ranged(key, e),
                 "delay" => {
                     delay_span = Some(entry.key.span);
-                    d.delay = self.non_negative(key, e);
+                    d.delay = self.ranged(key, e);
                 }
                 "noise" => {
                     if let Some(v) = self.numbers("noise", e, 2, "(sigma_xy, sigma_theta)") {
@@ -263,7 +263,7 @@ impl Resolver {
             let Some(e) = self.setting(entry) else { continue };
             let key = entry.key.name.as_str();
             if key == "margin" {
-                t.margin = self.positive(key, e);
+                t.margin = self.ranged(key, e);
                 continue;
             }
             let r = self.range(key, e, false).and_then(|(lo, hi)| {

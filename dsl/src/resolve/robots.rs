@@ -235,17 +235,17 @@ impl Resolver {
                     }
                 }
                 "k1" => {
-                    d.k1 = self.positive(key, e);
+                    d.k1 = self.ranged(key, e);
                     d.k1_span = Some(e.span);
                 }
                 "k2" => {
-                    d.k2 = self.positive(key, e);
+                    d.k2 = self.ranged(key, e);
                     d.k2_span = Some(e.span);
                 }
-                "gamma" => d.gamma = self.positive(key, e),
-                "v_max" => d.limits.v_max = self.positive(key, e),
-                "omega_max" => d.limits.omega_max = self.positive(key, e),
-                _ => d.limits.tau_max = self.positive(key, e),
+                "gamma" => d.gamma = self.ranged(key, e),
+                "v_max" => d.limits.v_max = self.ranged(key, e),
+                "omega_max" => d.limits.omega_max = self.ranged(key, e),
+                _ => d.limits.tau_max = self.ranged(key, e),
             }
         }
         self.check_start_in_box(&d);

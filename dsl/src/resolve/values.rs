@@ -4,6 +4,7 @@
 use std::collections::HashMap;
 
 use formation_core::resolution::within_magnitude;
+use formation_core::scenario::ranges::{range_of, Range};
 
 use crate::ast::{Entry, EntryKind, Expr, ExprKind, Span};
 use crate::code::Code;
@@ -51,15 +52,35 @@ impl Resolver {
         }
     }
 
+    /// A setting of the scenario checked against its range in core's one table
+    /// ([`formation_core::scenario::ranges::RANGES`]), at its span.
+    ///
+    /// # Panics
+    /// If `key` is not in the table (a programming error, caught by the tests).
+    pub(super) fn ranged(&mut self, key: &str, e: &Expr) -> Option<f64> {
+        match range_of(key).unwrap_or_else(|| panic!("`{key}` is not in the table of ranges")) {
+            Range::Positive => self.positive(key, e),
+            Range::NonNegative => self.non_negative(key, e),
+            Range::Unit => self.unit(key, e),
+            Range::PositiveInteger => self.integer(key, e, 1).map(|n| n as f64),
+            _ => self.integer(key, e, 0).map(|n| n as f64),
+        }
+    }
+
+    /// A value in `range` (the table's wording), then within double precision's scales.
+    fn in_range(&mut self, key: &str, v: f64, span: Span, range: Range) -> Option<f64> {
+        self.check(key, v, span, range.contains(v), range.describe())
+    }
+
     pub(super) fn positive(&mut self, key: &str, e: &Expr) -> Option<f64> {
         let v = self.number(e)?;
-        let v = self.check(key, v, e.span, v > 0.0, "positive")?;
+        let v = self.in_range(key, v, e.span, Range::Positive)?;
         self.scale(key, v, e.span)
     }
 
     pub(super) fn non_negative(&mut self, key: &str, e: &Expr) -> Option<f64> {
         let v = self.number(e)?;
-        let v = self.check(key, v, e.span, v >= 0.0, "non-negative")?;
+        let v = self.in_range(key, v, e.span, Range::NonNegative)?;
         if v == 0.0 {
             return Some(v);
         }
@@ -68,14 +89,13 @@ impl Resolver {
 
     pub(super) fn unit(&mut self, key: &str, e: &Expr) -> Option<f64> {
         let v = self.number(e)?;
-        self.check(key, v, e.span, (0.0..1.0).contains(&v), "in [0, 1)")
+        self.in_range(key, v, e.span, Range::Unit)
     }
 
     pub(super) fn integer(&mut self, key: &str, e: &Expr, min: u64) -> Option<u64> {
         let v = self.number(e)?;
-        let ok = v.fract() == 0.0 && v >= min as f64;
-        let what = if min == 0 { "a non-negative integer" } else { "a positive integer" };
-        let v = self.check(key, v, e.span, ok, what)?;
+        let range = if min == 0 { Range::NonNegativeInteger } else { Range::PositiveInteger };
+        let v = self.in_range(key, v, e.span, range)?;
         self.exact_integer(key, v, e.span).map(|v| v as u64)
     }
 
