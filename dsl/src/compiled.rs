@@ -2,7 +2,6 @@
 //! nodes and source spans. Plain data built by [`crate::resolve`] and returned by
 //! [`crate::compile()`]; kept apart so neither of those modules depends on the other.
 
-use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use crate::ast::Span;
@@ -17,50 +16,14 @@ pub const PATH_ORDER: usize = formation_core::path::MAX_ORDER;
 /// The highest derivative order compiled for ω₀(t).
 pub const OMEGA0_ORDER: usize = 2;
 
-/// The global `limits { ... }` block.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Limits {
-    /// Largest |v| (m/s).
-    pub v_max: Option<f64>,
-    /// Largest |ω| (rad/s).
-    pub omega_max: Option<f64>,
-    /// Largest wheel torque (N m).
-    pub tau_max: Option<f64>,
-    /// Minimum distance between robots (m).
-    pub safety_radius: Option<f64>,
-}
+/// The global `limits { v_max; omega_max; tau_max }` as given: each robot's own
+/// limits default to these (the resolved ones are in the formation's robots, and
+/// `safety_radius` is the formation's).
+pub type Limits = formation_core::ActuatorLimits;
 
-/// The `verify { ... }` block.
-#[derive(Clone, Debug, PartialEq)]
-pub struct VerifySettings {
-    /// Number of samples (default 10000).
-    pub samples: u64,
-    /// Random seed (default 0).
-    pub seed: u64,
-    /// `s_range = (lo, hi)` as given; see [`Compiled::default_s_range`].
-    pub s_range: Option<(f64, f64)>,
-    /// Every other `name = value` of the block: named tolerances (positive).
-    pub tolerances: BTreeMap<String, f64>,
-}
-
-impl Default for VerifySettings {
-    fn default() -> Self {
-        VerifySettings { samples: 10_000, seed: 0, s_range: None, tolerances: BTreeMap::new() }
-    }
-}
-
-/// The `tune { ... }` block, as given (defaults are applied by `tune`).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct TuneSettings {
-    /// Search box for k1.
-    pub k1: Option<(f64, f64)>,
-    /// Search box for k2.
-    pub k2: Option<(f64, f64)>,
-    /// Search box for ε_ω.
-    pub eps_omega: Option<(f64, f64)>,
-    /// Margin for (21).
-    pub margin: Option<f64>,
-}
+// The `verify { ... }` and `tune { ... }` blocks are core's settings types: one
+// definition for the language and the library.
+pub use formation_core::scenario::{TuneSettings, VerifySettings};
 
 /// The sampled-data settings of `simulate { ... }`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -218,11 +181,7 @@ impl Compiled {
     /// The `s` range for path bounds when `verify { s_range }` is not given: from
     /// the smallest start parameter to the largest plus `(sup ω₀ + ε_ω) · t_end`.
     pub fn default_s_range(&self) -> (f64, f64) {
-        let starts = self.formation.robots.iter().map(|r| r.s_start);
-        let lo = starts.clone().fold(f64::INFINITY, f64::min);
-        let hi = starts.fold(f64::NEG_INFINITY, f64::max);
-        let travel = (self.omega0_bounds.sup.upper + self.formation.sync.eps_omega) * self.simulate.t_end;
-        (lo, hi + travel)
+        formation_core::scenario::default_s_range(&self.formation, &self.omega0_bounds, self.simulate.t_end)
     }
 
     /// The `s` range to use: the given `s_range` or the default.

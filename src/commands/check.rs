@@ -144,7 +144,7 @@ fn summary(file: &Path, c: &Compiled, show_derivatives: bool) -> String {
         opt(gl.v_max, "m/s"),
         opt(gl.omega_max, "rad/s"),
         opt(gl.tau_max, "N m"),
-        opt(gl.safety_radius, "m")
+        opt(c.formation.safety_radius, "m")
     );
     let t_end = c.simulate.t_end;
     // inf ω₀ bracketed by the language's branch and bound (never sampled).
@@ -243,7 +243,7 @@ fn summary_json(file: &Path, c: &Compiled) -> serde_json::Value {
         },
         "limits": {
             "v_max": c.limits.v_max, "omega_max": c.limits.omega_max, "tau_max": c.limits.tau_max,
-            "safety_radius": c.limits.safety_radius,
+            "safety_radius": c.formation.safety_radius,
         },
         "simulate": c.simulate,
         "sampled": {

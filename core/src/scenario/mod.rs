@@ -175,10 +175,7 @@ impl Scenario {
     /// the smallest robot start parameter sᵢ(0) to the largest plus
     /// `(sup ω₀ + ε_ω) · t_end`, the furthest any sᵢ can travel by `t_end` (22).
     pub fn default_s_range(&self) -> (f64, f64) {
-        let (lo, hi) = self.start_parameters();
-        let f = &self.spec.formation;
-        let travel = (self.omega0.sup.upper + f.sync.eps_omega) * self.spec.simulation.t_end;
-        (lo, hi + travel)
+        default_s_range(&self.spec.formation, &self.omega0, self.spec.simulation.t_end)
     }
 
     /// The s range to use: the given one or [`Scenario::default_s_range`].
@@ -188,12 +185,7 @@ impl Scenario {
 
     /// The smallest and largest robot start parameter sᵢ(0).
     pub fn start_parameters(&self) -> (f64, f64) {
-        self.spec
-            .formation
-            .robots
-            .iter()
-            .map(|r| r.s_start)
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| (lo.min(s), hi.max(s)))
+        start_parameters(&self.spec.formation)
     }
 
     /// The plant the scenario asks for: saturation when a robot has limits,
@@ -211,6 +203,25 @@ impl Scenario {
     pub fn robot_index(&self, name: &str) -> Option<usize> {
         self.spec.formation.robots.iter().position(|r| r.name == name)
     }
+}
+
+/// The smallest and largest robot start parameter sᵢ(0) (the paths are evaluated at
+/// the sᵢ only; s₀ is the centre's parameter).
+pub fn start_parameters(formation: &Formation) -> (f64, f64) {
+    formation
+        .robots
+        .iter()
+        .map(|r| r.s_start)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| (lo.min(s), hi.max(s)))
+}
+
+/// The one default s range (docs/language.md): from the smallest robot start
+/// parameter to the largest plus `(sup ω₀ + ε_ω) · t_end`, with sup ω₀'s certified
+/// upper end.
+pub fn default_s_range(formation: &Formation, omega0: &Omega0Bounds, t_end: f64) -> (f64, f64) {
+    let (lo, hi) = start_parameters(formation);
+    let travel = (omega0.sup.upper + formation.sync.eps_omega) * t_end;
+    (lo, hi + travel)
 }
 
 /// Builds a [`ScenarioSpec`] step by step; [`ScenarioBuilder::build`] validates it.

@@ -105,7 +105,7 @@ impl Resolver {
                     weights: sync.weights.unwrap_or(Weights::IDENTITY),
                     s0_start: sync.s_start,
                 },
-                safety_radius: limits.safety_radius,
+                safety_radius: items.safety_radius,
             },
             simulate: items.simulate,
             sampled: items.sampled,

@@ -115,8 +115,10 @@ impl Resolver {
         }
     }
 
-    pub(super) fn limits(&mut self, block: &Block) -> Limits {
+    /// The global actuator limits and the safety radius.
+    pub(super) fn limits(&mut self, block: &Block) -> (Limits, Option<f64>) {
         let mut l = Limits::default();
+        let mut safety_radius = None;
         for entry in
             self.entries(&block.entries, "limits", &["v_max", "omega_max", "tau_max", "safety_radius"])
         {
@@ -127,10 +129,10 @@ impl Resolver {
                 "v_max" => l.v_max = v,
                 "omega_max" => l.omega_max = v,
                 "tau_max" => l.tau_max = v,
-                _ => l.safety_radius = v,
+                _ => safety_radius = v,
             }
         }
-        l
+        (l, safety_radius)
     }
 
     pub(super) fn simulate(&mut self, block: &Block) -> (SimulationSettings, SampledData) {

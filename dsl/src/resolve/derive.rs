@@ -72,7 +72,7 @@ impl Resolver {
         source: &Source,
     ) -> (Omega0Bounds, Option<Diagnostic>) {
         let (_, omega0_span) = sync.omega0.expect("checked");
-        let bounds = Omega0Bounds::of(omega0_code, t_end);
+        let bounds = crate::omega0::bounds_of(omega0_code, t_end);
         let mut omega0_warning = None;
         if let Some(t) = bounds.non_finite {
             let w = omega0_code.with_f64(t, 0, |r| r.get(0, 0));

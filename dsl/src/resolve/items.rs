@@ -35,6 +35,8 @@ pub(super) struct Items<'a> {
     pub(super) sync: Option<SyncDraft>,
     /// `limits { ... }`.
     pub(super) limits: Limits,
+    /// `limits { safety_radius }`.
+    pub(super) safety_radius: Option<f64>,
     /// `simulate { ... }` with defaults.
     pub(super) simulate: SimulationSettings,
     /// The sampled-data settings of `simulate { ... }`.
@@ -283,7 +285,7 @@ impl Resolver {
         items.blocks.insert(n.into(), name.span);
         match n {
             "sync" => items.sync = Some(self.sync(name.span, block)),
-            "limits" => items.limits = self.limits(block),
+            "limits" => (items.limits, items.safety_radius) = self.limits(block),
             "simulate" => (items.simulate, items.sampled) = self.simulate(block),
             "verify" => (items.verify, items.s_range_span) = self.verify(block),
             _ => items.tune = self.tune(block),
