@@ -12,10 +12,11 @@ use std::str::FromStr;
 
 use serde::Serialize;
 
+use crate::cancel::{Cancel, Cancelled, RunControl};
 use crate::parallel::{parallel_map, thread_count};
 use crate::scenario::ranges::check;
 use crate::scenario::{RunOptions, Scenario, ScenarioSpec, ValidationError};
-use crate::simulate::Sample;
+use crate::simulate::{Sample, SimulationError};
 
 /// The default error bound of "converged" (`--converged-below`).
 pub const CONVERGED: f64 = 0.05;
@@ -299,8 +300,15 @@ impl SweepPlan {
     }
 
     /// Runs every point (on [`thread_count`] threads), calling `on_point` after each
-    /// (from the worker threads).
-    pub fn run(&self, converged_below: f64, on_point: &(dyn Fn() + Sync)) -> SweepResult {
+    /// (from the worker threads). A set `cancel` stops every run at its next step
+    /// and the sweep with [`Cancelled`] (no partial result: a point cut short would
+    /// read as "did not converge").
+    pub fn run(
+        &self,
+        converged_below: f64,
+        on_point: &(dyn Fn() + Sync),
+        cancel: Option<&Cancel>,
+    ) -> Result<SweepResult, Cancelled> {
         let n = self.points.len();
         let points = parallel_map(
             n,
@@ -308,18 +316,19 @@ impl SweepPlan {
             || (),
             |_, k| {
                 let (values, scenario) = &self.points[k];
-                let point = run_point(values.clone(), scenario, converged_below);
+                let point = run_point(values.clone(), scenario, converged_below, cancel);
                 on_point();
                 point
             },
         );
+        let points = points.into_iter().collect::<Result<Vec<Point>, Cancelled>>()?;
         let one_dimensional = self.sweeps.len() == 1;
-        SweepResult {
+        Ok(SweepResult {
             largest_converging: largest_converging(&points).filter(|_| one_dimensional),
             converged_is_interval: one_dimensional.then(|| converged_is_interval(&points)),
             converged_points: points.iter().filter(|p| p.converged).count(),
             points,
-        }
+        })
     }
 }
 
@@ -355,15 +364,27 @@ pub fn gain_condition(scenario: &Scenario) -> Option<bool> {
     }
 }
 
-/// Simulates one point of a sweep.
-pub fn run_point(values: Vec<f64>, scenario: &Scenario, converged_below: f64) -> Point {
+/// Simulates one point of a sweep (`Err` if `cancel` stopped it).
+pub fn run_point(
+    values: Vec<f64>,
+    scenario: &Scenario,
+    converged_below: f64,
+    cancel: Option<&Cancel>,
+) -> Result<Point, Cancelled> {
     let mut tail = Tail::new(scenario.simulation().t_end);
     let eq21 = gain_condition(scenario) == Some(true);
-    let result = scenario.simulate(&RunOptions::default(), |s| {
+    let mut control = RunControl::new();
+    if let Some(c) = cancel {
+        if c.is_cancelled() {
+            return Err(Cancelled { t: 0.0 });
+        }
+        control = control.with_cancel(c.clone());
+    }
+    let result = scenario.simulate_with(&RunOptions::default(), control, |s| {
         tail.record(s);
         Ok(())
     });
-    match result {
+    Ok(match result {
         Ok(run) => {
             let converged = tail.max < converged_below;
             Point {
@@ -382,6 +403,7 @@ pub fn run_point(values: Vec<f64>, scenario: &Scenario, converged_below: f64) ->
                 failure: None,
             }
         }
+        Err(SimulationError::Cancelled { t }) => return Err(Cancelled { t }),
         Err(e) => Point {
             values,
             converged: false,
@@ -391,7 +413,7 @@ pub fn run_point(values: Vec<f64>, scenario: &Scenario, converged_below: f64) ->
             final_errors: Vec::new(),
             failure: Some(e.to_string()),
         },
-    }
+    })
 }
 
 /// Why a point did or did not converge.

@@ -125,3 +125,27 @@ fn a_scenario_simulates_its_loop() {
     assert!(run.plant.is_ideal());
     assert_eq!(run.stats.last.t, 2.0);
 }
+
+#[test]
+fn a_cancelled_run_and_sweep_stop_without_a_result() {
+    use formation_core::sweep::{Sweep, SweepPlan};
+    use formation_core::{Cancel, RunControl};
+    let s = Scenario::new(base()).expect("valid");
+    let cancel = Cancel::new();
+    let mut steps = 0;
+    let mut progress = |_t: f64| steps += 1;
+    let watched =
+        s.simulate_with(&RunOptions::default(), RunControl::new().with_progress(&mut progress), |_| Ok(()));
+    let plain = s.simulate(&RunOptions::default(), |_| Ok(())).expect("runs");
+    assert_eq!(watched.expect("runs"), plain, "watching changes nothing");
+    assert!(steps > 0);
+    cancel.cancel();
+    let stopped =
+        s.simulate_with(&RunOptions::default(), RunControl::new().with_cancel(cancel.clone()), |_| Ok(()));
+    assert!(matches!(stopped, Err(SimulationError::Cancelled { .. })), "{stopped:?}");
+    let sweep: Sweep = "k1=1,2".parse().expect("a sweep");
+    let plan = SweepPlan::new(&s, &[sweep]).expect("valid points");
+    assert!(plan.run(0.05, &|| {}, Some(&cancel)).is_err());
+    let done = plan.run(0.05, &|| {}, None).expect("not cancelled");
+    assert_eq!(done.points.len(), 2);
+}

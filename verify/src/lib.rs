@@ -146,6 +146,27 @@ pub fn verify_problem_with_progress(
     options: &VerifyOptions,
     on_claim: &mut dyn FnMut(usize, usize, &str),
 ) -> Result<Report, VerifyError> {
+    verify_controlled(problem, options, on_claim, None)
+}
+
+/// [`verify_with_progress`] stoppable by `cancel` (checked before every claim; a
+/// cancelled run gives no report: [`VerifyError::Cancelled`]). The library installs
+/// no signal handler: the caller owns the handle.
+pub fn verify_with_cancel(
+    scenario: &Scenario,
+    options: &VerifyOptions,
+    on_claim: &mut dyn FnMut(usize, usize, &str),
+    cancel: &formation_core::Cancel,
+) -> Result<Report, VerifyError> {
+    verify_controlled(&Problem::from_scenario(scenario), options, on_claim, Some(cancel))
+}
+
+fn verify_controlled(
+    problem: &Problem,
+    options: &VerifyOptions,
+    on_claim: &mut dyn FnMut(usize, usize, &str),
+    cancel: Option<&formation_core::Cancel>,
+) -> Result<Report, VerifyError> {
     let start = Instant::now();
     sampling::threads_from_env().map_err(VerifyError::InvalidThreads)?;
     let claims = selected(&options.only)?;
@@ -163,6 +184,9 @@ pub fn verify_problem_with_progress(
     let mut done: Vec<ClaimResult> = Vec::with_capacity(needed.len());
     let mut reported = 0;
     for info in needed {
+        if cancel.is_some_and(formation_core::Cancel::is_cancelled) {
+            return Err(VerifyError::Cancelled { before: info.id.into() });
+        }
         let mut result = claims::run_claim(&cx, info);
         result.depends_on = claims::premises(info, dynamic).into_iter().map(String::from).collect();
         claims::apply_premises(&mut result, &done);

@@ -17,7 +17,14 @@ pub struct VerifyOptions {
 
 /// Why `verify` could not produce a report.
 #[derive(Clone, Debug, Error, PartialEq)]
+#[non_exhaustive]
 pub enum VerifyError {
+    /// The caller's cancel handle was set (see [`crate::verify_with_cancel`]).
+    #[error("cancelled before claim `{before}`")]
+    Cancelled {
+        /// The claim that would have run next.
+        before: String,
+    },
     /// An id in `--only` that names no claim (input error, exit 2).
     #[error("unknown claim `{id}`; valid ids: {valid}")]
     UnknownClaim {

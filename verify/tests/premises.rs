@@ -157,3 +157,22 @@ fn the_level_is_the_largest_over_every_declared_start() {
         (e["c"].as_f64().unwrap(), e["c_start"].as_f64().unwrap(), e["c_box"].as_f64().unwrap());
     assert!(c >= c_start && c >= c_box && (c == c_start || c == c_box), "{e}");
 }
+
+#[test]
+fn a_cancelled_verify_gives_no_report() {
+    let compiled = formation_dsl::compile(
+        "fig4.formation",
+        &std::fs::read_to_string(root().join("examples/fig4.formation")).unwrap(),
+    )
+    .unwrap();
+    let cancel = formation_core::Cancel::new();
+    cancel.cancel();
+    let scenario = compiled.scenario().expect("valid scenario");
+    let r = formation_verify::verify_with_cancel(
+        &scenario,
+        &VerifyOptions::default(),
+        &mut |_, _, _| {},
+        &cancel,
+    );
+    assert_eq!(r.unwrap_err().to_string(), "cancelled before claim `assumption1.regular`");
+}

@@ -2,9 +2,10 @@
 //! sampled loops.
 
 use super::{Controller, Scenario};
+use crate::cancel::RunControl;
 use crate::dynamic_loop::DynamicLoop;
-use crate::plant::{simulate_plant, PlantOptions};
-use crate::simulate::{simulate, simulate_loop, RunStats, Sample, SimulationError};
+use crate::plant::{simulate_plant_with, PlantOptions};
+use crate::simulate::{simulate_loop_with, simulate_with, RunStats, Sample, SimulationError};
 
 /// How to run a scenario.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -45,10 +46,23 @@ impl Scenario {
         options: &RunOptions,
         sink: impl FnMut(&Sample) -> std::io::Result<()>,
     ) -> Result<RunResult, SimulationError> {
+        self.simulate_with(options, RunControl::default(), sink)
+    }
+
+    /// [`Scenario::simulate`] watched and stoppable: `control`'s progress callback
+    /// gets the time of every accepted step, and its [`crate::Cancel`] handle stops the
+    /// run before the next step with [`SimulationError::Cancelled`]. With the
+    /// default control the run is bit for bit the run of [`Scenario::simulate`].
+    pub fn simulate_with(
+        &self,
+        options: &RunOptions,
+        control: RunControl<'_>,
+        sink: impl FnMut(&Sample) -> std::io::Result<()>,
+    ) -> Result<RunResult, SimulationError> {
         let plant = if options.ideal { PlantOptions::default() } else { self.plant() };
         let (f, settings) = (self.formation(), self.simulation());
         if !plant.is_ideal() {
-            let p = simulate_plant(f, self.dynamics(), settings, &plant, sink)?;
+            let p = simulate_plant_with(f, self.dynamics(), settings, &plant, control, sink)?;
             return Ok(RunResult {
                 stats: p.run,
                 saturated: plant.saturate.then_some(p.saturated_samples),
@@ -57,8 +71,8 @@ impl Scenario {
             });
         }
         let stats = match self.controller() {
-            Controller::Dynamic(d) => simulate_loop(DynamicLoop::new(f, d), settings, sink),
-            Controller::Kinematic => simulate(f, settings, sink),
+            Controller::Dynamic(d) => simulate_loop_with(DynamicLoop::new(f, d), settings, control, sink),
+            Controller::Kinematic => simulate_with(f, settings, control, sink),
         }?;
         Ok(RunResult { stats, saturated: None, control_updates: None, plant })
     }
