@@ -102,6 +102,10 @@ fn the_examples_truncated_at_every_line_never_crash() {
             let mut cases = 0;
             for entry in std::fs::read_dir(root().join("examples")).unwrap() {
                 let path = entry.unwrap().path();
+                // examples/ also holds the user crate (a directory).
+                if path.extension().is_none_or(|e| e != "formation") {
+                    continue;
+                }
                 let src = std::fs::read_to_string(&path).unwrap();
                 let cuts = src.char_indices().filter(|&(_, c)| c == '\n').map(|(i, _)| i);
                 for cut in std::iter::once(0).chain(cuts) {

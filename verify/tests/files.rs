@@ -143,6 +143,7 @@ fn print_examples() {
         .unwrap()
         .chain(std::fs::read_dir(root().join("tests/verify")).unwrap())
         .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "formation"))
         .collect();
     files.sort();
     for f in files {
