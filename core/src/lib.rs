@@ -8,8 +8,10 @@
 //!   settings of simulation, `verify` and `tune`) that every run takes, with the one
 //!   table of allowed ranges;
 //! - [`path`], [`paths`], [`enclosure`]: planar paths ξ(s) with analytic derivatives
-//!   and interval enclosures — lines, circles, sinusoids, and the world-frame,
-//!   body-frame and explicit robot paths of section 1;
+//!   and interval enclosures — lines, circles, sinusoids, trigonometric paths, and the
+//!   world-frame, body-frame and explicit robot paths of section 1;
+//! - [`reference`]: reference problems with known properties — the paper's Fig. 4,
+//!   Fig. 5 and EtsRo scenarios (docs/theory.md section 6) and a cusp;
 //! - [`quantities`]: θ_d, v̄_d, ω̄_d and their s-derivatives (3)–(10);
 //! - [`tracking`]: the tracking errors (7);
 //! - [`controller`]: the kinematic law (12), (18);
@@ -54,6 +56,7 @@ pub mod prelude;
 pub mod projection;
 pub mod quantities;
 pub mod random;
+pub mod reference;
 pub mod resolution;
 pub mod scenario;
 pub mod simulate;

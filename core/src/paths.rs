@@ -1,6 +1,7 @@
-//! Closed-form paths for formations built in code: circles and sinusoids (with
-//! [`crate::path::LinePath`] and the offsets of [`crate::path`]), each with exact
-//! derivatives of every order and an exact interval enclosure.
+//! Closed-form paths for formations built in code: circles, sinusoids and
+//! trigonometric paths (with [`crate::path::LinePath`] and the offsets of
+//! [`crate::path`]), each with exact derivatives of every order and an exact
+//! interval enclosure.
 
 use nalgebra::Vector2;
 
@@ -143,6 +144,82 @@ impl IntervalPath for SinusoidPath {
     }
 }
 
+/// One coordinate `f(s) = a s + b + c cos(w s) + d sin(w s)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Trig {
+    /// Linear rate a.
+    pub a: f64,
+    /// Constant b.
+    pub b: f64,
+    /// Cosine amplitude c.
+    pub c: f64,
+    /// Sine amplitude d.
+    pub d: f64,
+    /// Angular rate w.
+    pub w: f64,
+}
+
+impl Trig {
+    /// `f⁽ᵏ⁾(s)`: the k-th derivatives of cos and sin cycle with period 4.
+    fn eval(&self, s: f64, k: usize) -> f64 {
+        let (sn, cs) = (self.w * s).sin_cos();
+        let wk = self.w.powi(k as i32);
+        let trig = self.c * [cs, -sn, -cs, sn][k % 4] + self.d * [sn, cs, -sn, -cs][k % 4];
+        match k {
+            0 => self.a * s + self.b + trig,
+            1 => self.a + wk * trig,
+            _ => wk * trig,
+        }
+    }
+
+    /// An enclosure of `f⁽ᵏ⁾` over `s`.
+    fn eval_interval(&self, s: Interval, k: usize) -> Interval {
+        let arg = s * self.w;
+        let (sn, cs) = (arg.sin(), arg.cos());
+        let wk = Interval::point(self.w).powi(k as i32);
+        let trig = [cs, -sn, -cs, sn][k % 4] * self.c + [sn, cs, -sn, -cs][k % 4] * self.d;
+        match k {
+            0 => s * self.a + self.b + trig,
+            1 => wk * trig + self.a,
+            _ => wk * trig,
+        }
+    }
+}
+
+/// A path `ξ(s) = (x(s), y(s))` with [`Trig`] coordinates: lines, the paper's
+/// sinusoids (docs/theory.md section 6), ellipses.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrigPath {
+    /// x(s).
+    pub x: Trig,
+    /// y(s).
+    pub y: Trig,
+}
+
+impl Path for TrigPath {
+    fn max_order(&self) -> usize {
+        usize::MAX
+    }
+    fn eval_into(&self, s: f64, out: &mut [Vector2<f64>]) {
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = Vector2::new(self.x.eval(s, k), self.y.eval(s, k));
+        }
+    }
+    fn enclosure(&self) -> Option<&dyn IntervalPath> {
+        Some(self)
+    }
+}
+
+impl IntervalPath for TrigPath {
+    /// Smooth everywhere: sums of a linear function and sinusoids (NaI only for a NaI `s`).
+    fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) -> Smoothness {
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = [self.x.eval_interval(s, k), self.y.eval_interval(s, k)];
+        }
+        crate::smoothness::entire(&[s])
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -197,7 +274,17 @@ mod tests {
         )
     }
 
+    fn trig() -> impl Strategy<Value = Trig> {
+        (-2.0..2.0f64, -5.0..5.0f64, -2.0..2.0f64, -2.0..2.0f64, -1.0..1.0f64)
+            .prop_map(|(a, b, c, d, w)| Trig { a, b, c, d, w })
+    }
+
     proptest! {
+        #[test]
+        fn trig_paths_are_consistent(x in trig(), y in trig(), s in -20.0..20.0f64) {
+            check(&TrigPath { x, y }, s);
+        }
+
         #[test]
         fn circles_are_consistent(c in circle(), s in -20.0..20.0f64) {
             check(&c, s);

@@ -40,21 +40,10 @@ impl SyncLaw {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::formation::Weights;
-    use crate::path::ConstantFunction;
     use approx::assert_relative_eq;
-    use std::sync::Arc;
 
     fn fig4_sync() -> SyncLaw {
-        SyncLaw {
-            eps_omega: 0.12,
-            omega0: Arc::new(ConstantFunction(5.0)),
-            kappa1: 0.5,
-            kappa2: 2.0,
-            kappa3: 0.5,
-            weights: Weights::IDENTITY,
-            s0_start: 2.0,
-        }
+        crate::reference::paper_sync(0.12)
     }
 
     #[test]

@@ -5,9 +5,10 @@
 mod common;
 
 use approx::assert_relative_eq;
-use common::{etsro_dynamics, fig4};
+use common::fig4;
 use formation_core::dynamic_loop::{DynamicLoop, DYNAMIC_ROBOT_STATES};
 use formation_core::integrator::{Dopri5, Tolerances};
+use formation_core::reference::etsro_dynamics;
 use formation_core::simulate::simulate_loop_to_vec;
 use formation_core::{NumericalFailure, SimulationSettings};
 use nalgebra::Vector2;

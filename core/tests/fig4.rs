@@ -1,13 +1,60 @@
-//! The paper's Fig. 4 scenario (docs/theory.md section 6, scenario 1), built by hand in Rust with
-//! closed-form path derivatives — independent of the language — and simulated end to end.
+//! The paper's Fig. 4 scenario (docs/theory.md section 6, scenario 1), from
+//! `formation_core::reference` — independent of the language — checked against the
+//! printed closed form and simulated end to end.
 
 mod common;
 
 use approx::assert_relative_eq;
 use common::fig4;
 use formation_core::closed_loop::ClosedLoop;
+use formation_core::interval::Interval;
+use formation_core::path::{LinePath, WorldOffsetPath};
+use formation_core::reference::fig4_paths;
 use formation_core::simulate::simulate_to_vec;
-use formation_core::SimulationSettings;
+use formation_core::{Path, SimulationSettings};
+use nalgebra::Vector2;
+
+/// The oracle, written apart from the reference module: `ξ₀(s) = (0.1 s − 3.5,
+/// 0.5 cos(0.1 s))`, derivatives in closed form.
+#[derive(Debug)]
+struct Fig4Centre;
+
+impl Path for Fig4Centre {
+    fn max_order(&self) -> usize {
+        usize::MAX
+    }
+    fn eval_into(&self, s: f64, out: &mut [Vector2<f64>]) {
+        let (sn, cs) = (0.1 * s).sin_cos();
+        for (k, o) in out.iter_mut().enumerate() {
+            let x = match k {
+                0 => 0.1 * s - 3.5,
+                1 => 0.1,
+                _ => 0.0,
+            };
+            // d^k/ds^k 0.5 cos(0.1 s) = 0.5 · 0.1^k · cos(0.1 s + kπ/2)
+            let y = 0.5 * 0.1f64.powi(k as i32) * [cs, -sn, -cs, sn][k % 4];
+            *o = Vector2::new(x, y);
+        }
+    }
+}
+
+#[test]
+fn reference_paths_are_the_printed_centre_with_world_frame_offsets() {
+    for (path, ly) in fig4_paths().iter().zip([0.0, -1.0, 1.0]) {
+        let oracle =
+            WorldOffsetPath { centre: Fig4Centre, offset: LinePath::constant(Vector2::new(0.0, ly)) };
+        for &s in &[-3.0, 0.0, 2.0, 17.5, 40.0, 155.0] {
+            let (got, want) = (path.derivatives(s, 4), oracle.derivatives(s, 4));
+            let mut enc = [[Interval::ZERO; 2]; 5];
+            let b = Interval::new(s - 1e-6, s + 1e-6);
+            assert!(path.enclosure().expect("an exact enclosure").eval_interval(b, &mut enc).is_smooth());
+            for k in 0..=4 {
+                assert_relative_eq!(got[k], want[k], epsilon = 1e-14);
+                assert!(enc[k][0].contains(want[k].x) && enc[k][1].contains(want[k].y), "order {k} at {s}");
+            }
+        }
+    }
+}
 
 #[test]
 fn printed_gains_reproduce_erratum_8() {

@@ -6,9 +6,10 @@ mod common;
 use std::sync::Arc;
 
 use approx::assert_relative_eq;
-use common::{fig4, Fig4Centre};
+use common::fig4;
 use formation_core::closed_loop::ClosedLoop;
 use formation_core::path::Path;
+use formation_core::reference::fig4_paths;
 use formation_core::simulate::{choose_method, simulate_to_vec, SimulatedLoop, SimulationError};
 use formation_core::{CoreError, Method, NumericalFailure, SimulationSettings};
 use nalgebra::Vector2;
@@ -118,7 +119,7 @@ impl Path for Poisoned {
         usize::MAX
     }
     fn eval_into(&self, s: f64, out: &mut [Vector2<f64>]) {
-        Fig4Centre.eval_into(s, out);
+        fig4_paths()[0].eval_into(s, out);
         if s > 20.0 {
             out[0].x = f64::NAN;
         }

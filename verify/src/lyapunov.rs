@@ -138,7 +138,7 @@ mod tests {
 
     #[test]
     fn matches_the_core_rhs19_and_a_central_difference() {
-        let f = fig4(150.0, 70.0, 0.12);
+        let f = fig4().into_spec().formation;
         let mut lp = ClosedLoop::new(&f);
         let mut case = Case::zeros(3);
         case.t = 0.7;

@@ -8,7 +8,7 @@ use formation_core::path::{BodyOffsetPath, ConstantFunction, LinePath, WorldOffs
 use formation_core::{
     ActuatorLimits, Formation, KinematicGains, Path, Pose, Robot, SimulationSettings, SyncLaw, Weights,
 };
-use formation_verify::fixtures::{ConstantOmega0, Trig, TrigPath};
+use formation_verify::fixtures::{Trig, TrigPath};
 use formation_verify::{verify_problem, Problem, Status, VerifyOptions};
 use nalgebra::Vector2;
 use proptest::prelude::*;
@@ -148,7 +148,7 @@ proptest! {
         law.s0_start = robots.iter().map(|r| r.s_start).fold(f64::INFINITY, f64::min);
         let f = Formation { name: "random".into(), robots, sync: law, safety_radius: None };
         let mut p = Problem::new(f, SimulationSettings { t_end, ..SimulationSettings::default() });
-        p.interval_omega0 = Some(Arc::new(ConstantOmega0(w0)));
+        p.interval_omega0 = Some(Arc::new(ConstantFunction(w0)));
         let options = VerifyOptions {
             file: "random".into(),
             samples: Some(400),
