@@ -10,7 +10,7 @@
 //! - [`path`], [`paths`], [`enclosure`]: planar paths ξ(s) with analytic derivatives
 //!   and interval enclosures — lines, circles, sinusoids, trigonometric paths, and the
 //!   world-frame, body-frame and explicit robot paths of section 1;
-//! - [`reference`]: reference problems with known properties — the paper's Fig. 4,
+//! - [`reference`](mod@reference): reference problems with known properties — the paper's Fig. 4,
 //!   Fig. 5 and EtsRo scenarios (docs/theory.md section 6) and a cusp;
 //! - [`quantities`]: θ_d, v̄_d, ω̄_d and their s-derivatives (3)–(10);
 //! - [`tracking`]: the tracking errors (7);
