@@ -31,6 +31,17 @@
 //!   (the condition under which a derivative enclosure encloses the derivative);
 //! - [`bounds`]: rigorous brackets of the minimum and maximum of a function of one
 //!   variable by branch and bound on interval enclosures (section 9).
+//!
+//! ```
+//! use formation_core::prelude::*;
+//! use formation_core::reference;
+//!
+//! // The paper's Fig. 4 formation (docs/theory.md section 6), simulated for 5 s.
+//! let scenario = reference::fig4().modify(|s| s.simulation.t_end = 5.0).expect("valid");
+//! let (samples, run) = scenario.simulate_to_vec(&RunOptions::default()).expect("runs");
+//! assert_eq!(samples.len(), 501);
+//! assert!(run.stats.max_v_increase <= 1e-9, "V (14) never increases");
+//! ```
 #![warn(missing_docs)]
 
 mod body_offset;

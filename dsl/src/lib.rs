@@ -2,7 +2,24 @@
 //!
 //! The `.formation` language of `docs/language.md`: [`compile()`] turns a file into
 //! a [`formation_core::Formation`] whose robot paths are compiled expression
-//! programs with symbolic derivatives.
+//! programs with symbolic derivatives, and [`Compiled::scenario`] into core's
+//! validated [`formation_core::Scenario`], the value every run takes.
+//!
+//! ```
+//! let source = r#"
+//! formation "pair"
+//! path line(s) = (s, 0)
+//! controller kinematic { k1 = 1; k2 = 2 }
+//! robot a { path = line + world(0, 1); start = (0, 0.5, 0) }
+//! robot b { path = line + world(0, -1); start = (0.2, -1.5, 0) }
+//! sync { eps_omega = 0.05; omega0(t) = 0.5 }
+//! "#;
+//! let compiled = formation_dsl::compile("pair.formation", source).expect("compiles");
+//! let scenario = compiled.scenario().expect("valid");
+//! assert_eq!(scenario.formation().robots.len(), 2);
+//! // ξ_a'(s) = (1, 0), symbolically.
+//! assert_eq!(compiled.derivatives_text(0, 1), ("1".to_string(), "0".to_string()));
+//! ```
 //!
 //! Stages, one module each: [`parser`] (pest grammar → [`ast`], every node with
 //! its span), [`resolve`] (names, checks, building the [`graph`]; one submodule per

@@ -2,7 +2,20 @@
 //! (2010), as `formation verify` reports it (issue 3; equations refer to
 //! `docs/theory.md`).
 //!
-//! [`verify`] checks eighteen claims on a [`Problem`], each with a fixed id and its
+//! ```
+//! use formation_core::reference;
+//! use formation_verify::{verify, Status, VerifyOptions};
+//!
+//! // The paper's Fig. 4 formation, built in code (no file, no language crate).
+//! let scenario = reference::fig4();
+//! let only = Some(vec!["assumption1.regular".to_string(), "eq21.gain_condition".to_string()]);
+//! let report = verify(&scenario, &VerifyOptions { only, ..VerifyOptions::default() })?;
+//! assert!(report.claims.iter().all(|c| c.status == Status::Proved));
+//! # Ok::<(), formation_verify::VerifyError>(())
+//! ```
+//!
+//! [`verify`] checks eighteen claims on a [`Scenario`] (through a [`Problem`], where
+//! tests replace the vector fields under test), each with a fixed id and its
 //! premises (`depends_on`: a claim is at most as strong as its weakest premise); eight
 //! (issue 4) apply to a dynamic controller ([`Problem::dynamics`]) and are
 //! `not_applicable` ("kinematic controller") otherwise:
