@@ -181,7 +181,11 @@ impl Compiled {
     /// The `s` range for path bounds when `verify { s_range }` is not given: from
     /// the smallest start parameter to the largest plus `(sup ω₀ + ε_ω) · t_end`.
     pub fn default_s_range(&self) -> (f64, f64) {
-        formation_core::scenario::default_s_range(&self.formation, &self.omega0_bounds, self.simulate.t_end)
+        formation_core::scenario::default_s_range(
+            &self.formation,
+            self.omega0_bounds.sup.upper,
+            self.simulate.t_end,
+        )
     }
 
     /// The `s` range to use: the given `s_range` or the default.

@@ -84,15 +84,15 @@ pub(crate) fn context<'a>(
     let s_range = match settings.s_range {
         Some(r) => r,
         None => {
-            // docs/language.md (and Scenario::default_s_range): from the smallest robot
-            // start parameter to the largest plus (sup ω₀ + ε_ω) t_end.
-            let reach = (margin.sup_omega0 + problem.formation.sync.eps_omega) * t_end;
-            if !reach.is_finite() {
+            // The one default (docs/language.md), as the language and Scenario compute it.
+            let range =
+                formation_core::scenario::default_s_range(&problem.formation, margin.sup_omega0, t_end);
+            if !range.1.is_finite() {
                 return Err(VerifyError::Numerical {
                     what: format!("sup ω₀ over [0, {t_end}] is not finite ({})", margin.sup_omega0),
                 });
             }
-            (start_lo, start_hi + reach.max(0.0))
+            range
         }
     };
     if !(s_range.0.is_finite() && s_range.1.is_finite() && s_range.0 < s_range.1) {

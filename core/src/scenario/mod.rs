@@ -175,7 +175,7 @@ impl Scenario {
     /// the smallest robot start parameter sᵢ(0) to the largest plus
     /// `(sup ω₀ + ε_ω) · t_end`, the furthest any sᵢ can travel by `t_end` (22).
     pub fn default_s_range(&self) -> (f64, f64) {
-        default_s_range(&self.spec.formation, &self.omega0, self.spec.simulation.t_end)
+        default_s_range(&self.spec.formation, self.omega0.sup.upper, self.spec.simulation.t_end)
     }
 
     /// The s range to use: the given one or [`Scenario::default_s_range`].
@@ -216,12 +216,12 @@ pub fn start_parameters(formation: &Formation) -> (f64, f64) {
 }
 
 /// The one default s range (docs/language.md): from the smallest robot start
-/// parameter to the largest plus `(sup ω₀ + ε_ω) · t_end`, with sup ω₀'s certified
-/// upper end.
-pub fn default_s_range(formation: &Formation, omega0: &Omega0Bounds, t_end: f64) -> (f64, f64) {
+/// parameter to the largest plus `(sup ω₀ + ε_ω) · t_end` (22), with `sup_omega0` the
+/// certified upper end of sup ω₀ (a travel below 0 counts as 0).
+pub fn default_s_range(formation: &Formation, sup_omega0: f64, t_end: f64) -> (f64, f64) {
     let (lo, hi) = start_parameters(formation);
-    let travel = (omega0.sup.upper + formation.sync.eps_omega) * t_end;
-    (lo, hi + travel)
+    let travel = (sup_omega0 + formation.sync.eps_omega) * t_end;
+    (lo, hi + travel.max(0.0))
 }
 
 /// Builds a [`ScenarioSpec`] step by step; [`ScenarioBuilder::build`] validates it.
