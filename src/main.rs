@@ -21,17 +21,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
-/// Exit statuses shared by every subcommand.
-pub mod exit {
-    /// Success.
-    pub const OK: u8 = 0;
-    /// Ran, and the answer is no (a refuted claim, infeasible limits).
-    pub const NO: u8 = 1;
-    /// Input, usage or I/O error.
-    pub const INPUT: u8 = 2;
-    /// A numerical failure during a run.
-    pub const NUMERICAL: u8 = 3;
-}
+pub mod exit;
 
 /// On SIGINT or SIGTERM: remove the uncommitted temporary output files, then exit
 /// with 128 + the signal's number, as a shell reports a process killed by it. The

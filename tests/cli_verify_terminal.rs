@@ -97,6 +97,9 @@ fn human_verify_output_has_a_tally_folds_not_applicable_and_fits_the_width() {
         assert!(!details.contains("\"state\""), "{details}");
         assert!(!text.lines().any(|l| l.trim() == "{"), "no pretty-printed JSON:\n{text}");
         assert!(details.contains("--from REPORT.json --claim eq22.s_rate"), "{details}");
+        // The result line ends with the exit status the program decided.
+        let result = text[text.find("result: not verified: ").expect("result line")..].split_whitespace();
+        assert!(result.collect::<Vec<_>>().join(" ").ends_with("(exit 1)"), "{text}");
     }
     std::fs::remove_dir_all(dir).ok();
 }

@@ -10,6 +10,7 @@ use formation_verify::{tune, TuneOutcome, TunedGains, TunedK1};
 use super::{print_warnings, report_config_error, write_text};
 use crate::config;
 use crate::diagnostics;
+use crate::exit;
 
 pub fn run(file: &Path, json: bool, write: Option<&Path>) -> u8 {
     let config::Loaded { source, compiled, scenario } = match config::load_scenario(file) {
@@ -24,7 +25,7 @@ pub fn run(file: &Path, json: bool, write: Option<&Path>) -> u8 {
         Ok(o) => o,
         Err(e) => {
             diagnostics::error(&e);
-            return e.exit_status();
+            return exit::of_tune_error(&e);
         }
     };
     let gamma = compiled.formation.robots.first().map_or(1.0, |r| r.gains.gamma);
@@ -40,20 +41,20 @@ pub fn run(file: &Path, json: bool, write: Option<&Path>) -> u8 {
         let edit = match &outcome {
             TuneOutcome::Found(g) => kinematic_edit(g),
             TuneOutcome::Dynamic(g) => dynamic_edit(g),
-            TuneOutcome::Infeasible(_) => return outcome.exit_status(),
+            TuneOutcome::Infeasible(_) => return exit::of_tune_outcome(&outcome),
         };
         let copy = match write_gains(&compiled, &source, &edit) {
             Ok(c) => c,
             Err(e) => {
                 diagnostics::error(&e);
-                return 2;
+                return exit::INPUT;
             }
         };
         if let Err(status) = write_text(Some(path), &copy) {
             return status;
         }
     }
-    outcome.exit_status()
+    exit::of_tune_outcome(&outcome)
 }
 
 /// `--write` after a kinematic tune: k1, k2 (controller) and ε_ω.

@@ -8,6 +8,7 @@ use formation_verify::{verify_with_progress, VerifyOptions, CLAIMS};
 use super::{print_warnings, report_config_error, write_text};
 use crate::config;
 use crate::diagnostics;
+use crate::exit;
 use crate::progress::Progress;
 
 pub fn run(file: &Path, json: bool, options: &VerifyOptions, out: Option<&Path>) -> u8 {
@@ -27,7 +28,7 @@ pub fn run(file: &Path, json: bool, options: &VerifyOptions, out: Option<&Path>)
         Ok(r) => r,
         Err(e) => {
             diagnostics::error(&e);
-            return e.exit_status();
+            return exit::of_verify_error(&e);
         }
     };
     if !scenario.plant().is_ideal() {
@@ -37,15 +38,21 @@ pub fn run(file: &Path, json: bool, options: &VerifyOptions, out: Option<&Path>)
                 .into(),
         );
     }
+    let status = exit::of_report(&report);
     let text = if json {
         report.to_json() + "\n"
     } else {
         // Colour only on a terminal: never into a file.
         let color = out.is_none() && crate::terminal::default_color();
-        report.render(&formation_verify::render::Style { color, width: crate::terminal::width() })
+        let style = formation_verify::render::Style {
+            color,
+            width: crate::terminal::width(),
+            exit_status: Some(status),
+        };
+        report.render(&style)
     };
     if let Err(status) = write_text(out, &text) {
         return status;
     }
-    report.exit_status()
+    status
 }

@@ -40,7 +40,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
 
     let report = verify(&scenario, &VerifyOptions::default())?;
-    println!("{}", report.render(&formation_verify::render::Style { color: false, width: 100 }));
+    println!(
+        "{}",
+        report.render(&formation_verify::render::Style { color: false, width: 100, exit_status: None })
+    );
 
     match tune(&scenario)? {
         TuneOutcome::Found(g) => println!(
@@ -49,5 +52,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ),
         other => println!("tune: {other:?}"),
     }
-    std::process::exit(i32::from(report.exit_status()))
+    // The program's convention: 0 when the report passes, 1 when it does not.
+    std::process::exit(i32::from(!report.passed()))
 }

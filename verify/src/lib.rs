@@ -113,7 +113,7 @@ pub use problem::{
     DynamicVectorField, ImplementedDynamicField, ImplementedField, ImplementedProjection, IntervalFunction,
     IntervalPath, Problem, ProjectionOperator, Singularity, Smoothness, VectorField, VerifySettings,
 };
-pub use report::{ClaimResult, Origin, Report, Status};
+pub use report::{ClaimResult, Origin, Report, Status, Verdict};
 pub use tolerances::Tolerances;
 
 // `tune` calls `crate::context(..)`; the context lives in its own module.
@@ -131,7 +131,7 @@ fn selected(only: &Option<Vec<String>>) -> Result<Vec<&'static ClaimInfo>, Verif
 }
 
 /// Checks every selected claim on `scenario` and reports. Claim failures, including
-/// numerical ones, are in the report ([`Report::exit_status`]); an `Err` means no
+/// numerical ones, are in the report ([`Report::verdict`]); an `Err` means no
 /// report could be made.
 pub fn verify(scenario: &Scenario, options: &VerifyOptions) -> Result<Report, VerifyError> {
     verify_problem(&Problem::from_scenario(scenario), options)

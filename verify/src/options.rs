@@ -25,7 +25,7 @@ pub enum VerifyError {
         /// The claim that would have run next.
         before: String,
     },
-    /// An id in `--only` that names no claim (input error, exit 2).
+    /// An id in `--only` that names no claim (an input error).
     #[error("unknown claim `{id}`; valid ids: {valid}")]
     UnknownClaim {
         /// The unknown id.
@@ -33,7 +33,7 @@ pub enum VerifyError {
         /// The valid ids, comma-separated.
         valid: String,
     },
-    /// A range that is empty or not finite (input error, exit 2).
+    /// A range that is empty or not finite (an input error).
     #[error("{what} = ({lo}, {hi}) must be finite with lo < hi")]
     InvalidRange {
         /// `s_range` or `[0, t_end]`.
@@ -43,7 +43,7 @@ pub enum VerifyError {
         /// Its upper end.
         hi: f64,
     },
-    /// A given s_range that misses a start parameter (input error, exit 2).
+    /// A given s_range that misses a start parameter (an input error).
     #[error("s_range = ({lo}, {hi}) does not contain the start parameter {start}")]
     RangeMissesStart {
         /// Lower end of s_range.
@@ -54,7 +54,7 @@ pub enum VerifyError {
         start: f64,
     },
     /// More cases per sampled claim than
-    /// [`formation_core::resolution::MAX_VERIFY_SAMPLES`] (input error, exit 2).
+    /// [`formation_core::resolution::MAX_VERIFY_SAMPLES`] (an input error).
     #[error("samples = {samples} is above the cap of {cap} cases per sampled claim")]
     TooManySamples {
         /// The cases asked for.
@@ -62,23 +62,13 @@ pub enum VerifyError {
         /// The cap.
         cap: u64,
     },
-    /// `FORMATION_THREADS` is set but not a positive integer (input error, exit 2).
+    /// `FORMATION_THREADS` is set but not a positive integer (an input error).
     #[error("{0}")]
     InvalidThreads(String),
-    /// A quantity every claim needs is not finite (numerical failure, exit 3).
+    /// A quantity every claim needs is not finite (a numerical failure).
     #[error("numerical failure: {what}")]
     Numerical {
         /// What failed.
         what: String,
     },
-}
-
-impl VerifyError {
-    /// The exit status the program should use: 2 for input errors, 3 for numerical failures.
-    pub fn exit_status(&self) -> u8 {
-        match self {
-            VerifyError::Numerical { .. } => 3,
-            _ => 2,
-        }
-    }
 }

@@ -7,21 +7,25 @@ use std::fmt::Write as _;
 
 use serde_json::Value;
 
-use crate::report::{ClaimResult, Origin, Report, Status};
+use crate::report::{ClaimResult, Origin, Report, Status, Verdict};
 
-/// How to render: colour and line width.
+/// How to render: colour, line width and the caller's exit status.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Style {
     /// ANSI colours on the status words.
     pub color: bool,
     /// Wrap lines to this many characters (at least 40).
     pub width: usize,
+    /// The exit status the caller will end with, shown as `(exit N)` after the
+    /// result line; `None` shows none. The program decides it from
+    /// [`Report::verdict`]: the library decides no exit status.
+    pub exit_status: Option<u8>,
 }
 
 impl Default for Style {
     /// No colour, 100 columns.
     fn default() -> Self {
-        Style { color: false, width: 100 }
+        Style { color: false, width: 100, exit_status: None }
     }
 }
 
@@ -328,19 +332,11 @@ pub fn human(r: &Report, style: &Style) -> String {
             put(&mut out, wrap(&replay, "    ", "    ", width));
         }
     }
-    let status = r.exit_status();
-    let verdict = match status {
-        0 => "every toolkit claim proved or held".to_string(),
-        3 => "numerical failure".to_string(),
-        _ => {
-            let bad: Vec<&str> = r
-                .claims
-                .iter()
-                .filter(|c| {
-                    c.origin == Origin::Toolkit && matches!(c.status, Status::Refuted | Status::Inconclusive)
-                })
-                .map(|c| c.id.as_str())
-                .collect();
+    let verdict = match r.verdict() {
+        Verdict::Passed => "every toolkit claim proved or held".to_string(),
+        Verdict::NumericalFailure => "numerical failure".to_string(),
+        Verdict::Failed => {
+            let bad: Vec<&str> = r.failing_claims().map(|c| c.id.as_str()).collect();
             format!("not verified: {}", bad.join(", "))
         }
     };
@@ -356,7 +352,8 @@ pub fn human(r: &Report, style: &Style) -> String {
         format!("; the paper's {} refuted (reported, not counted)", paper.join(", "))
     };
     let _ = writeln!(out);
-    put(&mut out, wrap(&format!("result: {verdict}{paper} (exit {status})"), "", "  ", width));
+    let exit = style.exit_status.map_or(String::new(), |status| format!(" (exit {status})"));
+    put(&mut out, wrap(&format!("result: {verdict}{paper}{exit}"), "", "  ", width));
     out
 }
 
@@ -398,7 +395,7 @@ mod tests {
 
     #[test]
     fn colour_wraps_only_the_status_word() {
-        let s = Style { color: true, width: 80 };
+        let s = Style { color: true, width: 80, exit_status: None };
         assert_eq!(s.paint(Status::Refuted, "refuted"), "\x1b[1;31mrefuted\x1b[0m");
         assert_eq!(Style::default().paint(Status::Refuted, "refuted"), "refuted");
     }

@@ -11,9 +11,9 @@ pub const SCHEMA_VERSION: u32 = 2;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Origin {
-    /// Guaranteed by this toolkit: a failure changes the exit status.
+    /// Guaranteed by this toolkit: a failure fails the [`Report::verdict`].
     Toolkit,
-    /// Quoted from the paper as printed: reported, never changes the exit status.
+    /// Quoted from the paper as printed: reported, never fails the verdict.
     Paper,
 }
 
@@ -72,7 +72,7 @@ pub struct ClaimResult {
     pub evidence: Value,
     /// A counterexample the user can paste back, or `None`.
     pub counterexample: Option<Value>,
-    /// A numerical failure during the check (the program exits 3), or `None`.
+    /// A numerical failure during the check ([`Verdict::NumericalFailure`]), or `None`.
     pub numerical_failure: Option<String>,
     /// Wall time of this claim (ms); the only non-deterministic field besides the report's.
     pub elapsed_ms: f64,
@@ -107,18 +107,44 @@ pub struct Report {
     pub elapsed_ms: f64,
 }
 
+/// What a [`Report`] says as a whole ([`Report::verdict`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum Verdict {
+    /// Every `toolkit` claim that applies is proved or held, and no claim met a
+    /// numerical failure.
+    Passed,
+    /// A `toolkit` claim is refuted or inconclusive.
+    Failed,
+    /// A claim met a numerical failure.
+    NumericalFailure,
+}
+
 impl Report {
-    /// The exit status a CI should see: 3 if any claim met a numerical failure,
-    /// else 1 if any `toolkit` claim is refuted or inconclusive, else 0. `paper`
-    /// claims never count.
-    pub fn exit_status(&self) -> u8 {
+    /// The report as one answer for a CI: [`Verdict::NumericalFailure`] if any claim
+    /// met a numerical failure, else [`Verdict::Failed`] if any `toolkit` claim is
+    /// refuted or inconclusive, else [`Verdict::Passed`]. `paper` claims never count.
+    /// (The program turns the verdict into its exit status; the library decides none.)
+    pub fn verdict(&self) -> Verdict {
         if self.numerical_failure().is_some() {
-            return 3;
+            Verdict::NumericalFailure
+        } else if self.failing_claims().next().is_some() {
+            Verdict::Failed
+        } else {
+            Verdict::Passed
         }
-        let failed = self.claims.iter().any(|c| {
+    }
+
+    /// Did the report pass ([`Verdict::Passed`])?
+    pub fn passed(&self) -> bool {
+        self.verdict() == Verdict::Passed
+    }
+
+    /// The `toolkit` claims that are refuted or inconclusive, in the fixed order.
+    pub fn failing_claims(&self) -> impl Iterator<Item = &ClaimResult> {
+        self.claims.iter().filter(|c| {
             c.origin == Origin::Toolkit && matches!(c.status, Status::Refuted | Status::Inconclusive)
-        });
-        u8::from(failed)
+        })
     }
 
     /// The first claim with a numerical failure, if any.

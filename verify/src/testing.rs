@@ -359,7 +359,7 @@ pub fn assert_projection_properties_of(
 /// `proved` or `held`. A claim counts when it applies (`not_applicable` is ignored)
 /// and its origin is the toolkit: the claims of origin `paper` (`eq37.*`, the paper's
 /// statements as printed) are reported by `verify` but never fail it. This is exactly
-/// [`crate::Report::exit_status`] `== 0`: a refuted or inconclusive toolkit claim, or a
+/// [`crate::Report::passed`]: a refuted or inconclusive toolkit claim, or a
 /// numerical failure in any claim, fails. The error names every such claim with its status and
 /// reason (or summary).
 ///

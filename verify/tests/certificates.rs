@@ -120,7 +120,6 @@ fn an_infeasible_speed_limit_is_explained() {
     assert_eq!(g.evidence["feasible"], serde_json::json!(false));
     let compiled = formation_dsl::compile("t.formation", &text).unwrap();
     let out = tune(&compiled.scenario().expect("valid scenario")).unwrap();
-    assert_eq!(out.exit_status(), 1);
     let TuneOutcome::Infeasible(why) = out else { panic!() };
     assert!(why[0].contains("feed-forward speed"), "{why:?}");
 }

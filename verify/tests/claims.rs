@@ -7,7 +7,9 @@ use formation_core::closed_loop::{ClosedLoop, ROBOT_STATES};
 use formation_core::controller::sinc;
 use formation_core::{NumericalFailure, Pose};
 use formation_verify::fixtures::{cusp_problem, fig4_problem, fig5_paths, fig5_problem, paper_problem};
-use formation_verify::{verify_problem, Problem, Report, Status, VectorField, VerifyError, VerifyOptions};
+use formation_verify::{
+    verify_problem, Problem, Report, Status, VectorField, Verdict, VerifyError, VerifyOptions,
+};
 use serde_json::Value;
 
 mod common;
@@ -36,7 +38,7 @@ fn assert_all_pass(r: &Report) {
             r.render_human()
         );
     }
-    assert_eq!(r.exit_status(), 0);
+    assert_eq!(r.verdict(), Verdict::Passed);
 }
 
 #[test]
@@ -88,7 +90,7 @@ fn cusp_refutes_assumption1_at_zero() {
     let ce = c.counterexample.as_ref().unwrap();
     assert_eq!(ce["robot"], "cusp");
     assert_eq!(ce["s"].as_f64(), Some(0.0));
-    assert_eq!(r.exit_status(), 1);
+    assert_eq!(r.verdict(), Verdict::Failed);
     assert!(r.render_human().contains("assumption1.regular (refuted)"));
 }
 
@@ -105,7 +107,7 @@ fn eps_omega_too_large_refutes_21() {
     assert_eq!(rate.status, Status::Refuted, "{}", r.render_human());
     let ce = rate.counterexample.as_ref().unwrap();
     assert_eq!(ce["t"].as_f64(), Some(0.0), "{ce}");
-    assert_eq!(r.exit_status(), 1);
+    assert_eq!(r.verdict(), Verdict::Failed);
 }
 
 /// The implemented loop with a sign error planted in (18): `+ y_e v̄ ϖ sinc θ_e`.
@@ -273,27 +275,26 @@ fn only_selects_and_rejects_unknown_ids() {
         Err(e @ VerifyError::UnknownClaim { .. }) => {
             let msg = e.to_string();
             assert!(msg.contains("eq99.nothing") && msg.contains("eq19.lyapunov"), "{msg}");
-            assert_eq!(e.exit_status(), 2);
         }
         other => panic!("{other:?}"),
     }
 }
 
 #[test]
-fn exit_status_counts_toolkit_claims_only() {
+fn verdict_counts_toolkit_claims_only() {
     let mut r = verify_problem(&fig4_problem(), &options(100)).unwrap();
-    assert_eq!(r.exit_status(), 0);
+    assert_eq!(r.verdict(), Verdict::Passed);
     r.claims[0].origin = formation_verify::Origin::Paper;
     r.claims[0].status = Status::Refuted;
-    assert_eq!(r.exit_status(), 0, "paper claims never count");
+    assert_eq!(r.verdict(), Verdict::Passed, "paper claims never count");
     r.claims[1].status = Status::Inconclusive;
-    assert_eq!(r.exit_status(), 1);
+    assert_eq!(r.verdict(), Verdict::Failed);
     r.claims[1].status = Status::NotApplicable;
-    assert_eq!(r.exit_status(), 0);
+    assert_eq!(r.verdict(), Verdict::Passed);
     r.claims[2].status = Status::Refuted;
-    assert_eq!(r.exit_status(), 1);
+    assert_eq!(r.verdict(), Verdict::Failed);
     r.claims[3].numerical_failure = Some("NaN".into());
-    assert_eq!(r.exit_status(), 3);
+    assert_eq!(r.verdict(), Verdict::NumericalFailure);
 }
 
 fn with_sanity(mut p: Problem, edit: impl FnOnce(&mut Problem)) -> Report {
@@ -331,7 +332,10 @@ fn human_output_lists_every_claim() {
     for c in &r.claims {
         assert!(text.contains(&c.id), "{text}");
     }
-    assert!(text.contains("exit 0"), "{text}");
+    assert!(text.contains("result: every toolkit claim proved or held"), "{text}");
+    assert!(!text.contains("(exit"), "the library decides no exit status: {text}");
+    let style = formation_verify::render::Style { exit_status: Some(0), ..Default::default() };
+    assert!(r.render(&style).trim_end().ends_with("(exit 0)"), "the caller's status is shown");
 }
 
 #[test]
@@ -364,7 +368,7 @@ fn numerical_failures_are_reported_with_exit_3() {
         assert_eq!(c.status, Status::Inconclusive);
         assert!(c.numerical_failure.as_ref().unwrap().contains("ω̄_d"));
     }
-    assert_eq!(r.exit_status(), 3);
+    assert_eq!(r.verdict(), Verdict::NumericalFailure);
     assert!(r.render_human().contains("numerical failure"));
     let json = serde_json::to_value(&r).unwrap();
     assert!(formation_verify::schema::validate_report(&json).is_empty());

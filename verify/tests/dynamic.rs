@@ -11,7 +11,7 @@ use formation_core::NumericalFailure;
 use formation_verify::fixtures::{etsro_problem, fig4_problem};
 use formation_verify::{
     verify_problem, ClaimResult, DynamicVectorField, Origin, Problem, ProjectionOperator, Report, Status,
-    VerifyOptions, CLAIMS,
+    Verdict, VerifyOptions, CLAIMS,
 };
 use nalgebra::Vector2;
 use serde_json::Value;
@@ -58,7 +58,7 @@ fn etsro_toolkit_claims_pass_and_the_intended_eq37_is_refuted() {
             assert!(matches!(c.status, Status::Proved | Status::Held), "{}: {}", c.id, r.render_human());
         }
     }
-    assert_eq!(r.exit_status(), 0, "{}", r.render_human());
+    assert_eq!(r.verdict(), Verdict::Passed, "{}", r.render_human());
     for (id, s) in [
         ("model.structure", Status::Proved),
         ("projection.a", Status::Proved),
@@ -120,7 +120,7 @@ fn kinematic_files_mark_the_dynamic_claims_not_applicable() {
         assert_eq!(c.status, Status::NotApplicable, "{id}");
         assert_eq!(c.reason.as_deref(), Some("kinematic controller"));
     }
-    assert_eq!(r.exit_status(), 0);
+    assert_eq!(r.verdict(), Verdict::Passed);
     schema_ok(&r);
 }
 
@@ -141,7 +141,7 @@ fn a_non_diagonal_gain_refutes_projection_a_with_a_found_counterexample() {
     let b = &p.dynamics.as_ref().unwrap()[0].bounds[idx];
     let on = ce["theta_hat"][idx].as_f64().unwrap();
     assert!(((on - b.centre).abs() - (b.radius + b.layer)).abs() < 1e-12 * (1.0 + b.centre.abs()), "{ce}");
-    assert_eq!(r.exit_status(), 1);
+    assert_eq!(r.verdict(), Verdict::Failed);
     assert_eq!(claim(&r, "projection.b").status, Status::Held);
     assert_eq!(claim(&r, "eq36.v2_decrease").status, Status::Held);
     schema_ok(&r);
@@ -200,7 +200,7 @@ fn each_planted_projection_breaks_its_own_property() {
                 );
             }
         }
-        assert_eq!(r.exit_status(), 1);
+        assert_eq!(r.verdict(), Verdict::Failed);
         schema_ok(&r);
     }
     // The forgotten factor lets the estimate leave its set in the adversarial run.

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use formation_verify::{verify, Report, Status, VerifyOptions};
+use formation_verify::{verify, Report, Status, Verdict, VerifyOptions};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -33,7 +33,7 @@ fn the_paper_examples_pass() {
             let na = dynamic_only && c.status == Status::NotApplicable;
             assert!(matches!(c.status, Status::Proved | Status::Held) || na, "{f}: {}", r.render_human());
         }
-        assert_eq!(r.exit_status(), 0, "{f}");
+        assert_eq!(r.verdict(), Verdict::Passed, "{f}");
         let json: serde_json::Value = serde_json::from_str(&r.to_json()).unwrap();
         assert!(formation_verify::schema::validate_report(&json).is_empty(), "{f}");
     }
@@ -45,12 +45,12 @@ fn the_files_made_to_fail_name_the_right_claim() {
     assert_eq!(status(&r, "assumption1.regular"), Status::Refuted);
     let c = r.claims.iter().find(|c| c.id == "assumption1.regular").unwrap();
     assert_eq!(c.counterexample.as_ref().unwrap()["s"].as_f64(), Some(0.0));
-    assert_eq!(r.exit_status(), 1);
+    assert_eq!(r.verdict(), Verdict::Failed);
 
     let r = run("tests/verify/eps-too-large.formation", 2000);
     assert_eq!(status(&r, "eq21.gain_condition"), Status::Refuted);
     assert_eq!(status(&r, "assumption1.regular"), Status::Proved);
-    assert_eq!(r.exit_status(), 1);
+    assert_eq!(r.verdict(), Verdict::Failed);
 
     let r = run("tests/verify/coincident-starts.formation", 500);
     assert_eq!(status(&r, "formation.sanity"), Status::Refuted);

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use formation_verify::{verify, Report, Status, VerifyOptions};
+use formation_verify::{verify, Report, Status, Verdict, VerifyOptions};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -128,7 +128,7 @@ fn a_failed_21_leaves_the_error_bounds_and_withdraws_the_input_bounds() {
     // A refutation rests on its own witness: (22) is refuted by a state with ṡᵢ < 0.
     assert_eq!(claim(&r, "eq22.s_rate").status, Status::Refuted);
     assert!(!matches!(claim(&r, "theorem2.simulation").status, Status::Proved | Status::Held));
-    assert_eq!(r.exit_status(), 1);
+    assert_eq!(r.verdict(), Verdict::Failed);
 }
 
 #[test]

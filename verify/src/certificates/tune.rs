@@ -28,7 +28,8 @@ const MAX_CERTIFIED: usize = 4;
 /// Gains within this fraction of the best α count as equally good.
 const FLAT: f64 = 0.05;
 
-/// Why `tune` could not answer (exit 2 for input errors, 3 for numerical ones).
+/// Why `tune` could not answer: the scenario's ranges or a missing certificate input
+/// (input errors), or no candidate certified (a numerical failure).
 #[derive(Debug, Error)]
 pub enum TuneError {
     /// The file's ranges or ω₀ are unusable, as for `verify`.
@@ -46,17 +47,6 @@ pub enum TuneError {
         /// The last failure.
         what: String,
     },
-}
-
-impl TuneError {
-    /// Exit status: 2 for input errors, 3 otherwise.
-    pub fn exit_status(&self) -> u8 {
-        match self {
-            TuneError::Verify(e) => e.exit_status(),
-            TuneError::Uncertified { .. } => 2,
-            TuneError::NoCertificate { .. } => 3,
-        }
-    }
 }
 
 /// Gains found by `tune`.
@@ -115,23 +105,15 @@ pub struct TunedK1 {
 /// `tune`'s answer.
 #[derive(Clone, Debug, PartialEq)]
 pub enum TuneOutcome {
-    /// Gains found (exit 0).
+    /// Gains found.
     Found(TunedGains),
-    /// Dynamic file: K1 found, k1, k2, ε_ω kept (exit 0).
+    /// Dynamic file: K1 found, k1, k2, ε_ω kept.
     Dynamic(TunedK1),
-    /// The limits cannot be met (exit 1), with the explanations.
+    /// The limits cannot be met (a result, not an error), with the explanations.
     Infeasible(Vec<String>),
 }
 
 impl TuneOutcome {
-    /// 0 when gains were found, 1 when infeasible.
-    pub fn exit_status(&self) -> u8 {
-        match self {
-            TuneOutcome::Found(_) | TuneOutcome::Dynamic(_) => 0,
-            TuneOutcome::Infeasible(_) => 1,
-        }
-    }
-
     /// The answer as JSON.
     pub fn to_json(&self) -> Value {
         match self {
