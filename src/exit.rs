@@ -27,7 +27,7 @@ pub fn of_report(report: &Report) -> u8 {
 /// `verify` made no report: 3 for a numerical failure, else an input error.
 pub fn of_verify_error(e: &VerifyError) -> u8 {
     match e {
-        VerifyError::Numerical { .. } => NUMERICAL,
+        VerifyError::Omega0Unbounded { .. } => NUMERICAL,
         _ => INPUT,
     }
 }
@@ -37,6 +37,8 @@ pub fn of_tune_outcome(outcome: &TuneOutcome) -> u8 {
     match outcome {
         TuneOutcome::Found(_) | TuneOutcome::Dynamic(_) => OK,
         TuneOutcome::Infeasible(_) => NO,
+        // An outcome added later is not "found" until it is given its own status.
+        _ => NO,
     }
 }
 
@@ -47,6 +49,7 @@ pub fn of_tune_error(e: &TuneError) -> u8 {
         TuneError::Verify(e) => of_verify_error(e),
         TuneError::Uncertified { .. } => INPUT,
         TuneError::NoCertificate { .. } => NUMERICAL,
+        _ => INPUT,
     }
 }
 
@@ -56,11 +59,20 @@ mod tests {
 
     #[test]
     fn errors_map_to_input_or_numerical() {
-        assert_eq!(of_verify_error(&VerifyError::Numerical { what: "x".into() }), NUMERICAL);
+        assert_eq!(
+            of_verify_error(&VerifyError::Omega0Unbounded { t_end: 1.0, sup: f64::INFINITY }),
+            NUMERICAL
+        );
         assert_eq!(of_verify_error(&VerifyError::InvalidThreads("x".into())), INPUT);
         assert_eq!(of_tune_error(&TuneError::Uncertified { what: "x".into() }), INPUT);
         assert_eq!(of_tune_error(&TuneError::NoCertificate { what: "x".into() }), NUMERICAL);
-        assert_eq!(of_tune_error(&TuneError::Verify(VerifyError::Numerical { what: "x".into() })), NUMERICAL);
+        assert_eq!(
+            of_tune_error(&TuneError::Verify(VerifyError::Omega0Unbounded {
+                t_end: 1.0,
+                sup: f64::INFINITY
+            })),
+            NUMERICAL
+        );
         assert_eq!(of_tune_outcome(&TuneOutcome::Infeasible(vec![])), NO);
     }
 }

@@ -153,6 +153,8 @@ pub fn centred(s: Interval, f_df: impl Fn(Interval) -> (Interval, Interval, Smoo
 
 /// Whether a function is positive on a range, decided by branch and bound.
 #[derive(Clone, Copy, Debug, PartialEq)]
+// Exhaustive on purpose: proved, refuted or undecided is the whole trichotomy, and
+// a caller must handle each (a wildcard arm could hide a new "proved").
 pub enum Positivity {
     /// `inf f > 0`: the certified lower bound of the minimum is positive.
     Proved,

@@ -2,8 +2,10 @@
 
 use thiserror::Error;
 
-/// A numerical failure during a run: the product reports it with exit status 3.
+/// A numerical failure during a run: the run could not continue (a failure of the
+/// arithmetic, not of the input).
 #[derive(Clone, Debug, Error, PartialEq)]
+#[non_exhaustive]
 pub enum NumericalFailure {
     /// A quantity became NaN or infinite.
     #[error("non-finite {quantity} of robot `{robot}` at t = {t}")]
@@ -35,6 +37,7 @@ pub enum NumericalFailure {
 
 /// Errors of formation-core's constructors and runs.
 #[derive(Clone, Debug, Error, PartialEq)]
+#[non_exhaustive]
 pub enum CoreError {
     /// A setting out of its range.
     #[error("{name} must be {expected}, got {value}")]

@@ -169,6 +169,7 @@ pub struct Formation {
 /// Integration method.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum Method {
     /// Chosen by a stiffness estimate.
     #[default]
@@ -177,6 +178,17 @@ pub enum Method {
     Explicit,
     /// Implicit method for stiff loops.
     Implicit,
+}
+
+impl Method {
+    /// The name the language and the JSON outputs use: `auto`, `explicit`, `implicit`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Method::Auto => "auto",
+            Method::Explicit => "explicit",
+            Method::Implicit => "implicit",
+        }
+    }
 }
 
 /// Settings of `simulate { ... }`, with the defaults of `docs/language.md`.

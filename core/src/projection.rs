@@ -19,6 +19,7 @@ pub struct ProjectionBounds {
 
 /// Why a [`ProjectionBounds`] cannot be built.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum ProjectionError {
     /// The centre, radius or layer is not a finite number of its sign.
     #[error("the projection bounds need a finite centre, a radius ≥ 0 and a layer > 0, got centre {centre}, radius {radius}, layer {layer}")]

@@ -491,6 +491,7 @@ impl From<NumericalFailure> for SimulationError {
 
 /// Why a simulation stopped.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum SimulationError {
     /// Invalid settings or a numerical failure.
     #[error(transparent)]

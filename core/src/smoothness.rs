@@ -103,6 +103,8 @@ impl fmt::Display for Singularity {
 /// `s` promises that `out[k + 1]` encloses the derivative of `out[k]` on `s`.
 #[must_use = "a derivative enclosure is a derivative only where the function is smooth"]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+// Exhaustive on purpose: smooth or not is the whole dichotomy, and a caller must
+// handle each.
 pub enum Smoothness {
     /// C^∞ on the box.
     Smooth,

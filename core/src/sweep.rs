@@ -24,6 +24,7 @@ pub const CONVERGED: f64 = 0.05;
 /// Settings a sweep can vary.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum Setting {
     /// `simulate { delay }` (s).
     Delay,
@@ -419,6 +420,7 @@ pub fn run_point(
 /// Why a point did or did not converge.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum Reason {
     /// Every error stayed below the tolerance over the last 10 % of the run.
     Converged,

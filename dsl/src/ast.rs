@@ -39,6 +39,7 @@ pub struct Ident {
 
 /// A binary operator.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum BinOp {
     /// `+`
     Add,
@@ -76,6 +77,7 @@ pub struct Expr {
 
 /// The kinds of expression.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum ExprKind {
     /// A number literal; `value` is not finite if the literal overflows.
     Number {
@@ -130,6 +132,7 @@ pub struct Entry {
 
 /// The kinds of block entry.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum EntryKind {
     /// `key = value`.
     Setting(Expr),
@@ -155,6 +158,7 @@ pub struct Item {
 
 /// The kinds of item.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum ItemKind {
     /// `formation "name"`.
     Formation {

@@ -9,6 +9,7 @@ use miette::{GraphicalReportHandler, GraphicalTheme, NamedSource, SourceSpan};
 /// What went wrong, with the spans to point at. Every variant renders in the
 /// user's terms; none mentions grammar rule names.
 #[derive(Debug, Clone, thiserror::Error, miette::Diagnostic)]
+#[non_exhaustive]
 pub enum ErrorKind {
     /// The text does not follow the grammar.
     #[error("{message}")]

@@ -21,6 +21,7 @@ impl NodeId {
 
 /// A free variable.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[non_exhaustive]
 pub enum Var {
     /// The path parameter `s`.
     S,
@@ -32,6 +33,7 @@ pub enum Var {
 
 /// The built-in functions of one argument.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
 pub enum Func {
     /// sin
     Sin,
@@ -187,6 +189,7 @@ fn decimal_is_exact(text: &str, value: f64) -> bool {
 
 /// One node of the graph.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
 pub enum Node {
     /// A constant.
     Const(Const),

@@ -4,7 +4,6 @@
 
 use std::path::Path;
 
-use formation_core::Method;
 use formation_dsl::Compiled;
 use serde_json::json;
 
@@ -42,15 +41,6 @@ pub fn run(file: &Path, show_derivatives: bool, json: bool) -> u8 {
     match write_text(None, &text) {
         Ok(()) => exit::OK,
         Err(status) => status,
-    }
-}
-
-/// The method as the language spells it.
-fn method_name(m: Method) -> &'static str {
-    match m {
-        Method::Auto => "auto",
-        Method::Explicit => "explicit",
-        Method::Implicit => "implicit",
     }
 }
 
@@ -188,7 +178,7 @@ fn summary(file: &Path, c: &Compiled, show_derivatives: bool) -> String {
         st.output_step,
         st.rtol,
         st.atol,
-        method_name(st.method)
+        st.method.as_str()
     );
     let sd = &c.sampled;
     match sd.sample_period {

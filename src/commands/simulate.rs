@@ -166,8 +166,8 @@ pub fn run(req: &Request<'_>) -> u8 {
             diagnostics::error(format!("writing the trajectory failed: {e}"));
             return exit::INPUT;
         }
-        // No cancel handle is installed yet: unreachable until the binary has one.
-        Err(e @ SimulationError::Cancelled { .. }) => {
+        // Cancelled (no cancel handle is installed yet) and kinds added later.
+        Err(e) => {
             diagnostics::error(e);
             return exit::INPUT;
         }

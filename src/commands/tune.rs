@@ -41,7 +41,7 @@ pub fn run(file: &Path, json: bool, write: Option<&Path>) -> u8 {
         let edit = match &outcome {
             TuneOutcome::Found(g) => kinematic_edit(g),
             TuneOutcome::Dynamic(g) => dynamic_edit(g),
-            TuneOutcome::Infeasible(_) => return exit::of_tune_outcome(&outcome),
+            _ => return exit::of_tune_outcome(&outcome),
         };
         let copy = match write_gains(&compiled, &source, &edit) {
             Ok(c) => c,

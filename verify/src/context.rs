@@ -88,9 +88,7 @@ pub(crate) fn context<'a>(
             let range =
                 formation_core::scenario::default_s_range(&problem.formation, margin.sup_omega0, t_end);
             if !range.1.is_finite() {
-                return Err(VerifyError::Numerical {
-                    what: format!("sup ω₀ over [0, {t_end}] is not finite ({})", margin.sup_omega0),
-                });
+                return Err(VerifyError::Omega0Unbounded { t_end, sup: margin.sup_omega0 });
             }
             range
         }

@@ -65,10 +65,27 @@ pub enum VerifyError {
     /// `FORMATION_THREADS` is set but not a positive integer (an input error).
     #[error("{0}")]
     InvalidThreads(String),
-    /// A quantity every claim needs is not finite (a numerical failure).
-    #[error("numerical failure: {what}")]
-    Numerical {
-        /// What failed.
-        what: String,
+    /// The bracket of sup ω₀ over `[0, t_end]` is not finite, so the default
+    /// `s_range` has no end (a numerical failure; give `verify { s_range }` or a
+    /// bounded ω₀).
+    #[error("numerical failure: sup ω₀ over [0, {t_end}] is not finite ({sup})")]
+    Omega0Unbounded {
+        /// The end of the time range.
+        t_end: f64,
+        /// The upper end of the bracket of sup ω₀.
+        sup: f64,
     },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_name_the_values() {
+        let e = VerifyError::Omega0Unbounded { t_end: 30.0, sup: f64::INFINITY };
+        assert_eq!(e.to_string(), "numerical failure: sup ω₀ over [0, 30] is not finite (inf)");
+        let e = VerifyError::RangeMissesStart { lo: 1.0, hi: 2.0, start: 0.5 };
+        assert_eq!(e.to_string(), "s_range = (1, 2) does not contain the start parameter 0.5");
+    }
 }

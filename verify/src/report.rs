@@ -10,6 +10,7 @@ pub const SCHEMA_VERSION: u32 = 2;
 /// Where a claim comes from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum Origin {
     /// Guaranteed by this toolkit: a failure fails the [`Report::verdict`].
     Toolkit,
@@ -20,6 +21,7 @@ pub enum Origin {
 /// The outcome of one claim.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum Status {
     /// Rigorous: interval arithmetic or algebra that cannot miss a case.
     Proved,

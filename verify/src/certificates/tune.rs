@@ -31,6 +31,7 @@ const FLAT: f64 = 0.05;
 /// Why `tune` could not answer: the scenario's ranges or a missing certificate input
 /// (input errors), or no candidate certified (a numerical failure).
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum TuneError {
     /// The file's ranges or ω₀ are unusable, as for `verify`.
     #[error(transparent)]
@@ -104,6 +105,7 @@ pub struct TunedK1 {
 
 /// `tune`'s answer.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum TuneOutcome {
     /// Gains found.
     Found(TunedGains),

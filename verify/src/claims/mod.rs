@@ -177,7 +177,7 @@ pub struct ClaimInfo {
     pub statement: &'static str,
     /// Equation or assumption number in docs/theory.md.
     pub equation: &'static str,
-    /// `toolkit` (decides the exit status) or `paper` (quoted, never does).
+    /// `toolkit` (counts in the report's verdict) or `paper` (quoted, never counts).
     pub origin: Origin,
     /// Only for a dynamic controller (else `not_applicable`, "kinematic controller").
     pub dynamic_only: bool,
