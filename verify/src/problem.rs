@@ -112,59 +112,73 @@ impl ProjectionOperator for ImplementedProjection {
     }
 }
 
-/// A formation problem as `verify` sees it.
+/// A formation problem as `verify` sees it: a validated [`Scenario`]'s data, the
+/// interval enclosures its paths and ω₀ carry, and the vector fields and operator
+/// under test. It is made only from a scenario ([`Problem::from_scenario`]), so its
+/// data has passed [`Scenario::new`]'s checks; what a test may replace is the
+/// implementation under test (`with_field`, `with_dynamic_field`,
+/// `with_projection`), never the data the claims take as premises.
 #[derive(Clone, Debug)]
 pub struct Problem {
     /// The formation (robots, gains, synchronisation law, safety radius).
-    pub formation: Formation,
-    /// The file's `simulate { ... }` settings (t_end is also the time range of (21)).
-    pub simulate: SimulationSettings,
-    /// The file's `verify { ... }` settings.
-    pub settings: VerifySettings,
+    pub(crate) formation: Formation,
+    /// The `simulate { ... }` settings (t_end is also the time range of (21)).
+    pub(crate) simulate: SimulationSettings,
+    /// The `verify { ... }` settings.
+    pub(crate) settings: VerifySettings,
     /// Interval enclosure of each robot's path, in robot order; `None` where there
     /// is none (then the rigorous claims on that path are inconclusive).
-    pub interval_paths: Vec<Option<Arc<dyn IntervalPath>>>,
+    pub(crate) interval_paths: Vec<Option<Arc<dyn IntervalPath>>>,
     /// Interval enclosure of ω₀(t), if any.
-    pub interval_omega0: Option<Arc<dyn IntervalFunction>>,
+    pub(crate) interval_omega0: Option<Arc<dyn IntervalFunction>>,
     /// The vector field the sampled claims test; [`ImplementedField`] normally.
-    pub field: Arc<dyn VectorField>,
+    pub(crate) field: Arc<dyn VectorField>,
     /// The dynamic model and adaptive controller of each robot (robot order), or
     /// `None` for a kinematic controller (then the dynamic claims are not applicable).
-    pub dynamics: Option<Vec<RobotDynamics>>,
+    pub(crate) dynamics: Option<Vec<RobotDynamics>>,
     /// The dynamic vector field the dynamic claims test; [`ImplementedDynamicField`] normally.
-    pub dynamic_field: Arc<dyn DynamicVectorField>,
+    pub(crate) dynamic_field: Arc<dyn DynamicVectorField>,
     /// The projection operator the projection claims test; [`ImplementedProjection`] normally.
-    pub projection: Arc<dyn ProjectionOperator>,
+    pub(crate) projection: Arc<dyn ProjectionOperator>,
     /// Per robot (robot order): a box of initial poses `((xlo, xhi), (ylo, yhi), (θlo, θhi))`
-    /// for the certificates (issue 8), or `None`.
-    pub start_boxes: Vec<Option<[(f64, f64); 3]>>,
-    /// The file's `tune { ... }` search boxes, as given (certificate G and `tune`).
-    pub tune: TuneSettings,
+    /// for the certificates, or `None`.
+    pub(crate) start_boxes: Vec<Option<[(f64, f64); 3]>>,
+    /// The `tune { ... }` search boxes, as given (certificate G and `tune`).
+    pub(crate) tune: TuneSettings,
 }
 
 impl Problem {
-    /// A problem with default verify settings, the implemented vector field and no
-    /// interval enclosures (add them with [`Problem::with_intervals`]).
-    pub fn new(formation: Formation, simulate: SimulationSettings) -> Self {
+    /// The problem of a validated scenario: its formation, settings, dynamics and start
+    /// boxes, the paths' and ω₀'s own enclosures, and the toolkit's vector fields.
+    pub fn from_scenario(scenario: &Scenario) -> Problem {
+        let formation = scenario.formation().clone();
         let n = formation.robots.len();
+        let interval_paths = formation.robots.iter().map(|r| enclosure_of(&r.path)).collect();
+        let interval_omega0 = formation
+            .sync
+            .omega0
+            .enclosure()
+            .is_some()
+            .then(|| Arc::new(OwnEnclosure(formation.sync.omega0.clone())) as Arc<dyn IntervalFunction>);
+        debug_assert_eq!(scenario.start_boxes().len(), n);
         Problem {
             formation,
-            simulate,
-            settings: VerifySettings::default(),
-            interval_paths: vec![None; n],
-            interval_omega0: None,
+            simulate: *scenario.simulation(),
+            settings: scenario.verify_settings().clone(),
+            interval_paths,
+            interval_omega0,
             field: Arc::new(ImplementedField),
-            dynamics: None,
+            dynamics: scenario.dynamics().map(<[_]>::to_vec),
             dynamic_field: Arc::new(ImplementedDynamicField),
             projection: Arc::new(ImplementedProjection),
-            start_boxes: vec![None; n],
-            tune: TuneSettings::default(),
+            start_boxes: scenario.start_boxes(),
+            tune: *scenario.tune_settings(),
         }
     }
 
-    /// Makes the problem dynamic: one [`RobotDynamics`] per robot, in robot order.
-    pub fn with_dynamics(mut self, dynamics: Vec<RobotDynamics>) -> Self {
-        self.dynamics = Some(dynamics);
+    /// Replaces the vector field under test (a test plants a wrong one).
+    pub fn with_field(mut self, field: Arc<dyn VectorField>) -> Self {
+        self.field = field;
         self
     }
 
@@ -180,52 +194,35 @@ impl Problem {
         self
     }
 
-    /// Sets the interval enclosures of the paths (robot order) and of ω₀.
-    pub fn with_intervals(
-        mut self,
-        paths: Vec<Arc<dyn IntervalPath>>,
-        omega0: Arc<dyn IntervalFunction>,
-    ) -> Self {
-        self.interval_paths = paths.into_iter().map(Some).collect();
-        self.interval_omega0 = Some(omega0);
-        self
+    /// The formation.
+    pub fn formation(&self) -> &Formation {
+        &self.formation
     }
 
-    /// Replaces the vector field under test.
-    pub fn with_field(mut self, field: Arc<dyn VectorField>) -> Self {
-        self.field = field;
-        self
+    /// The `simulate { ... }` settings.
+    pub fn simulation(&self) -> &SimulationSettings {
+        &self.simulate
+    }
+
+    /// The `verify { ... }` settings.
+    pub fn verify_settings(&self) -> &VerifySettings {
+        &self.settings
+    }
+
+    /// The robots' dynamics, `None` for a kinematic controller.
+    pub fn dynamics(&self) -> Option<&[RobotDynamics]> {
+        self.dynamics.as_deref()
+    }
+
+    /// The start boxes, per robot.
+    pub fn start_boxes(&self) -> &[Option<[(f64, f64); 3]>] {
+        &self.start_boxes
     }
 
     /// The smallest and largest robot start parameter sᵢ(0) (the paths are evaluated
     /// at the sᵢ only; s₀ is the centre's parameter).
     pub fn start_parameters(&self) -> (f64, f64) {
-        self.formation
-            .robots
-            .iter()
-            .map(|r| r.s_start)
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| (lo.min(s), hi.max(s)))
-    }
-
-    /// The problem of a validated scenario: its formation, settings, dynamics and start
-    /// boxes, the paths' and ω₀'s own enclosures, and the toolkit's vector fields.
-    pub fn from_scenario(scenario: &Scenario) -> Problem {
-        let formation = scenario.formation().clone();
-        let paths = formation.robots.iter().map(|r| enclosure_of(&r.path)).collect();
-        let omega0 = formation
-            .sync
-            .omega0
-            .enclosure()
-            .is_some()
-            .then(|| Arc::new(OwnEnclosure(formation.sync.omega0.clone())) as Arc<dyn IntervalFunction>);
-        let mut p = Problem::new(formation, *scenario.simulation());
-        p.interval_paths = paths;
-        p.interval_omega0 = omega0;
-        p.settings = scenario.verify_settings().clone();
-        p.dynamics = scenario.dynamics().map(<[_]>::to_vec);
-        p.start_boxes = scenario.start_boxes();
-        p.tune = *scenario.tune_settings();
-        p
+        formation_core::scenario::start_parameters(&self.formation)
     }
 }
 

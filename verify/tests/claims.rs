@@ -5,8 +5,10 @@ use std::sync::Arc;
 
 use formation_core::closed_loop::{ClosedLoop, ROBOT_STATES};
 use formation_core::controller::sinc;
-use formation_core::{NumericalFailure, Pose};
-use formation_verify::fixtures::{cusp_problem, fig4_problem, fig5_paths, fig5_problem, paper_problem};
+use formation_core::{NumericalFailure, Pose, Scenario, ScenarioSpec};
+use formation_verify::fixtures::{
+    cusp_problem, fig4, fig4_problem, fig5, fig5_paths, fig5_problem, paper_problem,
+};
 use formation_verify::{
     verify_problem, Problem, Report, Status, VectorField, Verdict, VerifyError, VerifyOptions,
 };
@@ -297,8 +299,9 @@ fn verdict_counts_toolkit_claims_only() {
     assert_eq!(r.verdict(), Verdict::NumericalFailure);
 }
 
-fn with_sanity(mut p: Problem, edit: impl FnOnce(&mut Problem)) -> Report {
-    edit(&mut p);
+/// `formation.sanity` on `scenario` changed by `edit` (validated again).
+fn with_sanity(scenario: Scenario, edit: impl FnOnce(&mut ScenarioSpec)) -> Report {
+    let p = Problem::from_scenario(&scenario.modify(edit).expect("a valid change"));
     let mut o = options(100);
     o.only = Some(vec!["formation.sanity".into()]);
     verify_problem(&p, &o).unwrap()
@@ -307,20 +310,20 @@ fn with_sanity(mut p: Problem, edit: impl FnOnce(&mut Problem)) -> Report {
 #[test]
 fn sanity_catches_coincident_starts_and_the_safety_radius() {
     // Spec erratum 6: robots 1 and 3 of the printed experiment start at the same pose.
-    let r = with_sanity(fig4_problem(), |p| {
+    let r = with_sanity(fig4(), |p| {
         p.formation.robots[2].start = Pose { x: -4.0, y: 2.0, theta: 0.0 };
     });
     assert_eq!(r.claims[0].status, Status::Refuted);
     assert_eq!(r.claims[0].counterexample.as_ref().unwrap()["robots"], serde_json::json!(["r1", "r3"]));
     // Fig. 4 desired positions are exactly 1 m apart at equal s.
-    let r = with_sanity(fig4_problem(), |p| p.formation.safety_radius = Some(1.2));
+    let r = with_sanity(fig4(), |p| p.formation.safety_radius = Some(1.2));
     assert_eq!(r.claims[0].status, Status::Refuted);
-    let r = with_sanity(fig4_problem(), |p| p.formation.safety_radius = Some(0.9));
+    let r = with_sanity(fig4(), |p| p.formation.safety_radius = Some(0.9));
     assert_eq!(r.claims[0].status, Status::Proved, "{}", r.render_human());
     let lower = r.claims[0].evidence["closest_desired"]["distance_lower"].as_f64().unwrap();
     assert!(lower <= 1.0 && lower > 0.999, "{lower}");
     // Fig. 5: the sinusoids come within 0.5 m of the line.
-    let r = with_sanity(fig5_problem(), |p| p.formation.safety_radius = Some(0.6));
+    let r = with_sanity(fig5(), |p| p.formation.safety_radius = Some(0.6));
     assert_eq!(r.claims[0].status, Status::Refuted);
     let _ = fig5_paths();
 }

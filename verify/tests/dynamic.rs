@@ -7,8 +7,8 @@ use std::sync::Arc;
 
 use formation_core::dynamic_loop::{DynamicLoop, DYNAMIC_ROBOT_STATES};
 use formation_core::projection::ProjectionBounds;
-use formation_core::NumericalFailure;
-use formation_verify::fixtures::{etsro_problem, fig4_problem};
+use formation_core::{Controller, NumericalFailure};
+use formation_verify::fixtures::{etsro, etsro_problem, fig4_problem};
 use formation_verify::{
     verify_problem, ClaimResult, DynamicVectorField, Origin, Problem, ProjectionOperator, Report, Status,
     Verdict, VerifyOptions, CLAIMS,
@@ -108,7 +108,7 @@ fn etsro_toolkit_claims_pass_and_the_intended_eq37_is_refuted() {
     assert!(c.evidence["rounds"][1]["excess"].as_f64().unwrap() > 0.0, "{}", c.evidence["rounds"][1]);
     let text = r.render_human();
     assert!(text.contains("refuted (paper)") && text.contains("the paper's eq37.intended refuted"), "{text}");
-    assert!(text.contains("exit 0"), "{text}");
+    assert_eq!(r.verdict(), Verdict::Passed, "{text}");
     schema_ok(&r);
 }
 
@@ -126,11 +126,15 @@ fn kinematic_files_mark_the_dynamic_claims_not_applicable() {
 
 #[test]
 fn a_non_diagonal_gain_refutes_projection_a_with_a_found_counterexample() {
-    let mut p = etsro_problem();
-    for d in p.dynamics.as_mut().unwrap() {
-        d.gain[(1, 3)] = 10.0;
-        d.gain[(3, 1)] = 10.0;
-    }
+    // Γ = 50 I with a symmetric coupling of 10 stays positive definite: a valid scenario.
+    let coupled = etsro().modify(|s| {
+        let Controller::Dynamic(ds) = &mut s.controller else { unreachable!("etsro is dynamic") };
+        for d in ds {
+            d.gain[(1, 3)] = 10.0;
+            d.gain[(3, 1)] = 10.0;
+        }
+    });
+    let p = Problem::from_scenario(&coupled.expect("Γ ≻ 0"));
     let r = verify_problem(&p, &only(2000, &["projection.a", "projection.b", "eq36.v2_decrease"])).unwrap();
     let c = claim(&r, "projection.a");
     assert_eq!(c.status, Status::Refuted, "{}", r.render_human());
@@ -138,7 +142,7 @@ fn a_non_diagonal_gain_refutes_projection_a_with_a_found_counterexample() {
     assert!(ce["outward_rate"].as_f64().unwrap() > 0.0, "{ce}");
     let j = ["M̄11", "D̄11"].iter().position(|n| ce["parameter"] == *n).expect("a coupled parameter");
     let idx = [1, 3][j];
-    let b = &p.dynamics.as_ref().unwrap()[0].bounds[idx];
+    let b = &p.dynamics().unwrap()[0].bounds[idx];
     let on = ce["theta_hat"][idx].as_f64().unwrap();
     assert!(((on - b.centre).abs() - (b.radius + b.layer)).abs() < 1e-12 * (1.0 + b.centre.abs()), "{ce}");
     assert_eq!(r.verdict(), Verdict::Failed);
@@ -340,8 +344,8 @@ fn dynamic_reports_do_not_depend_on_the_thread_count() {
 
 #[test]
 fn coincident_start_poses_are_a_model_warning() {
-    let mut p = etsro_problem();
-    p.formation.robots[2].start = p.formation.robots[0].start;
+    let p = etsro().modify(|s| s.formation.robots[2].start = s.formation.robots[0].start);
+    let p = Problem::from_scenario(&p.expect("coincident starts are a warning, not an error"));
     let r = verify_problem(&p, &only(100, &["model.structure"])).unwrap();
     let c = &r.claims[0];
     assert_eq!(c.status, Status::Proved);

@@ -6,7 +6,8 @@ use std::sync::Arc;
 
 use formation_core::path::{BodyOffsetPath, ConstantFunction, LinePath, WorldOffsetPath};
 use formation_core::{
-    ActuatorLimits, Formation, KinematicGains, Path, Pose, Robot, SimulationSettings, SyncLaw, Weights,
+    ActuatorLimits, Formation, KinematicGains, Path, Pose, Robot, Scenario, ScenarioSpec, SimulationSettings,
+    SyncLaw, Weights,
 };
 use formation_verify::fixtures::{Trig, TrigPath};
 use formation_verify::{verify_problem, Problem, Status, VerifyOptions};
@@ -135,7 +136,7 @@ proptest! {
     #[test]
     fn lyapunov_identity_and_rate_bound_hold(
         robots in prop::collection::vec((regular_path(), kind(), gains(), 0.0f64..5.0), 1..5),
-        (w0, law) in sync(),
+        (_w0, law) in sync(),
         t_end in 1.0f64..40.0,
         seed in any::<u64>(),
     ) {
@@ -147,8 +148,13 @@ proptest! {
         let mut law = law;
         law.s0_start = robots.iter().map(|r| r.s_start).fold(f64::INFINITY, f64::min);
         let f = Formation { name: "random".into(), robots, sync: law, safety_radius: None };
-        let mut p = Problem::new(f, SimulationSettings { t_end, ..SimulationSettings::default() });
-        p.interval_omega0 = Some(Arc::new(ConstantFunction(w0)));
+        let spec = ScenarioSpec {
+            formation: f,
+            simulation: SimulationSettings { t_end, ..SimulationSettings::default() },
+            ..ScenarioSpec::default()
+        };
+        // The constant ω₀ carries its own enclosure.
+        let p = Problem::from_scenario(&Scenario::new(spec).expect("the strategies stay in range"));
         let options = VerifyOptions {
             file: "random".into(),
             samples: Some(400),

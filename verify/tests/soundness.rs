@@ -396,8 +396,8 @@ fn the_oracles_falsify_planted_false_claims() {
     let text = std::fs::read_to_string(root().join("examples/fig4-tuned.formation")).unwrap();
     let text = text.replace("t_end = 30", "t_end = 4");
     let compiled = formation_dsl::compile("fig4-tuned", &text).unwrap();
-    let mut p = Problem::from_scenario(&compiled.scenario().expect("valid scenario"));
-    p.formation.safety_radius = Some(0.5);
+    let scenario = compiled.scenario().expect("valid scenario");
+    let p = Problem::from_scenario(&scenario.modify(|s| s.formation.safety_radius = Some(0.5)).unwrap());
     let o = VerifyOptions { file: "fig4-tuned".into(), samples: Some(SAMPLES), seed: Some(1), only: None };
     let report = verify_problem(&p, &o).unwrap();
     let honest = oracles::all(&p, &report, &[], &[], Effort::FAST, 1);

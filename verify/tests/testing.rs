@@ -102,11 +102,11 @@ proptest! {
     #[test]
     fn projection_properties_hold_for_every_parameter(
         (estimate, pi) in {
-            let d = &formation_verify::fixtures::etsro_problem().dynamics.unwrap()[0];
+            let d = &formation_verify::fixtures::etsro_problem().dynamics().unwrap()[0].clone();
             (parameter_estimates(d), proptest::array::uniform6(adaptation_signals()))
         }
     ) {
-        let d = &formation_verify::fixtures::etsro_problem().dynamics.unwrap()[0];
+        let d = &formation_verify::fixtures::etsro_problem().dynamics().unwrap()[0].clone();
         for j in 0..6 {
             prop_assert!(d.bounds[j].contains_estimate(estimate[j]));
             assert_projection_properties(&d.bounds[j], pi[j], estimate[j])?;

@@ -168,7 +168,7 @@ pub fn regularity(p: &Problem, r: &Report, hints: &[f64], e: Effort, out: &mut V
     let Some(c) = ids::proved(r, ids::REGULAR) else { return };
     let Some(eps1) = ids::eps1(c) else { return };
     let range = (r.s_range[0], r.s_range[1]);
-    for robot in &p.formation.robots {
+    for robot in &p.formation().robots {
         let path = robot.path.as_ref();
         let f = |s: f64| derivs(path, s)[1].norm_squared();
         let (s, m) = dense_min(&f, range, e.s_samples, hints);
@@ -194,7 +194,7 @@ pub fn regularity(p: &Problem, r: &Report, hints: &[f64], e: Effort, out: &mut V
 pub fn gain21(p: &Problem, r: &Report, hints: &[f64], e: Effort, out: &mut Vec<Falsified>) {
     let Some(c) = ids::proved(r, ids::GAIN21) else { return };
     let Some(eps2) = ids::eps2(c) else { return };
-    let s = &p.formation.sync;
+    let s = &p.formation().sync;
     let w = s.omega0.clone();
     let k = (1.0 - s.kappa1) * (1.0 - s.kappa3);
     let g = |t: f64| w.value(t) * k - s.eps_omega;
@@ -215,7 +215,7 @@ pub fn gain21(p: &Problem, r: &Report, hints: &[f64], e: Effort, out: &mut Vec<F
 /// safety radius apart (and not closer than the certified lower distance).
 pub fn sanity(p: &Problem, r: &Report, hints: &[f64], e: Effort, out: &mut Vec<Falsified>) {
     let Some(c) = ids::proved(r, ids::SANITY) else { return };
-    let robots = &p.formation.robots;
+    let robots = &p.formation().robots;
     for i in 0..robots.len() {
         for j in i + 1..robots.len() {
             let (a, b) = (robots[i].start, robots[j].start);
@@ -231,7 +231,7 @@ pub fn sanity(p: &Problem, r: &Report, hints: &[f64], e: Effort, out: &mut Vec<F
             }
         }
     }
-    let radius = p.formation.safety_radius;
+    let radius = p.formation().safety_radius;
     let lower = ids::sanity_distance_lower(c);
     let Some(bound) = [radius, lower].into_iter().flatten().reduce(f64::max) else { return };
     let range = (r.s_range[0], r.s_range[1]);
@@ -299,15 +299,15 @@ type Start = (String, Vec<(f64, f64, f64)>);
 
 fn starts(p: &Problem, n: usize, seed: u64) -> Vec<Start> {
     let file: Vec<(f64, f64, f64)> =
-        p.formation.robots.iter().map(|r| (r.start.x, r.start.y, r.start.theta)).collect();
+        p.formation().robots.iter().map(|r| (r.start.x, r.start.y, r.start.theta)).collect();
     let mut out = vec![("the file's start".to_string(), file.clone())];
-    if p.start_boxes.iter().all(Option::is_none) {
+    if p.start_boxes().iter().all(Option::is_none) {
         return out;
     }
     let mut rng = Rng::new(seed);
     for k in 0..n {
         let poses = p
-            .start_boxes
+            .start_boxes()
             .iter()
             .zip(&file)
             .map(|(b, &f)| match b {
@@ -351,8 +351,8 @@ pub fn trajectories(
     if horizon_b.is_none() && horizon_g.is_none() {
         return;
     }
-    let f = &p.formation;
-    let t_end = p.simulate.t_end;
+    let f = p.formation();
+    let t_end = p.simulation().t_end;
     let t_stop = horizon_b.into_iter().chain(horizon_g).fold(0.0, f64::max).min(t_end);
     if t_stop.is_nan() || t_stop <= 0.0 {
         return;
@@ -391,7 +391,7 @@ pub fn trajectories(
                 }
             }
             if gains.is_some() {
-                if p.dynamics.is_some() {
+                if p.dynamics().is_some() {
                     add(20, ids::GAINS, "|τ_right|", robot.limits.tau_max, 10.0 * k);
                     add(21, ids::GAINS, "|τ_left|", robot.limits.tau_max, 10.0 * k);
                 } else {
@@ -461,7 +461,7 @@ pub fn trajectories(
             }
             true
         };
-        match &p.dynamics {
+        match p.dynamics() {
             None => {
                 let mut lp = ClosedLoop::new(f);
                 let mut lp2 = ClosedLoop::new(f);
@@ -549,7 +549,7 @@ pub fn max_re(a: &Matrix4<f64>) -> f64 {
 /// every eigenvalue of A(p) has real part ≤ −α (no Lyapunov P can certify more).
 pub fn local_rate(p: &Problem, r: &Report, e: Effort, out: &mut Vec<Falsified>) {
     let Some(c) = ids::proved(r, ids::LOCAL_RATE) else { return };
-    let f = &p.formation;
+    let f = p.formation();
     let s = &f.sync;
     let (t0, t1) = (r.t_range[0], r.t_range[1]);
     // ϖ values that lie in [W̲(1 − κ1), W̄]: ω₀(t)(1 − κ1) and ω₀(t).
