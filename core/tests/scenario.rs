@@ -34,6 +34,15 @@ fn the_base_is_valid_and_its_omega0_is_proved_positive() {
 }
 
 #[test]
+fn a_zero_weight_is_valid() {
+    // Γx, Γy, Γθ ⪰ 0 (docs/theory.md section 3): a zero weight drops its term of (20),
+    // as the language allows (`weights = diag(1, 1, 0)`).
+    let mut spec = base();
+    spec.formation.sync.weights.gtheta = 0.0;
+    assert!(Scenario::new(spec).is_ok());
+}
+
+#[test]
 fn every_error_has_its_message() {
     let cases: Vec<(String, &str)> = vec![
         (error(|s| s.formation.robots.clear()), "the formation has no robots"),
@@ -54,7 +63,7 @@ fn every_error_has_its_message() {
         (error(|s| s.formation.sync.eps_omega = f64::NAN), "eps_omega must be positive, got NaN"),
         (error(|s| s.formation.sync.kappa1 = 1.0), "kappa1 must be in [0, 1), got 1"),
         (error(|s| s.formation.sync.kappa2 = -0.5), "kappa2 must be non-negative, got -0.5"),
-        (error(|s| s.formation.sync.weights.gy = 0.0), "weights must be positive, got 0"),
+        (error(|s| s.formation.sync.weights.gy = -1.0), "weights must be non-negative, got -1"),
         (error(|s| s.formation.safety_radius = Some(-1.0)), "safety_radius must be positive, got -1"),
         (error(|s| s.simulation.t_end = -1.0), "t_end must be positive and finite, got -1"),
         (error(|s| s.verify.samples = 0), "samples must be a positive integer, got 0"),

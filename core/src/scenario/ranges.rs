@@ -4,8 +4,8 @@
 //! diagnostics point at the value's span), and sweeps check each grid value.
 //!
 //! The ranges are those of the theory (docs/theory.md sections 2–5: `k1, k2, γ, ε_ω > 0`,
-//! `0 ≤ κ1, κ3 < 1`, `κ2 ≥ 0`, …); the limits of double precision come on top
-//! ([`crate::resolution`]).
+//! `0 ≤ κ1, κ3 < 1`, `κ2 ≥ 0`, `Γx, Γy, Γθ ⪰ 0`, …); the limits of double precision
+//! come on top ([`crate::resolution`]).
 
 use std::fmt;
 
@@ -66,7 +66,7 @@ pub const RANGES: &[(&str, Range)] = &[
     ("kappa1", Range::Unit),
     ("kappa2", Range::NonNegative),
     ("kappa3", Range::Unit),
-    ("weights", Range::Positive),
+    ("weights", Range::NonNegative),
     // Actuator limits and the safety radius.
     ("v_max", Range::Positive),
     ("omega_max", Range::Positive),
