@@ -90,7 +90,7 @@ sync { eps_omega = 0.5; omega0(t) = 5; s_start = 2 }
 
 fn bench_paths(c: &mut Criterion) {
     let compiled = formation_dsl::compile("paths.formation", SOURCE).expect("the bench source compiles");
-    let paths: Vec<_> = compiled.formation.robots.iter().map(|r| r.path.clone()).collect();
+    let paths: Vec<_> = compiled.scenario().formation().robots.iter().map(|r| r.path.clone()).collect();
     let hand: [(&str, HandPath); 3] =
         [("fig4_centre", fig4_centre), ("body_offset", fig4_body), ("lemniscate", lemniscate)];
     let ss = s_values();

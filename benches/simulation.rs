@@ -123,11 +123,11 @@ fn bench_fig4(c: &mut Criterion) {
         return;
     }
     let fig4 = compile("fig4.formation", FIG4);
-    let (st, secs) = timed(&fig4.formation, &fig4.simulate, 5);
+    let (st, secs) = timed(fig4.scenario().formation(), fig4.scenario().simulation(), 5);
     describe("fig4 end-to-end (auto, 30 s, 3001 samples)", 3, &st, secs);
     let mut g = c.benchmark_group("fig4_end_to_end");
     g.sample_size(20).measurement_time(Duration::from_secs(3)).warm_up_time(Duration::from_secs(1));
-    g.bench_function("auto", |b| b.iter(|| run(&fig4.formation, &fig4.simulate)));
+    g.bench_function("auto", |b| b.iter(|| run(fig4.scenario().formation(), fig4.scenario().simulation())));
     g.finish();
 }
 
@@ -145,12 +145,12 @@ fn bench_methods(c: &mut Criterion) {
             if !wanted(&format!("methods/{name}/{method:?}")) {
                 continue;
             }
-            let s = with_method(c.simulate, method);
-            let (st, secs) = timed(&c.formation, &s, 3);
+            let s = with_method(*c.scenario().simulation(), method);
+            let (st, secs) = timed(c.scenario().formation(), &s, 3);
             describe(&format!("methods {name} {method:?}"), *n, &st, secs);
             g.throughput(Throughput::Elements(st.steps.accepted * *n as u64));
             g.bench_with_input(BenchmarkId::new(name.clone(), format!("{method:?}")), &s, |b, s| {
-                b.iter(|| run(&c.formation, s))
+                b.iter(|| run(c.scenario().formation(), s))
             });
         }
     }
@@ -170,14 +170,14 @@ fn bench_scaling(c: &mut Criterion) {
             if !selected(method) {
                 continue;
             }
-            let s = with_method(comp.simulate, method);
+            let s = with_method(*comp.scenario().simulation(), method);
             let reps = if n >= 10_000 { 1 } else { 3 };
-            let (st, secs) = timed(&comp.formation, &s, reps);
+            let (st, secs) = timed(comp.scenario().formation(), &s, reps);
             describe(&format!("scaling N={n} {method:?}"), n, &st, secs);
             if n < 10_000 {
                 g.throughput(Throughput::Elements(st.steps.accepted * n as u64));
                 g.bench_with_input(BenchmarkId::new(format!("{method:?}"), n), &s, |b, s| {
-                    b.iter(|| run(&comp.formation, s))
+                    b.iter(|| run(comp.scenario().formation(), s))
                 });
             }
         }

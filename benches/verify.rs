@@ -19,8 +19,8 @@ const BATCH: u64 = 10_000;
 
 fn bench_verify(c: &mut Criterion) {
     let compiled = formation_dsl::compile("fig4.formation", FIG4).expect("fig4 compiles");
-    let f = &compiled.formation;
-    let domain = Domain::new((0.0, compiled.simulate.t_end), compiled.s_range());
+    let f = compiled.scenario().formation();
+    let domain = Domain::new((0.0, compiled.scenario().simulation().t_end), compiled.scenario().s_range());
     let mut g = c.benchmark_group("verify");
     g.throughput(Throughput::Elements(BATCH));
     g.bench_function("lyapunov_identity_states", |b| {
@@ -55,14 +55,12 @@ fn bench_verify(c: &mut Criterion) {
             seed: Some(0),
             only: Some(vec![id.into()]),
         };
-        let report = verify(&compiled.scenario().expect("valid scenario"), &opts).expect("verify runs");
+        let report = verify(compiled.scenario(), &opts).expect("verify runs");
         println!("{id}: {:?}", report.claims.iter().map(|c| format!("{:?}", c.status)).collect::<Vec<_>>());
         if samples > 1 {
             g.throughput(Throughput::Elements(samples));
         }
-        g.bench_function(id, |b| {
-            b.iter(|| verify(&compiled.scenario().expect("valid scenario"), &opts).expect("verify runs"))
-        });
+        g.bench_function(id, |b| b.iter(|| verify(compiled.scenario(), &opts).expect("verify runs")));
         g.finish();
     }
 }

@@ -100,8 +100,17 @@ fn shown(v: f64) -> String {
     }
 }
 
+/// A file read and compiled: the one run configuration every command takes (its
+/// scenario, validated as it compiled, is [`Compiled::scenario`]).
+pub struct Loaded {
+    /// The file's text.
+    pub source: String,
+    /// The compiled file: the scenario, spans, symbolic derivatives, warnings.
+    pub compiled: Compiled,
+}
+
 /// Reads and compiles a `.formation` file.
-pub fn load(path: &Path) -> Result<(String, Compiled), ConfigError> {
+pub fn load(path: &Path) -> Result<Loaded, ConfigError> {
     let read_err = |source| ConfigError::Read { path: path.to_path_buf(), source };
     let meta = std::fs::metadata(path).map_err(read_err)?;
     if meta.len() > MAX_FILE_BYTES {
@@ -126,25 +135,7 @@ pub fn load(path: &Path) -> Result<(String, Compiled), ConfigError> {
     };
     let name = path.display().to_string();
     let compiled = formation_dsl::compile(&name, &source).map_err(|d| ConfigError::Compile(Box::new(d)))?;
-    Ok((source, compiled))
-}
-
-/// A file read, compiled and validated: the one run configuration every command
-/// takes.
-pub struct Loaded {
-    /// The file's text.
-    pub source: String,
-    /// The compiled file (spans, symbolic derivatives, warnings).
-    pub compiled: Compiled,
-    /// The validated scenario.
-    pub scenario: Scenario,
-}
-
-/// Reads, compiles and validates a `.formation` file.
-pub fn load_scenario(path: &Path) -> Result<Loaded, ConfigError> {
-    let (source, compiled) = load(path)?;
-    let scenario = compiled.scenario()?;
-    Ok(Loaded { source, compiled, scenario })
+    Ok(Loaded { source, compiled })
 }
 
 /// Command-line overrides of `simulate { ... }`.

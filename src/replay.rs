@@ -8,9 +8,9 @@ use std::path::Path;
 use formation_core::closed_loop::ROBOT_STATES;
 use formation_core::dynamic_loop::{DynamicLoop, DYNAMIC_ROBOT_STATES};
 use formation_core::integrator::OdeSystem;
+use formation_core::scenario::{Controller, ScenarioSpec};
 use formation_core::simulate::{simulate_loop, Sample, SimulatedLoop, SimulationError};
-use formation_core::{Formation, NumericalFailure, Pose, SimulationSettings};
-use formation_dsl::Compiled;
+use formation_core::{Formation, NumericalFailure, Pose, Scenario, SimulationSettings};
 use serde_json::Value;
 use thiserror::Error;
 
@@ -108,6 +108,9 @@ pub enum Prediction {
 
 /// A replay: the file set to the counterexample's state, and its prediction.
 pub struct Replay {
+    /// The file's scenario with the counterexample's state as its start (not
+    /// validated again: the state may lie outside the start boxes or `s_range`).
+    pub spec: ScenarioSpec,
     /// The claim id.
     pub claim: String,
     /// The report's path, as given.
@@ -124,13 +127,9 @@ fn num(v: &Value) -> Option<f64> {
     v.as_f64()
 }
 
-/// Reads `report`, finds `claim`, and sets `compiled`'s start to its counterexample.
-pub fn prepare(
-    report: &Path,
-    claim: &str,
-    file: &Path,
-    compiled: &mut Compiled,
-) -> Result<Replay, ReplayError> {
+/// Reads `report`, finds `claim`, and sets a copy of `scenario`'s start to its
+/// counterexample.
+pub fn prepare(report: &Path, claim: &str, file: &Path, scenario: &Scenario) -> Result<Replay, ReplayError> {
     let path = report.display().to_string();
     let text = std::fs::read_to_string(report)
         .map_err(|e| ReplayError::Read { path: path.clone(), message: e.to_string() })?;
@@ -156,11 +155,12 @@ pub fn prepare(
         let keys = ce.as_object().map_or(String::new(), |m| m.keys().cloned().collect::<Vec<_>>().join(", "));
         return Err(ReplayError::NotAState { claim: claim.into(), keys });
     };
-    let n = compiled.formation.robots.len();
+    let mut spec = scenario.spec().clone();
+    let n = spec.formation.robots.len();
     let mut notes = Vec::new();
     if let Some(robots) = ce["robots"].as_array() {
         let theirs: Vec<&str> = robots.iter().filter_map(|r| r["robot"].as_str()).collect();
-        let ours: Vec<&str> = compiled.formation.robots.iter().map(|r| r.name.as_str()).collect();
+        let ours: Vec<&str> = spec.formation.robots.iter().map(|r| r.name.as_str()).collect();
         if theirs != ours {
             return Err(mismatch(format!("its robots are {theirs:?}, the file's {ours:?}")));
         }
@@ -175,13 +175,17 @@ pub fn prepare(
     if !state.iter().all(|v| v.is_finite()) || !t0.is_finite() {
         return Err(mismatch("its state is not finite".into()));
     }
-    for (i, r) in compiled.formation.robots.iter_mut().enumerate() {
+    for (i, r) in spec.formation.robots.iter_mut().enumerate() {
         let b = stride * i;
         r.start = Pose { x: state[b], y: state[b + 1], theta: state[b + 2] };
         r.s_start = state[b + 3];
     }
-    compiled.formation.sync.s0_start = state[state.len() - 1];
-    match (&mut compiled.dynamics, stride) {
+    spec.formation.sync.s0_start = state[state.len() - 1];
+    let dynamics = match &mut spec.controller {
+        Controller::Dynamic(d) => Some(d),
+        _ => None,
+    };
+    match (dynamics, stride) {
         (Some(dynamics), DYNAMIC_ROBOT_STATES) => {
             for (i, d) in dynamics.iter_mut().enumerate() {
                 let b = DYNAMIC_ROBOT_STATES * i;
@@ -202,7 +206,7 @@ pub fn prepare(
         (None, _) => {}
     }
     let ev = &c["evidence"];
-    let dynamic = compiled.dynamics.is_some();
+    let dynamic = scenario.dynamics().is_some();
     let prediction = match claim {
         // With the dynamics (19) gains the coupling terms: an identity, no sign.
         "eq19.lyapunov" if dynamic => Prediction::Identity {
@@ -218,14 +222,13 @@ pub fn prepare(
         },
         _ => Prediction::Nothing,
     };
-    let realistic = compiled.scenario().is_ok_and(|s| !s.plant().is_ideal());
-    if realistic {
+    if !scenario.plant().is_ideal() {
         notes.push(
             "the claims concern the ideal loop: the replay ignores the file's actuator limits and sampled-data settings"
                 .into(),
         );
     }
-    Ok(Replay { claim: claim.into(), report: path, t0, prediction, notes })
+    Ok(Replay { spec, claim: claim.into(), report: path, t0, prediction, notes })
 }
 
 /// A loop whose time starts at `t0`: the integrator's time τ is t − t0.
@@ -249,18 +252,22 @@ impl<L: SimulatedLoop> SimulatedLoop for Shifted<L> {
     }
 }
 
-/// Simulates the ideal loop of `compiled` for `settings.t_end` from time `t0` (the
+/// Simulates the ideal loop of `spec` for `settings.t_end` from time `t0` (the
 /// samples' `t` runs from `t0` to `t0 + t_end`). From t₀ = 0 this is the ordinary
 /// run; from a later time the loop runs with Dormand–Prince (the implicit method
 /// has no start time yet).
 pub fn run_from(
-    compiled: &Compiled,
+    spec: &ScenarioSpec,
     settings: &SimulationSettings,
     t0: f64,
     sink: impl FnMut(&Sample) -> std::io::Result<()>,
 ) -> Result<formation_core::simulate::RunStats, SimulationError> {
-    let f: &Formation = &compiled.formation;
-    match (&compiled.dynamics, t0 == 0.0) {
+    let f: &Formation = &spec.formation;
+    let dynamics = match &spec.controller {
+        Controller::Dynamic(d) => Some(d),
+        _ => None,
+    };
+    match (dynamics, t0 == 0.0) {
         (Some(d), true) => simulate_loop(DynamicLoop::new(f, d), settings, sink),
         (None, true) => formation_core::simulate::simulate(f, settings, sink),
         (Some(d), false) => simulate_loop(Shifted { inner: DynamicLoop::new(f, d), t0 }, settings, sink),

@@ -369,6 +369,41 @@ fn check_json_prints_a_summary_object() {
     assert_eq!(s["simulate"]["method"], "auto");
 }
 
+#[test]
+fn check_json_shows_the_sampled_settings_as_written() {
+    let sampled = |file: &str| {
+        let o = formation(&["check", file, "--json"]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        let s: serde_json::Value = serde_json::from_str(stdout(&o).trim()).expect("one JSON object");
+        s["sampled"].clone()
+    };
+    let nulls = serde_json::json!({ "sample_period": null, "delay": null, "noise": null, "seed": null });
+    assert_eq!(sampled("examples/fig4.formation"), nulls);
+    // `simulate { ...; sample_period = 0.005; delay = 0.001 }`: no noise, no seed written.
+    let etsro = serde_json::json!({ "sample_period": 0.005, "delay": 0.001, "noise": null, "seed": null });
+    assert_eq!(sampled("examples/etsro-sampled.formation"), etsro);
+    let dir = temp_dir("sampled");
+    let f = dir.join("seeded.formation");
+    let text = std::fs::read_to_string(root().join("examples/fig4.formation")).unwrap().replace(
+        "simulate { t_end = 30; output_step = 0.01 }",
+        "simulate { t_end = 30; output_step = 0.01; sample_period = 0.01; noise = (0.001, 0.002); seed = 4 }",
+    );
+    assert!(text.contains("seed = 4"));
+    std::fs::write(&f, text).unwrap();
+    let seeded =
+        serde_json::json!({ "sample_period": 0.01, "delay": null, "noise": [0.001, 0.002], "seed": 4 });
+    assert_eq!(sampled(f.to_str().unwrap()), seeded);
+    // The text summary gives the values the run uses: the delay defaults to 0.
+    let out = stdout(&formation(&["check", f.to_str().unwrap()]));
+    assert!(
+        out.contains(
+            "sampled-data control: sample_period = 0.01 s, delay = 0 s, noise σ_xy = 0.001 m, σ_θ = 0.002 rad, seed = 4"
+        ),
+        "{out}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 // ---- check shows what the file builds ----
 
 #[test]

@@ -19,7 +19,7 @@ fn compile(name: &str) -> formation_dsl::Compiled {
 #[test]
 fn erratum_1_path_rate_is_correction_plus_centre_rate() {
     let c = compile("fig4.formation");
-    let mut lp = ClosedLoop::new(&c.formation);
+    let mut lp = ClosedLoop::new(c.scenario().formation());
     let y = lp.initial_state();
     let mut dy = vec![0.0; y.len()];
     lp.rhs(0.5, &y, &mut dy).unwrap();
@@ -37,7 +37,7 @@ fn erratum_1_path_rate_is_correction_plus_centre_rate() {
 #[test]
 fn erratum_2_turn_rate_is_the_derivative_of_the_desired_heading() {
     let c = compile("fig5.formation");
-    for robot in &c.formation.robots {
+    for robot in &c.scenario().formation().robots {
         for &s in &[0.0, 3.0, 17.5, 40.0] {
             let q = PathQuantities::from_derivatives(&robot.path.derivatives(s, 2));
             let h = 1e-5;
@@ -54,7 +54,7 @@ fn erratum_3_world_offsets_reproduce_the_printed_paths() {
     let c = compile("fig4.formation");
     for (i, dy) in [(1usize, -1.0), (2, 1.0)] {
         for &s in &[2.0, 10.0, 55.5] {
-            let p = c.formation.robots[i].path.derivatives(s, 0)[0];
+            let p = c.scenario().formation().robots[i].path.derivatives(s, 0)[0];
             assert_relative_eq!(p.x, 0.1 * s - 3.5, epsilon = 1e-14);
             assert_relative_eq!(p.y, 0.5 * (0.1 * s).cos() + dy, epsilon = 1e-14);
         }
@@ -68,7 +68,7 @@ fn erratum_3_world_offsets_reproduce_the_printed_paths() {
 #[test]
 fn erratum_8_printed_gains_converge_slowly_tuned_gains_fast() {
     let c = compile("fig4.formation");
-    let (samples, _) = simulate_to_vec(&c.formation, &c.simulate).unwrap();
+    let (samples, _) = simulate_to_vec(c.scenario().formation(), c.scenario().simulation()).unwrap();
     let last = samples.last().unwrap();
     assert_relative_eq!(last.robots[0].ye, 1.4774, epsilon = 2e-3);
     assert_relative_eq!(last.robots[1].ye, -0.297, epsilon = 2e-3);
@@ -83,7 +83,7 @@ fn erratum_8_printed_gains_converge_slowly_tuned_gains_fast() {
     assert!(samples[0].robots[0].ye > 0.0 && last.robots[0].ye > 0.0);
 
     let tuned = compile("fig4-tuned.formation");
-    let (samples, _) = simulate_to_vec(&tuned.formation, &tuned.simulate).unwrap();
+    let (samples, _) = simulate_to_vec(tuned.scenario().formation(), tuned.scenario().simulation()).unwrap();
     let last = samples.last().unwrap();
     for r in &last.robots {
         for e in [r.xe, r.ye, r.thetae] {

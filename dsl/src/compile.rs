@@ -8,8 +8,8 @@ use crate::errors::{Diagnostic, Diagnostics, ErrorKind, Source};
 
 // The compiled types' former home: `formation_dsl::compile::Compiled` keeps working.
 pub use crate::compiled::{
-    Compiled, GainSpans, Limits, RobotSpans, SampledData, SourceInfo, SymbolicPath, SymbolicScalar,
-    TuneSettings, VerifySettings, OMEGA0_ORDER, PATH_ORDER,
+    Compiled, GainSpans, Limits, RobotSpans, SourceInfo, SymbolicPath, SymbolicScalar, TuneSettings,
+    VerifySettings, OMEGA0_ORDER, PATH_ORDER,
 };
 
 /// Compiles a `.formation` file. `file_name` is only used in diagnostics.

@@ -1,8 +1,12 @@
-//! What a compiled file is: the [`Compiled`] formation with its settings, symbolic
-//! nodes and source spans. Plain data built by [`crate::resolve`] and returned by
-//! [`crate::compile()`]; kept apart so neither of those modules depends on the other.
+//! What a compiled file is: core's validated [`Scenario`] and what only the language
+//! has — the symbolic nodes, the source spans, the warnings. Built by
+//! [`crate::resolve`] and returned by [`crate::compile()`]; kept apart so neither of
+//! those modules depends on the other. Each fact is stored once: the scenario's are
+//! reached through [`Compiled::scenario`].
 
 use std::sync::Arc;
+
+use formation_core::Scenario;
 
 use crate::ast::Span;
 use crate::errors::{Diagnostic, ErrorKind, Source};
@@ -17,26 +21,13 @@ pub const PATH_ORDER: usize = formation_core::path::MAX_ORDER;
 pub const OMEGA0_ORDER: usize = 2;
 
 /// The global `limits { v_max; omega_max; tau_max }` as given: each robot's own
-/// limits default to these (the resolved ones are in the formation's robots, and
+/// limits default to these (the resolved ones are in the scenario's robots, and
 /// `safety_radius` is the formation's).
 pub type Limits = formation_core::ActuatorLimits;
 
 // The `verify { ... }` and `tune { ... }` blocks are core's settings types: one
 // definition for the language and the library.
 pub use formation_core::scenario::{TuneSettings, VerifySettings};
-
-/// The sampled-data settings of `simulate { ... }`.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct SampledData {
-    /// Controller sample period (s).
-    pub sample_period: Option<f64>,
-    /// Measurement-to-actuation delay (s); requires `sample_period`.
-    pub delay: Option<f64>,
-    /// Measurement noise standard deviations `(σ_xy, σ_θ)`.
-    pub noise: Option<(f64, f64)>,
-    /// Noise seed.
-    pub seed: Option<u64>,
-}
 
 /// Node ids of a robot path's derivatives in [`Program::graph`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -107,6 +98,12 @@ pub struct SourceInfo {
     pub omega0: Span,
     /// `s_range`'s value, if given.
     pub s_range: Option<Span>,
+    /// `simulate { delay }`'s value, if given (the scenario's delay is then the
+    /// file's, else 0).
+    pub delay: Option<Span>,
+    /// `simulate { seed }`'s value, if given (the scenario's seed is then the
+    /// file's, else 0).
+    pub seed: Option<Span>,
 }
 
 impl SourceInfo {
@@ -142,57 +139,30 @@ impl SourceInfo {
     }
 }
 
-/// A compiled `.formation` file.
+/// A compiled `.formation` file: its validated [`Scenario`] and the language's own
+/// data.
 #[derive(Clone, Debug)]
 pub struct Compiled {
-    /// The formation: robot paths are [`crate::CompiledPath`], ω₀ a [`crate::CompiledScalar`].
-    pub formation: formation_core::Formation,
-    /// `simulate { ... }` with defaults.
-    pub simulate: formation_core::SimulationSettings,
-    /// The sampled-data settings of `simulate { ... }`.
-    pub sampled: SampledData,
-    /// The global `limits { ... }`.
+    /// The formation, controller, plant and settings, validated once by
+    /// [`Scenario::new`]: robot paths are [`crate::CompiledPath`], ω₀ a
+    /// [`crate::CompiledScalar`].
+    pub(crate) scenario: Scenario,
+    /// The global `limits { ... }` as written (the robots' resolved limits are the
+    /// scenario's).
     pub limits: Limits,
-    /// `verify { ... }` with defaults.
-    pub verify: VerifySettings,
-    /// `tune { ... }` as given.
-    pub tune: TuneSettings,
     /// The shared expression graph and instruction lists.
     pub program: Arc<Program>,
     /// Per robot, in file order: the nodes of its derivatives.
     pub robot_paths: Vec<SymbolicPath>,
     /// The nodes of ω₀, ω₀', ω₀''.
     pub omega0: SymbolicScalar,
-    /// Per robot, in file order, for `controller dynamic`: the true plant and the
-    /// adaptive controller. `None` for `controller kinematic`.
-    pub dynamics: Option<Vec<formation_core::dynamic_loop::RobotDynamics>>,
-    /// Per robot: `start_box = ((xlo, xhi), (ylo, yhi), (thlo, thhi))`, if given.
-    pub start_boxes: Vec<Option<[(f64, f64); 3]>>,
     /// Warnings, e.g. a violated gain condition (21).
     pub warnings: Vec<Diagnostic>,
-    /// inf and sup of ω₀ over `[0, t_end]`, bracketed by branch and bound on its
-    /// interval enclosure, and whether `ω₀ > 0` there is proved.
-    pub omega0_bounds: crate::omega0::Omega0Bounds,
     /// The source and item spans.
     pub source: SourceInfo,
 }
 
 impl Compiled {
-    /// The `s` range for path bounds when `verify { s_range }` is not given: from
-    /// the smallest start parameter to the largest plus `(sup ω₀ + ε_ω) · t_end`.
-    pub fn default_s_range(&self) -> (f64, f64) {
-        formation_core::scenario::default_s_range(
-            &self.formation,
-            self.omega0_bounds.sup.upper,
-            self.simulate.t_end,
-        )
-    }
-
-    /// The `s` range to use: the given `s_range` or the default.
-    pub fn s_range(&self) -> (f64, f64) {
-        self.verify.s_range.unwrap_or_else(|| self.default_s_range())
-    }
-
     /// Readable infix text of `x⁽ᵏ⁾` and `y⁽ᵏ⁾` of robot `robot`, `k = order`.
     pub fn derivatives_text(&self, robot: usize, order: usize) -> (String, String) {
         let p = &self.robot_paths[robot];
@@ -203,10 +173,5 @@ impl Compiled {
     /// Readable infix text of `ω₀⁽ᵏ⁾`, `k = order ≤ 2`.
     pub fn omega0_text(&self, order: usize) -> String {
         crate::print::infix(self.program.graph(), self.omega0.f[order])
-    }
-
-    /// Index of the robot with this name.
-    pub fn robot_index(&self, name: &str) -> Option<usize> {
-        self.formation.robots.iter().position(|r| r.name == name)
     }
 }

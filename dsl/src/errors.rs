@@ -320,6 +320,21 @@ pub enum ErrorKind {
         #[help]
         help: Option<String>,
     },
+
+    /// The file compiled, but core refused its scenario: the language let through a
+    /// value it should have reported at its span (a bug of the language).
+    #[error("internal error: the compiled scenario is not valid: {message}")]
+    #[diagnostic(
+        code(formation::internal),
+        help("the language should have reported this value where it is written; please report this file")
+    )]
+    Internal {
+        /// Core's [`formation_core::ValidationError`], as text.
+        message: String,
+        /// `formation "name"`.
+        #[label("this formation")]
+        span: SourceSpan,
+    },
 }
 
 /// The source a diagnostic points into: file name and text.

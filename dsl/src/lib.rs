@@ -1,9 +1,9 @@
 //! # formation-dsl
 //!
 //! The `.formation` language of `docs/language.md`: [`compile()`] turns a file into
-//! a [`formation_core::Formation`] whose robot paths are compiled expression
-//! programs with symbolic derivatives, and [`Compiled::scenario`] into core's
-//! validated [`formation_core::Scenario`], the value every run takes.
+//! a [`Compiled`] file that holds core's validated [`formation_core::Scenario`]
+//! ([`Compiled::scenario`], the value every run takes), whose robot paths are
+//! compiled expression programs with symbolic derivatives.
 //!
 //! ```
 //! let source = r#"
@@ -15,7 +15,7 @@
 //! sync { eps_omega = 0.05; omega0(t) = 0.5 }
 //! "#;
 //! let compiled = formation_dsl::compile("pair.formation", source).expect("compiles");
-//! let scenario = compiled.scenario().expect("valid");
+//! let scenario = compiled.scenario();
 //! assert_eq!(scenario.formation().robots.len(), 2);
 //! // ξ_a'(s) = (1, 0), symbolically.
 //! assert_eq!(compiled.derivatives_text(0, 1), ("1".to_string(), "0".to_string()));
@@ -29,8 +29,9 @@
 //! [`CompiledPath`] and [`CompiledScalar`]), [`interval_eval`] (the same lists over
 //! outward-rounded intervals, constants entering as enclosures), [`print`](mod@print) (readable
 //! infix) and [`errors`] (one diagnostic type for syntax and semantic errors,
-//! rendered by miette). [`compiled`] holds what a compiled file is ([`Compiled`] and
-//! its plain-data settings), built by `resolve` and returned by [`compile()`] (module
+//! rendered by miette). [`compiled`] holds what a compiled file is ([`Compiled`]: the
+//! scenario, validated once ([`scenario`](mod@scenario)), and the language's own
+//! data), built by `resolve` and returned by [`compile()`] (module
 //! [`compile`](mod@compile)), so neither of those two uses the other. [`edit`] writes gains back
 //! into the source at the recorded spans, comments and layout kept.
 //!
@@ -38,16 +39,18 @@
 //! kappa3 = 0`, `weights = identity`, `s_start = 0` (and each robot's `s` defaults
 //! to `s_start`), `simulate { t_end = 30; output_step = 0.01; rtol = 1e-8; atol =
 //! 1e-10; method = auto }`, `verify { samples = 10000; seed = 0 }`, `s_range` from
-//! [`Compiled::default_s_range`]. `k1`, `k2` (in `controller kinematic` or in every
-//! robot), `eps_omega` and `omega0(t)` have no default and are required. In
-//! `verify { ... }` every key other than `samples`, `seed` and `s_range` is a named
-//! tolerance (a positive number), unless it is one edit away from those keys.
+//! [`formation_core::Scenario::default_s_range`]. `k1`, `k2` (in `controller
+//! kinematic` or in every robot), `eps_omega` and `omega0(t)` have no default and
+//! are required. In `verify { ... }` every key other than `samples`, `seed` and
+//! `s_range` is a named tolerance (a positive number), unless it is one edit away
+//! from those keys.
 //!
-//! `controller dynamic` (module `resolve::dynamic`) fills [`Compiled::dynamics`]
-//! with one `RobotDynamics` per robot. Required: `model`, `adapt` with all of
-//! `gain`, `layer`, `true_within`, `initial`, and `K1` (in the controller or in
-//! every robot). Defaults: `nu0 = (0, 0)`. The nominal Θ (centres of `relative`,
-//! `initial = nominal`) is the controller's `model`; a robot's `model { ... }`
+//! `controller dynamic` (module `resolve::dynamic`) makes the scenario's controller
+//! dynamic, one `RobotDynamics` per robot ([`formation_core::Scenario::dynamics`]).
+//! Required: `model`, `adapt` with all of `gain`, `layer`, `true_within`,
+//! `initial`, and `K1` (in the controller or in every robot). Defaults: `nu0 = (0,
+//! 0)`. The nominal Θ (centres of `relative`, `initial = nominal`) is the
+//! controller's `model`; a robot's `model { ... }`
 //! overrides only the keys it gives (its own true robot), `model = etsro` replaces
 //! it whole. The controller's B̄ is each robot's true B̄ (r and b are known).
 //!
@@ -79,8 +82,8 @@ pub mod scenario;
 pub use code::{Code, Outputs};
 pub use compile::compile;
 pub use compiled::{
-    Compiled, GainSpans, Limits, RobotSpans, SampledData, SourceInfo, SymbolicPath, SymbolicScalar,
-    TuneSettings, VerifySettings, OMEGA0_ORDER, PATH_ORDER,
+    Compiled, GainSpans, Limits, RobotSpans, SourceInfo, SymbolicPath, SymbolicScalar, TuneSettings,
+    VerifySettings, OMEGA0_ORDER, PATH_ORDER,
 };
 pub use errors::{Diagnostic, Diagnostics, ErrorKind};
 pub use formation_core::interval::Interval;

@@ -26,7 +26,8 @@ pub fn warnings(c: &Compiled) -> Vec<Diagnostic> {
         })
     };
     let mut starts: HashMap<(u64, u64), usize> = HashMap::new();
-    for (i, (r, spans)) in c.formation.robots.iter().zip(&info.robots).enumerate() {
+    let robots = &c.scenario().formation().robots;
+    for (i, (r, spans)) in robots.iter().zip(&info.robots).enumerate() {
         let theta = r.start.theta;
         if theta.abs() > std::f64::consts::TAU {
             out.push(suspicious(
@@ -46,7 +47,7 @@ pub fn warnings(c: &Compiled) -> Vec<Diagnostic> {
             out.push(info.diagnostic(ErrorKind::Suspicious {
                 message: format!(
                     "robots `{}` and `{}` start at the same position ({}, {})",
-                    c.formation.robots[j].name,
+                    robots[j].name,
                     r.name,
                     number(r.start.x),
                     number(r.start.y)
@@ -85,7 +86,8 @@ pub fn warnings(c: &Compiled) -> Vec<Diagnostic> {
 /// |ξᵢ'(sᵢ(0))| · ω₀(0): robot `i`'s desired speed at the start (m/s), since
 /// ṡᵢ ≈ ω₀ when the formation is synchronised and ω₀ is a rate of s (1/s), not a speed.
 pub fn desired_start_speed(c: &Compiled, i: usize) -> f64 {
-    let r = &c.formation.robots[i];
+    let formation = c.scenario().formation();
+    let r = &formation.robots[i];
     let d = r.path.derivatives(r.s_start, 1);
-    d.get(1).map_or(f64::NAN, |v| v.norm()) * c.formation.sync.omega0.value(0.0)
+    d.get(1).map_or(f64::NAN, |v| v.norm()) * formation.sync.omega0.value(0.0)
 }

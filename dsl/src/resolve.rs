@@ -125,7 +125,7 @@ impl Resolver {
         let f = self.omega0_derivatives(&sync)?;
         let omega0_groups: Vec<Vec<NodeId>> = f.iter().map(|&n| vec![n]).collect();
         let omega0_code = Code::new(&self.graph, Var::T, &omega0_groups);
-        let t_end = items.simulate.t_end;
+        let t_end = items.simulate.settings.t_end;
         let (bounds, omega0_warning) = self.omega0_positive(&omega0_code, t_end, &sync, &source);
         let mut warnings: Vec<_> = omega0_warning.into_iter().collect();
         warnings.extend(self.gain_condition_21(&sync, bounds.inf.upper, &source));
@@ -137,7 +137,7 @@ impl Resolver {
                 sync: &sync,
                 robots: &items.robots,
                 starts: &starts,
-                simulate: &items.simulate,
+                simulate: &items.simulate.settings,
                 // Values ω₀ surely reaches (enclosures at points found by branch and bound).
                 omega0: (bounds.inf.upper, bounds.sup.lower),
                 omega0_span: sync.omega0.expect("checked").1,
@@ -153,9 +153,8 @@ impl Resolver {
             robot_paths,
             omega0: SymbolicScalar { f },
             omega0_code,
-            omega0_bounds: bounds,
             warnings,
         };
-        Ok(self.assemble(items, sync, checked, &source))
+        self.assemble(items, sync, checked, &source).map_err(|e| vec![e])
     }
 }

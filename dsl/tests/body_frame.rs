@@ -77,7 +77,7 @@ fn constant_body_offset_matches_core() {
         offset: Closed(|_, k| if k == 0 { Vector2::new(0.5, -0.25) } else { Vector2::zeros() }),
     };
     for &s in &[-3.0, 0.0, 0.7, 5.0, 20.0] {
-        check_body(c.formation.robots[0].path.as_ref(), &oracle, s, "body(0.5, -0.25)");
+        check_body(c.scenario().formation().robots[0].path.as_ref(), &oracle, s, "body(0.5, -0.25)");
     }
 }
 
@@ -98,7 +98,12 @@ fn varying_body_offset_matches_core() {
         }),
     };
     for &s in &[-3.0, 0.0, 0.7, 5.0, 20.0] {
-        check_body(c.formation.robots[1].path.as_ref(), &oracle, s, "body(0.5 + 0.1 sin s, 0.2 s)");
+        check_body(
+            c.scenario().formation().robots[1].path.as_ref(),
+            &oracle,
+            s,
+            "body(0.5 + 0.1 sin s, 0.2 s)",
+        );
     }
 }
 
@@ -115,7 +120,7 @@ fn world_offset_matches_core() {
         }),
     };
     for &s in &[-3.0, 0.0, 0.7, 5.0] {
-        let ours = c.formation.robots[2].path.derivatives(s, 4);
+        let ours = c.scenario().formation().robots[2].path.derivatives(s, 4);
         assert_close(&ours, &oracle.derivatives(s, 4), 1e-12, "world(1, 0.1 s^2)");
     }
 }
@@ -129,10 +134,10 @@ fn body_offset_on_a_compiled_centre_matches_core() {
                controller kinematic { k1 = 1; k2 = 1 }\nsync { eps_omega = 0.1; omega0(t) = 1 }\n";
     let c = ok(src);
     let oracle = BodyOffsetPath {
-        centre: c.formation.robots[0].path.clone(),
+        centre: c.scenario().formation().robots[0].path.clone(),
         offset: Closed(|_, k| if k == 0 { Vector2::new(0.0, 1.0) } else { Vector2::zeros() }),
     };
     for &s in &[-10.0, 0.0, 3.3, 31.0] {
-        check_body(c.formation.robots[1].path.as_ref(), &oracle, s, "fig4 body(0, 1)");
+        check_body(c.scenario().formation().robots[1].path.as_ref(), &oracle, s, "fig4 body(0, 1)");
     }
 }

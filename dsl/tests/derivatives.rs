@@ -168,7 +168,7 @@ proptest! {
         prop_assume!(ad.iter().all(|v| v.is_finite() && v.abs() < 1e6));
         prop_assume!(!e.saturates_tanh(Dual3_64::from_re(s)));
         let c = compiled_path(&e);
-        let d = c.formation.robots[0].path.derivatives(s, 3);
+        let d = c.scenario().formation().robots[0].path.derivatives(s, 3);
         for k in 0..=3 {
             let scale = 1.0 + ad[..=k].iter().fold(0.0f64, |m, v| m.max(v.abs()));
             prop_assert!(
@@ -187,7 +187,7 @@ proptest! {
         // exponents such as 1/s do not near s = 0 (AD covers those points above).
         prop_assume!(s.abs() > 0.05);
         let c = compiled_path(&e);
-        let p = &c.formation.robots[0].path;
+        let p = &c.scenario().formation().robots[0].path;
         let h = 1e-4;
         let up = p.derivatives(s + h, 3);
         let down = p.derivatives(s - h, 3);
@@ -209,7 +209,7 @@ proptest! {
     #[test]
     fn fast_f64_evaluation_equals_the_generic_interpreter(e in expression(), f in expression(), s in parameter()) {
         let c = ok(&file_with_path(&e.src(), &format!("{} - 0.5", f.src())));
-        let fast = c.formation.robots[0].path.derivatives(s, 4);
+        let fast = c.scenario().formation().robots[0].path.derivatives(s, 4);
         let generic = c.program.eval_path::<f64>(0, s, 4);
         for k in 0..=4 {
             for (a, b) in [(fast[k].x, generic[k][0]), (fast[k].y, generic[k][1])] {
@@ -223,7 +223,7 @@ proptest! {
     fn interval_evaluation_encloses_the_f64_values(e in expression(), s in parameter()) {
         use formation_core::interval::Interval;
         let c = compiled_path(&e);
-        let d = c.formation.robots[0].path.derivatives(s, 3);
+        let d = c.scenario().formation().robots[0].path.derivatives(s, 3);
         prop_assume!(d.iter().all(|v| v.x.is_finite()));
         let iv = c.program.eval_interval(0, Interval::point(s), 3);
         for k in 0..=3 {
@@ -281,22 +281,23 @@ fn omega0_has_derivatives_in_t() {
     let src = common::minimal("").replace("omega0(t) = 1", "omega0(t) = 2 + sin(t)");
     let c = ok(&src);
     let mut out = [0.0; 3];
-    formation_core::ScalarFunction::eval_into(c.formation.sync.omega0.as_ref(), 0.4, &mut out);
+    formation_core::ScalarFunction::eval_into(c.scenario().formation().sync.omega0.as_ref(), 0.4, &mut out);
     assert!((out[0] - (2.0 + 0.4f64.sin())).abs() < 1e-15);
     assert!((out[1] - 0.4f64.cos()).abs() < 1e-15);
     assert!((out[2] + 0.4f64.sin()).abs() < 1e-15);
     assert_eq!(c.omega0_text(1), "cos(t)");
     // inf and sup of 2 + sin t on [0, 30] are 1 and 3, bracketed tightly and certified.
-    let (inf, sup) = (c.omega0_bounds.inf, c.omega0_bounds.sup);
+    let bounds = c.scenario().omega0_bounds();
+    let (inf, sup) = (bounds.inf, bounds.sup);
     assert!(inf.lower <= 1.0 && inf.upper >= 1.0 && inf.upper - inf.lower < 1e-6, "{inf:?}");
     assert!(sup.lower <= 3.0 && sup.upper >= 3.0 && sup.upper - sup.lower < 1e-6, "{sup:?}");
-    assert_eq!(c.omega0_bounds.positive, formation_dsl::omega0::Positivity::Proved);
+    assert_eq!(bounds.positive, formation_dsl::omega0::Positivity::Proved);
 }
 
 #[test]
 fn paths_are_evaluated_from_several_threads() {
     let c = ok(&file_with_path("sin(s)", "s^2"));
-    let p = c.formation.robots[0].path.clone();
+    let p = c.scenario().formation().robots[0].path.clone();
     let handles: Vec<_> = (0..4)
         .map(|i| {
             let p = p.clone();

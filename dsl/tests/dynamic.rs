@@ -50,9 +50,9 @@ fn check_etsro_robot(d: &RobotDynamics, factor: f64) {
 #[test]
 fn etsro_experiment1_compiles_to_the_expected_dynamics() {
     let c = example("etsro-experiment1.formation");
-    let dynamics = c.dynamics.as_ref().expect("a dynamic file");
+    let dynamics = c.scenario().dynamics().expect("a dynamic file");
     assert_eq!(dynamics.len(), 3);
-    for (robot, d) in c.formation.robots.iter().zip(dynamics) {
+    for (robot, d) in c.scenario().formation().robots.iter().zip(dynamics) {
         check_etsro_robot(d, 0.7);
         assert_eq!((robot.gains.k1, robot.gains.k2, robot.gains.gamma), (0.04, 2.0, 1.0));
     }
@@ -62,7 +62,7 @@ fn etsro_experiment1_compiles_to_the_expected_dynamics() {
 #[test]
 fn etsro_experiment2_compiles_to_the_expected_dynamics() {
     let c = example("etsro-experiment2.formation");
-    let dynamics = c.dynamics.as_ref().expect("a dynamic file");
+    let dynamics = c.scenario().dynamics().expect("a dynamic file");
     assert_eq!(dynamics.len(), 3);
     for d in dynamics {
         check_etsro_robot(d, 1.3);
@@ -73,20 +73,20 @@ fn etsro_experiment2_compiles_to_the_expected_dynamics() {
 fn the_dynamic_controller_gets_third_path_derivatives() {
     // ω̄_d' in α̇ needs ξ''' (docs/theory.md section 4), also through a body-frame offset.
     let c = ok(include_str!("dynamic.formation"));
-    for robot in &c.formation.robots {
+    for robot in &c.scenario().formation().robots {
         assert!(robot.path.max_order() >= 3, "{}", robot.name);
         let d = robot.path.derivatives(2.0, 3);
         assert!(d[3].x.is_finite() && d[3].y.is_finite());
     }
     // r3 is the centre path itself: y''' = −amp · 0.06³ · cos(0.06 s).
-    let d = c.formation.robots[2].path.derivatives(2.0, 3);
+    let d = c.scenario().formation().robots[2].path.derivatives(2.0, 3);
     assert_relative_eq!(d[3].y, -0.3 * 0.06f64.powi(3) * (0.12f64).cos(), epsilon = 1e-15);
 }
 
 #[test]
 fn every_form_of_the_dynamic_syntax() {
     let c = ok(include_str!("dynamic.formation"));
-    let d = c.dynamics.as_ref().unwrap();
+    let d = c.scenario().dynamics().unwrap();
     assert_eq!(d.len(), 3);
     // The controller's model block spells out Table 1.
     assert_eq!(d[0].wheel, WheelParameters::ETSRO);
@@ -103,9 +103,9 @@ fn every_form_of_the_dynamic_syntax() {
     assert_relative_eq!(d[1].plant.d_bar[(0, 1)], 0.1 * 0.002 / 0.0016, epsilon = 1e-12);
     assert_eq!(d[1].k1, Matrix2::new(5.0, 0.0, 0.0, 6.0));
     assert_eq!(d[1].nu0, Vector2::zeros());
-    assert_eq!(c.formation.robots[1].gains.k1, 0.5);
+    assert_eq!(c.scenario().formation().robots[1].gains.k1, 0.5);
     assert_eq!(d[2].wheel, WheelParameters::ETSRO);
-    assert_eq!(c.formation.robots[2].limits.tau_max, Some(2.0));
+    assert_eq!(c.scenario().formation().robots[2].limits.tau_max, Some(2.0));
     // matrix(...) gain, absolute bounds, scalar layer, explicit estimates: shared.
     let mut gain = Matrix6::identity();
     gain.fixed_view_mut::<2, 2>(0, 0).copy_from(&Matrix2::new(2.0, 1.0, 1.0, 2.0));
@@ -125,8 +125,8 @@ fn every_form_of_the_dynamic_syntax() {
 
 #[test]
 fn kinematic_files_have_no_dynamics() {
-    assert!(ok(&minimal("")).dynamics.is_none());
-    assert!(ok(include_str!("fig4.formation")).dynamics.is_none());
+    assert!(ok(&minimal("")).scenario().dynamics().is_none());
+    assert!(ok(include_str!("fig4.formation")).scenario().dynamics().is_none());
 }
 
 #[test]
@@ -135,14 +135,14 @@ fn a_full_model_block_equals_the_preset_and_robot_presets_replace_it() {
                  I_w = 0.0056; I_m = 0.002; d11 = 0.05; d22 = 0.05 }";
     let a = ok(&dynamic_file(&format!("K1 = diag(1, 2); {block}; {ADAPT}"), ""));
     let b = ok(&dynamic_file(&format!("K1 = diag(1, 2); model = etsro; {ADAPT}"), ""));
-    assert_eq!(a.dynamics, b.dynamics);
+    assert_eq!(a.scenario().dynamics(), b.scenario().dynamics());
     // A robot's `model = etsro` replaces a different controller model entirely.
     let other = block.replace("m_c = 2.3", "m_c = 2.5");
     let c = ok(&dynamic_file(&format!("K1 = diag(1, 2); {other}; {ADAPT}"), "model = etsro"));
-    assert_eq!(c.dynamics.as_ref().unwrap()[0].wheel, WheelParameters::ETSRO);
+    assert_eq!(c.scenario().dynamics().unwrap()[0].wheel, WheelParameters::ETSRO);
     // and the nominal Θ (bounds, `initial = nominal`) is the controller's model.
     let nominal = WheelParameters { m_c: 2.5, ..WheelParameters::ETSRO }.body_model().theta();
-    let d = &c.dynamics.as_ref().unwrap()[0];
+    let d = &c.scenario().dynamics().unwrap()[0];
     assert_relative_eq!(d.initial_estimate, nominal, epsilon = 1e-15);
     assert_eq!(d.bounds[1].centre, nominal[1]);
 }
@@ -155,8 +155,9 @@ const ADAPT: &str =
 fn initial_forms() {
     let with = |init: &str| {
         let a = ADAPT.replace("initial = nominal", init);
-        ok(&dynamic_file(&format!("K1 = diag(1, 2); model = etsro; {a}"), "")).dynamics.unwrap()[0]
-            .initial_estimate
+        ok(&dynamic_file(&format!("K1 = diag(1, 2); model = etsro; {a}"), "")).scenario().dynamics().unwrap()
+            [0]
+        .initial_estimate
     };
     let n = etsro_nominal();
     assert_relative_eq!(with("initial = nominal"), n, epsilon = 1e-12);
@@ -169,7 +170,7 @@ fn initial_forms() {
 #[test]
 fn k1_in_every_robot_replaces_the_controller_k1() {
     let src = dynamic_file(&format!("model = etsro; {ADAPT}"), "K1 = diag(3, 4)");
-    assert_eq!(ok(&src).dynamics.unwrap()[0].k1, Matrix2::new(3.0, 0.0, 0.0, 4.0));
+    assert_eq!(ok(&src).scenario().dynamics().unwrap()[0].k1, Matrix2::new(3.0, 0.0, 0.0, 4.0));
 }
 
 #[test]
@@ -180,7 +181,7 @@ fn matrix_gain_must_be_symmetric_positive_definite() {
     };
     let spd = "matrix((4, 1, 0, 0, 0, 0), (1, 4, 1, 0, 0, 0), (0, 1, 4, 1, 0, 0), \
                (0, 0, 1, 4, 1, 0), (0, 0, 0, 1, 4, 1), (0, 0, 0, 0, 1, 4))";
-    let g = ok(&gain(spd)).dynamics.unwrap()[0].gain;
+    let g = ok(&gain(spd)).scenario().dynamics().unwrap()[0].gain;
     assert_eq!(g[(2, 3)], 1.0);
     assert_eq!(g[(3, 2)], 1.0);
     assert_eq!(g[(0, 0)], 4.0);
@@ -199,6 +200,7 @@ fn a_robot_model_inside_relative_bounds_is_accepted() {
     // d11 = d22 = 0.07 gives D̄ 1.4× the nominal, inside ±50 %.
     let src =
         dynamic_file(&format!("K1 = diag(1, 2); model = etsro; {ADAPT}"), "model { d11 = 0.07; d22 = 0.07 }");
-    let d = ok(&src).dynamics.unwrap();
+    let c = ok(&src);
+    let d = c.scenario().dynamics().unwrap();
     assert_relative_eq!(d[0].plant.d_bar[(0, 0)], 87.5, epsilon = 1e-9);
 }

@@ -49,10 +49,10 @@ fn braces_and_settings_in_comments_are_left_alone() {
         .replace("eps_omega = 0.12 ", "eps_omega = 0.0625 ");
     assert_eq!(written, want);
     let w = compile(&written);
-    for r in &w.formation.robots {
+    for r in &w.scenario().formation().robots {
         assert_eq!((r.gains.k1, r.gains.k2), (12.5, 0.25));
     }
-    assert_eq!(w.formation.sync.eps_omega, 0.0625);
+    assert_eq!(w.scenario().formation().sync.eps_omega, 0.0625);
 }
 
 #[test]
@@ -71,7 +71,7 @@ fn k1_is_written_in_the_controller_and_in_every_robot_that_sets_its_own() {
         .replace("K1 = diag(5, 6)", "K1 = diag(6.326, 7.5)");
     assert_eq!(written, want);
     let w = compile(&written);
-    for d in w.dynamics.as_ref().unwrap() {
+    for d in w.scenario().dynamics().unwrap() {
         assert_eq!((d.k1[(0, 0)], d.k1[(1, 1)]), (6.326, 7.5));
     }
     // r2's own k1 stays: only the controller's k1 is written.
@@ -82,7 +82,7 @@ fn k1_is_written_in_the_controller_and_in_every_robot_that_sets_its_own() {
         .replace("eps_omega = 0.1;", "eps_omega = 0.13;");
     assert_eq!(written, want, "K1 is left alone when not asked for");
     let w = compile(&written);
-    let k1: Vec<f64> = w.formation.robots.iter().map(|r| r.gains.k1).collect();
+    let k1: Vec<f64> = w.scenario().formation().robots.iter().map(|r| r.gains.k1).collect();
     assert_eq!(k1, [0.08, 0.5, 0.08]);
 }
 
@@ -172,10 +172,10 @@ proptest! {
         let c = compile(COMMENTED);
         let written = write_gains(&c, COMMENTED, &kinematic(k1, k2, eps)).unwrap();
         let w = compile(&written);
-        for r in &w.formation.robots {
+        for r in &w.scenario().formation().robots {
             prop_assert_eq!((r.gains.k1, r.gains.k2), (k1, k2));
         }
-        prop_assert_eq!(w.formation.sync.eps_omega, eps);
+        prop_assert_eq!(w.scenario().formation().sync.eps_omega, eps);
         // File order here: k1, k2 (controller), then eps_omega (sync).
         let values = [k1, k2, eps].map(|x| format!("{x}"));
         assert_only_spans_changed(COMMENTED, &kinematic_spans(&c), &written, &kinematic_spans(&w), &values);
@@ -188,12 +188,12 @@ proptest! {
         let edit = GainEdit { k1: Some(k1), k2: Some(k2), eps_omega: Some(eps), k1_diag: Some([a, b]) };
         let written = write_gains(&c, &src, &edit).unwrap();
         let w = compile(&written);
-        for d in w.dynamics.as_ref().unwrap() {
+        for d in w.scenario().dynamics().unwrap() {
             prop_assert_eq!((d.k1[(0, 0)], d.k1[(1, 1)]), (a, b));
         }
-        prop_assert_eq!(w.formation.sync.eps_omega, eps);
-        prop_assert_eq!(w.formation.robots[0].gains.k1, k1);
-        prop_assert_eq!(w.formation.robots[0].gains.k2, k2);
+        prop_assert_eq!(w.scenario().formation().sync.eps_omega, eps);
+        prop_assert_eq!(w.scenario().formation().robots[0].gains.k1, k1);
+        prop_assert_eq!(w.scenario().formation().robots[0].gains.k2, k2);
         // In file order: r2's K1, the controller's k1, k2 and K1, then eps_omega.
         let spans = |c: &Compiled| {
             let g = c.source.controller_gains;

@@ -56,7 +56,7 @@ proptest! {
     #[test]
     fn sinusoids_evaluate_like_the_interpreter((x, y) in sinusoid(), s in -50.0f64..50.0) {
         let comp = ok(&common::file_with_path(&x, &y));
-        let fast = comp.formation.robots[0].path.derivatives(s, 4);
+        let fast = comp.scenario().formation().robots[0].path.derivatives(s, 4);
         let generic = comp.program.eval_path::<f64>(0, s, 4);
         for k in 0..=4 {
             prop_assert_eq!(fast[k].x.to_bits(), generic[k][0].to_bits(), "order {} of ({}, {})", k, &x, &y);
@@ -69,7 +69,7 @@ proptest! {
     #[test]
     fn body_frame_jets_match_the_symbolic_derivatives(c in centre(), l in offset(), s in -10.0f64..10.0) {
         let comp = ok(&body_file(&c, &l));
-        let path = &comp.formation.robots[0].path;
+        let path = &comp.scenario().formation().robots[0].path;
         prop_assert_eq!(path.max_order(), 4);
         let jets = path.derivatives(s, 4);
         let symbolic = comp.program.eval_path::<f64>(0, s, 4);
@@ -98,7 +98,7 @@ proptest! {
         src += "controller kinematic { k1 = 1; k2 = 1 }\nsync { eps_omega = 0.1; omega0(t) = 1 }\n";
         let comp = ok(&src);
         prop_assert_eq!(comp.program.code_count(), 1);
-        for (i, r) in comp.formation.robots.iter().enumerate() {
+        for (i, r) in comp.scenario().formation().robots.iter().enumerate() {
             let (base, off) = r.path.split_offset().expect("a constant offset is split");
             let mut d = base.derivatives(s, 3);
             d[0] += off;
@@ -120,7 +120,7 @@ fn body_frame_path_keeps_its_symbolic_text_and_interval_code() {
     let (x, _) = comp.derivatives_text(0, 0);
     assert!(x.contains("sqrt"), "{x}");
     let iv = comp.program.eval_interval(0, Interval::new(1.0, 1.5), 3);
-    let f = comp.formation.robots[0].path.derivatives(1.25, 3);
+    let f = comp.scenario().formation().robots[0].path.derivatives(1.25, 3);
     for k in 0..=3 {
         assert!(iv[k][0].contains(f[k].x) && iv[k][1].contains(f[k].y), "order {k}");
     }

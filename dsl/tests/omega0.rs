@@ -38,14 +38,18 @@ fn a_dip_between_sample_points_is_an_error_at_omega0() {
 #[test]
 fn a_positive_omega0_is_proved_and_a_tiny_margin_is_a_warning() {
     let c = formation_dsl::compile("ok.formation", &with_omega0("2 + sin(t)", 30.0)).unwrap();
-    assert_eq!(c.omega0_bounds.positive, Positivity::Proved);
+    assert_eq!(c.scenario().omega0_bounds().positive, Positivity::Proved);
     assert!(c.warnings.is_empty());
     // 1 + 1e20 (sin² + cos² − 1) is 1, but the rounding of sin² + cos² − 1 (a few 1e-16),
     // magnified, hides its sign from the interval bound: undecided, a warning.
     let src = with_omega0("1 + 1e20*(sin(t)^2 + cos(t)^2 - 1)", 30.0);
     let c = formation_dsl::compile("undecided.formation", &src)
         .unwrap_or_else(|d| panic!("{}", d.render_plain()));
-    assert!(matches!(c.omega0_bounds.positive, Positivity::Undecided { .. }), "{:?}", c.omega0_bounds);
+    assert!(
+        matches!(c.scenario().omega0_bounds().positive, Positivity::Undecided { .. }),
+        "{:?}",
+        c.scenario().omega0_bounds()
+    );
     let w: Vec<String> = c.warnings.iter().map(|w| w.to_string()).collect();
     assert!(
         w.iter().any(|w| w.starts_with("omega0(t) > 0 on [0, 30] is not proved: inf omega0 is in [")),

@@ -110,9 +110,9 @@ proptest! {
     ) {
         match compile("fuzz.formation", &src) {
             Ok(c) => {
-                prop_assert!(!c.formation.robots.is_empty());
-                if let Some(d) = &c.dynamics {
-                    prop_assert_eq!(d.len(), c.formation.robots.len());
+                prop_assert!(!c.scenario().formation().robots.is_empty());
+                if let Some(d) = c.scenario().dynamics() {
+                    prop_assert_eq!(d.len(), c.scenario().formation().robots.len());
                     for r in d {
                         for (j, b) in r.bounds.iter().enumerate() {
                             prop_assert!(b.contains_estimate(r.initial_estimate[j]));
@@ -160,7 +160,7 @@ fn long_operator_chains_are_an_error_or_fine_never_a_crash() {
         assert!(compile("t", &src).is_err());
         // Moderate chains are fine.
         let src = minimal(&format!("const a = 1{}\nsimulate {{ t_end = a }}\n", " + 1".repeat(500)));
-        assert_eq!(compile("t", &src).unwrap().simulate.t_end, 501.0);
+        assert_eq!(compile("t", &src).unwrap().scenario().simulation().t_end, 501.0);
     });
 }
 

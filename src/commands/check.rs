@@ -17,7 +17,7 @@ const SUMMARY_ROBOTS: usize = 50;
 
 pub fn run(file: &Path, show_derivatives: bool, json: bool) -> u8 {
     let compiled = match config::load(file) {
-        Ok((_, c)) => c,
+        Ok(loaded) => loaded.compiled,
         Err(e) => {
             let status = report_config_error(&e);
             if json {
@@ -61,7 +61,8 @@ fn opt(v: Option<f64>, unit: &str) -> String {
 
 fn summary(file: &Path, c: &Compiled, show_derivatives: bool) -> String {
     use std::fmt::Write as _;
-    let f = &c.formation;
+    let scenario = c.scenario();
+    let f = scenario.formation();
     let sy = &f.sync;
     let mut s = String::new();
     let _ = writeln!(s, "{}: formation \"{}\" is valid", file.display(), f.name);
@@ -98,7 +99,7 @@ fn summary(file: &Path, c: &Compiled, show_derivatives: bool) -> String {
     if f.robots.len() > shown {
         let _ = writeln!(s, "  … and {} more", f.robots.len() - shown);
     }
-    match &c.dynamics {
+    match scenario.dynamics() {
         None => {
             let _ = writeln!(s, "controller: kinematic (6)–(12)");
         }
@@ -144,11 +145,11 @@ fn summary(file: &Path, c: &Compiled, show_derivatives: bool) -> String {
         opt(gl.v_max, "m/s"),
         opt(gl.omega_max, "rad/s"),
         opt(gl.tau_max, "N m"),
-        opt(c.formation.safety_radius, "m")
+        opt(f.safety_radius, "m")
     );
-    let t_end = c.simulate.t_end;
-    // inf ω₀ bracketed by the language's branch and bound (never sampled).
-    let inf = c.omega0_bounds.inf;
+    let t_end = scenario.simulation().t_end;
+    // inf ω₀ bracketed by branch and bound (never sampled).
+    let inf = scenario.omega0_bounds().inf;
     let bound = inf.lower * (1.0 - sy.kappa1) * (1.0 - sy.kappa3);
     let (margin, margin_upper) = (sy.forward_margin(inf.lower), sy.forward_margin(inf.upper));
     let _ = writeln!(
@@ -180,7 +181,7 @@ fn summary(file: &Path, c: &Compiled, show_derivatives: bool) -> String {
         "gain condition (21) {relation} (inf ω₀ in [{}, {}] on [0, {t_end}], by branch and bound), ε₂ ≥ {margin:.6}",
         inf.lower, inf.upper,
     );
-    let st = &c.simulate;
+    let st = scenario.simulation();
     let _ = writeln!(
         s,
         "simulate: t_end = {}, output_step = {}, rtol = {:e}, atol = {:e}, method = {}",
@@ -190,18 +191,16 @@ fn summary(file: &Path, c: &Compiled, show_derivatives: bool) -> String {
         st.atol,
         method_name(st.method)
     );
-    let sd = &c.sampled;
-    match sd.sample_period {
+    match scenario.sampled() {
         None => {
             let _ = writeln!(s, "sampled-data control: off (continuous control)");
         }
-        Some(period) => {
+        Some(sd) => {
             let noise = sd.noise.map_or("none".into(), |(xy, th)| format!("σ_xy = {xy} m, σ_θ = {th} rad"));
             let _ = writeln!(
                 s,
-                "sampled-data control: sample_period = {period} s, delay = {} s, noise {noise}, seed = {}",
-                sd.delay.unwrap_or(0.0),
-                sd.seed.unwrap_or(0)
+                "sampled-data control: sample_period = {} s, delay = {} s, noise {noise}, seed = {}",
+                sd.period, sd.delay, sd.seed
             );
         }
     }
@@ -210,7 +209,8 @@ fn summary(file: &Path, c: &Compiled, show_derivatives: bool) -> String {
 
 /// The summary as one JSON object (`check --json`).
 fn summary_json(file: &Path, c: &Compiled) -> serde_json::Value {
-    let f = &c.formation;
+    let scenario = c.scenario();
+    let f = scenario.formation();
     let robots: Vec<serde_json::Value> = f
         .robots
         .iter()
@@ -227,14 +227,17 @@ fn summary_json(file: &Path, c: &Compiled) -> serde_json::Value {
         })
         .collect();
     let sy = &f.sync;
-    let inf = c.omega0_bounds.inf;
+    let inf = scenario.omega0_bounds().inf;
+    // `sampled` as the file writes it: `delay` and `seed` null when not given.
+    let sd = scenario.sampled();
+    let info = &c.source;
     json!({
         "file": file.display().to_string(),
         "valid": true,
         "errors": 0,
         "warnings": c.warnings.len(),
         "formation": f.name,
-        "controller": if c.dynamics.is_some() { "dynamic" } else { "kinematic" },
+        "controller": if scenario.dynamics().is_some() { "dynamic" } else { "kinematic" },
         "robots": robots,
         "sync": {
             "eps_omega": sy.eps_omega, "kappa1": sy.kappa1, "kappa2": sy.kappa2, "kappa3": sy.kappa3,
@@ -243,12 +246,14 @@ fn summary_json(file: &Path, c: &Compiled) -> serde_json::Value {
         },
         "limits": {
             "v_max": c.limits.v_max, "omega_max": c.limits.omega_max, "tau_max": c.limits.tau_max,
-            "safety_radius": c.formation.safety_radius,
+            "safety_radius": f.safety_radius,
         },
-        "simulate": c.simulate,
+        "simulate": scenario.simulation(),
         "sampled": {
-            "sample_period": c.sampled.sample_period, "delay": c.sampled.delay,
-            "noise": c.sampled.noise, "seed": c.sampled.seed,
+            "sample_period": sd.map(|s| s.period),
+            "delay": sd.filter(|_| info.delay.is_some()).map(|s| s.delay),
+            "noise": sd.and_then(|s| s.noise),
+            "seed": sd.filter(|_| info.seed.is_some()).map(|s| s.seed),
         },
     })
 }

@@ -14,11 +14,11 @@ use crate::exit;
 use crate::plot::{write_figures, ImageFormat, Run};
 
 pub fn run(file: &Path, out: &Path, formats: &[PlotFormat], overrides: SimulationOverrides) -> u8 {
-    let config::Loaded { compiled, scenario, .. } = match config::load_scenario(file) {
+    let config::Loaded { compiled, .. } = match config::load(file) {
         Ok(c) => c,
         Err(e) => return report_config_error(&e),
     };
-    let scenario = match overrides.apply_to(&scenario) {
+    let scenario = match overrides.apply_to(compiled.scenario()) {
         Ok(s) => s,
         Err(e) => return report_config_error(&e),
     };
@@ -52,8 +52,8 @@ pub fn run(file: &Path, out: &Path, formats: &[PlotFormat], overrides: Simulatio
             PlotFormat::Png => ImageFormat::Png,
         })
         .collect();
-    let true_theta = compiled.dynamics.as_ref().map(|d| d.iter().map(|r| r.plant.theta().into()).collect());
-    let run = Run { formation: &compiled.formation, samples: &samples, true_theta };
+    let true_theta = scenario.dynamics().map(|d| d.iter().map(|r| r.plant.theta().into()).collect());
+    let run = Run { formation: scenario.formation(), samples: &samples, true_theta };
     match write_figures(out, &stem, &run, &formats) {
         Ok(files) => {
             for f in files.iter().filter(|_| !crate::ui::quiet()) {

@@ -38,7 +38,7 @@ pub struct Request<'a> {
 
 pub fn run(req: &Request<'_>) -> u8 {
     let (file, out, format) = (req.file, req.out, req.format);
-    let config::Loaded { source, mut compiled, scenario } = match config::load_scenario(file) {
+    let config::Loaded { source, compiled } = match config::load(file) {
         Ok(c) => c,
         Err(e) => return report_config_error(&e),
     };
@@ -49,7 +49,7 @@ pub fn run(req: &Request<'_>) -> u8 {
         return exit::INPUT;
     }
     let replay = match req.replay {
-        Some((report, claim)) => match crate::replay::prepare(report, claim, file, &mut compiled) {
+        Some((report, claim)) => match crate::replay::prepare(report, claim, file, compiled.scenario()) {
             Ok(r) => Some(r),
             Err(e) => {
                 diagnostics::error(e);
@@ -58,7 +58,7 @@ pub fn run(req: &Request<'_>) -> u8 {
         },
         None => None,
     };
-    let scenario = match req.overrides.apply_to(&scenario) {
+    let scenario = match req.overrides.apply_to(compiled.scenario()) {
         Ok(s) => s,
         Err(e) => return report_config_error(&e),
     };
@@ -73,7 +73,7 @@ pub fn run(req: &Request<'_>) -> u8 {
         settings.method = formation_core::Method::Explicit;
     }
     print_warnings(&compiled);
-    let formation = &compiled.formation;
+    let formation = scenario.formation();
     let names: Vec<String> = formation.robots.iter().map(|r| r.name.clone()).collect();
     // Open the destination before the run: an unwritable path is an I/O error up front.
     let mut dest = match Output::create(out) {
@@ -87,7 +87,7 @@ pub fn run(req: &Request<'_>) -> u8 {
     // Counted, never walked: the grid is bounded by validate_settings, but counting it
     // by iteration would still cost as much as the run's bookkeeping.
     let progress = Progress::new("simulate", output_count(settings.t_end, settings.output_step) as u64);
-    let columns = output::Columns { dynamic: compiled.dynamics.is_some(), commanded: options.saturate };
+    let columns = output::Columns { dynamic: scenario.dynamics().is_some(), commanded: options.saturate };
     let shape = match req.layout {
         Layout::Wide => Shape::Wide,
         Layout::Long => Shape::long(&names, columns),
@@ -103,7 +103,7 @@ pub fn run(req: &Request<'_>) -> u8 {
         progress.tick();
     };
     let run_any = |sink: &mut dyn FnMut(&Sample) -> std::io::Result<()>| match &replay {
-        Some(_) => crate::replay::run_from(&compiled, &settings, t0, sink).map(|stats| RunResult {
+        Some(r) => crate::replay::run_from(&r.spec, &settings, t0, sink).map(|stats| RunResult {
             stats,
             saturated: None,
             control_updates: None,

@@ -40,11 +40,11 @@ pub fn run(
         diagnostics::error(format!("--converged-below must be positive and finite, got {converged_below}"));
         return exit::INPUT;
     }
-    let config::Loaded { compiled, scenario, .. } = match config::load_scenario(file) {
+    let config::Loaded { compiled, .. } = match config::load(file) {
         Ok(c) => c,
         Err(e) => return report_config_error(&e),
     };
-    let base = match overrides.apply_to(&scenario) {
+    let base = match overrides.apply_to(compiled.scenario()) {
         Ok(s) => s,
         Err(e) => return report_config_error(&e),
     };
@@ -80,11 +80,12 @@ pub fn run(
     let (largest, interval, converged) =
         (result.largest_converging, result.converged_is_interval, result.converged_points);
     let label = |values: &[f64]| plan.label(values);
-    let robots: Vec<&str> = compiled.formation.robots.iter().map(|r| r.name.as_str()).collect();
+    let formation = compiled.scenario().formation();
+    let robots: Vec<&str> = formation.robots.iter().map(|r| r.name.as_str()).collect();
     let text = match format {
         Format::Json => {
             let report = Report {
-                formation: &compiled.formation.name,
+                formation: &formation.name,
                 settings: names.clone(),
                 converged_below,
                 points: &points,

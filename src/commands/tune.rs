@@ -12,13 +12,14 @@ use crate::config;
 use crate::diagnostics;
 
 pub fn run(file: &Path, json: bool, write: Option<&Path>) -> u8 {
-    let config::Loaded { source, compiled, scenario } = match config::load_scenario(file) {
+    let config::Loaded { source, compiled } = match config::load(file) {
         Ok(x) => x,
         Err(e) => return report_config_error(&e),
     };
+    let scenario = compiled.scenario();
     print_warnings(&compiled);
     let ticker = crate::progress::Ticker::start("tune");
-    let outcome = tune(&scenario);
+    let outcome = tune(scenario);
     drop(ticker);
     let outcome = match outcome {
         Ok(o) => o,
@@ -27,7 +28,7 @@ pub fn run(file: &Path, json: bool, write: Option<&Path>) -> u8 {
             return e.exit_status();
         }
     };
-    let gamma = compiled.formation.robots.first().map_or(1.0, |r| r.gains.gamma);
+    let gamma = scenario.formation().robots.first().map_or(1.0, |r| r.gains.gamma);
     let text = if json {
         serde_json::to_string_pretty(&outcome.to_json()).unwrap_or_default() + "\n"
     } else {

@@ -14,14 +14,15 @@ pub fn run(file: &Path, json: bool, options: &VerifyOptions, out: Option<&Path>)
     if let Some(samples) = options.samples.filter(|&n| n > MAX_VERIFY_SAMPLES) {
         return report_config_error(&config::ConfigError::TooManyCases { samples, cap: MAX_VERIFY_SAMPLES });
     }
-    let config::Loaded { compiled, scenario, .. } = match config::load_scenario(file) {
+    let config::Loaded { compiled, .. } = match config::load(file) {
         Ok(c) => c,
         Err(e) => return report_config_error(&e),
     };
+    let scenario = compiled.scenario();
     print_warnings(&compiled);
     let total = options.only.as_ref().map_or(CLAIMS.len(), Vec::len) as u64;
     let progress = Progress::new("verify", total);
-    let result = verify_with_progress(&scenario, options, &mut |_, _, _| progress.tick());
+    let result = verify_with_progress(scenario, options, &mut |_, _, _| progress.tick());
     progress.finish();
     let mut report = match result {
         Ok(r) => r,

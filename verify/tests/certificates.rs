@@ -29,7 +29,7 @@ fn only(text: &str, ids: &[&str]) -> Report {
         only: Some(ids.iter().map(|s| s.to_string()).collect()),
         ..VerifyOptions::default()
     };
-    verify(&compiled.scenario().expect("valid scenario"), &options).unwrap()
+    verify(compiled.scenario(), &options).unwrap()
 }
 
 fn claim<'a>(r: &'a Report, id: &str) -> &'a ClaimResult {
@@ -119,7 +119,7 @@ fn an_infeasible_speed_limit_is_explained() {
     assert!(reason.contains("v_max = 0.5 is below the feed-forward speed 0.559"), "{reason}");
     assert_eq!(g.evidence["feasible"], serde_json::json!(false));
     let compiled = formation_dsl::compile("t.formation", &text).unwrap();
-    let out = tune(&compiled.scenario().expect("valid scenario")).unwrap();
+    let out = tune(compiled.scenario()).unwrap();
     assert_eq!(out.exit_status(), 1);
     let TuneOutcome::Infeasible(why) = out else { panic!() };
     assert!(why[0].contains("feed-forward speed"), "{why:?}");
@@ -133,16 +133,14 @@ fn tune_with_realistic_limits_keeps_the_commanded_inputs_inside() {
     let r = only(&text, &["cert.gains"]);
     // The printed gains (150, 70) are far outside the certified set.
     assert_eq!(claim(&r, "cert.gains").status, Status::Inconclusive);
-    let TuneOutcome::Found(g) = tune(&compiled.scenario().expect("valid scenario")).unwrap() else {
-        panic!()
-    };
+    let TuneOutcome::Found(g) = tune(compiled.scenario()).unwrap() else { panic!() };
     assert!(g.alpha > 0.0);
     let tuned = write_gains(&compiled, &text, &edit(&g)).unwrap();
     let c2 = formation_dsl::compile("t.formation", &tuned).unwrap();
-    assert_eq!(c2.formation.robots[0].gains.k1, g.k1);
+    assert_eq!(c2.scenario().formation().robots[0].gains.k1, g.k1);
     let r = only(&tuned, &["cert.gains"]);
     assert_eq!(claim(&r, "cert.gains").status, Status::Proved, "{}", r.render_human());
-    let (samples, _) = simulate_to_vec(&c2.formation, &c2.simulate).unwrap();
+    let (samples, _) = simulate_to_vec(c2.scenario().formation(), c2.scenario().simulation()).unwrap();
     for s in &samples {
         for rb in &s.robots {
             assert!(
@@ -160,9 +158,7 @@ fn tune_with_realistic_limits_keeps_the_commanded_inputs_inside() {
 fn tune_on_fig4_finds_a_far_larger_rate_that_converges() {
     let text = read("examples/fig4.formation");
     let compiled = formation_dsl::compile("fig4.formation", &text).unwrap();
-    let TuneOutcome::Found(g) = tune(&compiled.scenario().expect("valid scenario")).unwrap() else {
-        panic!()
-    };
+    let TuneOutcome::Found(g) = tune(compiled.scenario()).unwrap() else { panic!() };
     assert!(g.alpha > 20.0 * 0.00089, "{g:?}");
     assert!(g.alpha_file.unwrap() < 0.00089 * 1.01, "{g:?}");
     let tuned = write_gains(&compiled, &text, &edit(&g)).unwrap();
@@ -171,7 +167,7 @@ fn tune_on_fig4_finds_a_far_larger_rate_that_converges() {
     let changed: Vec<_> = text.lines().zip(tuned.lines()).filter(|(a, b)| a != b).collect();
     assert_eq!(changed.len(), 2, "{changed:?}");
     let c2 = formation_dsl::compile("fig4.formation", &tuned).unwrap();
-    let (samples, _) = simulate_to_vec(&c2.formation, &c2.simulate).unwrap();
+    let (samples, _) = simulate_to_vec(c2.scenario().formation(), c2.scenario().simulation()).unwrap();
     let last = samples.last().unwrap();
     assert!((last.t - 30.0).abs() < 1e-9);
     for rb in &last.robots {
@@ -201,10 +197,10 @@ fn the_dynamic_level_covers_every_pose_of_a_start_box() {
         b.evidence["robots"][0]["nu_eomega"].as_f64().unwrap(),
     );
     let compiled = formation_dsl::compile("t.formation", &text).unwrap();
-    let dynamics = compiled.dynamics.clone().unwrap();
+    let dynamics = compiled.scenario().dynamics().unwrap().to_vec();
     let mut worst = [0.0f64; 2];
     for corner in 0..8u32 {
-        let mut f = compiled.formation.clone();
+        let mut f = compiled.scenario().formation().clone();
         let pick = |k: u32, lo: f64, hi: f64| if corner >> k & 1 == 1 { hi } else { lo };
         f.robots[0].start.x = pick(0, -4.9, -4.1);
         f.robots[0].start.y = pick(1, 1.1, 1.9);

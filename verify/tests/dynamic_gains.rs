@@ -25,7 +25,7 @@ fn gains(text: &str) -> (Report, ClaimResult) {
         only: Some(vec!["cert.bounds".into(), "cert.gains".into()]),
         ..VerifyOptions::default()
     };
-    let r = verify(&compile(text).scenario().expect("valid scenario"), &options).unwrap();
+    let r = verify(compile(text).scenario(), &options).unwrap();
     let c = r.claims.iter().find(|c| c.id == "cert.gains").unwrap().clone();
     (r, c)
 }
@@ -56,9 +56,7 @@ fn the_file_k1_is_certified_within_tau_max() {
 fn tune_k1_keeps_the_commanded_torques_inside_tau_max() {
     let source = read(FILE);
     let compiled = compile(&source);
-    let TuneOutcome::Dynamic(k) = tune(&compiled.scenario().expect("valid scenario")).unwrap() else {
-        panic!()
-    };
+    let TuneOutcome::Dynamic(k) = tune(compiled.scenario()).unwrap() else { panic!() };
     assert_eq!(k.k1_diag[0], k.k1_diag[1]);
     assert!(k.k1_diag[0] > 2.0, "{k:?}");
     // k1, k2, ε_ω by U on the kinematic part: a far larger local rate than the file's.
@@ -78,15 +76,21 @@ fn tune_k1_keeps_the_commanded_torques_inside_tau_max() {
     let mut worst = 0.0f64;
     let mut samples = 0;
     let mut last = formation_core::simulate::Sample::default();
-    simulate_plant(&c.formation, c.dynamics.as_deref(), &c.simulate, &options, |s| {
-        samples += 1;
-        last = s.clone();
-        assert_eq!(s.dynamic.len(), 3);
-        for r in &s.dynamic {
-            worst = worst.max(r.tau_r_cmd.abs()).max(r.tau_l_cmd.abs());
-        }
-        Ok(())
-    })
+    simulate_plant(
+        c.scenario().formation(),
+        c.scenario().dynamics(),
+        c.scenario().simulation(),
+        &options,
+        |s| {
+            samples += 1;
+            last = s.clone();
+            assert_eq!(s.dynamic.len(), 3);
+            for r in &s.dynamic {
+                worst = worst.max(r.tau_r_cmd.abs()).max(r.tau_l_cmd.abs());
+            }
+            Ok(())
+        },
+    )
     .unwrap();
     assert!(samples > 1000);
     assert!(worst > 0.0 && worst <= 1.5, "max commanded torque {worst}");
@@ -110,16 +114,11 @@ fn an_infeasible_tau_max_is_explained() {
         "{reason}"
     );
     // `tune` lowers k1, k2 (smaller α̇, so a smaller feed-forward) and finds a K1.
-    let TuneOutcome::Dynamic(k) = tune(&compile(&text).scenario().expect("valid scenario")).unwrap() else {
-        panic!()
-    };
+    let TuneOutcome::Dynamic(k) = tune(compile(&text).scenario()).unwrap() else { panic!() };
     assert!(k.tuned.is_some() && k.k1_diag[0] < 2.0, "{k:?}");
     // Below what even those gains need: infeasible, explained for both.
     let text = read(FILE).replace("tau_max = 1.5", "tau_max = 0.3");
-    let TuneOutcome::Infeasible(why) = tune(&compile(&text).scenario().expect("valid scenario")).unwrap()
-    else {
-        panic!()
-    };
+    let TuneOutcome::Infeasible(why) = tune(compile(&text).scenario()).unwrap() else { panic!() };
     assert!(why[0].starts_with("tau_max = 0.3 N·m on each wheel of r1 is below the 0.6149 N·m"), "{why:?}");
     assert!(why.last().unwrap().starts_with("with the kinematic gains of the best local rate"), "{why:?}");
     // A speed limit K1 cannot change.

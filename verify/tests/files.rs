@@ -14,7 +14,7 @@ fn run(rel: &str, samples: u64) -> Report {
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let compiled = formation_dsl::compile(rel, &text).unwrap_or_else(|e| panic!("{rel}: {e:?}"));
     let options = VerifyOptions { file: rel.into(), samples: Some(samples), ..VerifyOptions::default() };
-    verify(&compiled.scenario().expect("valid scenario"), &options).unwrap()
+    verify(compiled.scenario(), &options).unwrap()
 }
 
 fn status(r: &Report, id: &str) -> Status {
@@ -74,7 +74,7 @@ fn run_only(rel: &str, only: &[&str]) -> Report {
         only: Some(only.iter().map(|s| s.to_string()).collect()),
         ..VerifyOptions::default()
     };
-    verify(&compiled.scenario().expect("valid scenario"), &options).unwrap()
+    verify(compiled.scenario(), &options).unwrap()
 }
 
 fn claim<'r>(r: &'r Report, id: &str) -> &'r formation_verify::ClaimResult {

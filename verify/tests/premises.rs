@@ -18,7 +18,7 @@ fn run_text(name: &str, text: &str, only: Option<&[&str]>) -> Report {
         only: only.map(|o| o.iter().map(|s| s.to_string()).collect()),
         ..VerifyOptions::default()
     };
-    verify(&compiled.scenario().expect("valid scenario"), &options).unwrap()
+    verify(compiled.scenario(), &options).unwrap()
 }
 
 fn run(rel: &str) -> Report {
@@ -167,12 +167,8 @@ fn a_cancelled_verify_gives_no_report() {
     .unwrap();
     let cancel = formation_core::Cancel::new();
     cancel.cancel();
-    let scenario = compiled.scenario().expect("valid scenario");
-    let r = formation_verify::verify_with_cancel(
-        &scenario,
-        &VerifyOptions::default(),
-        &mut |_, _, _| {},
-        &cancel,
-    );
+    let scenario = compiled.scenario();
+    let r =
+        formation_verify::verify_with_cancel(scenario, &VerifyOptions::default(), &mut |_, _, _| {}, &cancel);
     assert_eq!(r.unwrap_err().to_string(), "cancelled before claim `assumption1.regular`");
 }

@@ -98,7 +98,7 @@ fn attack(
         Err(e) => return Outcome::Rejected(format!("{e}").lines().next().unwrap_or("").to_string()),
     };
     let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        let p = Problem::from_scenario(&compiled.scenario().expect("valid scenario"));
+        let p = Problem::from_scenario(compiled.scenario());
         let o =
             VerifyOptions { file: name.into(), samples: Some(SAMPLES), seed: Some(seed), only: only.clone() };
         let t0 = Instant::now();
@@ -181,7 +181,8 @@ fn case(seed: u64, index: u64) -> Result<Case, String> {
     let d = gen::draft(seed, index);
     let c0 = formation_dsl::compile("placeholder", &gen::placeholder(&d)).map_err(|e| format!("{e}"))?;
     let desired: Vec<(f64, f64, f64)> = c0
-        .formation
+        .scenario()
+        .formation()
         .robots
         .iter()
         .map(|r| {
@@ -396,7 +397,7 @@ fn the_oracles_falsify_planted_false_claims() {
     let text = std::fs::read_to_string(root().join("examples/fig4-tuned.formation")).unwrap();
     let text = text.replace("t_end = 30", "t_end = 4");
     let compiled = formation_dsl::compile("fig4-tuned", &text).unwrap();
-    let mut p = Problem::from_scenario(&compiled.scenario().expect("valid scenario"));
+    let mut p = Problem::from_scenario(compiled.scenario());
     p.formation.safety_radius = Some(0.5);
     let o = VerifyOptions { file: "fig4-tuned".into(), samples: Some(SAMPLES), seed: Some(1), only: None };
     let report = verify_problem(&p, &o).unwrap();

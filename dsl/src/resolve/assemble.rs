@@ -1,14 +1,15 @@
-//! The last step: the checked drafts assembled into a [`Compiled`] formation.
+//! The last step: the checked drafts assembled into a [`Compiled`] file, its
+//! scenario validated once by core.
 
 use std::sync::Arc;
 
 use formation_core::dynamic_loop::RobotDynamics;
+use formation_core::scenario::{Controller, ScenarioSpec};
 use formation_core::{ActuatorLimits, Formation, KinematicGains, Robot, SyncLaw, Weights};
 
 use crate::code::Code;
 use crate::compiled::{Compiled, GainSpans, RobotSpans, SourceInfo, SymbolicPath, SymbolicScalar};
-use crate::errors::{Diagnostic, Source};
-use crate::omega0::Omega0Bounds;
+use crate::errors::{Diagnostic, ErrorKind, Source};
 use crate::program::{CompiledPath, CompiledScalar, PathNodes, Program};
 
 use super::blocks::SyncDraft;
@@ -29,22 +30,22 @@ pub(super) struct Checked {
     pub(super) omega0: SymbolicScalar,
     /// The instruction list of ω₀ and its derivatives.
     pub(super) omega0_code: Code,
-    /// The bracket of inf and sup ω₀ and its positivity.
-    pub(super) omega0_bounds: Omega0Bounds,
     /// Warnings so far.
     pub(super) warnings: Vec<Diagnostic>,
 }
 
 impl Resolver {
-    /// The [`Compiled`] formation: the graph becomes the shared [`Program`], each robot
-    /// a [`Robot`] whose limits are its own or the global ones.
+    /// The [`Compiled`] file: the graph becomes the shared [`Program`], each robot a
+    /// [`Robot`] whose limits are its own or the global ones, and the scenario is
+    /// validated by [`formation_core::Scenario::new`] (a refusal is an internal error
+    /// at the formation's name).
     pub(super) fn assemble(
         &mut self,
         items: Items<'_>,
         sync: SyncDraft,
         c: Checked,
         source: &Source,
-    ) -> Compiled {
+    ) -> Result<Compiled, ErrorKind> {
         let path_nodes: Vec<PathNodes> = c
             .robot_paths
             .iter()
@@ -92,33 +93,36 @@ impl Resolver {
         let (eps_omega, eps_span) = sync.eps_omega.expect("checked");
         let (_, omega0_span) = sync.omega0.expect("checked");
         let (name, formation_span) = items.formation.expect("checked");
-        Compiled {
-            formation: Formation {
-                name,
-                robots: formation_robots,
-                sync: SyncLaw {
-                    eps_omega,
-                    omega0: omega0_fn,
-                    kappa1: sync.kappa1,
-                    kappa2: sync.kappa2,
-                    kappa3: sync.kappa3,
-                    weights: sync.weights.unwrap_or(Weights::IDENTITY),
-                    s0_start: sync.s_start,
-                },
-                safety_radius: items.safety_radius,
+        let formation = Formation {
+            name,
+            robots: formation_robots,
+            sync: SyncLaw {
+                eps_omega,
+                omega0: omega0_fn,
+                kappa1: sync.kappa1,
+                kappa2: sync.kappa2,
+                kappa3: sync.kappa3,
+                weights: sync.weights.unwrap_or(Weights::IDENTITY),
+                s0_start: sync.s_start,
             },
-            simulate: items.simulate,
-            sampled: items.sampled,
-            limits,
+            safety_radius: items.safety_radius,
+        };
+        let spec = ScenarioSpec {
+            formation,
+            controller: c.dynamics.map_or(Controller::Kinematic, Controller::Dynamic),
+            sampled: items.simulate.sampled,
+            simulation: items.simulate.settings,
             verify: items.verify,
             tune: items.tune,
+            start_boxes,
+        };
+        Ok(Compiled {
+            scenario: crate::scenario::validated(spec, formation_span)?,
+            limits,
             program,
             robot_paths: c.robot_paths,
             omega0: c.omega0,
-            dynamics: c.dynamics,
-            start_boxes,
             warnings: c.warnings,
-            omega0_bounds: c.omega0_bounds,
             source: SourceInfo {
                 file_name: source.name().to_string(),
                 source: source.clone(),
@@ -130,7 +134,9 @@ impl Resolver {
                 eps_omega: eps_span,
                 omega0: omega0_span,
                 s_range: items.s_range_span,
+                delay: items.simulate.delay,
+                seed: items.simulate.seed,
             },
-        }
+        })
     }
 }

@@ -2,15 +2,30 @@
 
 use std::collections::HashMap;
 
+use formation_core::plant::SampledControl;
 use formation_core::{Method, SimulationSettings, Weights};
 
 use crate::ast::{Block, EntryKind, Expr, ExprKind, Span};
-use crate::compiled::{Limits, SampledData, TuneSettings, VerifySettings};
+use crate::compiled::{Limits, TuneSettings, VerifySettings};
 use crate::errors::ErrorKind;
 use crate::graph::NodeId;
 
 use super::names::{suggest, Scope};
 use super::{limits, Resolver};
+
+/// `simulate { ... }` as read.
+#[derive(Default)]
+pub(super) struct SimulateBlock {
+    /// The settings, with defaults.
+    pub(super) settings: SimulationSettings,
+    /// The sampled-data plant, when `sample_period` is given (`delay` and `seed`
+    /// default to 0).
+    pub(super) sampled: Option<SampledControl>,
+    /// `delay`'s value, if given.
+    pub(super) delay: Option<Span>,
+    /// `seed`'s value, if given.
+    pub(super) seed: Option<Span>,
+}
 
 #[derive(Default)]
 pub(super) struct SyncDraft {
@@ -135,12 +150,12 @@ impl Resolver {
         (l, safety_radius)
     }
 
-    pub(super) fn simulate(&mut self, block: &Block) -> (SimulationSettings, SampledData) {
+    pub(super) fn simulate(&mut self, block: &Block) -> SimulateBlock {
         const KEYS: [&str; 9] =
             ["t_end", "output_step", "rtol", "atol", "method", "sample_period", "delay", "noise", "seed"];
         let mut s = SimulationSettings::default();
-        let mut d = SampledData::default();
-        let mut delay_span = None;
+        let (mut period, mut delay, mut noise, mut seed) = (None, None, None, None);
+        let (mut delay_span, mut delay_value, mut seed_value) = (None, None, None);
         let mut spans = limits::SimulateSpans::default();
         for entry in self.entries(&block.entries, "simulate", &KEYS) {
             let Some(e) = self.setting(entry) else { continue };
@@ -177,25 +192,35 @@ impl Resolver {
                         ),
                     }
                 }
-                "sample_period" => d.sample_period = self.ranged(key, e),
+                "sample_period" => period = self.ranged(key, e),
                 "delay" => {
                     delay_span = Some(entry.key.span);
-                    d.delay = self.ranged(key, e);
+                    delay_value = Some(e.span);
+                    delay = self.ranged(key, e);
                 }
                 "noise" => {
                     if let Some(v) = self.numbers("noise", e, 2, "(sigma_xy, sigma_theta)") {
                         let a = self.check("noise", v[0], e.span, v[0] >= 0.0, "non-negative");
                         let b = self.check("noise", v[1], e.span, v[1] >= 0.0, "non-negative");
                         if let (Some(a), Some(b)) = (a, b) {
-                            d.noise = Some((a, b));
+                            noise = Some((a, b));
                         }
                     }
                 }
-                _ => d.seed = self.integer(key, e, 0),
+                _ => {
+                    seed_value = Some(e.span);
+                    seed = self.integer(key, e, 0);
+                }
             }
         }
-        self.simulate_limits(&mut s, &mut d, &spans);
-        if let (Some(span), None) = (delay_span, d.sample_period) {
+        let sampled = period.map(|period| SampledControl {
+            period,
+            delay: delay.unwrap_or(0.0),
+            noise,
+            seed: seed.unwrap_or(0),
+        });
+        self.simulate_limits(&mut s, sampled.as_ref(), &spans);
+        if let (Some(span), None) = (delay_span, period) {
             if !self.errors.iter().any(|e| matches!(e, ErrorKind::OutOfRange { message, .. } if message.starts_with("sample_period"))) {
                 self.invalid(
                     span,
@@ -205,7 +230,7 @@ impl Resolver {
                 );
             }
         }
-        (s, d)
+        SimulateBlock { settings: s, sampled, delay: delay_value, seed: seed_value }
     }
 
     pub(super) fn verify(&mut self, block: &Block) -> (VerifySettings, Option<Span>) {

@@ -4,14 +4,12 @@
 
 use std::collections::HashMap;
 
-use formation_core::SimulationSettings;
-
 use crate::ast::{Block, Entry, Expr, File, Ident, ItemKind, Span};
-use crate::compiled::{Limits, SampledData, TuneSettings, VerifySettings};
+use crate::compiled::{Limits, TuneSettings, VerifySettings};
 use crate::errors::ErrorKind;
 use crate::graph::{NodeId, Var};
 
-use super::blocks::SyncDraft;
+use super::blocks::{SimulateBlock, SyncDraft};
 use super::dynamic::{self, DynamicDraft};
 use super::names::{suggest, Binding, FnDef, Scope};
 use super::robots::RobotDraft;
@@ -38,9 +36,7 @@ pub(super) struct Items<'a> {
     /// `limits { safety_radius }`.
     pub(super) safety_radius: Option<f64>,
     /// `simulate { ... }` with defaults.
-    pub(super) simulate: SimulationSettings,
-    /// The sampled-data settings of `simulate { ... }`.
-    pub(super) sampled: SampledData,
+    pub(super) simulate: SimulateBlock,
     /// `verify { ... }` with defaults.
     pub(super) verify: VerifySettings,
     /// `s_range`'s value, if given.
@@ -286,7 +282,7 @@ impl Resolver {
         match n {
             "sync" => items.sync = Some(self.sync(name.span, block)),
             "limits" => (items.limits, items.safety_radius) = self.limits(block),
-            "simulate" => (items.simulate, items.sampled) = self.simulate(block),
+            "simulate" => items.simulate = self.simulate(block),
             "verify" => (items.verify, items.s_range_span) = self.verify(block),
             _ => items.tune = self.tune(block),
         }

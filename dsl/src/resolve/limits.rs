@@ -17,7 +17,6 @@ use super::blocks::SyncDraft;
 use super::robots::RobotDraft;
 use super::Resolver;
 use crate::ast::Span;
-use crate::compiled::SampledData;
 use crate::errors::ErrorKind;
 use crate::print::number;
 
@@ -226,7 +225,7 @@ impl Resolver {
     pub(super) fn simulate_limits(
         &mut self,
         s: &mut SimulationSettings,
-        d: &mut SampledData,
+        sampled: Option<&SampledControl>,
         spans: &SimulateSpans,
     ) {
         if let Some(span) = spans.rtol {
@@ -267,9 +266,9 @@ impl Resolver {
             // The rest of the file still resolves with the default grid.
             s.output_step = SimulationSettings::default().output_step.max(s.t_end / 1000.0);
         }
-        let Some(period) = d.sample_period else { return };
-        let sc = SampledControl { period, delay: d.delay.unwrap_or(0.0), noise: None, seed: 0 };
-        if let Err(CoreError::TooMuchWork { what, count, cap }) = check_sampled_work(&sc, s.t_end) {
+        let Some(sc) = sampled else { return };
+        let period = sc.period;
+        if let Err(CoreError::TooMuchWork { what, count, cap }) = check_sampled_work(sc, s.t_end) {
             let delay = what.contains("delay");
             let span = if delay { spans.delay } else { spans.sample_period.or(spans.t_end) };
             let message = if delay {
