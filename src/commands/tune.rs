@@ -13,13 +13,14 @@ use crate::diagnostics;
 use crate::exit;
 
 pub fn run(file: &Path, json: bool, write: Option<&Path>) -> u8 {
-    let config::Loaded { source, compiled, scenario } = match config::load_scenario(file) {
+    let config::Loaded { source, compiled } = match config::load(file) {
         Ok(x) => x,
         Err(e) => return report_config_error(&e),
     };
+    let scenario = compiled.scenario();
     print_warnings(&compiled);
     let ticker = crate::progress::Ticker::start("tune");
-    let outcome = tune(&scenario);
+    let outcome = tune(scenario);
     drop(ticker);
     let outcome = match outcome {
         Ok(o) => o,
@@ -28,7 +29,7 @@ pub fn run(file: &Path, json: bool, write: Option<&Path>) -> u8 {
             return exit::of_tune_error(&e);
         }
     };
-    let gamma = compiled.formation.robots.first().map_or(1.0, |r| r.gains.gamma);
+    let gamma = scenario.formation().robots.first().map_or(1.0, |r| r.gains.gamma);
     let text = if json {
         serde_json::to_string_pretty(&outcome.to_json()).unwrap_or_default() + "\n"
     } else {
