@@ -71,6 +71,12 @@ pub enum CoreError {
         /// The cap.
         cap: u64,
     },
+    /// A run start (t₀, y₀) that does not fit the loop.
+    #[error("invalid run start: {what}")]
+    InvalidStart {
+        /// What is wrong with it.
+        what: String,
+    },
     /// A capability that is not built yet.
     #[error("not supported: {what}")]
     Unsupported {

@@ -69,6 +69,7 @@ pub mod quantities;
 pub mod random;
 pub mod reference;
 pub mod resolution;
+mod run_start;
 pub mod scenario;
 pub mod simulate;
 pub mod smoothness;

@@ -3,26 +3,56 @@
 
 use super::{Controller, Scenario};
 use crate::cancel::RunControl;
+use crate::closed_loop::ClosedLoop;
 use crate::dynamic_loop::DynamicLoop;
+use crate::errors::CoreError;
 use crate::plant::{simulate_plant_with, PlantOptions};
-use crate::simulate::{simulate_loop_with, simulate_with, RunStats, Sample, SimulationError};
+use crate::run_start::simulate_loop_from;
+use crate::simulate::{RunStats, Sample, SimulationError};
 
 /// How to run a scenario.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 #[non_exhaustive]
 pub struct RunOptions {
     /// Run the ideal loop (continuous, unsaturated), the one the claims are about,
     /// whatever plant the scenario asks for; default `false`: the scenario's
     /// [`Scenario::plant`].
     pub ideal: bool,
+    /// The time t₀ the run starts at (default 0). The run lasts the scenario's
+    /// `t_end`: its samples are at t₀, t₀ + output_step, …, t₀ + t_end, and the loop
+    /// (the ramp of (20), ω₀(t), the paths' time dependence) is evaluated at t.
+    pub t0: f64,
+    /// The state the run starts from, in the loop's layout (the kinematic loop's
+    /// `(x, y, θ, s)` per robot then s₀, [`crate::closed_loop`]; the dynamic loop's
+    /// `(x, y, θ, s, v, ω, Θ̂₁…Θ̂₆)` per robot then s₀, [`crate::dynamic_loop`]);
+    /// default `None`: the formation's own initial state.
+    pub y0: Option<Vec<f64>>,
 }
 
 impl RunOptions {
     /// The ideal loop.
     pub fn ideal() -> Self {
-        RunOptions { ideal: true }
+        RunOptions { ideal: true, ..RunOptions::default() }
+    }
+
+    /// These options with the run starting at time `t0` from `y0` (the formation's
+    /// own initial state if `None`). Only the ideal loop has a start: a run of a
+    /// realistic plant from one is refused ([`CoreError::Unsupported`]).
+    pub fn starting_at(mut self, t0: f64, y0: Option<Vec<f64>>) -> Self {
+        self.t0 = t0;
+        self.y0 = y0;
+        self
+    }
+
+    /// Does the run start elsewhere than the formation's own start at t = 0?
+    fn has_start(&self) -> bool {
+        self.t0 != 0.0 || self.y0.is_some()
     }
 }
+
+/// Why a realistic plant cannot start at (t₀, y₀).
+const PLANT_START: &str = "a run start (t₀, y₀) with actuator limits or sampled-data control (the plant's \
+sampling instants and measurement history begin at t = 0); run the ideal loop (RunOptions::ideal)";
 
 /// A finished run: the loop's statistics and, for a realistic plant, its own.
 #[derive(Clone, Debug, PartialEq)]
@@ -40,7 +70,8 @@ pub struct RunResult {
 impl Scenario {
     /// Simulates the scenario — the dynamic loop (29)–(35) for a dynamic controller,
     /// else the kinematic one (1), (12), (18), (20), (22) — with its plant (or the
-    /// ideal loop, see [`RunOptions::ideal`]), handing every output sample to `sink`.
+    /// ideal loop, see [`RunOptions::ideal`]), from the formation's start or from
+    /// [`RunOptions::t0`] and [`RunOptions::y0`], handing every output sample to `sink`.
     pub fn simulate(
         &self,
         options: &RunOptions,
@@ -62,6 +93,9 @@ impl Scenario {
         let plant = if options.ideal { PlantOptions::default() } else { self.plant() };
         let (f, settings) = (self.formation(), self.simulation());
         if !plant.is_ideal() {
+            if options.has_start() {
+                return Err(CoreError::Unsupported { what: PLANT_START }.into());
+            }
             let p = simulate_plant_with(f, self.dynamics(), settings, &plant, control, sink)?;
             return Ok(RunResult {
                 stats: p.run,
@@ -70,9 +104,12 @@ impl Scenario {
                 plant,
             });
         }
+        let (t0, y0) = (options.t0, options.y0.as_deref());
         let stats = match self.controller() {
-            Controller::Dynamic(d) => simulate_loop_with(DynamicLoop::new(f, d), settings, control, sink),
-            Controller::Kinematic => simulate_with(f, settings, control, sink),
+            Controller::Dynamic(d) => {
+                simulate_loop_from(DynamicLoop::new(f, d), settings, t0, y0, control, sink)
+            }
+            Controller::Kinematic => simulate_loop_from(ClosedLoop::new(f), settings, t0, y0, control, sink),
         }?;
         Ok(RunResult { stats, saturated: None, control_updates: None, plant })
     }
