@@ -4,6 +4,7 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
+use crate::cancel::Cancel;
 use crate::interval::Interval;
 use crate::smoothness::Smoothness;
 
@@ -75,6 +76,18 @@ fn lower_of(e: Interval) -> f64 {
 /// Brackets `min f` over `[lo, hi]`. `f` must enclose the function over any
 /// interval it is given (a point interval included).
 pub fn minimise(lo: f64, hi: f64, f: impl Fn(Interval) -> Interval, budget: Budget) -> Minimum {
+    minimise_until(lo, hi, f, budget, None)
+}
+
+/// [`minimise`], stopped as if its budget ran out (a certified bracket, `converged`
+/// false) once `cancel` is set; checked before every box is split.
+pub fn minimise_until(
+    lo: f64,
+    hi: f64,
+    f: impl Fn(Interval) -> Interval,
+    budget: Budget,
+    cancel: Option<&Cancel>,
+) -> Minimum {
     let mut best =
         Minimum { lower: f64::NEG_INFINITY, upper: f64::INFINITY, arg: lo, boxes: 0, converged: false };
     let range = Interval::new(lo, hi);
@@ -103,7 +116,7 @@ pub fn minimise(lo: f64, hi: f64, f: impl Fn(Interval) -> Interval, budget: Budg
             best.converged = true;
             return best;
         }
-        if best.boxes >= budget.max_boxes {
+        if best.boxes >= budget.max_boxes || cancel.is_some_and(Cancel::is_cancelled) {
             best.lower = c.lower.min(discarded);
             return best;
         }
@@ -198,7 +211,18 @@ impl Positivity {
 /// Brackets `max f` over `[lo, hi]`, as `−min(−f)`: in the result `lower` and
 /// `upper` bound the maximum from below and above.
 pub fn maximise(lo: f64, hi: f64, f: impl Fn(Interval) -> Interval, budget: Budget) -> Minimum {
-    let m = minimise(lo, hi, |x| -f(x), budget);
+    maximise_until(lo, hi, f, budget, None)
+}
+
+/// [`maximise`] stopped by `cancel` as [`minimise_until`].
+pub fn maximise_until(
+    lo: f64,
+    hi: f64,
+    f: impl Fn(Interval) -> Interval,
+    budget: Budget,
+    cancel: Option<&Cancel>,
+) -> Minimum {
+    let m = minimise_until(lo, hi, |x| -f(x), budget, cancel);
     Minimum { lower: -m.upper, upper: -m.lower, ..m }
 }
 
@@ -276,6 +300,35 @@ mod tests {
     fn maximum_of_sine() {
         let m = maximise(0.0, 3.0, |x| x.sin(), Budget::default());
         assert!(m.lower <= 1.0 && m.upper >= 1.0 && m.upper - m.lower < 1e-5);
+    }
+
+    #[test]
+    fn a_cancelled_search_stops_unconverged_with_a_certified_bracket() {
+        // (x − 1/3)² + 2 on [−3, 5], the flag set at the 10th enclosure.
+        let calls = std::cell::Cell::new(0);
+        let cancel = Cancel::new();
+        let f = |x: Interval| {
+            calls.set(calls.get() + 1);
+            if calls.get() == 10 {
+                cancel.cancel();
+            }
+            (x - 1.0 / 3.0).sqr() + 2.0
+        };
+        let m = minimise_until(-3.0, 5.0, f, Budget::default(), Some(&cancel));
+        assert!(!m.converged && m.lower <= 2.0 && m.upper >= 2.0, "{m:?}");
+        // Stopped before the next split: at most the two halves and a probe after the flag.
+        assert!(calls.get() <= 13, "{}", calls.get());
+        let full = minimise(-3.0, 5.0, |x| (x - 1.0 / 3.0).sqr() + 2.0, Budget::default());
+        assert!(full.converged && full.boxes > 30, "{full:?}");
+        // Without a flag, or with one never set: minimise, bit for bit.
+        let unset = minimise_until(
+            -3.0,
+            5.0,
+            |x| (x - 1.0 / 3.0).sqr() + 2.0,
+            Budget::default(),
+            Some(&Cancel::new()),
+        );
+        assert_eq!(unset, full);
     }
 
     #[test]
