@@ -300,9 +300,10 @@ impl SweepPlan {
     }
 
     /// Runs every point (on [`thread_count`] threads), calling `on_point` after each
-    /// (from the worker threads). A set `cancel` stops every run at its next step
-    /// and the sweep with [`Cancelled`] (no partial result: a point cut short would
-    /// read as "did not converge").
+    /// that finished (from the worker threads). A set `cancel` stops every run at
+    /// its next integration step, points not yet begun do not start, and the sweep
+    /// returns [`Cancelled`] (no partial result: a point cut short would read as "did
+    /// not converge").
     pub fn run(
         &self,
         converged_below: f64,
@@ -317,7 +318,9 @@ impl SweepPlan {
             |_, k| {
                 let (values, scenario) = &self.points[k];
                 let point = run_point(values.clone(), scenario, converged_below, cancel);
-                on_point();
+                if point.is_ok() {
+                    on_point();
+                }
                 point
             },
         );

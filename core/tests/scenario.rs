@@ -149,3 +149,33 @@ fn a_cancelled_run_and_sweep_stop_without_a_result() {
     let done = plan.run(0.05, &|| {}, None).expect("not cancelled");
     assert_eq!(done.points.len(), 2);
 }
+
+#[test]
+fn a_sweep_cancelled_from_its_callback_starts_no_more_points() {
+    use formation_core::parallel::with_threads;
+    use formation_core::sweep::{Sweep, SweepPlan};
+    use formation_core::Cancel;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let s = Scenario::new(base()).expect("valid").modify(|spec| spec.simulation.t_end = 1.0).expect("valid");
+    let sweep: Sweep = "k1=1:6:1".parse().expect("a sweep");
+    let plan = SweepPlan::new(&s, &[sweep]).expect("valid points");
+    let finished = AtomicUsize::new(0);
+    let count = || {
+        finished.fetch_add(1, Ordering::SeqCst);
+    };
+    let all = plan.run(0.05, &count, Some(&Cancel::new()));
+    assert_eq!((all.expect("not cancelled").points.len(), finished.swap(0, Ordering::SeqCst)), (6, 6));
+    // One thread: the second point's callback cancels; the third never starts.
+    let cancel = Cancel::new();
+    let on_point = || {
+        if finished.fetch_add(1, Ordering::SeqCst) + 1 == 2 {
+            cancel.cancel();
+        }
+    };
+    let r = with_threads(1, || plan.run(0.05, &on_point, Some(&cancel)));
+    assert!(r.is_err(), "{r:?}");
+    assert_eq!(finished.load(Ordering::SeqCst), 2);
+    // Set before any work: no point runs.
+    let r = with_threads(1, || plan.run(0.05, &|| panic!("a point ran"), Some(&cancel)));
+    assert_eq!(r.unwrap_err().to_string(), "cancelled at t = 0");
+}
