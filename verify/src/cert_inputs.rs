@@ -5,10 +5,11 @@
 
 use formation_core::interval::Interval;
 
-use crate::bounds::{maximise, minimise, Budget};
+use crate::bounds::{maximise_until, minimise_until, Budget};
 use crate::gain::{Margin, Omega0Bounds};
 use crate::problem::{IntervalPath, Problem, Smoothness};
 use crate::smooth::{derivatives, Rough};
+use formation_core::Cancel;
 
 /// Boxes per branch and bound of a path bound (docs/theory.md section 9).
 const PATH_BOXES: u64 = 3_000;
@@ -45,8 +46,13 @@ fn derivs(p: &dyn IntervalPath, s: Interval, rough: &Rough) -> ([Interval; 2], [
 
 /// Certified ranges of v̄, ω̄, v̄ω̄ over `s_range` by branch and bound; `Err` with
 /// the reason when some bound is not finite: a stationary point, or a box where the
-/// path is not known to be smooth (where, and which primitive).
-pub(crate) fn path_ranges(p: &dyn IntervalPath, (lo, hi): (f64, f64)) -> Result<PathRanges, String> {
+/// path is not known to be smooth (where, and which primitive). A set `cancel` stops
+/// the searches (the bounds are then loose but still certified).
+pub(crate) fn path_ranges(
+    p: &dyn IntervalPath,
+    (lo, hi): (f64, f64),
+    cancel: Option<&Cancel>,
+) -> Result<PathRanges, String> {
     let budget = Budget { rel: 1e-4, abs: 1e-9, max_boxes: PATH_BOXES };
     let rough = Rough::default();
     let v = |s: Interval| {
@@ -63,8 +69,8 @@ pub(crate) fn path_ranges(p: &dyn IntervalPath, (lo, hi): (f64, f64)) -> Result<
     };
     let vw = |s: Interval| cross(s) / v(s);
     let range = |f: &dyn Fn(Interval) -> Interval| {
-        let a = minimise(lo, hi, f, budget).lower;
-        let b = maximise(lo, hi, f, budget).upper;
+        let a = minimise_until(lo, hi, f, budget, cancel).lower;
+        let b = maximise_until(lo, hi, f, budget, cancel).upper;
         (a.is_finite() && b.is_finite()).then_some((a, b))
     };
     let ranges = (|| Some(PathRanges { v: range(&v)?, w: range(&w)?, vw: range(&vw)? }))();
@@ -153,8 +159,14 @@ impl Common {
     }
 
     /// Computes them for `p` over `s_range`, with the bounds on ω₀ and the margin ε₂ of
-    /// the run's context.
-    pub(crate) fn of(p: &Problem, s_range: (f64, f64), omega0: &Omega0Bounds, margin: &Margin) -> Common {
+    /// the run's context; `cancel` stops the path searches.
+    pub(crate) fn of(
+        p: &Problem,
+        s_range: (f64, f64),
+        omega0: &Omega0Bounds,
+        margin: &Margin,
+        cancel: Option<&Cancel>,
+    ) -> Common {
         let f = &p.formation;
         let certified = omega0.certified;
         let (w_lo, w_hi) =
@@ -176,7 +188,7 @@ impl Common {
                 paths.push(None);
                 continue;
             };
-            let pr = path_ranges(ip.as_ref(), s_range);
+            let pr = path_ranges(ip.as_ref(), s_range, cancel);
             if let Err(why) = &pr {
                 missing.get_or_insert(format!("robot {}: {why}", r.name));
             }

@@ -2,6 +2,7 @@
 //! and the ranges, the certificates' common inputs on first use) and what each
 //! returns before its fixed description is attached ([`Outcome`]).
 
+use formation_core::Cancel;
 use serde_json::Value;
 
 use crate::cert_inputs::Common;
@@ -24,12 +25,26 @@ pub(crate) struct Context<'a> {
     pub margin: Margin,
     /// The certificates' common inputs, computed on first use.
     pub cert: std::sync::OnceLock<Common>,
+    /// The caller's flag, checked in every long loop ([`crate::control`]).
+    pub cancel: Option<Cancel>,
 }
 
 impl Context<'_> {
     /// The certificates' common inputs (section 8), computed once.
     pub(crate) fn common(&self) -> &Common {
-        self.cert.get_or_init(|| Common::of(self.problem, self.s_range, &self.omega0, &self.margin))
+        self.cert.get_or_init(|| {
+            Common::of(self.problem, self.s_range, &self.omega0, &self.margin, self.cancel.as_ref())
+        })
+    }
+
+    /// The caller's flag, if any.
+    pub(crate) fn cancel(&self) -> Option<&Cancel> {
+        self.cancel.as_ref()
+    }
+
+    /// Has the caller asked the run to stop?
+    pub(crate) fn cancelled(&self) -> bool {
+        crate::control::is_set(self.cancel.as_ref())
     }
 }
 
@@ -46,6 +61,15 @@ pub(crate) struct Outcome {
 }
 
 impl Outcome {
+    /// The outcome of a claim whose loops were stopped by the caller: never reported
+    /// (the run returns `Cancelled`), and inconclusive should it ever be read.
+    pub(crate) fn stopped() -> Self {
+        let mut out = Outcome::new(Status::Inconclusive, serde_json::json!({}));
+        out.summary = "cancelled".into();
+        out.reason = Some("cancelled by the caller before the check finished".into());
+        out
+    }
+
     pub(crate) fn new(status: Status, evidence: Value) -> Self {
         Outcome {
             status,
@@ -60,10 +84,11 @@ impl Outcome {
 }
 
 /// The shared context of every claim (and of `tune`): seed, samples, tolerances,
-/// bounds on ω₀ and the s_range, with the input warnings.
+/// bounds on ω₀ and the s_range, with the input warnings; `cancel` stops its loops.
 pub(crate) fn context<'a>(
     problem: &'a Problem,
     options: &VerifyOptions,
+    cancel: Option<Cancel>,
 ) -> Result<(Context<'a>, Vec<String>), VerifyError> {
     let settings = &problem.settings;
     let seed = options.seed.unwrap_or(settings.seed);
@@ -111,6 +136,7 @@ pub(crate) fn context<'a>(
         omega0,
         margin,
         cert: std::sync::OnceLock::new(),
+        cancel,
     };
     Ok((cx, warnings))
 }

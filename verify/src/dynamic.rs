@@ -197,6 +197,8 @@ pub(crate) struct DynData<'a> {
     pub gain_inv: Vec<Matrix6<f64>>,
     /// `½ (Γ⁻¹ + Γ⁻ᵀ)`, so that `d/dt ½ Θ̃ᵀΓ⁻¹Θ̃ = −Θ̃ᵀ Γ_sym⁻¹ dΘ̂/dt` exactly.
     pub gain_inv_sym: Vec<Matrix6<f64>>,
+    /// The caller's flag ([`Context::cancel`]).
+    pub cancel: Option<formation_core::Cancel>,
 }
 
 impl<'a> DynData<'a> {
@@ -207,7 +209,14 @@ impl<'a> DynData<'a> {
         let gain_inv: Vec<Matrix6<f64>> =
             dynamics.iter().map(|d| d.gain.try_inverse().unwrap_or_else(Matrix6::zeros)).collect();
         let gain_inv_sym = gain_inv.iter().map(|g| (g + g.transpose()) * 0.5).collect();
-        Some(DynData { f: &p.formation, dynamics, field: p.dynamic_field.as_ref(), gain_inv, gain_inv_sym })
+        Some(DynData {
+            f: &p.formation,
+            dynamics,
+            field: p.dynamic_field.as_ref(),
+            gain_inv,
+            gain_inv_sym,
+            cancel: cx.cancel.clone(),
+        })
     }
 }
 
@@ -442,7 +451,8 @@ pub(crate) trait DynJudge: Sync {
 /// The merged results of a dynamic sampled run.
 pub(crate) type DynRun = crate::sampled::SampleRun<DynamicCase>;
 
-/// Draws `cases` dynamic cases from `domain` in the streams of `salt_id` and judges each.
+/// Draws `cases` dynamic cases from `domain` in the streams of `salt_id` and judges
+/// each; `None` if the caller's flag stopped it (checked before every case).
 pub(crate) fn sample(
     data: &DynData<'_>,
     cases: u64,
@@ -450,28 +460,32 @@ pub(crate) fn sample(
     salt_id: &str,
     domain: &DynamicDomain,
     judge: &dyn DynJudge,
-) -> DynRun {
+) -> Option<DynRun> {
     let n = data.f.robots.len();
     let batches = run_batches(
         cases,
         seed,
         salt(salt_id),
+        data.cancel.as_ref(),
         || (DynamicLoop::new(data.f, data.dynamics), DynScratch::new(n), DynamicCase::zeros(n)),
         |(lp, sc, case), rng, range| {
             let mut out = DynRun::default();
             for k in range {
+                if crate::control::is_set(data.cancel.as_ref()) {
+                    break;
+                }
                 case.draw(rng, domain);
                 let judged = evaluate(data, lp, sc, case).map(|r| judge.judge(&r)).map_err(|e| e.to_string());
                 out.record(k, case, judged);
             }
             out
         },
-    );
+    )?;
     let mut run = DynRun::default();
     for b in batches {
         run.merge(b);
     }
-    run
+    Some(run)
 }
 
 /// Shrinks a failing dynamic case; a case whose evaluation fails counts as passing.
@@ -603,6 +617,7 @@ mod tests {
             omega0,
             margin,
             cert: Default::default(),
+            cancel: None,
         };
         let data = DynData::of(&cx).unwrap();
         let d = domain(&cx, &data);

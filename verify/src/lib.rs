@@ -39,6 +39,12 @@
 //! | `cert.gains` | section 8 G: gains meeting `limits` and (21) (`not_applicable` without limits); dynamic: K1 with \|τ\| ≤ tau_max | SOCP (dynamic: LP over diag(K1)) with Clarabel, re-checked; infeasibility explained from the dual ray |
 //! | `cert.local_rate` | section 8 U: local rate α and ultimate bound (linearisation) | polytopic LMI with SDD blocks (Clarabel), interval-Cholesky re-check, sampled decay |
 //!
+//! [`verify_with`] and [`tune_with`] take a [`Control`]: a progress callback and a
+//! [`formation_core::Cancel`] flag, checked at every sampled case, branch-and-bound
+//! box, bisection step and integration step inside the claims; a cancelled run
+//! returns [`VerifyError::Cancelled`] (or [`TuneError::Cancelled`]) and nothing
+//! partial.
+//!
 //! The sampled claims draw their cases from a seeded, platform-independent
 //! generator ([`sampling`]) in batches across threads, with results independent of
 //! the thread count (`FORMATION_THREADS`, or [`sampling::with_threads`]; default:
@@ -65,7 +71,8 @@
 //!   its random cases and sampled runs), `sampled` (the kinematic sampled runs),
 //!   [`certificates`] (section 8 machinery: the gain SOCP, the torque LP, the
 //!   local-rate LMI, SOCP helpers over Clarabel, interval Cholesky; and `tune`);
-//! - below them: `context` (what every claim reads and returns), `cert_inputs`
+//! - below them: `context` (what every claim reads and returns), `control` (the
+//!   caller's progress and cancel flag), `cert_inputs`
 //!   (the certificates' common inputs, cached in the context), `gain` (bounds on ω₀
 //!   and the margin ε₂), [`lyapunov`] (V̇ by the chain rule), [`cases`] (random
 //!   states and shrinking), `smooth` (path derivatives with their smoothness),
@@ -82,6 +89,7 @@ mod cert_inputs;
 pub mod certificates;
 pub mod claims;
 mod context;
+mod control;
 mod dual;
 pub mod dynamic;
 pub mod fixtures;
@@ -104,10 +112,11 @@ use std::time::Instant;
 
 use formation_core::Scenario;
 
-pub use certificates::tune::{tune, TuneError, TuneOutcome, TunedGains, TunedK1};
+pub use certificates::tune::{tune, tune_with, TuneError, TuneOutcome, TunedGains, TunedK1};
 /// The projection claims (a)–(d) (was a module of its own; now [`claims::projection`]).
 pub use claims::projection as projection_claims;
 pub use claims::{claim_ids, premises, premises_of, ClaimId, ClaimInfo, UnknownClaimId, CLAIMS};
+pub use control::{Control, Progress};
 pub use options::{VerifyError, VerifyOptions};
 pub use problem::{
     DynamicVectorField, ImplementedDynamicField, ImplementedField, ImplementedProjection, IntervalFunction,
@@ -134,57 +143,37 @@ fn selected(only: &Option<Vec<String>>) -> Result<Vec<&'static ClaimInfo>, Verif
 /// numerical ones, are in the report ([`Report::exit_status`]); an `Err` means no
 /// report could be made.
 pub fn verify(scenario: &Scenario, options: &VerifyOptions) -> Result<Report, VerifyError> {
-    verify_problem(&Problem::from_scenario(scenario), options)
+    verify_with(scenario, options, Control::default())
 }
 
-/// [`verify`], calling `on_claim(done, total, id)` after each claim (for a progress
-/// display; it does not change the report).
-pub fn verify_with_progress(
+/// [`verify`] watched and stoppable: `control`'s progress gets `(done, total, id)`
+/// after each selected claim, and its [`formation_core::Cancel`] flag stops the run
+/// inside the claim running (at its next sampled case, box, bisection or integration
+/// step) with [`VerifyError::Cancelled`] and no report. With the default control the
+/// report is [`verify`]'s.
+pub fn verify_with(
     scenario: &Scenario,
     options: &VerifyOptions,
-    on_claim: &mut dyn FnMut(usize, usize, &str),
+    control: Control<'_>,
 ) -> Result<Report, VerifyError> {
-    verify_problem_with_progress(&Problem::from_scenario(scenario), options, on_claim)
+    verify_problem_with(&Problem::from_scenario(scenario), options, control)
 }
 
 /// [`verify`] on a [`Problem`]: a scenario's data with the vector fields and
 /// operators under test replaceable (the mutation tests plant wrong ones).
 pub fn verify_problem(problem: &Problem, options: &VerifyOptions) -> Result<Report, VerifyError> {
-    verify_problem_with_progress(problem, options, &mut |_, _, _| {})
+    verify_problem_with(problem, options, Control::default())
 }
 
-/// [`verify_problem`] with a progress callback, as [`verify_with_progress`].
-pub fn verify_problem_with_progress(
+/// [`verify_problem`] under `control`, as [`verify_with`].
+pub fn verify_problem_with(
     problem: &Problem,
     options: &VerifyOptions,
-    on_claim: &mut dyn FnMut(usize, usize, &str),
-) -> Result<Report, VerifyError> {
-    verify_controlled(problem, options, on_claim, None)
-}
-
-/// [`verify_with_progress`] stoppable by `cancel` (checked before every claim; a
-/// cancelled run gives no report: [`VerifyError::Cancelled`]). The library installs
-/// no signal handler: the caller owns the handle.
-pub fn verify_with_cancel(
-    scenario: &Scenario,
-    options: &VerifyOptions,
-    on_claim: &mut dyn FnMut(usize, usize, &str),
-    cancel: &formation_core::Cancel,
-) -> Result<Report, VerifyError> {
-    verify_controlled(&Problem::from_scenario(scenario), options, on_claim, Some(cancel))
-}
-
-fn verify_controlled(
-    problem: &Problem,
-    options: &VerifyOptions,
-    on_claim: &mut dyn FnMut(usize, usize, &str),
-    cancel: Option<&formation_core::Cancel>,
+    mut control: Control<'_>,
 ) -> Result<Report, VerifyError> {
     let start = Instant::now();
     sampling::threads_from_env().map_err(VerifyError::InvalidThreads)?;
     let claims = selected(&options.only)?;
-    let (cx, warnings) = context(problem, options)?;
-    let (seed, samples, s_range, t_range) = (cx.seed, cx.samples, cx.s_range, cx.t_range);
     let dynamic = problem.dynamics.is_some();
     // Premises run too (in the fixed order they come first), reported only if selected.
     let needed: Vec<&ClaimInfo> = CLAIMS
@@ -193,19 +182,29 @@ fn verify_controlled(
             claims.iter().any(|c| c.id == info.id || claims::premises(c, dynamic).contains(&info.id))
         })
         .collect();
+    let cancelled = |info: &ClaimInfo| VerifyError::Cancelled { claim: info.id.into() };
+    if let Some(first) = needed.first().filter(|_| control.cancelled()) {
+        return Err(cancelled(first));
+    }
+    let (cx, warnings) = context(problem, options, control.cancel.clone())?;
+    let (seed, samples, s_range, t_range) = (cx.seed, cx.samples, cx.s_range, cx.t_range);
     let total = claims.len();
     let mut done: Vec<ClaimResult> = Vec::with_capacity(needed.len());
     let mut reported = 0;
     for info in needed {
-        if cancel.is_some_and(formation_core::Cancel::is_cancelled) {
-            return Err(VerifyError::Cancelled { before: info.id.into() });
+        if control.cancelled() {
+            return Err(cancelled(info));
         }
         let mut result = claims::run_claim(&cx, info);
+        // Seen during the claim (its loops stop at once) or just after: no report.
+        if control.cancelled() {
+            return Err(cancelled(info));
+        }
         result.depends_on = claims::premises(info, dynamic).into_iter().map(String::from).collect();
         claims::apply_premises(&mut result, &done);
         if claims.iter().any(|c| c.id == info.id) {
             reported += 1;
-            on_claim(reported, total, info.id);
+            control.report(reported, total, info.id);
         }
         done.push(result);
     }

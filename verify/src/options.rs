@@ -19,11 +19,12 @@ pub struct VerifyOptions {
 #[derive(Clone, Debug, Error, PartialEq)]
 #[non_exhaustive]
 pub enum VerifyError {
-    /// The caller's cancel handle was set (see [`crate::verify_with_cancel`]).
-    #[error("cancelled before claim `{before}`")]
+    /// The caller's cancel flag was set ([`crate::Control`]): no report, since a
+    /// claim cut short proves nothing.
+    #[error("cancelled at claim `{claim}`: no report")]
     Cancelled {
-        /// The claim that would have run next.
-        before: String,
+        /// The claim running (or about to run) when the flag was seen.
+        claim: String,
     },
     /// An id in `--only` that names no claim (input error, exit 2).
     #[error("unknown claim `{id}`; valid ids: {valid}")]

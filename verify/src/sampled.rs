@@ -121,8 +121,9 @@ pub(crate) fn domain(cx: &Context<'_>) -> Domain {
     Domain::new(cx.t_range, cx.s_range)
 }
 
-/// Draws `cx.samples` cases for claim `id` and judges each.
-pub(crate) fn sample(cx: &Context<'_>, id: &str, judge: &dyn Judge) -> SampleRun {
+/// Draws `cx.samples` cases for claim `id` and judges each; `None` if the caller's
+/// flag stopped it (checked before every case).
+pub(crate) fn sample(cx: &Context<'_>, id: &str, judge: &dyn Judge) -> Option<SampleRun> {
     let f = &cx.problem.formation;
     let n = f.robots.len();
     let d = domain(cx);
@@ -130,22 +131,26 @@ pub(crate) fn sample(cx: &Context<'_>, id: &str, judge: &dyn Judge) -> SampleRun
         cx.samples,
         cx.seed,
         salt(id),
+        cx.cancel(),
         || (ClosedLoop::new(f), Scratch::new(n), Case::zeros(n)),
         |(lp, sc, case), rng, range| {
             let mut out = SampleRun::default();
             for k in range {
+                if cx.cancelled() {
+                    break;
+                }
                 case.draw(rng, &d);
                 let judged = evaluate(cx, lp, sc, case, judge).map_err(|e| e.to_string());
                 out.record(k, case, judged);
             }
             out
         },
-    );
+    )?;
     let mut run = SampleRun::default();
     for b in batches {
         run.merge(b);
     }
-    run
+    Some(run)
 }
 
 /// Shrinks a failing case (see [`shrink`]); a case whose evaluation fails counts

@@ -80,19 +80,33 @@ pub use formation_core::parallel::{
 /// thread builds its own worker state with `make` (scratch space, so the inner loop
 /// does not allocate); `run` gets the worker, the batch's generator and the global
 /// case indices of the batch. Returns the batch results in batch order, independent
-/// of the thread count.
-pub fn run_batches<W, R, M, F>(cases: u64, seed: u64, salt: u64, make: M, run: F) -> Vec<R>
+/// of the thread count — or, once `cancel` is set, `None`: batches not yet begun are
+/// skipped, and a `run` that checks the flag per case may stop inside its batch
+/// (the flag stays set, so the cut-short results are never returned).
+pub fn run_batches<W, R, M, F>(
+    cases: u64,
+    seed: u64,
+    salt: u64,
+    cancel: Option<&formation_core::Cancel>,
+    make: M,
+    run: F,
+) -> Option<Vec<R>>
 where
     R: Send,
     M: Fn() -> W + Sync,
     F: Fn(&mut W, &mut Xoshiro256, std::ops::Range<u64>) -> R + Sync,
 {
     let batches = usize::try_from(cases.div_ceil(BATCH)).expect("batch count fits in usize");
-    parallel_map(batches, thread_count(batches), make, |worker, b| {
+    let out = parallel_map(batches, thread_count(batches), make, |worker, b| {
+        if crate::control::is_set(cancel) {
+            return None;
+        }
         let b = b as u64;
         let mut rng = Xoshiro256::stream(seed, salt, b);
-        run(worker, &mut rng, b * BATCH..((b + 1) * BATCH).min(cases))
-    })
+        Some(run(worker, &mut rng, b * BATCH..((b + 1) * BATCH).min(cases)))
+    });
+    let out: Option<Vec<R>> = out.into_iter().collect();
+    out.filter(|_| !crate::control::is_set(cancel))
 }
 
 #[cfg(test)]
@@ -144,8 +158,10 @@ mod tests {
 
     #[test]
     fn batches_are_identical_serial_and_parallel() {
-        let run =
-            || run_batches(4 * BATCH + 5, 9, 3, || (), |_, rng, range| (range, rng.next_u64(), rng.unit()));
+        let run = || {
+            run_batches(4 * BATCH + 5, 9, 3, None, || (), |_, rng, range| (range, rng.next_u64(), rng.unit()))
+                .expect("not cancelled")
+        };
         let serial = with_threads(1, run);
         assert_eq!(serial.len(), 5);
         for threads in [2, 5] {
@@ -154,8 +170,38 @@ mod tests {
     }
 
     #[test]
+    fn a_cancel_skips_the_batches_not_begun_and_returns_nothing() {
+        let cancel = formation_core::Cancel::new();
+        let begun = std::sync::atomic::AtomicU64::new(0);
+        let out = with_threads(1, || {
+            run_batches(
+                10 * BATCH,
+                1,
+                2,
+                Some(&cancel),
+                || (),
+                |_, _, range| {
+                    begun.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    if range.start == 2 * BATCH {
+                        cancel.cancel();
+                    }
+                },
+            )
+        });
+        assert_eq!(out, None);
+        assert_eq!(begun.into_inner(), 3, "batches after the cancel are skipped");
+        // Set before any work: no batch runs.
+        let out = run_batches(10 * BATCH, 1, 2, Some(&cancel), || (), |_, _, _| panic!("ran"));
+        assert_eq!(out, None);
+        let unset = formation_core::Cancel::new();
+        assert_eq!(run_batches(3, 1, 2, Some(&unset), || (), |_, _, r| r).map(|v| v.len()), Some(1));
+    }
+
+    #[test]
     fn batches_merge_in_order() {
-        let out = run_batches(5 * BATCH + 3, 1, 2, || (), |_, rng, range| (range.start, rng.next_u64()));
+        let out =
+            run_batches(5 * BATCH + 3, 1, 2, None, || (), |_, rng, range| (range.start, rng.next_u64()))
+                .expect("not cancelled");
         assert_eq!(out.len(), 6);
         for (b, (start, first)) in out.iter().enumerate() {
             assert_eq!(*start, b as u64 * BATCH);

@@ -168,11 +168,7 @@ fn a_cancelled_verify_gives_no_report() {
     let cancel = formation_core::Cancel::new();
     cancel.cancel();
     let scenario = compiled.scenario().expect("valid scenario");
-    let r = formation_verify::verify_with_cancel(
-        &scenario,
-        &VerifyOptions::default(),
-        &mut |_, _, _| {},
-        &cancel,
-    );
-    assert_eq!(r.unwrap_err().to_string(), "cancelled before claim `assumption1.regular`");
+    let control = formation_verify::Control::new().with_cancel(cancel);
+    let r = formation_verify::verify_with(&scenario, &VerifyOptions::default(), control);
+    assert_eq!(r.unwrap_err().to_string(), "cancelled at claim `assumption1.regular`: no report");
 }

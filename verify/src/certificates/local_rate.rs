@@ -12,12 +12,13 @@ use nalgebra::{Matrix4, SymmetricEigen};
 
 use formation_core::closed_loop::ClosedLoop;
 use formation_core::interval::Interval;
-use formation_core::simulate::simulate_loop;
-use formation_core::{Formation, Pose};
+use formation_core::simulate::simulate_loop_with;
+use formation_core::{Cancel, Formation, Pose};
 
 use super::cholesky::is_positive_definite;
 use super::socp::{constrain_sdd, psd2_rows, Affine, AffineMatrix, Cone, Socp, SolveError};
 use super::PathRanges;
+use crate::control::{check, run_control};
 
 /// Bisection steps per pass.
 const BISECTION_STEPS: usize = 14;
@@ -253,15 +254,21 @@ fn solve_at(
     Ok(sol.solved().then(|| p_from(&sol.x)))
 }
 
-/// The largest α in `[lo, hi]` the solver finds a P for, by bisection.
+/// The largest α in `[lo, hi]` the solver finds a P for, by bisection; stopped by
+/// `cancel` before every solve.
 fn bisect(
     lin: &Linearisation,
     verts: &[Matrix4<f64>],
     lo: f64,
     hi: f64,
     bases: &Bases,
-) -> Result<Option<(f64, Matrix4<f64>)>, SolveError> {
-    let mut best = match solve_at(lin, verts, lo, bases, Goal::Trace)? {
+    cancel: Option<&Cancel>,
+) -> Result<Option<(f64, Matrix4<f64>)>, RateFailure> {
+    let solve = |alpha: f64| {
+        check(cancel).map_err(|_| RateFailure::Cancelled)?;
+        solve_at(lin, verts, alpha, bases, Goal::Trace).map_err(RateFailure::Solver)
+    };
+    let mut best = match solve(lo)? {
         Some(p) => (lo, p),
         None => return Ok(None),
     };
@@ -271,7 +278,7 @@ fn bisect(
             break;
         }
         let m = 0.5 * (a + b);
-        match solve_at(lin, verts, m, bases, Goal::Trace)? {
+        match solve(m)? {
             Some(p) => {
                 best = (m, p);
                 a = m;
@@ -359,6 +366,8 @@ pub(crate) enum RateFailure {
     NoRate(String),
     /// The solver's answer failed the rigorous re-check.
     Recheck(String),
+    /// The caller's flag stopped the bisection: no answer.
+    Cancelled,
 }
 
 impl std::fmt::Display for RateFailure {
@@ -366,20 +375,25 @@ impl std::fmt::Display for RateFailure {
         match self {
             RateFailure::Solver(e) => write!(f, "{e}"),
             RateFailure::NoRate(m) | RateFailure::Recheck(m) => f.write_str(m),
+            RateFailure::Cancelled => f.write_str("cancelled"),
         }
     }
 }
 
-/// Certificate U for one robot's linearisation.
-pub(crate) fn certify(lin: &Linearisation, with_ultimate: bool) -> Result<Rate, RateFailure> {
+/// Certificate U for one robot's linearisation; `cancel` stops its bisections
+/// ([`RateFailure::Cancelled`]).
+pub(crate) fn certify(
+    lin: &Linearisation,
+    with_ultimate: bool,
+    cancel: Option<&Cancel>,
+) -> Result<Rate, RateFailure> {
     let verts: Vec<Matrix4<f64>> = lin.vertices().iter().map(|q| lin.a(q)).collect();
     let eig = lin.eigenvalue_cap();
     if eig.is_nan() || eig <= 0.0 || !eig.is_finite() {
         return Err(RateFailure::NoRate(format!("the eigenvalue cap is {eig}: no α > 0 exists")));
     }
-    let solver = RateFailure::Solver;
     let lo = 1e-6 * eig;
-    let Some((a1, p1)) = bisect(lin, &verts, lo, eig, &Bases::default()).map_err(solver)? else {
+    let Some((a1, p1)) = bisect(lin, &verts, lo, eig, &Bases::default(), cancel)? else {
         return Err(RateFailure::NoRate(format!("no P found even at α = {lo:.3e}")));
     };
     // Basis change from the first solution at α₁/2, where it is strictly feasible.
@@ -390,7 +404,7 @@ pub(crate) fn certify(lin: &Linearisation, with_ultimate: bool) -> Result<Rate, 
     }
     let bases =
         Bases { p: basis(&pm), lmis: verts.iter().map(|a| basis(&lmi_value(a, &p1, half))).collect() };
-    let (a2, p2) = match bisect(lin, &verts, half, eig, &bases).map_err(RateFailure::Solver)? {
+    let (a2, p2) = match bisect(lin, &verts, half, eig, &bases, cancel)? {
         Some((a2, p2)) if a2 > a1 => (a2, p2),
         _ => (a1, p1),
     };
@@ -454,6 +468,7 @@ pub(crate) fn sampled_decay(
     rates: &[Option<(f64, Matrix4<f64>)>],
     horizon: f64,
     offset: f64,
+    cancel: Option<&Cancel>,
 ) -> Result<Vec<Option<(f64, f64)>>, String> {
     let mut g = f.clone();
     g.sync.s0_start = f.robots.first().map_or(f.sync.s0_start, |r| r.s_start);
@@ -468,7 +483,7 @@ pub(crate) fn sampled_decay(
     s.output_step = horizon / 10.0;
     let mut first: Option<Vec<[f64; 4]>> = None;
     let mut last: Vec<[f64; 4]> = Vec::new();
-    let res = simulate_loop(ClosedLoop::new(&g), &s, |smp| {
+    let res = simulate_loop_with(ClosedLoop::new(&g), &s, run_control(cancel), |smp| {
         let z: Vec<[f64; 4]> = smp.robots.iter().map(|r| [r.xe, r.ye, r.thetae, r.s - smp.s0]).collect();
         if first.is_none() {
             first = Some(z.clone());
@@ -529,10 +544,17 @@ mod tests {
     #[test]
     fn scenario1_rates_match_the_spec() {
         // Spec section 8: exact SDP 0.0669 (fig4-tuned) and 0.00089 (printed); SDD a little less.
-        let r = certify(&scenario1(2.0, 1.0, 0.5), false).unwrap();
+        // A flag set beforehand stops the bisection before its first solve.
+        let cancel = Cancel::new();
+        cancel.cancel();
+        assert!(matches!(
+            certify(&scenario1(2.0, 1.0, 0.5), false, Some(&cancel)),
+            Err(RateFailure::Cancelled)
+        ));
+        let r = certify(&scenario1(2.0, 1.0, 0.5), false, Some(&Cancel::new())).unwrap();
         assert!(r.alpha <= 0.0669 * 1.001 && r.alpha > 0.0669 * 0.9, "{r:?}");
         assert!(r.alpha <= r.eigenvalue_cap);
-        let r = certify(&scenario1(150.0, 70.0, 0.12), false).unwrap();
+        let r = certify(&scenario1(150.0, 70.0, 0.12), false, None).unwrap();
         assert!(r.alpha <= 0.00089 * 1.01 && r.alpha > 0.00089 * 0.9, "{r:?}");
     }
 
@@ -552,7 +574,7 @@ mod tests {
             assert!((cap - exact).abs() <= 1e-9 * exact, "cap {cap} vs exact {exact}");
             // The q-vertex bound is valid but looser (47 % on the printed gains).
             assert!(lin.vertex_bound() >= cap);
-            let r = certify(&lin, false).unwrap();
+            let r = certify(&lin, false, None).unwrap();
             assert!(r.alpha <= exact * (1.0 + 1e-12), "certified {} above the exact {exact}", r.alpha);
         }
         assert!(scenario1(150.0, 70.0, 0.12).vertex_bound() > 1.4 * 0.000892868531629);
@@ -561,7 +583,7 @@ mod tests {
     #[test]
     fn the_recheck_rejects_too_large_a_rate() {
         let lin = scenario1(2.0, 1.0, 0.5);
-        let r = certify(&lin, false).unwrap();
+        let r = certify(&lin, false, None).unwrap();
         assert!(recheck(&lin, &r.p, r.alpha));
         assert!(!recheck(&lin, &r.p, r.eigenvalue_cap * 1.01));
         assert!(!recheck(&lin, &Matrix4::identity(), r.alpha));

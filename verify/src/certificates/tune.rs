@@ -14,10 +14,11 @@ use formation_core::interval::Interval;
 use formation_core::Scenario;
 
 use super::gains::{GainAnswer, GainProblem, Objective, EPS_LO, K_BOX, MARGIN};
-use super::local_rate::{certify, Linearisation, Rate};
+use super::local_rate::{certify, Linearisation, Rate, RateFailure};
 use super::torque::{self, TorqueAnswer};
 use super::Common;
 use crate::context::Context;
+use crate::control::Control;
 use crate::options::{VerifyError, VerifyOptions};
 use crate::problem::Problem;
 
@@ -46,6 +47,13 @@ pub enum TuneError {
         /// The last failure.
         what: String,
     },
+    /// The caller's cancel flag was set ([`crate::Control`]): no gains, since a
+    /// search cut short certifies nothing.
+    #[error("cancelled while {step}: no gains")]
+    Cancelled {
+        /// The step under way when the flag was seen (e.g. `certifying candidate 2 of 5 (U)`).
+        step: String,
+    },
 }
 
 impl TuneError {
@@ -53,7 +61,7 @@ impl TuneError {
     pub fn exit_status(&self) -> u8 {
         match self {
             TuneError::Verify(e) => e.exit_status(),
-            TuneError::Uncertified { .. } => 2,
+            TuneError::Uncertified { .. } | TuneError::Cancelled { .. } => 2,
             TuneError::NoCertificate { .. } => 3,
         }
     }
@@ -278,23 +286,91 @@ fn grid(lo: f64, hi: f64, n: usize) -> Vec<f64> {
     (0..n).map(|k| lo * (hi / lo).powf(k as f64 / (n - 1) as f64)).collect()
 }
 
+/// The steps of a search, for progress and for naming where a cancel stopped it.
+struct Steps<'c, 'a> {
+    control: &'c mut Control<'a>,
+    done: usize,
+    total: usize,
+    current: String,
+}
+
+impl<'c, 'a> Steps<'c, 'a> {
+    fn new(control: &'c mut Control<'a>, total: usize) -> Self {
+        Steps { control, done: 0, total, current: String::new() }
+    }
+
+    /// Starts step `what`, or stops the search if the caller's flag is set.
+    fn begin(&mut self, what: impl Into<String>) -> Result<(), TuneError> {
+        self.current = what.into();
+        self.check()
+    }
+
+    /// `Err(Cancelled)` naming the current step if the flag is set (its loops may
+    /// have been cut short: nothing computed in it may be used).
+    fn check(&self) -> Result<(), TuneError> {
+        if self.control.cancelled() {
+            return Err(self.stopped());
+        }
+        Ok(())
+    }
+
+    /// The search stopped by the caller's flag in the current step.
+    fn stopped(&self) -> TuneError {
+        TuneError::Cancelled { step: self.current.clone() }
+    }
+
+    /// Ends the current step and reports it.
+    fn end(&mut self) {
+        self.done += 1;
+        self.total = self.total.max(self.done);
+        self.control.report(self.done, self.total, &self.current);
+    }
+
+    /// `n` planned steps will not run.
+    fn skip(&mut self, n: usize) {
+        self.total = self.total.saturating_sub(n).max(self.done);
+    }
+}
+
+/// Steps of the kinematic search: bounds, gain set, grid, up to [`MAX_CERTIFIED`]
+/// candidates and the best, the chosen gains, the file's.
+const KINEMATIC_STEPS: usize = 3 + 1 + MAX_CERTIFIED + 2;
+
 /// Runs `tune` on a scenario: returns the gains (writing them into a file is the
 /// language's job).
 pub fn tune(scenario: &Scenario) -> Result<TuneOutcome, TuneError> {
+    tune_with(scenario, Control::default())
+}
+
+/// [`tune`] watched and stoppable: `control`'s progress gets `(done, total, step)`
+/// after each step of the search (the bounds, the gain set, the grid, each candidate
+/// certified by U, the torque LP), and its [`formation_core::Cancel`] flag stops the
+/// search at its next box, bisection step or candidate with [`TuneError::Cancelled`]
+/// and no gains. With the default control the answer is [`tune`]'s.
+pub fn tune_with(scenario: &Scenario, mut control: Control<'_>) -> Result<TuneOutcome, TuneError> {
     let problem = Problem::from_scenario(scenario);
     let options = VerifyOptions::default();
-    let (cx, _) = crate::context(&problem, &options)?;
-    if problem.dynamics.is_none() {
-        return tune_in(&cx);
+    let dynamic = problem.dynamics.is_some();
+    let cancel = control.cancel.clone();
+    let mut steps = Steps::new(&mut control, KINEMATIC_STEPS + if dynamic { 2 } else { 0 });
+    steps.begin("bounding the paths (B)")?;
+    let (cx, _) = crate::context(&problem, &options, cancel.clone())?;
+    let common = cx.common();
+    steps.check()?;
+    steps.end();
+    if !dynamic {
+        return tune_in(&cx, &mut steps);
     }
     // Dynamic: k1, k2, ε_ω by U on the kinematic part, then K1 by the LP of G with
     // those gains (c₂ and the Φ bound recomputed); the file's if they leave no K1.
-    let common = cx.common();
     if let Some(m) = &common.missing {
         return Err(TuneError::Uncertified { what: m.clone() });
     }
     let mut note = None;
-    let kinematic = tune_in(&cx);
+    let kinematic = tune_in(&cx, &mut steps);
+    if matches!(kinematic, Err(TuneError::Cancelled { .. })) {
+        return kinematic;
+    }
     match &kinematic {
         Ok(TuneOutcome::Found(_)) => {}
         Ok(TuneOutcome::Infeasible(why)) => {
@@ -315,8 +391,13 @@ pub fn tune(scenario: &Scenario) -> Result<TuneOutcome, TuneError> {
             r.gains.k2 = g.k2;
         }
         p2.formation.sync.eps_omega = g.eps_omega;
-        let (cx2, _) = crate::context(&p2, &options)?;
-        let why = match tune_dynamic(&cx2, cx2.common()) {
+        steps.begin("the torque LP with the tuned gains (G)")?;
+        let (cx2, _) = crate::context(&p2, &options, cancel.clone())?;
+        let common2 = cx2.common();
+        steps.check()?;
+        let answer = tune_dynamic(&cx2, common2);
+        steps.end();
+        let why = match answer {
             Ok(TuneOutcome::Dynamic(mut k)) => {
                 k.tuned = Some(g);
                 return Ok(TuneOutcome::Dynamic(k));
@@ -330,7 +411,9 @@ pub fn tune(scenario: &Scenario) -> Result<TuneOutcome, TuneError> {
             g.k1, g.k2, g.eps_omega, g.alpha
         ));
     }
+    steps.begin("the torque LP (G)")?;
     let mut out = tune_dynamic(&cx, common)?;
+    steps.end();
     match (&mut out, note) {
         (TuneOutcome::Dynamic(k), Some(n)) => k.limits.push(n),
         (TuneOutcome::Infeasible(why), Some(n)) => why.push(n),
@@ -339,7 +422,7 @@ pub fn tune(scenario: &Scenario) -> Result<TuneOutcome, TuneError> {
     Ok(out)
 }
 
-fn tune_in(cx: &Context<'_>) -> Result<TuneOutcome, TuneError> {
+fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, TuneError> {
     let p = cx.problem;
     let f = &p.formation;
     let common: &Common = cx.common();
@@ -355,6 +438,7 @@ fn tune_in(cx: &Context<'_>) -> Result<TuneOutcome, TuneError> {
     let mut eps_box = p.tune.eps_omega.unwrap_or((EPS_LO, eps_hi));
     eps_box.1 = eps_box.1.min(eps_hi);
     let mut limits = Vec::new();
+    steps.begin("solving for the feasible gains (G)")?;
     // Dynamic: the v and ω limits need |α| + |ν_e| and c₂ of the new gains (`tune` re-checks).
     if let Some(g) = GainProblem::of(cx, common).filter(|_| p.dynamics.is_none()) {
         match g.solve(Objective::NearestFile) {
@@ -392,6 +476,7 @@ fn tune_in(cx: &Context<'_>) -> Result<TuneOutcome, TuneError> {
             "no limits { v_max, omega_max } in the file: only the tune boxes and (21) bound the gains".into(),
         );
     }
+    steps.end();
     limits.push(format!("(21): ε_ω ≤ W̲(1 − κ1)(1 − κ3) − margin = {eps_hi:.6}"));
     if !(k1_box.0 <= k1_box.1 && k2_box.0 <= k2_box.1 && eps_box.0 <= eps_box.1) {
         return Ok(TuneOutcome::Infeasible(vec![format!(
@@ -414,11 +499,18 @@ fn tune_in(cx: &Context<'_>) -> Result<TuneOutcome, TuneError> {
     let eig = |k: &(f64, f64, f64)| {
         lins(k.0, k.1, k.2).iter().map(Linearisation::vertex_bound).fold(f64::INFINITY, f64::min)
     };
-    let certified = |k: &(f64, f64, f64), ultimate: bool| -> Result<Vec<Rate>, String> {
-        lins(k.0, k.1, k.2).iter().map(|l| certify(l, ultimate).map_err(|e| e.to_string())).collect()
+    // A cancelled bisection is no answer: it stops the search (`Err(Err(..))`).
+    let certified = |k: &(f64, f64, f64), ultimate: bool| -> Result<Result<Vec<Rate>, String>, ()> {
+        let rates: Result<Vec<Rate>, RateFailure> =
+            lins(k.0, k.1, k.2).iter().map(|l| certify(l, ultimate, cx.cancel())).collect();
+        match rates {
+            Err(RateFailure::Cancelled) => Err(()),
+            r => Ok(r.map_err(|e| e.to_string())),
+        }
     };
     let min_alpha = |rs: &[Rate]| rs.iter().map(|r| r.alpha).fold(f64::INFINITY, f64::min);
     // Rank the grid by the eigenvalue bound.
+    steps.begin("ranking the gain grid")?;
     let mut cands: Vec<((f64, f64, f64), f64)> = Vec::new();
     for &k1 in &grid(k1_box.0, k1_box.1, GRID) {
         for &k2 in &grid(k2_box.0, k2_box.1, GRID) {
@@ -430,6 +522,7 @@ fn tune_in(cx: &Context<'_>) -> Result<TuneOutcome, TuneError> {
     }
     cands.sort_by(|a, b| b.1.total_cmp(&a.1));
     let best_eig = cands.first().map_or(f64::NEG_INFINITY, |c| c.1);
+    steps.end();
     if best_eig.is_nan() || best_eig <= 0.0 {
         return Err(TuneError::NoCertificate {
             what: "no gains in the boxes have a positive eigenvalue bound".into(),
@@ -442,16 +535,23 @@ fn tune_in(cx: &Context<'_>) -> Result<TuneOutcome, TuneError> {
     let best_k = cands[0].0;
     let mut last_err = String::new();
     let mut best: Option<((f64, f64, f64), f64)> = None;
-    match certified(&best_k, false) {
-        Ok(rs) => best = Some((best_k, min_alpha(&rs))),
-        Err(e) => last_err = e,
-    }
     let mut flat: Vec<(f64, f64, f64)> =
         cands.iter().filter(|c| c.1 >= (1.0 - FLAT) * best_eig).map(|c| c.0).collect();
     flat.sort_by(|a, b| dist(a).total_cmp(&dist(b)));
+    let n = 1 + flat.len().min(MAX_CERTIFIED);
+    steps.skip(1 + MAX_CERTIFIED - n);
+    steps.begin(format!("certifying candidate 1 of {n} (U)"))?;
+    match certified(&best_k, false).map_err(|()| steps.stopped())? {
+        Ok(rs) => best = Some((best_k, min_alpha(&rs))),
+        Err(e) => last_err = e,
+    }
+    steps.end();
     let mut chosen: Option<((f64, f64, f64), f64)> = None;
-    for k in flat.iter().take(MAX_CERTIFIED) {
-        match certified(k, false) {
+    for (i, k) in flat.iter().take(MAX_CERTIFIED).enumerate() {
+        steps.begin(format!("certifying candidate {} of {n} (U)", i + 2))?;
+        let answer = certified(k, false).map_err(|()| steps.stopped())?;
+        steps.end();
+        match answer {
             Ok(rs) => {
                 let a = min_alpha(&rs);
                 if best.is_none_or(|b| a > b.1) {
@@ -459,6 +559,7 @@ fn tune_in(cx: &Context<'_>) -> Result<TuneOutcome, TuneError> {
                 }
                 if best.is_some_and(|b| a >= (1.0 - FLAT) * b.1) {
                     chosen = Some((*k, a));
+                    steps.skip(n - 2 - i);
                     break;
                 }
             }
@@ -470,11 +571,16 @@ fn tune_in(cx: &Context<'_>) -> Result<TuneOutcome, TuneError> {
     };
     let (k, _) = chosen.unwrap_or((best_k, best_a));
     let k = (round_down(k.0, k1_box.0), round_down(k.1, k2_box.0), round_down(k.2, eps_box.0));
-    let rates = certified(&k, true).map_err(|what| TuneError::NoCertificate { what })?;
+    steps.begin("certifying the chosen gains (U)")?;
+    let rates = certified(&k, true)
+        .map_err(|()| steps.stopped())?
+        .map_err(|what| TuneError::NoCertificate { what })?;
+    steps.end();
     let alpha = min_alpha(&rates);
     let ultimate =
         rates.iter().filter_map(|r| r.ultimate).reduce(|a, b| std::array::from_fn(|i| a[i].max(b[i])));
     // The file's own α, for comparison.
+    steps.begin("certifying the file's gains (U)")?;
     let alpha_file = {
         let rs: Result<Vec<Rate>, _> = f
             .robots
@@ -485,11 +591,14 @@ fn tune_in(cx: &Context<'_>) -> Result<TuneOutcome, TuneError> {
                 certify(
                     &Linearisation::new(r.gains.k1, r.gains.k2, r.gains.gamma, f.sync.eps_omega, &pr, varpi),
                     false,
+                    cx.cancel(),
                 )
             })
             .collect();
         rs.ok().map(|rs| min_alpha(&rs))
     };
+    steps.check()?;
+    steps.end();
     Ok(TuneOutcome::Found(TunedGains {
         k1: k.0,
         k2: k.1,

@@ -34,7 +34,10 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         let res = match cache.iter().find(|(l, _)| *l == lin) {
             Some((_, r)) => r.clone(),
             None => {
-                let r = certify(&lin, true);
+                let r = certify(&lin, true, cx.cancel());
+                if cx.cancelled() {
+                    return Outcome::stopped();
+                }
                 cache.push((lin, r.clone()));
                 r
             }
@@ -69,10 +72,13 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
     }
     let horizon = cx.t_range.1.min(30.0);
     let sampled = if failure.is_none() && common.missing.is_none() {
-        sampled_decay(f, &p.simulate, &rates, horizon, 1e-3)
+        sampled_decay(f, &p.simulate, &rates, horizon, 1e-3, cx.cancel())
     } else {
         Err("not run".into())
     };
+    if cx.cancelled() {
+        return Outcome::stopped();
+    }
     let mut warnings = vec![
         "U is local: it certifies the linearisation at zero error (section 8), not the decay of large errors"
             .to_string(),

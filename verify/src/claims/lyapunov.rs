@@ -46,7 +46,9 @@ impl DynJudge for Eq19Judge {
 /// Runs claim `eq19.lyapunov`.
 pub(crate) fn run(cx: &Context<'_>, id: &str) -> Outcome {
     let judge = LyapunovJudge { tol: cx.tol.lyapunov };
-    let run = sample(cx, id, &judge);
+    let Some(run) = sample(cx, id, &judge) else {
+        return Outcome::stopped();
+    };
     let worst = run.worst.as_ref().map(|(m, _)| *m);
     let evidence = json!({
         "tolerance": cx.tol.lyapunov,
@@ -67,7 +69,9 @@ pub(crate) fn run(cx: &Context<'_>, id: &str) -> Outcome {
 pub(crate) fn run_dynamic(cx: &Context<'_>, data: &DynData<'_>, id: &str) -> Outcome {
     let judge = Eq19Judge { tol: cx.tol.lyapunov };
     let d = domain(cx, data);
-    let run = dynamic_sample(data, cx.samples, cx.seed, id, &d, &judge);
+    let Some(run) = dynamic_sample(data, cx.samples, cx.seed, id, &d, &judge) else {
+        return Outcome::stopped();
+    };
     let worst = run.worst.as_ref().map(|(m, _)| *m);
     let evidence = json!({
         "tolerance": cx.tol.lyapunov,

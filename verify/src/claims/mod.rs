@@ -392,7 +392,12 @@ fn outcome(cx: &Context<'_>, claim: ClaimId, data: Option<&DynData<'_>>) -> Outc
 pub(crate) fn run_claim(cx: &Context<'_>, info: &ClaimInfo) -> ClaimResult {
     let start = Instant::now();
     let data = DynData::of(cx);
-    let out = outcome(cx, info.claim, data.as_ref());
+    let mut out = outcome(cx, info.claim, data.as_ref());
+    // A loop the caller's flag cut short never counts as proved or held (the run
+    // then reports nothing at all: `VerifyError::Cancelled`).
+    if cx.cancelled() {
+        out = Outcome::stopped();
+    }
     let mut evidence = out.evidence;
     if !evidence.is_object() {
         evidence = serde_json::json!({ "value": evidence });

@@ -178,28 +178,32 @@ fn sample<P: Property>(
     op: &dyn ProjectionOperator,
     prop: &P,
     id: &str,
-) -> PropRun {
+) -> Option<PropRun> {
     let np = ps.len() as u64;
-    let batches = run_batches(cx.samples, cx.seed, salt(id), ProjCase::default, |case, rng, range| {
-        let mut out = PropRun { per_param: vec![(0, f64::NEG_INFINITY); ps.len()], ..PropRun::default() };
-        for k in range {
-            let p = (k % np) as usize;
-            case.p = p;
-            draw(prop, rng, &ps[p].bounds, case);
-            let (bad, metric) = prop.judge(op, &ps[p].bounds, &case.v);
-            out.cases += 1;
-            let slot = &mut out.per_param[p];
-            slot.0 += 1;
-            slot.1 = slot.1.max(metric);
-            if bad > 1.0 || bad.is_nan() {
-                out.failures += 1;
-                if out.first_failure.is_none() {
-                    out.first_failure = Some((k, *case));
+    let batches =
+        run_batches(cx.samples, cx.seed, salt(id), cx.cancel(), ProjCase::default, |case, rng, range| {
+            let mut out = PropRun { per_param: vec![(0, f64::NEG_INFINITY); ps.len()], ..PropRun::default() };
+            for k in range {
+                if cx.cancelled() {
+                    break;
+                }
+                let p = (k % np) as usize;
+                case.p = p;
+                draw(prop, rng, &ps[p].bounds, case);
+                let (bad, metric) = prop.judge(op, &ps[p].bounds, &case.v);
+                out.cases += 1;
+                let slot = &mut out.per_param[p];
+                slot.0 += 1;
+                slot.1 = slot.1.max(metric);
+                if bad > 1.0 || bad.is_nan() {
+                    out.failures += 1;
+                    if out.first_failure.is_none() {
+                        out.first_failure = Some((k, *case));
+                    }
                 }
             }
-        }
-        out
-    });
+            out
+        })?;
     let mut run = PropRun { per_param: vec![(0, f64::NEG_INFINITY); ps.len()], ..PropRun::default() };
     for b in batches {
         run.cases += b.cases;
@@ -212,14 +216,16 @@ fn sample<P: Property>(
             a.1 = a.1.max(x.1);
         }
     }
-    run
+    Some(run)
 }
 
 /// Claims `projection.b`, `projection.c`, `projection.d`: property `prop` on random cases.
 fn run_sampled<P: Property>(cx: &Context<'_>, data: &DynData<'_>, prop: &P, id: &str) -> Outcome {
     let ps = params(data);
     let op = cx.problem.projection.as_ref();
-    let run = sample(cx, &ps, op, prop, id);
+    let Some(run) = sample(cx, &ps, op, prop, id) else {
+        return Outcome::stopped();
+    };
     let metric_name = P::METRIC;
     let per: Vec<Value> = ps
         .iter()

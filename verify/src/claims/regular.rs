@@ -20,12 +20,13 @@ use serde_json::json;
 use formation_core::interval::Interval;
 use formation_core::smoothness::Smoothness;
 
-use crate::bounds::{centred, maximise, minimise, Budget, Minimum};
+use crate::bounds::{centred, maximise_until, minimise_until, Budget, Minimum};
 use crate::cases::readable_candidates;
 use crate::context::{Context, Outcome};
 use crate::problem::IntervalPath;
 use crate::report::Status;
 use crate::smooth::{derivatives, Rough};
+use formation_core::Cancel;
 
 /// Boxes per robot and bound (min and max of |ξ'|²).
 const MAX_BOXES: u64 = 20_000;
@@ -79,11 +80,17 @@ impl RobotRegularity {
     }
 }
 
-fn check_robot(path: &dyn IntervalPath, (lo, hi): (f64, f64), floor: f64) -> RobotRegularity {
+fn check_robot(
+    path: &dyn IntervalPath,
+    (lo, hi): (f64, f64),
+    floor: f64,
+    cancel: Option<&Cancel>,
+) -> RobotRegularity {
     let rough = Rough::default();
     let f = |s: Interval| speed2(path, s, &rough);
-    let max = maximise(lo, hi, f, Budget { rel: 1e-3, abs: 0.0, max_boxes: MAX_BOXES });
-    let min = minimise(lo, hi, f, Budget { rel: 1e-3, abs: 1e-3 * floor, max_boxes: MAX_BOXES });
+    let max = maximise_until(lo, hi, f, Budget { rel: 1e-3, abs: 0.0, max_boxes: MAX_BOXES }, cancel);
+    let budget = Budget { rel: 1e-3, abs: 1e-3 * floor, max_boxes: MAX_BOXES };
+    let min = minimise_until(lo, hi, f, budget, cancel);
     let rough = rough.describe();
     // A witness: the shortest decimal near the minimiser that re-checks below the floor.
     let witness = (min.upper <= floor)
@@ -120,7 +127,10 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
             missing.push(robot.name.clone());
             continue;
         };
-        let r = check_robot(ip.as_ref(), cx.s_range, cx.tol.regularity);
+        let r = check_robot(ip.as_ref(), cx.s_range, cx.tol.regularity, cx.cancel());
+        if cx.cancelled() {
+            return Outcome::stopped();
+        }
         robots.push(json!({
             "robot": robot.name,
             "status": r.status,
@@ -286,7 +296,7 @@ mod tests {
     #[test]
     fn a_long_range_of_exp_is_proved() {
         // max |ξ'|² ≈ 1e130: a floor relative to it used to refute at s = 0.
-        let r = check_robot(&ExpPath, (0.0, 150.0), 1e-12);
+        let r = check_robot(&ExpPath, (0.0, 150.0), 1e-12, None);
         assert_eq!(r.status, Status::Proved, "{:?}", r.min);
         assert!(r.min.lower <= 2.0 && r.min.lower > 1.99, "{:?}", r.min);
         assert!(r.ratio() > 1e100);
@@ -294,7 +304,7 @@ mod tests {
 
     #[test]
     fn a_pole_is_not_a_stationary_point() {
-        let r = check_robot(&TanPath, (0.0, 3.0), 1e-12);
+        let r = check_robot(&TanPath, (0.0, 3.0), 1e-12, None);
         assert_eq!(r.status, Status::Inconclusive);
         assert!(r.witness.is_none());
         let rough = r.rough.clone().unwrap();
@@ -312,7 +322,7 @@ mod tests {
     #[test]
     fn a_kink_across_the_atan2_cut_is_not_proved() {
         // Before the smoothness flag the centred form proved ε₁ ≥ 1.03 here.
-        let r = check_robot(&KinkPath, (1.0, 6.0), 1e-12);
+        let r = check_robot(&KinkPath, (1.0, 6.0), 1e-12, None);
         assert_ne!(r.status, Status::Proved);
         let rough = r.rough.clone().unwrap();
         assert!(rough.contains("atan2 crosses its branch cut"), "{rough}");
@@ -338,7 +348,7 @@ mod tests {
 
     #[test]
     fn cusp_is_refuted_at_zero() {
-        let r = check_robot(&CuspPath, (-2.0, 155.6), 1e-12);
+        let r = check_robot(&CuspPath, (-2.0, 155.6), 1e-12, None);
         assert_eq!(r.status, Status::Refuted);
         assert_eq!(r.witness.map(|w| w.0), Some(0.0));
     }
@@ -346,7 +356,7 @@ mod tests {
     #[test]
     fn fig4_paths_are_regular() {
         for p in fig4_paths() {
-            let r = check_robot(&p, (2.0, 155.6), 1e-12);
+            let r = check_robot(&p, (2.0, 155.6), 1e-12, None);
             assert_eq!(r.status, Status::Proved);
             // |ξ'|² = 0.01 + 0.0025 sin²(0.1 s) ≥ 0.01, attained at s = 10π k.
             assert!(r.min.lower <= 0.01 && r.min.lower > 0.0099, "{:?}", r.min);

@@ -31,7 +31,9 @@ pub(crate) fn run(cx: &Context<'_>, id: &str) -> Outcome {
     let m = &cx.margin;
     let positive = m.eps2 > 0.0;
     let judge = RateJudge { threshold: if positive { m.eps2 } else { 0.0 }, tol: cx.tol.s_rate };
-    let run = sample(cx, id, &judge);
+    let Some(run) = sample(cx, id, &judge) else {
+        return Outcome::stopped();
+    };
     let min_s_dot = run.worst.as_ref().map(|(m, _)| -m);
     let evidence = json!({
         "eps2": finite(m.eps2),

@@ -9,7 +9,7 @@ use formation_core::interval::Interval;
 
 use formation_core::smoothness::Smoothness;
 
-use crate::bounds::{centred, minimise, Budget, Minimum};
+use crate::bounds::{centred, minimise_until, Budget, Minimum};
 use crate::context::{Context, Outcome};
 use crate::problem::IntervalPath;
 use crate::report::Status;
@@ -61,7 +61,7 @@ fn closest(cx: &Context<'_>, i: usize, j: usize) -> (Minimum, bool) {
     if let (Some(a), Some(b)) = (&p.interval_paths[i], &p.interval_paths[j]) {
         let budget = Budget { rel: 1e-4, abs: 1e-18, max_boxes: 50_000 };
         let rough = Rough::default();
-        let mut m = minimise(lo, hi, |s| gap2(a.as_ref(), b.as_ref(), s, &rough), budget);
+        let mut m = minimise_until(lo, hi, |s| gap2(a.as_ref(), b.as_ref(), s, &rough), budget, cx.cancel());
         // The upper bound is a refutation's witness: re-checked at its point, by itself.
         m.upper = gap2_at(a.as_ref(), b.as_ref(), m.arg);
         return (m, true);
@@ -110,6 +110,9 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
     for i in 0..n {
         for j in i + 1..n {
             let (m, certified) = closest(cx, i, j);
+            if cx.cancelled() {
+                return Outcome::stopped();
+            }
             all_certified &= certified && m.converged;
             all_enclosed &= certified;
             min_lower = min_lower.min(m.lower);

@@ -7,7 +7,7 @@
 use serde_json::json;
 
 use formation_core::dynamic_loop::DynamicLoop;
-use formation_core::simulate::{simulate, simulate_loop, Sample, SimulationError};
+use formation_core::simulate::{simulate_loop_with, simulate_with, Sample, SimulationError};
 use formation_core::CoreError;
 
 use crate::context::{Context, Outcome};
@@ -56,13 +56,16 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
         tr.v_final = v;
         Ok(())
     };
+    // Stopped at its next step by the caller's flag.
+    let control = crate::control::run_control(cx.cancel());
     let result = match &p.dynamics {
-        Some(dynamics) => simulate_loop(DynamicLoop::new(f, dynamics), settings, &mut sink),
-        None => simulate(f, settings, &mut sink),
+        Some(dynamics) => simulate_loop_with(DynamicLoop::new(f, dynamics), settings, control, &mut sink),
+        None => simulate_with(f, settings, control, &mut sink),
     };
     let function = if p.dynamics.is_some() { "V2" } else { "V" };
     let stats = match result {
         Ok(stats) => stats,
+        Err(SimulationError::Cancelled { .. }) => return Outcome::stopped(),
         Err(e) => {
             let mut out = Outcome::new(Status::Inconclusive, json!({ "t_end": settings.t_end }));
             out.summary = "the simulation did not finish".into();

@@ -34,7 +34,9 @@ fn true_parameters_outside(data: &DynData<'_>) -> Option<(usize, usize, f64)> {
 pub(crate) fn run(cx: &Context<'_>, data: &DynData<'_>, id: &str) -> Outcome {
     let judge = Eq36Judge { tol: cx.tol.lyapunov };
     let d = domain(cx, data);
-    let run = sample(data, cx.samples, cx.seed, id, &d, &judge);
+    let Some(run) = sample(data, cx.samples, cx.seed, id, &d, &judge) else {
+        return Outcome::stopped();
+    };
     let worst = run.worst.as_ref().map(|(m, _)| *m);
     let outside = true_parameters_outside(data);
     let evidence = json!({

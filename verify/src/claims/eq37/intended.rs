@@ -12,6 +12,7 @@ use formation_core::NumericalFailure;
 use super::{delta, rho};
 use crate::cases::POSITION_BOX;
 use crate::context::{Context, Outcome};
+use crate::control::RunStop;
 use crate::dynamic::{
     case_json, domain, lyapunov2_at, rates_json, sample, shrink_failure, DynData, DynJudge, DynScratch,
     DynamicCase, DynamicRates,
@@ -47,8 +48,9 @@ impl OdeSystem for FieldSystem<'_, '_> {
     }
 }
 
-/// (38) along the trajectory from `case`: `V₂(t) ≤ V₂(t₀) e^{−δτ} + ρ/δ (1 − e^{−δτ})`, τ = t − t₀.
-fn trajectory(cx: &Context<'_>, data: &DynData<'_>, case: &DynamicCase, d: f64, r: f64) -> Value {
+/// (38) along the trajectory from `case`: `V₂(t) ≤ V₂(t₀) e^{−δτ} + ρ/δ (1 − e^{−δτ})`,
+/// τ = t − t₀; `None` if the caller's flag stopped it (checked before every step).
+fn trajectory(cx: &Context<'_>, data: &DynData<'_>, case: &DynamicCase, d: f64, r: f64) -> Option<Value> {
     let n = data.f.robots.len();
     let mut sc = DynScratch::new(n);
     sc.fill(data.f, case);
@@ -65,13 +67,14 @@ fn trajectory(cx: &Context<'_>, data: &DynData<'_>, case: &DynamicCase, d: f64, 
     let mut worst = (f64::NEG_INFINITY, 0.0, 0.0, 0.0);
     let mut last = (t0, v2_0);
     let grid = output_grid(horizon, settings.output_step).map(|tau| t0 + tau);
-    let result = work.integrate(
+    let result = work.integrate_monitored(
         &mut sys,
         t0,
         &y0,
         t0 + horizon,
         &Tolerances::new(settings.rtol, settings.atol),
         grid,
+        &mut crate::control::run_control(cx.cancel()),
         |_, t, y| {
             let v2 = lyapunov2_at(data, t, y, &mut sc);
             let b = bound(t - t0);
@@ -82,7 +85,7 @@ fn trajectory(cx: &Context<'_>, data: &DynData<'_>, case: &DynamicCase, d: f64, 
                 worst = (v2 - b, t - t0, v2, b);
             }
             last = (t, v2);
-            Ok::<(), NumericalFailure>(())
+            Ok::<(), RunStop>(())
         },
     );
     let mut out = json!({
@@ -99,10 +102,12 @@ fn trajectory(cx: &Context<'_>, data: &DynData<'_>, case: &DynamicCase, d: f64, 
         "v2_final": last.1,
         "violated": first.is_some(),
     });
-    if let Err(e) = result {
-        out["error"] = json!(e.to_string());
+    match result {
+        Err(RunStop::Cancelled) => return None,
+        Err(RunStop::Failed(e)) => out["error"] = json!(e.to_string()),
+        Ok(_) => {}
     }
-    out
+    Some(out)
 }
 
 /// The state's shape, as erratum 5 describes it.
@@ -139,14 +144,15 @@ struct Found {
     round: u32,
 }
 
-/// Searches one family (`pin_s`: every sᵢ = s₀) over growing position boxes.
+/// Searches one family (`pin_s`: every sᵢ = s₀) over growing position boxes;
+/// `None` if the caller's flag stopped it.
 fn search(
     cx: &Context<'_>,
     data: &DynData<'_>,
     judge: &IntendedJudge,
     id: &str,
     pin_s: bool,
-) -> (Value, Option<Found>) {
+) -> Option<(Value, Option<Found>)> {
     let per_round = cx.samples.min(4096);
     let family = if pin_s { "lateral" } else { "free" };
     let mut rounds = Vec::new();
@@ -155,7 +161,7 @@ fn search(
         let mut dom = domain(cx, data);
         dom.base.position = POSITION_BOX * 4f64.powi(round as i32);
         dom.pin_s = pin_s;
-        let run = sample(data, per_round, cx.seed, &format!("{id}/{family}/round{round}"), &dom, judge);
+        let run = sample(data, per_round, cx.seed, &format!("{id}/{family}/round{round}"), &dom, judge)?;
         let worst = run.worst.as_ref().map(|(m, _)| *m);
         rounds.push(json!({
             "position_box": dom.base.position,
@@ -189,7 +195,7 @@ fn search(
         ev["excess"] = json!(v2_dot + judge.delta * v2 - judge.rho);
         ev["shape"] = shape(data, &f.case);
     }
-    (ev, found)
+    Some((ev, found))
 }
 
 /// Claim `eq37.intended`.
@@ -198,8 +204,10 @@ pub(crate) fn run(cx: &Context<'_>, data: &DynData<'_>, id: &str) -> Outcome {
     let (r, per) = rho(data);
     let judge = IntendedJudge { delta: d, rho: r };
     let per_round = cx.samples.min(4096);
-    let (lateral_ev, lateral) = search(cx, data, &judge, id, true);
-    let (free_ev, free) = search(cx, data, &judge, id, false);
+    let searches = search(cx, data, &judge, id, true).zip(search(cx, data, &judge, id, false));
+    let Some(((lateral_ev, lateral), (free_ev, free))) = searches else {
+        return Outcome::stopped();
+    };
     let mut evidence = json!({
         "delta": d, "mu": mu, "rho": r, "rho_per_robot": per,
         "search": "random states in growing position boxes (ν_e and Θ̂ as in eq36), maximising (V̇₂ + δV₂ − ρ)/(1 + ρ), in two families (sᵢ = s₀; sᵢ free); the worst violating state of a family is shrunk, and the first family's is the counterexample",
@@ -225,7 +233,9 @@ pub(crate) fn run(cx: &Context<'_>, data: &DynData<'_>, id: &str) -> Outcome {
     ce["excess"] = json!(v2_dot + d * v2 - r);
     ce["shape"] = shape(data, &small);
     ce["found_in_round"] = json!(found.round);
-    let traj = trajectory(cx, data, &small, d, r);
+    let Some(traj) = trajectory(cx, data, &small, d, r) else {
+        return Outcome::stopped();
+    };
     evidence["trajectory38"] = traj.clone();
     ce["trajectory38"] = traj.clone();
     let mut out = Outcome::new(Status::Refuted, evidence);

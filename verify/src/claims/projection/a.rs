@@ -16,6 +16,7 @@ use formation_core::NumericalFailure;
 use super::{outer, param_json, params, scale, Param, PI_MAX};
 use crate::cases::{shrink_by, Coordinates};
 use crate::context::{Context, Outcome};
+use crate::control::RunStop;
 use crate::dynamic::{DynData, PARAMETER_NAMES};
 use crate::problem::ProjectionOperator;
 use crate::report::Status;
@@ -54,8 +55,14 @@ impl OdeSystem for Adversary<'_> {
 }
 
 /// The simulation of (a) for one parameter and side: the largest excess of
-/// `side · (µ̂ − c)` over `µ_M + k`, when, the tolerance, and the final gap.
-fn simulate_side(op: &dyn ProjectionOperator, p: &Param, side: f64) -> Result<Value, String> {
+/// `side · (µ̂ − c)` over `µ_M + k`, when, the tolerance, and the final gap; an
+/// `Err` also when `cancel` stopped it (the caller checks the flag).
+fn simulate_side(
+    op: &dyn ProjectionOperator,
+    p: &Param,
+    side: f64,
+    cancel: Option<&formation_core::Cancel>,
+) -> Result<Value, String> {
     let b = p.bounds;
     let w = outer(&b);
     let t_end = 20.0 * w / (p.gain * PI_MAX);
@@ -67,14 +74,18 @@ fn simulate_side(op: &dyn ProjectionOperator, p: &Param, side: f64) -> Result<Va
     let y0 = [b.centre + side * w / 2.0];
     let mut worst = (f64::NEG_INFINITY, 0.0, y0[0]);
     let grid = (0..=400).map(|k| t_end * k as f64 / 400.0);
-    let result = work.integrate(&mut sys, 0.0, &y0, t_end, &tol, grid, |_, t, y| {
+    let mut control = crate::control::run_control(cancel);
+    let result = work.integrate_monitored(&mut sys, 0.0, &y0, t_end, &tol, grid, &mut control, |_, t, y| {
         let excess = side * (y[0] - b.centre) - w;
         if excess > worst.0 {
             worst = (excess, t, y[0]);
         }
-        Ok::<(), NumericalFailure>(())
+        Ok::<(), RunStop>(())
     });
-    let (y_end, steps) = result.map_err(|e| e.to_string())?;
+    let (y_end, steps) = result.map_err(|e| match e {
+        RunStop::Failed(e) => e.to_string(),
+        RunStop::Cancelled => "cancelled".to_string(),
+    })?;
     let allowed = 100.0 * (rtol * (b.centre.abs() + w) + atol) + boundary_tolerance(&b) * w;
     Ok(json!({
         "side": if side > 0.0 { "upper" } else { "lower" },
@@ -178,6 +189,9 @@ fn gain_search(cx: &Context<'_>, data: &DynData<'_>, i: usize) -> (Value, Option
     let mut found = 0u64;
     let mut case = GainCase { j: 0, side: 1.0, v: [0.0; 12] };
     for _ in 0..cases {
+        if cx.cancelled() {
+            break;
+        }
         case.j = (rng.next_u64() % 6) as usize;
         case.side = if rng.one_in(2) { 1.0 } else { -1.0 };
         for l in 0..6 {
@@ -261,7 +275,7 @@ pub(crate) fn run(cx: &Context<'_>, data: &DynData<'_>) -> Outcome {
         if p.gain > 0.0 && p.gain.is_finite() {
             let sims: Vec<Value> = [1.0, -1.0]
                 .iter()
-                .map(|&side| match simulate_side(op, p, side) {
+                .map(|&side| match simulate_side(op, p, side, cx.cancel()) {
                     Ok(s) => s,
                     Err(e) => {
                         numerical.get_or_insert_with(|| e.clone());
@@ -285,6 +299,9 @@ pub(crate) fn run(cx: &Context<'_>, data: &DynData<'_>) -> Outcome {
                     ));
                 }
             }
+            if cx.cancelled() {
+                return Outcome::stopped();
+            }
             v["simulation"] = json!(sims);
         } else {
             v["simulation"] = json!(format!("skipped: Γⱼⱼ = {} is not positive", p.gain));
@@ -305,6 +322,9 @@ pub(crate) fn run(cx: &Context<'_>, data: &DynData<'_>) -> Outcome {
             continue;
         }
         let (ev, ce) = gain_search(cx, data, i);
+        if cx.cancelled() {
+            return Outcome::stopped();
+        }
         searches.push(ev);
         match ce {
             Some(c) if gain_ce.is_none() => gain_ce = Some(c),

@@ -1,0 +1,191 @@
+//! Cancelling `verify` and `tune` through [`Control`]: a flag set inside a claim
+//! (by a planted vector field, or a planted path enclosure, on its N-th call) stops
+//! that claim at once — far fewer calls than the claim makes in full, counted by the
+//! same plant on an uncancelled run — and `verify` returns `Cancelled` naming it, with
+//! no report; a flag set before any work does no work; `tune` stops at the step after
+//! the progress callback that cancels it; a watched run is the plain run.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+use formation_core::closed_loop::ClosedLoop;
+use formation_core::interval::Interval;
+use formation_core::path::ConstantFunction;
+use formation_core::smoothness::Smoothness;
+use formation_core::{Cancel, IntervalPath, NumericalFailure};
+use formation_verify::fixtures::{fig4, fig4_paths, fig4_problem};
+use formation_verify::sampling::with_threads;
+use formation_verify::{
+    tune, tune_with, verify_problem, verify_problem_with, verify_with, Control, ImplementedField, TuneError,
+    VectorField, VerifyError, VerifyOptions,
+};
+
+mod common;
+use common::strip;
+
+/// Counts its calls and sets `cancel` on call `at` (never if `at` is 0).
+#[derive(Debug)]
+struct Trip {
+    calls: AtomicU64,
+    at: u64,
+    cancel: Cancel,
+}
+
+impl Trip {
+    fn new(at: u64) -> Arc<Trip> {
+        Arc::new(Trip { calls: AtomicU64::new(0), at, cancel: Cancel::new() })
+    }
+    fn call(&self) {
+        if self.calls.fetch_add(1, Ordering::SeqCst) + 1 == self.at {
+            self.cancel.cancel();
+        }
+    }
+    fn calls(&self) -> u64 {
+        self.calls.load(Ordering::SeqCst)
+    }
+}
+
+/// The toolkit's own field, tripping the flag.
+#[derive(Debug)]
+struct TripField(Arc<Trip>);
+
+impl VectorField for TripField {
+    fn rhs(
+        &self,
+        lp: &mut ClosedLoop<'_>,
+        t: f64,
+        y: &[f64],
+        dy: &mut [f64],
+    ) -> Result<(), NumericalFailure> {
+        self.0.call();
+        ImplementedField.rhs(lp, t, y, dy)
+    }
+}
+
+/// A path's own enclosure, tripping the flag.
+#[derive(Debug)]
+struct TripPath(formation_core::reference::TrigPath, Arc<Trip>);
+
+impl IntervalPath for TripPath {
+    fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) -> Smoothness {
+        self.1.call();
+        self.0.eval_interval(s, out)
+    }
+}
+
+fn only(id: &str, samples: u64) -> VerifyOptions {
+    VerifyOptions {
+        file: "test.formation".into(),
+        samples: Some(samples),
+        seed: None,
+        only: Some(vec![id.into()]),
+    }
+}
+
+fn controlled<'a>(trip: &Trip) -> Control<'a> {
+    Control::new().with_cancel(trip.cancel.clone())
+}
+
+#[test]
+fn a_flag_set_inside_a_sampled_claim_stops_it_there() {
+    let samples = 40_000;
+    // Uncancelled, the claim calls the field once per case.
+    let full = Trip::new(0);
+    let p = fig4_problem().with_field(Arc::new(TripField(full.clone())));
+    let r = verify_problem_with(&p, &only("eq19.lyapunov", samples), controlled(&full)).expect("a report");
+    assert_eq!(r.claims[0].status, formation_verify::Status::Held);
+    assert_eq!(full.calls(), samples);
+    // Tripped on the 300th call: every thread stops at its next case.
+    let trip = Trip::new(300);
+    let p = fig4_problem().with_field(Arc::new(TripField(trip.clone())));
+    let e = with_threads(2, || verify_problem_with(&p, &only("eq19.lyapunov", samples), controlled(&trip)))
+        .expect_err("cancelled");
+    assert_eq!(e, VerifyError::Cancelled { claim: "eq19.lyapunov".into() });
+    assert_eq!(e.to_string(), "cancelled at claim `eq19.lyapunov`: no report");
+    assert!(trip.calls() >= 300 && trip.calls() <= 302, "{} calls", trip.calls());
+}
+
+#[test]
+fn a_flag_set_inside_a_branch_and_bound_stops_it_there() {
+    let paths = |trip: &Arc<Trip>| -> Vec<Arc<dyn IntervalPath>> {
+        fig4_paths()
+            .into_iter()
+            .map(|p| Arc::new(TripPath(p, trip.clone())) as Arc<dyn IntervalPath>)
+            .collect()
+    };
+    let problem =
+        |trip: &Arc<Trip>| fig4_problem().with_intervals(paths(trip), Arc::new(ConstantFunction(5.0)));
+    // The closest approach of each pair of desired positions (formation.sanity).
+    let full = Trip::new(0);
+    let r = verify_problem(&problem(&full), &only("formation.sanity", 100)).expect("a report");
+    assert_eq!(r.claims[0].status, formation_verify::Status::Proved);
+    let all = full.calls();
+    assert!(all > 20_000, "{all}");
+    // Tripped on the 1000th enclosure: the search stops before its next box, and
+    // the other pairs' searches do not start.
+    let trip = Trip::new(1000);
+    let e = verify_problem_with(&problem(&trip), &only("formation.sanity", 100), controlled(&trip))
+        .expect_err("cancelled");
+    assert_eq!(e, VerifyError::Cancelled { claim: "formation.sanity".into() });
+    assert!(trip.calls() <= 1010, "{} of {all} calls", trip.calls());
+}
+
+#[test]
+fn a_flag_set_before_any_work_does_none() {
+    let trip = Trip::new(0);
+    trip.cancel.cancel();
+    let p = fig4_problem().with_field(Arc::new(TripField(trip.clone())));
+    let mut reported = 0;
+    let mut progress = |_: usize, _: usize, _: &str| reported += 1;
+    let control = controlled(&trip).with_progress(&mut progress);
+    let e = verify_problem_with(&p, &VerifyOptions::default(), control).expect_err("cancelled");
+    assert_eq!(e.to_string(), "cancelled at claim `assumption1.regular`: no report");
+    assert_eq!((trip.calls(), reported), (0, 0));
+    let e = tune_with(&fig4(), Control::new().with_cancel(trip.cancel.clone())).expect_err("cancelled");
+    assert_eq!(e.to_string(), "cancelled while bounding the paths (B): no gains");
+}
+
+#[test]
+fn a_watched_verify_is_the_plain_verify() {
+    let options = VerifyOptions { samples: Some(500), ..VerifyOptions::default() };
+    let plain = formation_verify::verify(&fig4(), &options).expect("a report");
+    let mut seen = Vec::new();
+    let mut progress = |done: usize, total: usize, id: &str| seen.push((done, total, id.to_string()));
+    let control = Control::new().with_cancel(Cancel::new()).with_progress(&mut progress);
+    let watched = verify_with(&fig4(), &options, control).expect("a report");
+    assert_eq!(strip(&watched), strip(&plain));
+    let ids: Vec<(usize, usize, String)> =
+        plain.claims.iter().enumerate().map(|(k, c)| (k + 1, plain.claims.len(), c.id.clone())).collect();
+    assert_eq!(seen, ids);
+}
+
+#[test]
+fn tune_stops_at_the_step_after_the_callback_that_cancels() {
+    let plain = tune(&fig4()).expect("gains");
+    let mut steps = Vec::new();
+    let mut progress = |done: usize, total: usize, what: &str| steps.push((done, total, what.to_string()));
+    let watched = tune_with(&fig4(), Control::new().with_cancel(Cancel::new()).with_progress(&mut progress));
+    assert_eq!(watched.expect("gains"), plain);
+    let last = steps.last().expect("steps").clone();
+    assert!(steps.len() >= 6 && last.0 == last.1 && last.0 == steps.len(), "{steps:?}");
+    assert_eq!(steps[0].2, "bounding the paths (B)");
+    assert!(steps[3].2.starts_with("certifying candidate 1 of "), "{steps:?}");
+    // Cancelled from the callback after the first certified candidate.
+    let cancel = Cancel::new();
+    let mut calls = 0;
+    let mut progress = |_: usize, _: usize, _: &str| {
+        calls += 1;
+        if calls == 4 {
+            cancel.cancel();
+        }
+    };
+    let e = tune_with(&fig4(), Control::new().with_cancel(cancel.clone()).with_progress(&mut progress))
+        .expect_err("cancelled");
+    assert!(
+        matches!(&e, TuneError::Cancelled { step } if step.starts_with("certifying candidate 2 of ")),
+        "{e}"
+    );
+    assert!(e.to_string().starts_with("cancelled while certifying candidate 2 of "), "{e}");
+    assert!(e.to_string().ends_with(" (U): no gains"), "{e}");
+    assert_eq!(calls, 4);
+}
