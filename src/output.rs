@@ -11,9 +11,10 @@ use serde::Serialize;
 
 use crate::decimal::push_f64;
 
-/// The temporary files of uncommitted [`Output`]s. A signal ends the process without
-/// running `Drop`, so the binary's signal handler removes these
-/// ([`remove_temporary_files`]).
+/// The temporary files of uncommitted [`Output`]s. A command stopped by a signal
+/// drops its outputs, but the fallback exit (a second signal, or no stop within the
+/// grace time, `crate::interrupt`) ends the process without running `Drop`, so it
+/// removes these ([`remove_temporary_files`]).
 static PENDING: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
 
 fn pending() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
@@ -25,7 +26,7 @@ fn forget(tmp: &Path) {
     pending().retain(|p| p != tmp);
 }
 
-/// Removes every temporary file not yet committed; called on SIGINT/SIGTERM.
+/// Removes every temporary file not yet committed; called when a signal ends the program.
 pub fn remove_temporary_files() {
     for tmp in pending().drain(..) {
         let _ = std::fs::remove_file(tmp);

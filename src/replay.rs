@@ -5,11 +5,11 @@
 
 use std::path::Path;
 
-use formation_core::closed_loop::ROBOT_STATES;
+use formation_core::closed_loop::{ClosedLoop, ROBOT_STATES};
 use formation_core::dynamic_loop::{DynamicLoop, DYNAMIC_ROBOT_STATES};
-use formation_core::integrator::OdeSystem;
-use formation_core::simulate::{simulate_loop, Sample, SimulatedLoop, SimulationError};
-use formation_core::{Formation, NumericalFailure, Pose, SimulationSettings};
+use formation_core::scenario::{RunOptions, RunResult};
+use formation_core::simulate::{Sample, SimulationError};
+use formation_core::{Formation, Pose, RunControl, Scenario};
 use formation_dsl::Compiled;
 use serde_json::Value;
 use thiserror::Error;
@@ -228,47 +228,22 @@ pub fn prepare(
     Ok(Replay { claim: claim.into(), report: path, t0, prediction, notes })
 }
 
-/// A loop whose time starts at `t0`: the integrator's time τ is t − t0.
-struct Shifted<L> {
-    inner: L,
-    t0: f64,
-}
-
-impl<L: OdeSystem> OdeSystem for Shifted<L> {
-    fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> Result<(), NumericalFailure> {
-        self.inner.rhs(t + self.t0, y, dy)
-    }
-}
-
-impl<L: SimulatedLoop> SimulatedLoop for Shifted<L> {
-    fn initial_state(&self) -> Vec<f64> {
-        self.inner.initial_state()
-    }
-    fn sample(&mut self, t: f64, y: &[f64], out: &mut Sample) -> Result<(), NumericalFailure> {
-        self.inner.sample(t + self.t0, y, out)
-    }
-}
-
-/// Simulates the ideal loop of `compiled` for `settings.t_end` from time `t0` (the
-/// samples' `t` runs from `t0` to `t0 + t_end`). From t₀ = 0 this is the ordinary
-/// run; from a later time the loop runs with Dormand–Prince (the implicit method
-/// has no start time yet).
+/// Simulates the ideal loop of `scenario` for its `t_end` from the counterexample:
+/// time `t0` and the start `compiled` was set to by [`prepare`] (the samples' `t` runs
+/// from `t0` to `t0 + t_end`), with either method (core's [`RunOptions::t0`]).
 pub fn run_from(
+    scenario: &Scenario,
     compiled: &Compiled,
-    settings: &SimulationSettings,
     t0: f64,
+    control: RunControl<'_>,
     sink: impl FnMut(&Sample) -> std::io::Result<()>,
-) -> Result<formation_core::simulate::RunStats, SimulationError> {
+) -> Result<RunResult, SimulationError> {
     let f: &Formation = &compiled.formation;
-    match (&compiled.dynamics, t0 == 0.0) {
-        (Some(d), true) => simulate_loop(DynamicLoop::new(f, d), settings, sink),
-        (None, true) => formation_core::simulate::simulate(f, settings, sink),
-        (Some(d), false) => simulate_loop(Shifted { inner: DynamicLoop::new(f, d), t0 }, settings, sink),
-        (None, false) => {
-            let lp = formation_core::closed_loop::ClosedLoop::new(f);
-            simulate_loop(Shifted { inner: lp, t0 }, settings, sink)
-        }
-    }
+    let y0 = match &compiled.dynamics {
+        Some(d) => DynamicLoop::new(f, d).initial_state(),
+        None => ClosedLoop::new(f).initial_state(),
+    };
+    scenario.simulate_with(&RunOptions::ideal().starting_at(t0, Some(y0)), control, sink)
 }
 
 /// Follows a run for the claim's prediction.

@@ -1,7 +1,8 @@
 //! Unbounded work from a tiny or huge setting (issue 12, hole 6): every refusal's
 //! message and exit status through the binary, each run under a time limit so that a
-//! regression fails instead of hanging CI; and a long `simulate --out` killed by
-//! SIGTERM or SIGINT leaves no temporary file behind.
+//! regression fails instead of hanging CI; and a long `simulate --out` or `verify`
+//! killed by SIGTERM or SIGINT stops through its cancel flag (it says where) and
+//! leaves no temporary file behind.
 
 use std::io::Read;
 use std::path::PathBuf;
@@ -180,8 +181,32 @@ fn verify_samples_flag_is_capped() {
     );
 }
 
+/// Waits for `child` (failing after 20 s) and returns its exit code and stderr.
+fn wait_for(mut child: std::process::Child, what: &str) -> (Option<i32>, String) {
+    let mut err = child.stderr.take().unwrap();
+    let err_t = std::thread::spawn(move || {
+        let mut s = Vec::new();
+        err.read_to_end(&mut s).ok();
+        s
+    });
+    let start = Instant::now();
+    let status = loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            break st;
+        }
+        if start.elapsed() > Duration::from_secs(20) {
+            child.kill().ok();
+            panic!("formation did not stop within 20 s of {what}");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    (status.code(), String::from_utf8_lossy(&err_t.join().unwrap()).into_owned())
+}
+
 /// A long `simulate --out` killed by `signal` leaves neither the target nor its
-/// temporary file, and exits with 128 + the signal number.
+/// temporary file, and exits with 128 + the signal number; it stopped through the
+/// cancel flag the integrator checks (the message names the time reached), not by
+/// the fallback exit.
 fn killed_run_leaves_no_temporary_file(signal: &str, code: i32) {
     let dir = temp_dir(&format!("kill-{signal}"));
     let out = dir.join("traj.csv");
@@ -189,7 +214,7 @@ fn killed_run_leaves_no_temporary_file(signal: &str, code: i32) {
         .args(["simulate", "examples/fig4.formation", "--t-end", "90000", "--out"])
         .arg(&out)
         .current_dir(root())
-        .stderr(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()
         .expect("spawn formation");
     // Wait until the temporary file exists and has data (the run is under way).
@@ -208,20 +233,36 @@ fn killed_run_leaves_no_temporary_file(signal: &str, code: i32) {
     let pid = child.id().to_string();
     let sent = Command::new("kill").args([&format!("-{signal}"), &pid]).status().expect("run kill");
     assert!(sent.success());
-    let start = Instant::now();
-    let status = loop {
-        if let Some(st) = child.try_wait().unwrap() {
-            break st;
-        }
-        if start.elapsed() > Duration::from_secs(20) {
-            child.kill().ok();
-            panic!("formation did not stop within 20 s of SIG{signal}");
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    };
-    assert_eq!(status.code(), Some(code), "{status:?}");
+    let (status, err) = wait_for(child, &format!("SIG{signal}"));
+    assert_eq!(status, Some(code), "{err}");
     let left: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert!(left.is_empty(), "SIG{signal} left {left:?}");
+    let said = format!("error: interrupted by SIG{signal}: the simulation was cancelled at t = ");
+    assert!(err.contains(&said) && err.trim_end().ends_with("; nothing was written"), "{err}");
+}
+
+#[test]
+fn sigint_stops_verify_inside_a_claim_with_no_report() {
+    let dir = temp_dir("kill-verify");
+    let out = dir.join("report.json");
+    let child = Command::new(env!("CARGO_BIN_EXE_formation"))
+        .args(["verify", "examples/fig4.formation", "--samples", "10000000", "--out"])
+        .arg(&out)
+        .current_dir(root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn formation");
+    // The handler is installed first thing; ten million cases per claim take minutes.
+    std::thread::sleep(Duration::from_secs(1));
+    let pid = child.id().to_string();
+    assert!(Command::new("kill").args(["-INT", &pid]).status().expect("run kill").success());
+    let (status, err) = wait_for(child, "SIGINT");
+    assert_eq!(status, Some(130), "{err}");
+    assert!(err.contains("error: interrupted by SIGINT: cancelled at claim `"), "{err}");
+    assert!(err.trim_end().ends_with("`: no report"), "{err}");
+    let left: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert!(left.is_empty(), "SIGINT left {left:?}");
 }
 
 #[test]

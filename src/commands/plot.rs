@@ -29,7 +29,7 @@ pub fn run(file: &Path, out: &Path, formats: &[PlotFormat], overrides: Simulatio
     }
     print_warnings(&compiled);
     let mut samples = Vec::new();
-    let result = scenario.simulate(&RunOptions::default(), |s| {
+    let result = scenario.simulate_with(&RunOptions::default(), crate::interrupt::control(), |s| {
         samples.push(s.clone());
         Ok(())
     });
@@ -38,6 +38,9 @@ pub fn run(file: &Path, out: &Path, formats: &[PlotFormat], overrides: Simulatio
         Err(SimulationError::Core(CoreError::Numerical(e))) => {
             diagnostics::error(format!("numerical failure: {e}"));
             return exit::NUMERICAL;
+        }
+        Err(e @ SimulationError::Cancelled { .. }) => {
+            return crate::interrupt::stopped(format!("{e}; no figures were written"))
         }
         Err(e) => {
             diagnostics::error(e);

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use formation_core::plant::PlantOptions;
-use formation_core::scenario::{RunOptions, RunResult};
+use formation_core::scenario::RunOptions;
 use formation_core::simulate::{output_count, Sample, SimulationError};
 use formation_core::CoreError;
 
@@ -13,6 +13,7 @@ use crate::args::{Format, Layout};
 use crate::config::{self, SimulationOverrides};
 use crate::diagnostics;
 use crate::exit;
+use crate::interrupt;
 use crate::meta::{self, HashedFile, Meta};
 use crate::output::{self, JsonHead, JsonWriter, Output, Shape, Summary};
 use crate::progress::Progress;
@@ -62,16 +63,7 @@ pub fn run(req: &Request<'_>) -> u8 {
         Ok(s) => s,
         Err(e) => return report_config_error(&e),
     };
-    let mut settings = *scenario.simulation();
-    if replay.as_ref().is_some_and(|r| r.t0 != 0.0) {
-        if settings.method == formation_core::Method::Implicit {
-            diagnostics::error(
-                "--from starts the run at the counterexample's time t > 0, where the implicit method cannot start yet: set `method = auto` or `explicit`",
-            );
-            return exit::INPUT;
-        }
-        settings.method = formation_core::Method::Explicit;
-    }
+    let settings = *scenario.simulation();
     print_warnings(&compiled);
     let formation = &compiled.formation;
     let names: Vec<String> = formation.robots.iter().map(|r| r.name.clone()).collect();
@@ -103,13 +95,8 @@ pub fn run(req: &Request<'_>) -> u8 {
         progress.tick();
     };
     let run_any = |sink: &mut dyn FnMut(&Sample) -> std::io::Result<()>| match &replay {
-        Some(_) => crate::replay::run_from(&compiled, &settings, t0, sink).map(|stats| RunResult {
-            stats,
-            saturated: None,
-            control_updates: None,
-            plant: PlantOptions::default(),
-        }),
-        None => scenario.simulate(&RunOptions::default(), sink),
+        Some(_) => crate::replay::run_from(&scenario, &compiled, t0, interrupt::control(), sink),
+        None => scenario.simulate_with(&RunOptions::default(), interrupt::control(), sink),
     };
     let mut hashing = Hashing::new(dest.writer(), req.meta.is_some());
     let result = match format {
@@ -166,10 +153,9 @@ pub fn run(req: &Request<'_>) -> u8 {
             diagnostics::error(format!("writing the trajectory failed: {e}"));
             return exit::INPUT;
         }
-        // No cancel handle is installed yet: unreachable until the binary has one.
+        // Stopped by SIGINT/SIGTERM: the output is not committed (dropped, removed).
         Err(e @ SimulationError::Cancelled { .. }) => {
-            diagnostics::error(e);
-            return exit::INPUT;
+            return interrupt::stopped(format!("{e}; nothing was written"))
         }
     };
     if let Err(e) = dest.commit() {

@@ -70,11 +70,13 @@ pub fn run(
     let progress = Progress::new(format!("sweep {}", names.join(" × ")), plan.points().len() as u64);
     // Points run on FORMATION_THREADS threads (default: all cores); each result lands
     // in its own slot, so the report does not depend on the thread count.
-    // The binary stops on a signal itself (exit 130/143): no cancel handle here.
-    let Ok(result) = plan.run(converged_below, &|| progress.tick(), None) else {
-        unreachable!("a sweep without a cancel handle is never cancelled")
-    };
+    let result = plan.run(converged_below, &|| progress.tick(), Some(&crate::interrupt::cancel()));
     progress.finish();
+    // Stopped by SIGINT/SIGTERM: no partial table.
+    let result = match result {
+        Ok(r) => r,
+        Err(e) => return crate::interrupt::stopped(format!("the sweep was {e}; nothing was written")),
+    };
     let points = result.points;
     let one_dimensional = sweeps.len() == 1;
     let (largest, interval, converged) =

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use formation_dsl::edit::{write_gains, GainEdit};
-use formation_verify::{tune, TuneOutcome, TunedGains, TunedK1};
+use formation_verify::{tune_with, Control, TuneError, TuneOutcome, TunedGains, TunedK1};
 
 use super::{print_warnings, report_config_error, write_text};
 use crate::config;
@@ -18,10 +18,12 @@ pub fn run(file: &Path, json: bool, write: Option<&Path>) -> u8 {
     };
     print_warnings(&compiled);
     let ticker = crate::progress::Ticker::start("tune");
-    let outcome = tune(&scenario);
+    let outcome = tune_with(&scenario, Control::new().with_cancel(crate::interrupt::cancel()));
     drop(ticker);
     let outcome = match outcome {
         Ok(o) => o,
+        // Stopped by SIGINT/SIGTERM: no gains.
+        Err(e @ TuneError::Cancelled { .. }) => return crate::interrupt::stopped(e),
         Err(e) => {
             diagnostics::error(&e);
             return e.exit_status();

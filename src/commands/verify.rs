@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use formation_core::resolution::MAX_VERIFY_SAMPLES;
-use formation_verify::{verify_with_progress, VerifyOptions, CLAIMS};
+use formation_verify::{verify_with, Control, VerifyError, VerifyOptions, CLAIMS};
 
 use super::{print_warnings, report_config_error, write_text};
 use crate::config;
@@ -21,10 +21,14 @@ pub fn run(file: &Path, json: bool, options: &VerifyOptions, out: Option<&Path>)
     print_warnings(&compiled);
     let total = options.only.as_ref().map_or(CLAIMS.len(), Vec::len) as u64;
     let progress = Progress::new("verify", total);
-    let result = verify_with_progress(&scenario, options, &mut |_, _, _| progress.tick());
+    let mut tick = |_: usize, _: usize, _: &str| progress.tick();
+    let control = Control::new().with_cancel(crate::interrupt::cancel()).with_progress(&mut tick);
+    let result = verify_with(&scenario, options, control);
     progress.finish();
     let mut report = match result {
         Ok(r) => r,
+        // Stopped by SIGINT/SIGTERM: no report.
+        Err(e @ VerifyError::Cancelled { .. }) => return crate::interrupt::stopped(e),
         Err(e) => {
             diagnostics::error(&e);
             return e.exit_status();
