@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use formation_dsl::edit::{write_gains, GainEdit};
-use formation_verify::{tune, TuneOutcome, TunedGains, TunedK1};
+use formation_verify::{tune_with, Control, TuneError, TuneOutcome, TunedGains, TunedK1};
 
 use super::{print_warnings, report_config_error, write_text};
 use crate::config;
@@ -20,10 +20,12 @@ pub fn run(file: &Path, json: bool, write: Option<&Path>) -> u8 {
     let scenario = compiled.scenario();
     print_warnings(&compiled);
     let ticker = crate::progress::Ticker::start("tune");
-    let outcome = tune(scenario);
+    let outcome = tune_with(scenario, Control::new().with_cancel(crate::interrupt::cancel()));
     drop(ticker);
     let outcome = match outcome {
         Ok(o) => o,
+        // Stopped by SIGINT/SIGTERM: no gains.
+        Err(e @ TuneError::Cancelled { .. }) => return crate::interrupt::stopped(e),
         Err(e) => {
             diagnostics::error(&e);
             return exit::of_tune_error(&e);
