@@ -16,31 +16,14 @@ fn root() -> PathBuf {
 /// Exit status and stderr of one run, failing the test after 20 s (a hang check, not
 /// a timing: every refusal here happens before any work).
 fn run(args: &[&str]) -> (Option<i32>, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_formation"))
+    let child = Command::new(env!("CARGO_BIN_EXE_formation"))
         .args(args)
         .current_dir(root())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawn formation");
-    let mut err = child.stderr.take().unwrap();
-    let err_t = std::thread::spawn(move || {
-        let mut s = Vec::new();
-        err.read_to_end(&mut s).ok();
-        s
-    });
-    let start = Instant::now();
-    let status = loop {
-        if let Some(st) = child.try_wait().expect("wait") {
-            break st;
-        }
-        if start.elapsed() > Duration::from_secs(20) {
-            child.kill().ok();
-            panic!("formation {args:?} did not finish within 20 s");
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    };
-    (status.code(), String::from_utf8_lossy(&err_t.join().unwrap()).into_owned())
+    wait_for(child, &format!("{args:?}"))
 }
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -181,7 +164,8 @@ fn verify_samples_flag_is_capped() {
     );
 }
 
-/// Waits for `child` (failing after 20 s) and returns its exit code and stderr.
+/// Waits for `child` (failing after 20 s: a hang check, not a timing) and returns its
+/// exit code and stderr.
 fn wait_for(mut child: std::process::Child, what: &str) -> (Option<i32>, String) {
     let mut err = child.stderr.take().unwrap();
     let err_t = std::thread::spawn(move || {
@@ -196,7 +180,7 @@ fn wait_for(mut child: std::process::Child, what: &str) -> (Option<i32>, String)
         }
         if start.elapsed() > Duration::from_secs(20) {
             child.kill().ok();
-            panic!("formation did not stop within 20 s of {what}");
+            panic!("formation did not finish within 20 s ({what})");
         }
         std::thread::sleep(Duration::from_millis(5));
     };
