@@ -103,7 +103,7 @@ pub(crate) fn context<'a>(
     if !(t_end.is_finite() && t_end > 0.0) {
         return Err(VerifyError::InvalidRange { what: "[0, t_end]", lo: 0.0, hi: t_end });
     }
-    let omega0 = omega0_bounds(problem, t_range);
+    let omega0 = omega0_bounds(problem);
     let margin = Margin::new(&problem.formation, &omega0);
     let (start_lo, start_hi) = problem.start_parameters();
     let s_range = match settings.s_range {

@@ -605,7 +605,7 @@ mod tests {
     #[test]
     fn matches_the_core_dynamic_loop() {
         let p = etsro_problem();
-        let omega0 = omega0_bounds(&p, (0.0, 20.0));
+        let omega0 = omega0_bounds(&p);
         let margin = Margin::new(&p.formation, &omega0);
         let cx = Context {
             problem: &p,

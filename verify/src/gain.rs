@@ -19,16 +19,12 @@ pub(crate) struct Omega0Bounds {
     pub certified: bool,
 }
 
-/// Brackets inf and sup of ω₀ over `[0, t1]` with core's one bracket
-/// ([`formation_core::scenario::Omega0Bounds`]): by branch and bound on the problem's
-/// enclosure or, without one, estimated on a grid (not certified).
-pub(crate) fn omega0_bounds(p: &Problem, (t0, t1): (f64, f64)) -> Omega0Bounds {
-    debug_assert_eq!(t0, 0.0, "ω₀ is bracketed over [0, t_end]");
-    let omega0 = p.formation.sync.omega0.as_ref();
-    let b = match &p.interval_omega0 {
-        Some(w) => formation_core::scenario::Omega0Bounds::of_enclosure(w.as_ref(), omega0, t1),
-        None => formation_core::scenario::Omega0Bounds::of(omega0, t1),
-    };
+/// inf and sup of ω₀ over `[0, t_end]`: the bracket the scenario computed as it was
+/// validated ([`formation_core::Scenario::omega0_bounds`], by branch and bound on ω₀'s
+/// enclosure or, without one, estimated on a grid and not certified), not computed
+/// again.
+pub(crate) fn omega0_bounds(p: &Problem) -> Omega0Bounds {
+    let b = &p.omega0;
     Omega0Bounds { inf: b.inf, sup: b.sup, certified: b.certified }
 }
 

@@ -131,6 +131,8 @@ pub struct Problem {
     pub(crate) interval_paths: Vec<Option<Arc<dyn IntervalPath>>>,
     /// Interval enclosure of ω₀(t), if any.
     pub(crate) interval_omega0: Option<Arc<dyn IntervalFunction>>,
+    /// The scenario's bracket of ω₀ over `[0, t_end]`, computed once as it was validated.
+    pub(crate) omega0: formation_core::scenario::Omega0Bounds,
     /// The vector field the sampled claims test; [`ImplementedField`] normally.
     pub(crate) field: Arc<dyn VectorField>,
     /// The dynamic model and adaptive controller of each robot (robot order), or
@@ -167,6 +169,7 @@ impl Problem {
             settings: scenario.verify_settings().clone(),
             interval_paths,
             interval_omega0,
+            omega0: scenario.omega0_bounds().clone(),
             field: Arc::new(ImplementedField),
             dynamics: scenario.dynamics().map(<[_]>::to_vec),
             dynamic_field: Arc::new(ImplementedDynamicField),
