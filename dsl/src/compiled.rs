@@ -139,6 +139,14 @@ impl SourceInfo {
     }
 }
 
+/// `plot { ... }`: how figures draw the formation.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct PlotSettings {
+    /// `shape = (NAME, …)`: robot indices in the order the snapshots of panel (a)
+    /// join them (the first repeated last closes the polygon); `None`: file order, open.
+    pub shape: Option<Vec<usize>>,
+}
+
 /// A compiled `.formation` file: its validated [`Scenario`] and the language's own
 /// data.
 #[derive(Clone, Debug)]
@@ -158,6 +166,8 @@ pub struct Compiled {
     pub omega0: SymbolicScalar,
     /// Warnings, e.g. a violated gain condition (21).
     pub warnings: Vec<Diagnostic>,
+    /// `plot { ... }` (default when absent).
+    pub plot: PlotSettings,
     /// The source and item spans.
     pub source: SourceInfo,
 }

@@ -82,8 +82,8 @@ pub mod scenario;
 pub use code::{Code, Outputs};
 pub use compile::compile;
 pub use compiled::{
-    Compiled, GainSpans, Limits, RobotSpans, SourceInfo, SymbolicPath, SymbolicScalar, TuneSettings,
-    VerifySettings, OMEGA0_ORDER, PATH_ORDER,
+    Compiled, GainSpans, Limits, PlotSettings, RobotSpans, SourceInfo, SymbolicPath, SymbolicScalar,
+    TuneSettings, VerifySettings, OMEGA0_ORDER, PATH_ORDER,
 };
 pub use errors::{Diagnostic, Diagnostics, ErrorKind};
 pub use formation_core::interval::Interval;

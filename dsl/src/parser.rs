@@ -206,7 +206,7 @@ fn syntax_error(text: &str, error: pest::error::Error<Rule>) -> ErrorKind {
 }
 
 /// The words that begin an item.
-const ITEM_WORDS: [&str; 11] = [
+const ITEM_WORDS: [&str; 12] = [
     "formation",
     "const",
     "fn",
@@ -215,6 +215,7 @@ const ITEM_WORDS: [&str; 11] = [
     "controller",
     "sync",
     "limits",
+    "plot",
     "simulate",
     "verify",
     "tune",

@@ -118,6 +118,7 @@ impl Resolver {
         let controller = items.controller.as_ref();
         let gains = self.robot_gains(&items.robots, controller, items.formation_span());
         let dynamics = self.dynamics(controller, &items.robots);
+        let plot = self.plot(items.plot, &items.robots);
         self.missing_formation(&items);
         self.stop_on_errors()?;
 
@@ -154,6 +155,7 @@ impl Resolver {
             omega0: SymbolicScalar { f },
             omega0_code,
             warnings,
+            plot,
         };
         self.assemble(items, sync, checked, &source).map_err(|e| vec![e])
     }

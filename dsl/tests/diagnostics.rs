@@ -468,3 +468,33 @@ fn path_not_regular_at_the_start_names_assumption_1() {
     let moved = src.replace("start = (0, 0, 0) }", "start = (0, 0, 0); s = 1 }");
     assert!(warnings(&moved).is_empty(), "{}", warnings(&moved));
 }
+
+#[test]
+fn plot_shape_unknown_robot() {
+    check(
+        "plot_shape_unknown_robot",
+        &minimal("robot q { path = p; start = (1, 1, 0) }\nplot { shape = (r, qq) }\n"),
+    );
+}
+
+#[test]
+fn plot_shape_fewer_than_two_names() {
+    check("plot_shape_one_name", &minimal("plot { shape = (r) }\n"));
+}
+
+#[test]
+fn plot_shape_not_a_name() {
+    check("plot_shape_not_a_name", &minimal("plot { shape = (r, 2) }\n"));
+}
+
+#[test]
+fn plot_unknown_setting() {
+    check("plot_unknown_setting", &minimal("plot { shpae = (r, r) }\n"));
+}
+
+#[test]
+fn plot_shape_orders_the_robots_and_may_close() {
+    let c = common::ok(&minimal("robot q { path = p; start = (1, 1, 0) }\nplot { shape = (q, r, q) }\n"));
+    assert_eq!(c.plot.shape, Some(vec![1, 0, 1]));
+    assert_eq!(common::ok(&minimal("")).plot.shape, None);
+}

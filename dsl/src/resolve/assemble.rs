@@ -8,7 +8,9 @@ use formation_core::scenario::{Controller, ScenarioSpec};
 use formation_core::{ActuatorLimits, Formation, KinematicGains, Robot, SyncLaw, Weights};
 
 use crate::code::Code;
-use crate::compiled::{Compiled, GainSpans, RobotSpans, SourceInfo, SymbolicPath, SymbolicScalar};
+use crate::compiled::{
+    Compiled, GainSpans, PlotSettings, RobotSpans, SourceInfo, SymbolicPath, SymbolicScalar,
+};
 use crate::errors::{Diagnostic, ErrorKind, Source};
 use crate::program::{CompiledPath, CompiledScalar, PathNodes, Program};
 
@@ -32,6 +34,8 @@ pub(super) struct Checked {
     pub(super) omega0_code: Code,
     /// Warnings so far.
     pub(super) warnings: Vec<Diagnostic>,
+    /// `plot { ... }`.
+    pub(super) plot: PlotSettings,
 }
 
 impl Resolver {
@@ -123,6 +127,7 @@ impl Resolver {
             robot_paths: c.robot_paths,
             omega0: c.omega0,
             warnings: c.warnings,
+            plot: c.plot,
             source: SourceInfo {
                 file_name: source.name().to_string(),
                 source: source.clone(),

@@ -6,11 +6,13 @@ use formation_core::plant::SampledControl;
 use formation_core::{Method, SimulationSettings, Weights};
 
 use crate::ast::{Block, EntryKind, Expr, ExprKind, Span};
-use crate::compiled::{Limits, TuneSettings, VerifySettings};
+use crate::compiled::{Limits, PlotSettings, TuneSettings, VerifySettings};
 use crate::errors::ErrorKind;
 use crate::graph::NodeId;
 
 use super::names::{suggest, Scope};
+use super::robots::RobotDraft;
+use super::values::list;
 use super::{limits, Resolver};
 
 /// `simulate { ... }` as read.
@@ -306,5 +308,65 @@ impl Resolver {
             }
         }
         t
+    }
+}
+
+impl Resolver {
+    /// `plot { shape = (NAME, …) }` against the file's robots: each name must be a
+    /// robot's, and a shape joins at least two.
+    pub(super) fn plot(&mut self, block: Option<&Block>, robots: &[RobotDraft<'_>]) -> PlotSettings {
+        let mut settings = PlotSettings::default();
+        let Some(block) = block else { return settings };
+        for entry in self.entries(&block.entries, "plot", &["shape"]) {
+            let Some(e) = self.setting(entry) else { continue };
+            settings.shape = self.shape(e, robots);
+        }
+        settings
+    }
+
+    fn shape(&mut self, e: &Expr, robots: &[RobotDraft<'_>]) -> Option<Vec<usize>> {
+        let names: &[Expr] = match &e.kind {
+            ExprKind::Tuple(items) => items,
+            _ => std::slice::from_ref(e),
+        };
+        let known: Vec<&str> =
+            robots.iter().filter_map(|r| r.name.as_ref()).map(|n| n.name.as_str()).collect();
+        let mut order = Some(Vec::with_capacity(names.len()));
+        for name in names {
+            let ExprKind::Name(id) = &name.kind else {
+                self.invalid(
+                    name.span,
+                    "`shape` lists robot names",
+                    "not a robot name",
+                    Some("write `shape = (r1, r2, r3)`".into()),
+                );
+                order = None;
+                continue;
+            };
+            match known.iter().position(|k| *k == id.name) {
+                Some(i) => order.iter_mut().for_each(|o| o.push(i)),
+                None => {
+                    self.error(ErrorKind::Unknown {
+                        what: "robot".into(),
+                        context: " in `plot { shape }`".into(),
+                        name: id.name.clone(),
+                        span: id.span.into(),
+                        help: suggest(&id.name, known.iter().copied())
+                            .or_else(|| Some(format!("the robots are {}", list(&known)))),
+                    });
+                    order = None;
+                }
+            }
+        }
+        if names.len() < 2 {
+            self.invalid(
+                e.span,
+                "`shape` needs at least two robot names",
+                "one name",
+                Some("list the robots in the order to join them, e.g. `shape = (r1, r2, r3, r1)` (repeating the first closes the polygon)".into()),
+            );
+            return None;
+        }
+        order
     }
 }

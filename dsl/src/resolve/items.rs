@@ -43,6 +43,8 @@ pub(super) struct Items<'a> {
     pub(super) s_range_span: Option<Span>,
     /// `tune { ... }` as given.
     pub(super) tune: TuneSettings,
+    /// `plot { ... }`, read once every robot is known.
+    pub(super) plot: Option<&'a Block>,
 }
 
 /// The `controller` item as far as it resolved.
@@ -256,8 +258,8 @@ impl Resolver {
     }
 
     /// A settings block: unknown and repeated blocks are errors.
-    fn block_item(&mut self, items: &mut Items<'_>, name: &Ident, block: &Block) {
-        const BLOCKS: [&str; 5] = ["sync", "limits", "simulate", "verify", "tune"];
+    fn block_item<'a>(&mut self, items: &mut Items<'a>, name: &Ident, block: &'a Block) {
+        const BLOCKS: [&str; 6] = ["sync", "limits", "plot", "simulate", "verify", "tune"];
         let n = name.name.as_str();
         if !BLOCKS.contains(&n) {
             self.error(ErrorKind::Unknown {
@@ -284,6 +286,7 @@ impl Resolver {
             "limits" => (items.limits, items.safety_radius) = self.limits(block),
             "simulate" => items.simulate = self.simulate(block),
             "verify" => (items.verify, items.s_range_span) = self.verify(block),
+            "plot" => items.plot = Some(block),
             _ => items.tune = self.tune(block),
         }
     }
