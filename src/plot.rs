@@ -1,5 +1,6 @@
 //! Figures like the paper's Fig. 4 (plotters; SVG and PNG, no system libraries):
-//! (a) desired paths and actual trajectories with robot markers at a few instants,
+//! (a) desired paths and actual trajectories, with the formation drawn at five
+//! instants (robots as oriented triangles joined in the order of `plot { shape }`),
 //! (b)–(d) x_e, y_e, θ_e per robot against time, (e) the path-parameter error
 //! `sqrt(Σ(sᵢ − s₀)²)`, (f) forward velocities; for dynamic files also (g) wheel
 //! torques and (h) parameter estimates. One colour per robot, the same in every panel.
@@ -8,7 +9,9 @@ use std::path::{Path, PathBuf};
 
 use formation_core::simulate::Sample;
 use formation_core::Formation;
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
 /// The font every figure uses, committed so that PNG text needs no system fonts.
@@ -69,6 +72,9 @@ pub struct Run<'a> {
     pub samples: &'a [Sample],
     /// True parameters Θ per robot (dynamic files), for the estimates panel.
     pub true_theta: Option<Vec<[f64; 6]>>,
+    /// `plot { shape }`: the order in which the snapshots join the robots
+    /// (`None`: file order, open).
+    pub shape: Option<Vec<usize>>,
 }
 
 type PlotResult = Result<(), String>;
@@ -80,48 +86,232 @@ fn err<E: std::fmt::Debug>(e: E) -> String {
 /// The figures written by `formation plot`: file stem, size, and how to draw it.
 fn figures(dynamic: bool) -> Vec<(&'static str, (u32, u32))> {
     let mut f = vec![
-        ("overview", (1500, 900)),
-        ("a-paths", (900, 600)),
-        ("b-xe", (800, 450)),
-        ("c-ye", (800, 450)),
-        ("d-thetae", (800, 450)),
-        ("e-path-parameter-error", (800, 450)),
-        ("f-velocity", (800, 450)),
+        ("overview", (1700, 900)),
+        ("a-paths", (1000, 600)),
+        ("b-xe", (900, 450)),
+        ("c-ye", (900, 450)),
+        ("d-thetae", (900, 450)),
+        ("e-path-parameter-error", (900, 450)),
+        ("f-velocity", (900, 450)),
     ];
     if dynamic {
-        f.push(("g-torques", (800, 450)));
-        f.push(("h-estimates", (1200, 700)));
+        f.push(("g-torques", (900, 450)));
+        f.push(("h-estimates", (1400, 700)));
     }
     f
 }
 
-/// Draws figure `stem` onto `root`.
-fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, stem: &str, run: &Run<'_>) -> PlotResult {
+/// Width of the legend column at the right of every figure, off the data.
+const LEGEND_WIDTH: u32 = 200;
+
+/// How a legend entry's sample is drawn.
+enum Key {
+    /// A solid line of a colour and width.
+    Line(RGBColor, u32),
+    /// A dashed line.
+    Dashed(RGBColor),
+    /// A robot's oriented triangle.
+    Triangle(RGBColor),
+    /// A heading only, no sample.
+    Heading,
+}
+
+/// Draws `entries` top to bottom in `area` (the figure's legend column).
+fn legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, entries: &[(Key, String)]) -> PlotResult {
+    let font = ("sans-serif", 14).into_font();
+    let mut y = 40;
+    for (key, label) in entries {
+        let mid = y + 8;
+        match key {
+            Key::Line(c, w) => area.draw(&PathElement::new(vec![(8, mid), (36, mid)], c.stroke_width(*w))),
+            Key::Dashed(c) => {
+                area.draw(&DashedPathElement::new(vec![(8, mid), (36, mid)], 5, 3, c.stroke_width(2)))
+            }
+            Key::Triangle(c) => {
+                let at = |p: &(i32, i32)| (p.0 + 22, p.1 + mid);
+                let tri = triangle((1.0, 0.0));
+                area.draw(&Polygon::new(tri.iter().map(at).collect::<Vec<_>>(), c.filled())).and_then(|()| {
+                    area.draw(&PathElement::new(closed(&tri).iter().map(at).collect::<Vec<_>>(), BLACK))
+                })
+            }
+            Key::Heading => Ok(()),
+        }
+        .map_err(err)?;
+        let x = if matches!(key, Key::Heading) { 8 } else { 44 };
+        area.draw(&Text::new(label.clone(), (x, y), font.clone())).map_err(err)?;
+        y += 22;
+    }
+    Ok(())
+}
+
+/// One entry per robot: its colour and name.
+fn robot_keys(run: &Run<'_>) -> Vec<(Key, String)> {
+    robot_names(run).into_iter().enumerate().map(|(i, n)| (Key::Line(colour(i), 3), n)).collect()
+}
+
+/// The corners of a robot's triangle round its position, in pixels, pointing along
+/// `dir` (pixel space, y down): long enough to read the heading, small enough
+/// not to hide the formation.
+fn triangle(dir: (f64, f64)) -> Vec<(i32, i32)> {
+    let norm = dir.0.hypot(dir.1);
+    let (ux, uy) = if norm > 0.0 && norm.is_finite() { (dir.0 / norm, dir.1 / norm) } else { (1.0, 0.0) };
+    let at = |ahead: f64, left: f64| {
+        ((ahead * ux + left * uy).round() as i32, (ahead * uy - left * ux).round() as i32)
+    };
+    vec![at(9.0, 0.0), at(-5.0, 5.0), at(-5.0, -5.0)]
+}
+
+/// `points` with the first repeated at the end (a polygon's outline).
+fn closed(points: &[(i32, i32)]) -> Vec<(i32, i32)> {
+    points.iter().chain(points.first()).copied().collect()
+}
+
+/// Splits a figure into the drawing and the legend column at its right.
+fn with_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+) -> (DrawingArea<DB, Shift>, DrawingArea<DB, Shift>) {
+    let w = area.dim_in_pixel().0;
+    area.split_horizontally(w.saturating_sub(LEGEND_WIDTH))
+}
+
+/// Draws figure `stem` onto `root`; returns the marks that tie its snapshot lines
+/// to the robots' positions (see [`annotate`]).
+fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    stem: &str,
+    run: &Run<'_>,
+    instants: &[usize],
+) -> Result<Vec<Mark>, String> {
     root.fill(&WHITE).map_err(err)?;
+    let single = |keys: Vec<(Key, String)>| -> Result<DrawingArea<DB, Shift>, String> {
+        let (plot, side) = with_legend(root);
+        let mut all = robot_keys(run);
+        all.extend(keys);
+        legend(&side, &all)?;
+        Ok(plot)
+    };
+    let v_limit = limit(run, |l| l.v_max);
+    let limit_key = |on: bool| on.then(|| (Key::Dashed(BLACK), "actuator limit".to_string()));
+    let mut marks = Vec::new();
     match stem {
         "overview" => {
             let title = format!("formation \"{}\"", run.formation.name);
-            let root = root.titled(&title, ("sans-serif", 24)).map_err(err)?;
+            let mut keys = paths_keys(run, instants);
+            keys.extend(limit_key(v_limit.is_some()));
+            let root = single(keys)?.titled(&title, ("sans-serif", 24)).map_err(err)?;
             let areas = root.split_evenly((2, 3));
-            paths_panel(&areas[0], run)?;
-            error_panel(&areas[1], run, "(b) x_e", "x_e (m)", |s, i| s.robots[i].xe)?;
-            error_panel(&areas[2], run, "(c) y_e", "y_e (m)", |s, i| s.robots[i].ye)?;
-            error_panel(&areas[3], run, "(d) θ_e", "θ_e (rad)", |s, i| s.robots[i].thetae)?;
+            marks = paths_panel(&areas[0], run, instants)?;
+            error_panel(&areas[1], run, "(b) x_e", "x_e (m)", None, |s, i| s.robots[i].xe)?;
+            error_panel(&areas[2], run, "(c) y_e", "y_e (m)", None, |s, i| s.robots[i].ye)?;
+            error_panel(&areas[3], run, "(d) θ_e", "θ_e (rad)", None, |s, i| s.robots[i].thetae)?;
             sync_panel(&areas[4], run)?;
-            error_panel(&areas[5], run, "(f) forward velocity", "v (m/s)", |s, i| s.robots[i].v)
+            error_panel(&areas[5], run, "(f) forward velocity", "v (m/s)", v_limit, |s, i| s.robots[i].v)?;
         }
-        "a-paths" => paths_panel(root, run),
-        "b-xe" => error_panel(root, run, "(b) along-track error x_e", "x_e (m)", |s, i| s.robots[i].xe),
-        "c-ye" => error_panel(root, run, "(c) lateral error y_e", "y_e (m)", |s, i| s.robots[i].ye),
+        "a-paths" => marks = paths_panel(&single(paths_keys(run, instants))?, run, instants)?,
+        "b-xe" => {
+            error_panel(&single(vec![])?, run, "(b) along-track error x_e", "x_e (m)", None, |s, i| {
+                s.robots[i].xe
+            })?
+        }
+        "c-ye" => error_panel(&single(vec![])?, run, "(c) lateral error y_e", "y_e (m)", None, |s, i| {
+            s.robots[i].ye
+        })?,
         "d-thetae" => {
-            error_panel(root, run, "(d) heading error θ_e", "θ_e (rad)", |s, i| s.robots[i].thetae)
+            error_panel(&single(vec![])?, run, "(d) heading error θ_e", "θ_e (rad)", None, |s, i| {
+                s.robots[i].thetae
+            })?
         }
-        "e-path-parameter-error" => sync_panel(root, run),
-        "f-velocity" => error_panel(root, run, "(f) forward velocity v", "v (m/s)", |s, i| s.robots[i].v),
-        "g-torques" => torque_panel(root, run),
-        "h-estimates" => estimates_panel(root, run),
-        other => Err(format!("unknown figure {other}")),
+        "e-path-parameter-error" => sync_panel(&single(vec![])?, run)?,
+        "f-velocity" => {
+            let area = single(limit_key(v_limit.is_some()).into_iter().collect())?;
+            error_panel(&area, run, "(f) forward velocity v", "v (m/s)", v_limit, |s, i| s.robots[i].v)?
+        }
+        "g-torques" => {
+            let mut keys = vec![
+                (Key::Line(BLACK, 2), "right wheel τ_R".to_string()),
+                (Key::Dashed(BLACK), "left wheel τ_L".to_string()),
+            ];
+            let tau_limit = limit(run, |l| l.tau_max);
+            if tau_limit.is_some() {
+                keys.push((Key::Line(BLACK, 1), "torque limit".to_string()));
+            }
+            torque_panel(&single(keys)?, run, tau_limit)?
+        }
+        "h-estimates" => {
+            estimates_panel(&single(vec![(Key::Line(BLACK, 1), "true value".to_string())])?, run)?
+        }
+        other => return Err(format!("unknown figure {other}")),
     }
+    Ok(marks)
+}
+
+/// The largest of the robots' limits read by `get`, if any robot has one.
+fn limit(run: &Run<'_>, get: impl Fn(&formation_core::ActuatorLimits) -> Option<f64>) -> Option<f64> {
+    run.formation.robots.iter().filter_map(|r| get(&r.limits)).reduce(f64::max)
+}
+
+/// The legend entries of panel (a).
+fn paths_keys(run: &Run<'_>, instants: &[usize]) -> Vec<(Key, String)> {
+    let grey = RGBColor(90, 90, 90);
+    let mut keys = vec![
+        (Key::Line(grey, 1), "desired path (thin)".to_string()),
+        (Key::Line(grey, 3), "trajectory (thick)".to_string()),
+        (Key::Triangle(grey), "robot and heading".to_string()),
+        (Key::Heading, "formation at".to_string()),
+    ];
+    for (k, &idx) in instants.iter().enumerate() {
+        keys.push((Key::Line(shade(k, instants.len()), 1), format!("t = {} s", seconds(run.samples[idx].t))));
+    }
+    if instants.iter().any(|&idx| off_paths(run, idx)) {
+        keys.push((Key::Dashed(RGBColor(120, 120, 120)), "desired formation".to_string()));
+    }
+    keys
+}
+
+/// A time for a legend: at most three decimals, no trailing zeros.
+fn seconds(t: f64) -> String {
+    let s = format!("{t:.3}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" {
+        "0".into()
+    } else {
+        s.to_string()
+    }
+}
+
+/// The grey of snapshot `k` of `n`: light early, black last, so the order of the
+/// snapshots reads without colour.
+fn shade(k: usize, n: usize) -> RGBColor {
+    let l = (170 * (n.saturating_sub(1) - k.min(n.saturating_sub(1))) / n.saturating_sub(1).max(1)) as u8;
+    RGBColor(l, l, l)
+}
+
+/// The desired positions at equal path parameter: each robot's path at s₀.
+fn desired_formation(run: &Run<'_>, idx: usize) -> Vec<(f64, f64)> {
+    let s0 = run.samples[idx].s0;
+    run.formation
+        .robots
+        .iter()
+        .map(|r| {
+            let p = r.path.derivatives(s0, 0)[0];
+            (p.x, p.y)
+        })
+        .collect()
+}
+
+/// Whether the robots are visibly off their desired formation at sample `idx`:
+/// some robot is further from its desired position than 2 % of the formation's size.
+fn off_paths(run: &Run<'_>, idx: usize) -> bool {
+    let desired = desired_formation(run, idx);
+    let size = padded(desired.iter().map(|p| p.0)).1 - padded(desired.iter().map(|p| p.0)).0
+        + padded(desired.iter().map(|p| p.1)).1
+        - padded(desired.iter().map(|p| p.1)).0;
+    run.samples[idx].robots.iter().zip(&desired).any(|(r, d)| (r.x - d.0).hypot(r.y - d.1) > 0.02 * size)
+}
+
+/// The robot indices in the order the snapshots join them.
+fn shape_order(run: &Run<'_>) -> Vec<usize> {
+    run.shape.clone().unwrap_or_else(|| (0..run.formation.robots.len()).collect())
 }
 
 fn robot_names(run: &Run<'_>) -> Vec<String> {
@@ -159,12 +349,96 @@ fn robust_range(values: &[f64]) -> ((f64, f64), bool) {
     }
 }
 
+/// `range` widened to show the limit lines ±`limit` on the sides the data reaches,
+/// when they are within twice the data's span (further ones would squash the data).
+fn with_limit(range: (f64, f64), limit: Option<f64>) -> ((f64, f64), Vec<f64>) {
+    let Some(l) = limit.filter(|l| l.is_finite() && *l > 0.0) else { return (range, vec![]) };
+    let span = range.1 - range.0;
+    let lines: Vec<f64> = [l, -l]
+        .into_iter()
+        .filter(|&v| {
+            if v > 0.0 {
+                range.1 > 0.0 && v <= range.1 + 2.0 * span
+            } else {
+                range.0 < 0.0 && v >= range.0 - 2.0 * span
+            }
+        })
+        .collect();
+    let lo = lines.iter().fold(range.0, |a, &v| a.min(v - 0.05 * span));
+    let hi = lines.iter().fold(range.1, |a, &v| a.max(v + 0.05 * span));
+    ((lo, hi), lines)
+}
+
 fn time_range(run: &Run<'_>) -> (f64, f64) {
     (run.samples.first().map_or(0.0, |s| s.t), run.samples.last().map_or(1.0, |s| s.t).max(1e-9))
 }
 
-/// (a): desired paths (thin) and trajectories (thick), markers at five instants.
-fn paths_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, run: &Run<'_>) -> PlotResult {
+/// A tick label of an axis spanning `span`: the decimals of plotters' tick step (the
+/// smallest 1, 2 or 5 × 10ᵏ giving at most ten ticks), and a value that rounds to
+/// zero reads `0`, `0.0`, … (never `-0.0`).
+fn tick(v: f64, span: f64) -> String {
+    let raw = span / 10.0;
+    let decimals = if raw > 0.0 && raw.is_finite() {
+        let p = 10f64.powf(raw.log10().floor());
+        let step = [1.0, 2.0, 5.0, 10.0]
+            .into_iter()
+            .map(|m| m * p)
+            .find(|&s| s >= raw * (1.0 - 1e-9))
+            .unwrap_or(10.0 * p);
+        (-step.log10().floor()).clamp(0.0, 9.0) as usize
+    } else {
+        2
+    };
+    let s = format!("{v:.decimals$}");
+    match s.strip_prefix('-') {
+        Some(zero) if zero.bytes().all(|b| matches!(b, b'0' | b'.')) => zero.to_string(),
+        _ => s,
+    }
+}
+
+/// The mesh every panel uses: a light major grid only, and [`tick`] labels.
+fn mesh<DB: DrawingBackend>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    x_desc: &str,
+    y_desc: &str,
+    (x_span, y_span): (f64, f64),
+) -> PlotResult {
+    let fx = move |v: &f64| tick(*v, x_span);
+    let fy = move |v: &f64| tick(*v, y_span);
+    let mut mesh = chart.configure_mesh();
+    mesh.light_line_style(TRANSPARENT)
+        .bold_line_style(BLACK.mix(0.12))
+        .x_label_formatter(&fx)
+        .y_label_formatter(&fy)
+        .x_desc(x_desc);
+    if !y_desc.is_empty() {
+        mesh.y_desc(y_desc);
+    }
+    mesh.draw().map_err(err)
+}
+
+/// Panel (a) keeps equal scales on both axes — the shape of a formation is its
+/// geometry — unless that leaves the data less than [`MIN_FILL`] of the shorter
+/// axis (a narrow formation along a long straight path would be a flat line); then
+/// the shorter axis is stretched so the data fills that much, and the caption says
+/// by how much. An inset would draw the same data twice at a smaller scale.
+const MIN_FILL: f64 = 0.3;
+
+/// A tie between a snapshot line drawn by plotters and what it shows: its points in
+/// pixels as the SVG writes them, and the attributes of the `<g>` that wraps it.
+pub struct Mark {
+    points: String,
+    attributes: String,
+}
+
+/// (a): desired paths (thin) and trajectories (thick); at each instant the robots
+/// as oriented triangles joined by a thin line in the order of `plot { shape }`,
+/// and the desired formation (dashed) where the robots are off it.
+fn paths_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    run: &Run<'_>,
+    instants: &[usize],
+) -> Result<Vec<Mark>, String> {
     let n = run.formation.robots.len();
     // Desired paths over the parameter range each robot covered.
     let desired: Vec<Vec<(f64, f64)>> = (0..n)
@@ -179,79 +453,158 @@ fn paths_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, run: &Run<'_>)
                 .collect()
         })
         .collect();
-    let xs = run
-        .samples
-        .iter()
-        .flat_map(|s| s.robots.iter().map(|r| r.x))
-        .chain(desired.iter().flatten().map(|p| p.0));
-    let ys = run
-        .samples
-        .iter()
-        .flat_map(|s| s.robots.iter().map(|r| r.y))
-        .chain(desired.iter().flatten().map(|p| p.1));
-    let ((x0, x1), (y0, y1)) = (padded(xs), padded(ys));
-    // Equal scales on both axes: widen the shorter range to the panel's aspect.
+    let formations: Vec<Option<Vec<(f64, f64)>>> =
+        instants.iter().map(|&idx| off_paths(run, idx).then(|| desired_formation(run, idx))).collect();
+    let points = || {
+        run.samples
+            .iter()
+            .flat_map(|s| s.robots.iter().map(|r| (r.x, r.y)))
+            .chain(desired.iter().flatten().copied())
+            .chain(formations.iter().flatten().flatten().copied())
+    };
+    let ((x0, x1), (y0, y1)) = (padded(points().map(|p| p.0)), padded(points().map(|p| p.1)));
     let (w, h) = area.dim_in_pixel();
     let aspect = (w as f64 - 80.0).max(1.0) / (h as f64 - 80.0).max(1.0);
     let (xc, yc, xs, ys) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0, x1 - x0, y1 - y0);
-    let (xs, ys) = if xs / ys > aspect { (xs, xs / aspect) } else { (ys * aspect, ys) };
+    // Equal scales: widen the shorter range to the panel's aspect, at most until the
+    // data fills MIN_FILL of it (see MIN_FILL).
+    let (wx, wy) = if xs / ys > aspect {
+        (xs, (xs / aspect).min(ys / MIN_FILL))
+    } else {
+        ((ys * aspect).min(xs / MIN_FILL), ys)
+    };
+    let stretch = (wx / wy) / aspect;
+    let caption = if stretch > 1.01 {
+        format!("(a) paths and formation (y stretched ×{stretch:.1}: not to scale)")
+    } else if stretch < 0.99 {
+        format!("(a) paths and formation (x stretched ×{:.1}: not to scale)", 1.0 / stretch)
+    } else {
+        "(a) desired paths, trajectories and formation".to_string()
+    };
     let mut chart = ChartBuilder::on(area)
-        .caption("(a) desired paths and trajectories", ("sans-serif", 18))
+        .caption(caption, ("sans-serif", 18))
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(50)
-        .build_cartesian_2d(xc - xs / 2.0..xc + xs / 2.0, yc - ys / 2.0..yc + ys / 2.0)
+        .build_cartesian_2d(xc - wx / 2.0..xc + wx / 2.0, yc - wy / 2.0..yc + wy / 2.0)
         .map_err(err)?;
-    chart.configure_mesh().x_desc("x (m)").y_desc("y (m)").draw().map_err(err)?;
-    let names = robot_names(run);
-    for (i, name) in names.iter().enumerate() {
+    mesh(&mut chart, "x (m)", "y (m)", (wx, wy))?;
+    for (i, path) in desired.iter().enumerate() {
         let c = colour(i);
-        chart
-            .draw_series(LineSeries::new(desired[i].iter().copied(), c.mix(0.45).stroke_width(1)))
-            .map_err(err)?;
+        chart.draw_series(LineSeries::new(path.iter().copied(), c.mix(0.45).stroke_width(1))).map_err(err)?;
         chart
             .draw_series(LineSeries::new(
                 run.samples.iter().map(|s| (s.robots[i].x, s.robots[i].y)),
                 c.stroke_width(2),
             ))
-            .map_err(err)?
-            .label(name.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-        // Robot markers: a dot and a heading tick at 0, ¼, ½, ¾ and 1 of the run.
-        let len = 0.04 * xs.max(ys);
-        for k in 0..=4 {
-            let idx = (run.samples.len() - 1) * k / 4;
-            let r = &run.samples[idx].robots[i];
-            chart.draw_series(std::iter::once(Circle::new((r.x, r.y), 4, c.filled()))).map_err(err)?;
-            let tip = (r.x + len * r.theta.cos(), r.y + len * r.theta.sin());
+            .map_err(err)?;
+    }
+    // Pixels per metre on each axis, for headings drawn in pixel space.
+    let (pw, ph) = chart.plotting_area().dim_in_pixel();
+    let (kx, ky) = (pw as f64 / wx, ph as f64 / wy);
+    let order = shape_order(run);
+    let mut marks = Vec::new();
+    for (k, &idx) in instants.iter().enumerate() {
+        let grey = shade(k, instants.len());
+        let t = run.samples[idx].t;
+        if let Some(f) = &formations[k] {
+            let line: Vec<(f64, f64)> = order.iter().map(|&i| f[i]).collect();
             chart
-                .draw_series(std::iter::once(PathElement::new(vec![(r.x, r.y), tip], c.stroke_width(2))))
+                .draw_series(DashedLineSeries::new(line.iter().copied(), 5, 3, grey.stroke_width(1)))
+                .map_err(err)?;
+            chart
+                .draw_series(f.iter().map(|&p| Circle::new(p, 3, RGBColor(120, 120, 120).stroke_width(1))))
+                .map_err(err)?;
+        }
+        let robots = &run.samples[idx].robots;
+        let line: Vec<(f64, f64)> = order.iter().map(|&i| (robots[i].x, robots[i].y)).collect();
+        chart
+            .draw_series(std::iter::once(PathElement::new(line.clone(), grey.stroke_width(1))))
+            .map_err(err)?;
+        marks.push(Mark {
+            points: line.iter().fold(String::new(), |mut s, p| {
+                let (px, py) = chart.backend_coord(p);
+                s.push_str(&format!("{px},{py} "));
+                s
+            }),
+            attributes: format!(
+                "class=\"snapshot\" data-t=\"{}\" data-robots=\"{}\" data-positions=\"{}\"",
+                seconds(t),
+                order.iter().map(|&i| run.formation.robots[i].name.as_str()).collect::<Vec<_>>().join(" "),
+                line.iter().map(|p| format!("{:.6},{:.6}", p.0, p.1)).collect::<Vec<_>>().join(" ")
+            ),
+        });
+        for (i, r) in robots.iter().enumerate() {
+            let tri = triangle((kx * r.theta.cos(), -ky * r.theta.sin()));
+            let outline = closed(&tri);
+            chart
+                .draw_series(std::iter::once(
+                    EmptyElement::at((r.x, r.y))
+                        + Polygon::new(tri, colour(i).filled())
+                        + PathElement::new(outline, BLACK.stroke_width(1)),
+                ))
                 .map_err(err)?;
         }
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperLeft)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(err)?;
-    Ok(())
+    Ok(marks)
 }
 
-/// A time series per robot.
+/// Wraps each mark's polyline in `<g ATTRIBUTES>…</g>`, so that a reader (and the
+/// tests) can tell which line is which snapshot and what it joins.
+fn annotate(svg: String, marks: &[Mark]) -> String {
+    let mut out = svg;
+    let mut from = 0;
+    for m in marks {
+        let needle = format!("points=\"{}\"", m.points);
+        let Some(at) = out[from..].find(&needle).map(|p| p + from) else { continue };
+        let (Some(open), Some(close)) = (out[..at].rfind('<'), out[at..].find("/>").map(|p| p + at + 2))
+        else {
+            continue;
+        };
+        let g = format!("<g {}>", m.attributes);
+        out.insert_str(close, "</g>");
+        out.insert_str(open, &g);
+        from = close + g.len() + 4;
+    }
+    out
+}
+
+/// A time series per robot, clamped to a range that clips an initial transient;
+/// dashed lines at ±`limit` when given.
 fn error_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     run: &Run<'_>,
     title: &str,
     y_desc: &str,
+    limit: Option<f64>,
     value: impl Fn(&Sample, usize) -> f64,
 ) -> PlotResult {
     let n = run.formation.robots.len();
-    let values: Vec<f64> =
-        run.samples.iter().flat_map(|s| (0..n).map(|i| value(s, i)).collect::<Vec<_>>()).collect();
-    let ((y0, y1), clipped) = robust_range(&values);
+    let value = &value;
+    let series: Vec<Series<'_>> = (0..n)
+        .map(|i| Series { robot: i, dashed: false, value: Box::new(move |s: &Sample| value(s, i)) })
+        .collect();
+    series_panel(area, run, title, y_desc, limit, &series)
+}
+
+/// One line of a time-series panel.
+struct Series<'f> {
+    robot: usize,
+    dashed: bool,
+    value: Box<dyn Fn(&Sample) -> f64 + 'f>,
+}
+
+fn series_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    run: &Run<'_>,
+    title: &str,
+    y_desc: &str,
+    limit: Option<f64>,
+    series: &[Series<'_>],
+) -> PlotResult {
+    let values: Vec<f64> = series.iter().flat_map(|l| run.samples.iter().map(|s| (l.value)(s))).collect();
+    let (range, clipped) = robust_range(&values);
+    let ((y0, y1), lines) = with_limit(range, limit);
     let caption = if clipped { format!("{title} (initial transient clipped)") } else { title.to_string() };
     let (t0, t1) = time_range(run);
     let mut chart = ChartBuilder::on(area)
@@ -261,83 +614,60 @@ fn error_panel<DB: DrawingBackend>(
         .y_label_area_size(60)
         .build_cartesian_2d(t0..t1, y0..y1)
         .map_err(err)?;
-    chart.configure_mesh().x_desc("t (s)").y_desc(y_desc).draw().map_err(err)?;
-    for (i, name) in robot_names(run).iter().enumerate() {
-        let c = colour(i);
+    mesh(&mut chart, "t (s)", y_desc, (t1 - t0, y1 - y0))?;
+    for l in series {
+        let c = colour(l.robot);
         // Clamp to the drawn range so a clipped transient shows as a line at the edge.
-        let clamp = |v: f64| v.clamp(y0, y1);
-        chart
-            .draw_series(LineSeries::new(
-                run.samples.iter().map(|s| (s.t, clamp(value(s, i)))),
-                c.stroke_width(2),
-            ))
-            .map_err(err)?
-            .label(name.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        let points = run.samples.iter().map(|s| (s.t, (l.value)(s).clamp(y0, y1)));
+        if l.dashed {
+            chart.draw_series(DashedLineSeries::new(points, 6, 4, c.stroke_width(2))).map_err(err)?;
+        } else {
+            chart.draw_series(LineSeries::new(points, c.stroke_width(2))).map_err(err)?;
+        }
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(err)?;
+    for v in lines {
+        chart
+            .draw_series(DashedLineSeries::new([(t0, v), (t1, v)], 8, 4, BLACK.stroke_width(1)))
+            .map_err(err)?;
+    }
     Ok(())
 }
 
-/// (e): `sqrt(Σ(sᵢ − s₀)²)`, on a log scale when it spans decades.
+/// (e): `sqrt(Σ(sᵢ − s₀)²)`, from 0.
 fn sync_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, run: &Run<'_>) -> PlotResult {
     let (t0, t1) = time_range(run);
     let values: Vec<(f64, f64)> = run.samples.iter().map(|s| (s.t, s.sync_error())).collect();
     let (y0, y1) = padded(values.iter().map(|v| v.1));
+    let y0 = y0.min(0.0);
     let mut chart = ChartBuilder::on(area)
-        .caption("(e) path-parameter error", ("sans-serif", 18))
-        .margin(10)
-        .x_label_area_size(35)
-        .y_label_area_size(60)
-        .build_cartesian_2d(t0..t1, y0.min(0.0)..y1)
-        .map_err(err)?;
-    chart.configure_mesh().x_desc("t (s)").y_desc("sqrt(Σ(sᵢ − s₀)²)").draw().map_err(err)?;
-    chart.draw_series(LineSeries::new(values, BLACK.stroke_width(2))).map_err(err)?;
-    Ok(())
-}
-
-/// (g): wheel torques, right solid and left thin, per robot.
-fn torque_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, run: &Run<'_>) -> PlotResult {
-    let (t0, t1) = time_range(run);
-    let (y0, y1) = padded(run.samples.iter().flat_map(|s| s.dynamic.iter().flat_map(|d| [d.tau_r, d.tau_l])));
-    let mut chart = ChartBuilder::on(area)
-        .caption("(g) wheel torques (right: thick, left: thin)", ("sans-serif", 18))
+        .caption("(e) path-parameter error: 0 when the robots are in step", ("sans-serif", 18))
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(60)
         .build_cartesian_2d(t0..t1, y0..y1)
         .map_err(err)?;
-    chart.configure_mesh().x_desc("t (s)").y_desc("τ (N m)").draw().map_err(err)?;
-    for (i, name) in robot_names(run).iter().enumerate() {
-        let c = colour(i);
-        chart
-            .draw_series(LineSeries::new(
-                run.samples.iter().map(|s| (s.t, s.dynamic[i].tau_r)),
-                c.stroke_width(2),
-            ))
-            .map_err(err)?
-            .label(name.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-        chart
-            .draw_series(LineSeries::new(
-                run.samples.iter().map(|s| (s.t, s.dynamic[i].tau_l)),
-                c.mix(0.6).stroke_width(1),
-            ))
-            .map_err(err)?;
-    }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(err)?;
+    mesh(&mut chart, "t (s)", "√Σ(sᵢ − s₀)²  (unit of s)", (t1 - t0, y1 - y0))?;
+    chart.draw_series(LineSeries::new(values, BLACK.stroke_width(2))).map_err(err)?;
     Ok(())
+}
+
+/// (g): wheel torques per robot, right solid and left dashed (readable in grey),
+/// clipped like the velocity panel; dashed lines at ±`limit`.
+fn torque_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    run: &Run<'_>,
+    limit: Option<f64>,
+) -> PlotResult {
+    let mut series = Vec::new();
+    for i in 0..run.formation.robots.len() {
+        series.push(Series {
+            robot: i,
+            dashed: false,
+            value: Box::new(move |s: &Sample| s.dynamic[i].tau_r),
+        });
+        series.push(Series { robot: i, dashed: true, value: Box::new(move |s: &Sample| s.dynamic[i].tau_l) });
+    }
+    series_panel(area, run, "(g) wheel torques (right solid, left dashed)", "τ (N m)", limit, &series)
 }
 
 /// (h): each estimate Θ̂ⱼ per robot, with the true value as a black line.
@@ -369,50 +699,45 @@ fn estimates_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, run: &Run<
             .y_label_area_size(55)
             .build_cartesian_2d(t0..t1, y0..y1)
             .map_err(err)?;
-        chart.configure_mesh().x_desc("t (s)").draw().map_err(err)?;
-        for (i, name) in robot_names(run).iter().enumerate() {
-            let c = colour(i);
+        mesh(&mut chart, "t (s)", "", (t1 - t0, y1 - y0))?;
+        for i in 0..run.formation.robots.len() {
             chart
                 .draw_series(LineSeries::new(
                     run.samples.iter().map(|s| (s.t, s.dynamic[i].theta_hat[j])),
-                    c.stroke_width(2),
+                    colour(i).stroke_width(2),
                 ))
-                .map_err(err)?
-                .label(name.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+                .map_err(err)?;
         }
         for v in truth {
             chart.draw_series(LineSeries::new([(t0, v), (t1, v)], BLACK.stroke_width(1))).map_err(err)?;
-        }
-        if j == 0 {
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(err)?;
         }
     }
     Ok(())
 }
 
+/// The snapshots of panel (a): at 0, ¼, ½, ¾ and the end of the run.
+const SNAPSHOTS: usize = 5;
+
 /// At most about [`MAX_POINTS`] samples per series, keeping every sample of the first
-/// 2 % of the run (where the transients are) and the last one: figures stay small
-/// and look the same.
-fn thin(samples: &[Sample]) -> Vec<Sample> {
+/// 2 % of the run (where the transients are), the snapshots' and the last one:
+/// figures stay small and look the same. Returns the samples and the snapshots'
+/// indices among them.
+fn thin(samples: &[Sample]) -> (Vec<Sample>, Vec<usize>) {
     let n = samples.len();
+    let snapshots: Vec<usize> = (0..SNAPSHOTS).map(|k| n.saturating_sub(1) * k / (SNAPSHOTS - 1)).collect();
+    let mut snapshots_kept = snapshots.clone();
+    snapshots_kept.dedup();
     if n <= MAX_POINTS {
-        return samples.to_vec();
+        return (samples.to_vec(), snapshots_kept);
     }
     let (t0, t1) = (samples[0].t, samples[n - 1].t);
     let early = t0 + 0.02 * (t1 - t0);
     let stride = n.div_ceil(MAX_POINTS);
-    samples
-        .iter()
-        .enumerate()
-        .filter(|(k, s)| s.t <= early || k % stride == 0 || *k == n - 1)
-        .map(|(_, s)| s.clone())
-        .collect()
+    let kept: Vec<usize> = (0..n)
+        .filter(|&k| samples[k].t <= early || k % stride == 0 || k == n - 1 || snapshots.contains(&k))
+        .collect();
+    let instants = snapshots_kept.iter().filter_map(|k| kept.binary_search(k).ok()).collect();
+    (kept.iter().map(|&k| samples[k].clone()).collect(), instants)
 }
 
 /// Samples per series in a figure (before the transient is added back).
@@ -427,8 +752,16 @@ pub fn write_figures(
     formats: &[ImageFormat],
 ) -> Result<Vec<PathBuf>, String> {
     register_font()?;
-    let thinned = thin(run.samples);
-    let run = &Run { formation: run.formation, samples: &thinned, true_theta: run.true_theta.clone() };
+    if run.samples.is_empty() {
+        return Err("the run has no samples to plot".into());
+    }
+    let (thinned, instants) = thin(run.samples);
+    let run = &Run {
+        formation: run.formation,
+        samples: &thinned,
+        true_theta: run.true_theta.clone(),
+        shape: run.shape.clone(),
+    };
     let dynamic = run.samples.first().is_some_and(|s| !s.dynamic.is_empty());
     let mut written = Vec::new();
     for (figure, size) in figures(dynamic) {
@@ -440,16 +773,17 @@ pub fn write_figures(
             let result = match format {
                 ImageFormat::Svg => {
                     let mut svg = String::new();
+                    let marks;
                     {
                         let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-                        draw(&root, figure, run)?;
+                        marks = draw(&root, figure, run, &instants)?;
                         root.present().map_err(err)?;
                     }
-                    std::fs::write(&tmp, svg).map_err(|e| e.to_string())
+                    std::fs::write(&tmp, annotate(svg, &marks)).map_err(|e| e.to_string())
                 }
                 ImageFormat::Png => {
                     let root = BitMapBackend::new(&tmp, size).into_drawing_area();
-                    draw(&root, figure, run)?;
+                    draw(&root, figure, run, &instants)?;
                     root.present().map_err(err)
                 }
             };

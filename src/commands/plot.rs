@@ -11,6 +11,7 @@ use crate::args::PlotFormat;
 use crate::config::{self, SimulationOverrides};
 use crate::diagnostics;
 use crate::exit;
+use crate::output::{Distances, Summary};
 use crate::plot::{write_figures, ImageFormat, Run};
 
 pub fn run(file: &Path, out: &Path, formats: &[PlotFormat], overrides: SimulationOverrides) -> u8 {
@@ -28,13 +29,17 @@ pub fn run(file: &Path, out: &Path, formats: &[PlotFormat], overrides: Simulatio
         return exit::INPUT;
     }
     print_warnings(&compiled);
+    let formation = scenario.formation();
+    let names: Vec<String> = formation.robots.iter().map(|r| r.name.clone()).collect();
+    let mut distances = Distances::new(names.len(), formation.safety_radius);
     let mut samples = Vec::new();
     let result = scenario.simulate_with(&RunOptions::default(), crate::interrupt::control(), |s| {
+        distances.record(s);
         samples.push(s.clone());
         Ok(())
     });
-    match result {
-        Ok(_) => {}
+    let summary = match result {
+        Ok(run) => Summary::new(&names, &run, &distances),
         Err(SimulationError::Core(CoreError::Numerical(e))) => {
             diagnostics::error(format!("numerical failure: {e}"));
             return exit::NUMERICAL;
@@ -46,7 +51,7 @@ pub fn run(file: &Path, out: &Path, formats: &[PlotFormat], overrides: Simulatio
             diagnostics::error(e);
             return exit::INPUT;
         }
-    }
+    };
     let stem = file.file_stem().map_or("formation".into(), |s| s.to_string_lossy().into_owned());
     let formats: Vec<ImageFormat> = formats
         .iter()
@@ -56,11 +61,15 @@ pub fn run(file: &Path, out: &Path, formats: &[PlotFormat], overrides: Simulatio
         })
         .collect();
     let true_theta = scenario.dynamics().map(|d| d.iter().map(|r| r.plant.theta().into()).collect());
-    let run = Run { formation: scenario.formation(), samples: &samples, true_theta };
+    let run = Run { formation, samples: &samples, true_theta, shape: compiled.plot.shape.clone() };
     match write_figures(out, &stem, &run, &formats) {
         Ok(files) => {
-            for f in files.iter().filter(|_| !crate::ui::quiet()) {
-                eprintln!("wrote {}", f.display());
+            if !crate::ui::quiet() {
+                // The same summary as `simulate`: what the figures show, in numbers.
+                eprintln!("{}", summary.render());
+                for f in &files {
+                    eprintln!("wrote {}", f.display());
+                }
             }
             exit::OK
         }

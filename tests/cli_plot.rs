@@ -1,0 +1,167 @@
+//! `formation plot`: the structure of the figures (not their pixels) — the
+//! formation's snapshots in panel (a), tick labels, the clipped torque panel — and
+//! the run summary it prints.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn formation(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_formation"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("run formation")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("formation-plot-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Runs `formation plot FILE --out DIR --format svg EXTRA…` and checks it succeeded.
+fn plot(file: &str, dir: &Path, extra: &[&str]) -> Output {
+    let mut args = vec!["plot", file, "--out", dir.to_str().unwrap(), "--format", "svg"];
+    args.extend(extra);
+    let o = formation(&args);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    o
+}
+
+/// The value of `name="…"` in the tag `tag`.
+fn attribute<'a>(tag: &'a str, name: &str) -> &'a str {
+    let key = format!("{name}=\"");
+    let start = tag.find(&key).unwrap_or_else(|| panic!("no {name} in {tag}")) + key.len();
+    &tag[start..start + tag[start..].find('"').unwrap()]
+}
+
+fn pairs(text: &str) -> Vec<(f64, f64)> {
+    text.split_whitespace()
+        .map(|p| {
+            let (x, y) = p.split_once(',').expect("x,y");
+            (x.parse().unwrap(), y.parse().unwrap())
+        })
+        .collect()
+}
+
+/// The text of every `<text>` element.
+fn texts(svg: &str) -> Vec<String> {
+    svg.split("<text")
+        .skip(1)
+        .map(|t| t[t.find('>').unwrap() + 1..t.find("</text>").unwrap()].trim().to_string())
+        .collect()
+}
+
+/// The trajectory of `file` as CSV rows, with its header.
+fn trajectory(file: &str) -> (Vec<String>, Vec<Vec<f64>>) {
+    let o = formation(&["simulate", file, "--quiet"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let text = String::from_utf8(o.stdout).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').map(str::to_string).collect();
+    (header, lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect())
+}
+
+#[test]
+fn panel_a_draws_the_v_at_the_stated_instants_in_the_order_of_plot_shape() {
+    let dir = temp_dir("v5");
+    let file = "tests/inputs/plot/v5.formation";
+    let o = plot(file, &dir, &[]);
+    // The run summary `simulate` prints comes first.
+    assert!(stderr(&o).contains("final errors at t = 40"), "{}", stderr(&o));
+    let svg = std::fs::read_to_string(dir.join("v5-a-paths.svg")).unwrap();
+    let groups: Vec<&str> = svg.split("<g class=\"snapshot\"").skip(1).collect();
+    assert_eq!(groups.len(), 5, "one snapshot per instant");
+    let (header, rows) = trajectory(file);
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let order = ["l2", "l1", "lead", "r1", "r2"];
+    for (k, g) in groups.iter().enumerate() {
+        let t: f64 = attribute(g, "data-t").parse().unwrap();
+        assert!((t - 10.0 * k as f64).abs() < 1e-9, "instant {k} at t = {t}");
+        assert_eq!(attribute(g, "data-robots"), order.join(" "));
+        assert!(texts(&svg).contains(&format!("t = {t} s")), "the legend states t = {t} s");
+        // The positions are the robots' at that time, in the shape's order.
+        let row = rows.iter().find(|r| (r[0] - t).abs() < 1e-9).expect("a row at t");
+        let positions = pairs(attribute(g, "data-positions"));
+        for (name, p) in order.iter().zip(&positions) {
+            let (x, y) = (row[col(&format!("{name}.x"))], row[col(&format!("{name}.y"))]);
+            assert!((p.0 - x).abs() < 1e-5 && (p.1 - y).abs() < 1e-5, "{name} at t = {t}: {p:?} vs {x}, {y}");
+        }
+        // The polyline inside joins exactly those positions: an affine map with
+        // equal scales (x right, y up) takes them to its pixels.
+        let line = &g[..g.find("</g>").unwrap()];
+        assert!(line.contains("<polyline"), "{line}");
+        let px = pairs(attribute(line, "points"));
+        assert_eq!(px.len(), 5, "open: five vertices");
+        let (a, b) = (0, 4);
+        let dist = |u: (f64, f64), v: (f64, f64)| (u.0 - v.0).hypot(u.1 - v.1);
+        let scale = dist(px[b], px[a]) / dist(positions[b], positions[a]);
+        for (q, p) in px.iter().zip(&positions) {
+            assert!((q.0 - px[a].0 - scale * (p.0 - positions[a].0)).abs() < 3.0, "x of {q:?}");
+            assert!((q.1 - px[a].1 + scale * (p.1 - positions[a].1)).abs() < 3.0, "y of {q:?}");
+        }
+    }
+    // Five robots as triangles at each instant.
+    assert!(svg.matches("<polygon").count() >= 25);
+    std::fs::remove_dir_all(dir).ok();
+}
+
+/// The tick labels of a panel that are numbers.
+fn numbers(svg: &str) -> Vec<(String, f64)> {
+    texts(svg).into_iter().filter_map(|t| t.parse::<f64>().ok().map(|v| (t, v))).collect()
+}
+
+#[test]
+fn no_tick_label_reads_minus_zero() {
+    let dir = temp_dir("zero");
+    for stem in ["etsro-experiment1", "diamond-circle"] {
+        plot(&format!("examples/{stem}.formation"), &dir, &[]);
+        for panel in ["c-ye", "d-thetae", "overview"] {
+            let svg = std::fs::read_to_string(dir.join(format!("{stem}-{panel}.svg"))).unwrap();
+            let labels = numbers(&svg);
+            assert!(labels.iter().any(|(_, v)| *v == 0.0), "{stem} {panel}: a zero tick");
+            for (text, v) in labels {
+                assert!(!(v == 0.0 && text.starts_with('-')), "{stem} {panel}: tick `{text}`");
+            }
+        }
+    }
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn the_torque_panel_spans_the_steady_torques_not_the_spike() {
+    let dir = temp_dir("torques");
+    let file = "examples/etsro-experiment1.formation";
+    plot(file, &dir, &[]);
+    let svg = std::fs::read_to_string(dir.join("etsro-experiment1-g-torques.svg")).unwrap();
+    assert!(svg.contains("initial transient clipped"), "the caption says so");
+    assert!(
+        svg.contains("left wheel τ_L") && svg.contains("right wheel τ_R"),
+        "the legend tells the wheels apart"
+    );
+    let (header, rows) = trajectory(file);
+    let torques: Vec<usize> = (0..header.len())
+        .filter(|&i| header[i].ends_with(".tau_r") || header[i].ends_with(".tau_l"))
+        .collect();
+    let spike = rows.iter().flat_map(|r| torques.iter().map(|&i| r[i].abs())).fold(0.0, f64::max);
+    let steady = rows
+        .iter()
+        .filter(|r| r[0] >= 5.0)
+        .flat_map(|r| torques.iter().map(|&i| r[i].abs()))
+        .fold(0.0, f64::max);
+    assert!(spike > 5.0 * steady, "the example has a spike: {spike} vs {steady}");
+    // The y ticks (those with decimals; the t ticks are 0, 5, …, 40) reach the
+    // steady torques and stop well short of the spike.
+    let top =
+        numbers(&svg).into_iter().filter(|(t, _)| t.contains('.')).map(|(_, v)| v).fold(f64::MIN, f64::max);
+    assert!(top >= 0.8 * steady && top < 0.5 * spike, "top tick {top}: steady {steady}, spike {spike}");
+    std::fs::remove_dir_all(dir).ok();
+}
