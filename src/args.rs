@@ -195,6 +195,17 @@ pub enum Command {
         /// Final time, overriding `simulate { t_end }`.
         #[arg(long, allow_negative_numbers = true)]
         t_end: Option<f64>,
+        /// Also write `DIR/STEM-animation.gif`: the robots moving along their
+        /// trajectories, with trails, desired positions and the formation polygon.
+        #[arg(long)]
+        animate: bool,
+        /// Frames per second of the animation, 1 to 100 (default 20).
+        #[arg(long, allow_negative_numbers = true)]
+        fps: Option<i64>,
+        /// Length of the animation in seconds (default: the run compressed to 10 s);
+        /// at most 600 frames, a longer one is subsampled.
+        #[arg(long, allow_negative_numbers = true)]
+        duration: Option<f64>,
     },
     /// Write a shell completion script on standard output.
     ///

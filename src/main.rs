@@ -2,6 +2,7 @@
 //! and check the theory of Ghommam et al. (2010) on it. A thin program over the
 //! `formation-core`, `formation-dsl` and `formation-verify` crates.
 
+mod animate;
 mod args;
 pub mod commands;
 mod config;

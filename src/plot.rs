@@ -161,6 +161,31 @@ fn triangle(dir: (f64, f64)) -> Vec<(i32, i32)> {
     vec![at(9.0, 0.0), at(-5.0, 5.0), at(-5.0, -5.0)]
 }
 
+/// A plane chart in metres.
+pub(crate) type PlaneChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The robots as oriented triangles in their colours; `scale` is pixels per metre
+/// on each axis, so a heading points along the drawn trajectory even when the
+/// axes are not to scale.
+pub(crate) fn draw_robots<DB: DrawingBackend>(
+    chart: &mut PlaneChart<'_, DB>,
+    robots: &[formation_core::simulate::RobotSample],
+    (kx, ky): (f64, f64),
+) -> PlotResult {
+    for (i, r) in robots.iter().enumerate() {
+        let tri = triangle((kx * r.theta.cos(), -ky * r.theta.sin()));
+        let outline = closed(&tri);
+        chart
+            .draw_series(std::iter::once(
+                EmptyElement::at((r.x, r.y))
+                    + Polygon::new(tri, colour(i).filled())
+                    + PathElement::new(outline, BLACK.stroke_width(1)),
+            ))
+            .map_err(err)?;
+    }
+    Ok(())
+}
+
 /// `points` with the first repeated at the end (a polygon's outline).
 fn closed(points: &[(i32, i32)]) -> Vec<(i32, i32)> {
     points.iter().chain(points.first()).copied().collect()
@@ -310,7 +335,7 @@ fn off_paths(run: &Run<'_>, idx: usize) -> bool {
 }
 
 /// The robot indices in the order the snapshots join them.
-fn shape_order(run: &Run<'_>) -> Vec<usize> {
+pub(crate) fn shape_order(run: &Run<'_>) -> Vec<usize> {
     run.shape.clone().unwrap_or_else(|| (0..run.formation.robots.len()).collect())
 }
 
@@ -398,7 +423,7 @@ fn tick(v: f64, span: f64) -> String {
 
 /// The mesh every panel uses: a light major grid only, and [`tick`] labels.
 fn mesh<DB: DrawingBackend>(
-    chart: &mut ChartContext<'_, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    chart: &mut PlaneChart<'_, DB>,
     x_desc: &str,
     y_desc: &str,
     (x_span, y_span): (f64, f64),
@@ -424,6 +449,57 @@ fn mesh<DB: DrawingBackend>(
 /// by how much. An inset would draw the same data twice at a smaller scale.
 const MIN_FILL: f64 = 0.3;
 
+/// Each robot's desired path over the parameter range it covered.
+pub(crate) fn desired_paths(run: &Run<'_>) -> Vec<Vec<(f64, f64)>> {
+    (0..run.formation.robots.len())
+        .map(|i| {
+            let (s_lo, s_hi) = padded(run.samples.iter().map(|s| s.robots[i].s));
+            (0..=400)
+                .map(|k| {
+                    let s = s_lo + (s_hi - s_lo) * k as f64 / 400.0;
+                    let p = run.formation.robots[i].path.derivatives(s, 0)[0];
+                    (p.x, p.y)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The plane's ranges of a drawing of the paths, and how much the y axis is
+/// stretched against equal scales (1: equal).
+pub(crate) struct View {
+    pub(crate) x: (f64, f64),
+    pub(crate) y: (f64, f64),
+    pub(crate) stretch: f64,
+}
+
+/// The view of the trajectories, the `desired` paths and `extra` points in a
+/// plotting area of `size` pixels: equal scales, widening the shorter range to the
+/// area's aspect, at most until the data fills [`MIN_FILL`] of it.
+pub(crate) fn view(
+    run: &Run<'_>,
+    desired: &[Vec<(f64, f64)>],
+    extra: &[(f64, f64)],
+    size: (f64, f64),
+) -> View {
+    let points = || {
+        run.samples
+            .iter()
+            .flat_map(|s| s.robots.iter().map(|r| (r.x, r.y)))
+            .chain(desired.iter().flatten().copied())
+            .chain(extra.iter().copied())
+    };
+    let ((x0, x1), (y0, y1)) = (padded(points().map(|p| p.0)), padded(points().map(|p| p.1)));
+    let aspect = size.0.max(1.0) / size.1.max(1.0);
+    let (xc, yc, xs, ys) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0, x1 - x0, y1 - y0);
+    let (wx, wy) = if xs / ys > aspect {
+        (xs, (xs / aspect).min(ys / MIN_FILL))
+    } else {
+        ((ys * aspect).min(xs / MIN_FILL), ys)
+    };
+    View { x: (xc - wx / 2.0, xc + wx / 2.0), y: (yc - wy / 2.0, yc + wy / 2.0), stretch: (wx / wy) / aspect }
+}
+
 /// A tie between a snapshot line drawn by plotters and what it shows: its points in
 /// pixels as the SVG writes them, and the attributes of the `<g>` that wraps it.
 pub struct Mark {
@@ -439,41 +515,14 @@ fn paths_panel<DB: DrawingBackend>(
     run: &Run<'_>,
     instants: &[usize],
 ) -> Result<Vec<Mark>, String> {
-    let n = run.formation.robots.len();
-    // Desired paths over the parameter range each robot covered.
-    let desired: Vec<Vec<(f64, f64)>> = (0..n)
-        .map(|i| {
-            let (s_lo, s_hi) = padded(run.samples.iter().map(|s| s.robots[i].s));
-            (0..=400)
-                .map(|k| {
-                    let s = s_lo + (s_hi - s_lo) * k as f64 / 400.0;
-                    let p = run.formation.robots[i].path.derivatives(s, 0)[0];
-                    (p.x, p.y)
-                })
-                .collect()
-        })
-        .collect();
+    let desired = desired_paths(run);
     let formations: Vec<Option<Vec<(f64, f64)>>> =
         instants.iter().map(|&idx| off_paths(run, idx).then(|| desired_formation(run, idx))).collect();
-    let points = || {
-        run.samples
-            .iter()
-            .flat_map(|s| s.robots.iter().map(|r| (r.x, r.y)))
-            .chain(desired.iter().flatten().copied())
-            .chain(formations.iter().flatten().flatten().copied())
-    };
-    let ((x0, x1), (y0, y1)) = (padded(points().map(|p| p.0)), padded(points().map(|p| p.1)));
+    let extra: Vec<(f64, f64)> = formations.iter().flatten().flatten().copied().collect();
     let (w, h) = area.dim_in_pixel();
-    let aspect = (w as f64 - 80.0).max(1.0) / (h as f64 - 80.0).max(1.0);
-    let (xc, yc, xs, ys) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0, x1 - x0, y1 - y0);
-    // Equal scales: widen the shorter range to the panel's aspect, at most until the
-    // data fills MIN_FILL of it (see MIN_FILL).
-    let (wx, wy) = if xs / ys > aspect {
-        (xs, (xs / aspect).min(ys / MIN_FILL))
-    } else {
-        ((ys * aspect).min(xs / MIN_FILL), ys)
-    };
-    let stretch = (wx / wy) / aspect;
+    let View { x: (xa, xb), y: (ya, yb), stretch } =
+        view(run, &desired, &extra, (w as f64 - 80.0, h as f64 - 80.0));
+    let (wx, wy) = (xb - xa, yb - ya);
     let caption = if stretch > 1.01 {
         format!("(a) paths and formation (y stretched ×{stretch:.1}: not to scale)")
     } else if stretch < 0.99 {
@@ -486,7 +535,7 @@ fn paths_panel<DB: DrawingBackend>(
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(50)
-        .build_cartesian_2d(xc - wx / 2.0..xc + wx / 2.0, yc - wy / 2.0..yc + wy / 2.0)
+        .build_cartesian_2d(xa..xb, ya..yb)
         .map_err(err)?;
     mesh(&mut chart, "x (m)", "y (m)", (wx, wy))?;
     for (i, path) in desired.iter().enumerate() {
@@ -534,17 +583,7 @@ fn paths_panel<DB: DrawingBackend>(
                 line.iter().map(|p| format!("{:.6},{:.6}", p.0, p.1)).collect::<Vec<_>>().join(" ")
             ),
         });
-        for (i, r) in robots.iter().enumerate() {
-            let tri = triangle((kx * r.theta.cos(), -ky * r.theta.sin()));
-            let outline = closed(&tri);
-            chart
-                .draw_series(std::iter::once(
-                    EmptyElement::at((r.x, r.y))
-                        + Polygon::new(tri, colour(i).filled())
-                        + PathElement::new(outline, BLACK.stroke_width(1)),
-                ))
-                .map_err(err)?;
-        }
+        draw_robots(&mut chart, robots, (kx, ky))?;
     }
     Ok(marks)
 }

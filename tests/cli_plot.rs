@@ -165,3 +165,65 @@ fn the_torque_panel_spans_the_steady_torques_not_the_spike() {
     assert!(top >= 0.8 * steady && top < 0.5 * spike, "top tick {top}: steady {steady}, spike {spike}");
     std::fs::remove_dir_all(dir).ok();
 }
+
+/// The frames of a GIF: their count, the screen's size and each frame's delay.
+fn gif_frames(path: &Path) -> (usize, (u16, u16), Vec<u16>) {
+    let mut options = gif::DecodeOptions::new();
+    options.set_color_output(gif::ColorOutput::Indexed);
+    let mut decoder = options.read_info(std::fs::File::open(path).unwrap()).unwrap();
+    let size = (decoder.width(), decoder.height());
+    let mut delays = Vec::new();
+    while let Some(frame) = decoder.read_next_frame().unwrap() {
+        assert_eq!((frame.width, frame.height), size, "every frame fills the screen");
+        delays.push(frame.delay);
+    }
+    (delays.len(), size, delays)
+}
+
+#[test]
+fn animate_writes_a_gif_of_the_stated_frames_and_size() {
+    let dir = temp_dir("gif");
+    let file = "tests/inputs/plot/v5.formation";
+    let o = plot(file, &dir, &["--animate", "--fps", "10", "--duration", "4", "--t-end", "8"]);
+    assert!(stderr(&o).contains("v5-animation.gif"), "{}", stderr(&o));
+    let (frames, size, delays) = gif_frames(&dir.join("v5-animation.gif"));
+    assert_eq!((frames, size), (40, (640, 480)));
+    assert!(delays.iter().all(|&d| d == 10), "10 fps: 1/10 s per frame");
+    // Defaults: 20 fps for 10 s.
+    plot(file, &dir, &["--animate", "--t-end", "4"]);
+    assert_eq!(gif_frames(&dir.join("v5-animation.gif")).0, 200);
+    // More than 600 frames: subsampled, and said so.
+    let o = plot(file, &dir, &["--animate", "--fps", "50", "--duration", "20", "--t-end", "4"]);
+    let (frames, _, delays) = gif_frames(&dir.join("v5-animation.gif"));
+    assert_eq!(frames, 600);
+    assert!(delays.iter().all(|&d| d == 3), "{:?}", &delays[..3]);
+    assert!(stderr(&o).contains("1000 frames asked for"), "{}", stderr(&o));
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn bad_animation_options_are_usage_errors_before_any_work() {
+    let out = std::env::temp_dir().join(format!("formation-plot-{}-never", std::process::id()));
+    let out = out.to_str().unwrap();
+    let file = "tests/inputs/plot/v5.formation";
+    for (args, message) in [
+        (vec!["--animate", "--fps", "0"], "--fps must be a whole number from 1 to 100"),
+        (vec!["--animate", "--fps", "-3"], "--fps must be a whole number from 1 to 100"),
+        (vec!["--animate", "--fps", "1000"], "--fps must be a whole number from 1 to 100"),
+        (vec!["--animate", "--duration", "0"], "--duration must be from 0.01 to 3600 seconds"),
+        (vec!["--animate", "--duration", "nan"], "--duration must be from 0.01 to 3600 seconds"),
+        (vec!["--animate", "--duration", "-1"], "--duration must be from 0.01 to 3600 seconds"),
+        (vec!["--fps", "10"], "--fps applies to --animate"),
+        (vec!["--duration", "3"], "--duration applies to --animate"),
+    ] {
+        let mut all = vec!["plot", file, "--out", out];
+        all.extend(&args);
+        let o = formation(&all);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(message), "{args:?}: {}", stderr(&o));
+        assert!(!Path::new(out).exists(), "{args:?}: nothing is written");
+    }
+    // Not a number at all: clap's usage error.
+    let o = formation(&["plot", file, "--out", out, "--animate", "--fps", "fast"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}

@@ -68,9 +68,16 @@ pub fn run(cli: Cli) -> u8 {
             }
             sweep::run(&file, out.as_deref(), format, overrides, &sweep, converged_below)
         }
-        Command::Plot { file, out, format, t_end } => {
+        Command::Plot { file, out, format, t_end, animate, fps, duration } => {
             let overrides = SimulationOverrides { t_end, ..SimulationOverrides::default() };
-            plot::run(&file, &out, &format, overrides)
+            let animation = match animation_timing(animate, fps, duration) {
+                Ok(a) => a,
+                Err(message) => {
+                    diagnostics::error(message);
+                    return exit::INPUT;
+                }
+            };
+            plot::run(&file, &out, &format, overrides, animation)
         }
         Command::Verify { file, json, samples, seed, only, out } => {
             let json = match report_is_json(json, out.as_deref()) {
@@ -85,6 +92,33 @@ pub fn run(cli: Cli) -> u8 {
         Command::Completions { shell } => docs::completions(shell),
         Command::Man => docs::man(),
     }
+}
+
+/// `--animate`'s timing from `--fps` and `--duration`, checked before any work: a
+/// value out of range, or either without `--animate`, is a usage error.
+fn animation_timing(
+    animate: bool,
+    fps: Option<i64>,
+    duration: Option<f64>,
+) -> Result<Option<crate::animate::Timing>, String> {
+    if !animate {
+        return match (fps, duration) {
+            (Some(_), _) => Err("--fps applies to --animate".into()),
+            (_, Some(_)) => Err("--duration applies to --animate".into()),
+            _ => Ok(None),
+        };
+    }
+    let fps = fps.unwrap_or(20);
+    if !(1..=100).contains(&fps) {
+        return Err(format!(
+            "--fps must be a whole number from 1 to 100 (GIF counts time in 1/100 s), not {fps}"
+        ));
+    }
+    let duration = duration.unwrap_or(crate::animate::DEFAULT_DURATION);
+    if !(duration.is_finite() && (0.01..=3600.0).contains(&duration)) {
+        return Err(format!("--duration must be from 0.01 to 3600 seconds, not {duration}"));
+    }
+    Ok(Some(crate::animate::Timing { fps: fps as u32, duration }))
 }
 
 /// The extension of `--out`, if it names a file that is (or will be) a regular one:

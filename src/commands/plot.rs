@@ -1,4 +1,5 @@
-//! `formation plot FILE --out DIR [--format svg,png] [--t-end T]`.
+//! `formation plot FILE --out DIR [--format svg,png] [--t-end T] [--animate [--fps N]
+//! [--duration SECONDS]]`.
 
 use std::path::Path;
 
@@ -7,6 +8,7 @@ use formation_core::simulate::SimulationError;
 use formation_core::CoreError;
 
 use super::{print_warnings, report_config_error};
+use crate::animate::{write_animation, Timing};
 use crate::args::PlotFormat;
 use crate::config::{self, SimulationOverrides};
 use crate::diagnostics;
@@ -14,7 +16,13 @@ use crate::exit;
 use crate::output::{Distances, Summary};
 use crate::plot::{write_figures, ImageFormat, Run};
 
-pub fn run(file: &Path, out: &Path, formats: &[PlotFormat], overrides: SimulationOverrides) -> u8 {
+pub fn run(
+    file: &Path,
+    out: &Path,
+    formats: &[PlotFormat],
+    overrides: SimulationOverrides,
+    animation: Option<Timing>,
+) -> u8 {
     let config::Loaded { compiled, .. } = match config::load(file) {
         Ok(c) => c,
         Err(e) => return report_config_error(&e),
@@ -62,7 +70,24 @@ pub fn run(file: &Path, out: &Path, formats: &[PlotFormat], overrides: Simulatio
         .collect();
     let true_theta = scenario.dynamics().map(|d| d.iter().map(|r| r.plant.theta().into()).collect());
     let run = Run { formation, samples: &samples, true_theta, shape: compiled.plot.shape.clone() };
-    match write_figures(out, &stem, &run, &formats) {
+    let written = write_figures(out, &stem, &run, &formats).and_then(|mut files| {
+        if let Some(timing) = animation {
+            let (gif, plan) = write_animation(out, &stem, &run, timing)?;
+            if let Some(asked) = plan.subsampled_from {
+                // Said even with --quiet: the animation is not what was asked for.
+                diagnostics::warning(format!(
+                    "{asked} frames asked for ({} fps for {} s); the animation has {} frames, one every {} s",
+                    timing.fps,
+                    timing.duration,
+                    plan.frames.len(),
+                    f64::from(plan.delay) / 100.0
+                ));
+            }
+            files.push(gif);
+        }
+        Ok(files)
+    });
+    match written {
         Ok(files) => {
             if !crate::ui::quiet() {
                 // The same summary as `simulate`: what the figures show, in numbers.
