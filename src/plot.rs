@@ -398,9 +398,10 @@ fn time_range(run: &Run<'_>) -> (f64, f64) {
     (run.samples.first().map_or(0.0, |s| s.t), run.samples.last().map_or(1.0, |s| s.t).max(1e-9))
 }
 
-/// A tick label of an axis spanning `span`: the decimals of plotters' tick step (the
-/// smallest 1, 2 or 5 × 10ᵏ giving at most ten ticks), and a value that rounds to
-/// zero reads `0`, `0.0`, … (never `-0.0`).
+/// A tick label of an axis spanning `span`: the decimals of a tick step of about a
+/// tenth of the span (the smallest 1, 2 or 5 × 10ᵏ), more where the value needs
+/// them (plotters may step finer), and a value that rounds to zero reads `0`,
+/// `0.0`, … (never `-0.0`).
 fn tick(v: f64, span: f64) -> String {
     let raw = span / 10.0;
     let decimals = if raw > 0.0 && raw.is_finite() {
@@ -414,7 +415,9 @@ fn tick(v: f64, span: f64) -> String {
     } else {
         2
     };
-    let s = format!("{v:.decimals$}");
+    let exact = |d: usize| format!("{v:.d$}").parse::<f64>().is_ok_and(|r| (r - v).abs() <= 1e-3 * span);
+    let d = (decimals..decimals + 3).find(|&d| exact(d)).unwrap_or(decimals + 3);
+    let s = format!("{v:.d$}");
     match s.strip_prefix('-') {
         Some(zero) if zero.bytes().all(|b| matches!(b, b'0' | b'.')) => zero.to_string(),
         _ => s,
@@ -834,4 +837,26 @@ pub fn write_figures(
         }
     }
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tick_labels_show_the_step_and_never_minus_zero() {
+        assert_eq!(tick(-0.00001, 0.1), "0.00");
+        assert_eq!(tick(-1e-17, 8.0), "0");
+        assert_eq!(tick(0.5, 5.2), "0.5", "plotters may step by 0.5 over 5.2");
+        assert_eq!(tick(2.0, 5.2), "2");
+        assert_eq!(tick(0.0015, 0.004), "0.0015");
+        assert_eq!(tick(-3.0, 8.0), "-3");
+    }
+
+    #[test]
+    fn seconds_drop_trailing_zeros() {
+        assert_eq!(seconds(7.5), "7.5");
+        assert_eq!(seconds(30.0), "30");
+        assert_eq!(seconds(-0.0), "0");
+    }
 }
