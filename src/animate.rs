@@ -1,7 +1,8 @@
 //! `formation plot --animate`: the run as a GIF — the robots as oriented triangles
 //! moving along their trajectories with trails, their desired positions, the
-//! formation polygon and a time stamp. Frames are drawn by plotters into a pixel
-//! buffer and encoded by the pure-Rust `gif` crate with a fixed palette.
+//! formation polygon and a time stamp. Each frame is drawn by plotters as SVG,
+//! rasterised like the PNG figures, and encoded by the pure-Rust `gif` crate with a
+//! fixed palette.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -120,12 +121,15 @@ fn encode(path: &Path, run: &Run<'_>, plan: &Plan) -> Result<(), String> {
         .map_err(|e| e.to_string())?;
     encoder.set_repeat(gif::Repeat::Infinite).map_err(|e| e.to_string())?;
     let scene = Scene::new(run);
-    let mut rgb = vec![0u8; (w * h * 3) as usize];
     let mut lookup: HashMap<[u8; 3], u8> = HashMap::new();
     for &idx in &plan.frames {
-        scene.draw(&mut rgb, idx)?;
-        let indices: Vec<u8> = rgb
-            .chunks_exact(3)
+        let mut svg = String::new();
+        scene.draw(&mut svg, idx)?;
+        let pixmap = crate::raster::rasterise(&svg, 1.0)?;
+        // Opaque pixels: premultiplied RGBA is plain RGBA.
+        let indices: Vec<u8> = pixmap
+            .data()
+            .chunks_exact(4)
             .map(|c| {
                 let c = [c[0], c[1], c[2]];
                 *lookup.entry(c).or_insert_with(|| nearest(&palette, c))
@@ -159,9 +163,9 @@ impl<'r, 'a> Scene<'r, 'a> {
         Scene { run, view, desired, order: shape_order(run), trail }
     }
 
-    fn draw(&self, buffer: &mut [u8], idx: usize) -> Result<(), String> {
+    fn draw(&self, svg: &mut String, idx: usize) -> Result<(), String> {
         let err = |e: DrawingAreaErrorKind<_>| format!("{e:?}");
-        let root = BitMapBackend::with_buffer(buffer, FRAME_SIZE).into_drawing_area();
+        let root = SVGBackend::with_string(svg, FRAME_SIZE).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         let run = self.run;
         let sample = &run.samples[idx];

@@ -206,6 +206,17 @@ pub enum Command {
         /// at most 600 frames, a longer one is subsampled.
         #[arg(long, allow_negative_numbers = true)]
         duration: Option<f64>,
+        /// Size of each single panel in pixels at 96 dpi, `WxH` (default 900x450);
+        /// the overview is twice as wide and high.
+        #[arg(long, value_name = "WxH")]
+        size: Option<String>,
+        /// Pixels per inch of the PNG files (default 96; the SVG is unchanged).
+        #[arg(long, allow_negative_numbers = true)]
+        dpi: Option<f64>,
+        /// Size of legend text in pixels at 96 dpi (default 14; ticks, captions and
+        /// titles follow it).
+        #[arg(long, allow_negative_numbers = true)]
+        font_size: Option<f64>,
     },
     /// Write a shell completion script on standard output.
     ///

@@ -14,6 +14,7 @@ mod meta;
 mod output;
 mod plot;
 mod progress;
+mod raster;
 mod replay;
 mod sha256;
 mod terminal;

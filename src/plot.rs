@@ -1,4 +1,5 @@
-//! Figures like the paper's Fig. 4 (plotters; SVG and PNG, no system libraries):
+//! Figures like the paper's Fig. 4 (plotters draws SVG; the PNG is that SVG
+//! rasterised by resvg; no system libraries):
 //! (a) desired paths and actual trajectories, with the formation drawn at five
 //! instants (robots as oriented triangles joined in the order of `plot { shape }`),
 //! (b)–(d) x_e, y_e, θ_e per robot against time, (e) the path-parameter error
@@ -15,7 +16,7 @@ use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
 /// The font every figure uses, committed so that PNG text needs no system fonts.
-const FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
+pub(crate) const FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
 
 /// One colour per robot (cycled past ten robots).
 const COLOURS: [RGBColor; 10] = [
@@ -75,6 +76,37 @@ pub struct Run<'a> {
     /// `plot { shape }`: the order in which the snapshots join the robots
     /// (`None`: file order, open).
     pub shape: Option<Vec<usize>>,
+    /// Sizes of the figures and their text.
+    pub style: Style,
+}
+
+/// Sizes of the figures and their text, in pixels at 96 dpi.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Style {
+    /// The size of each single panel; the overview is twice as wide and high.
+    pub size: (u32, u32),
+    /// Text of legends (ticks are 2 px smaller, captions 4 px larger, titles 10 px).
+    pub font_size: f64,
+    /// PNG pixels per inch (the SVG is at 96; the PNG is scaled by dpi / 96).
+    pub dpi: f64,
+}
+
+impl Default for Style {
+    fn default() -> Self {
+        Style { size: (900, 450), font_size: 14.0, dpi: 96.0 }
+    }
+}
+
+impl Style {
+    /// `px` at the default font size, scaled to this one (room for text).
+    fn scaled(&self, px: u32) -> u32 {
+        (px as f64 * self.font_size / 14.0).round() as u32
+    }
+
+    /// The font of text `extra` px larger than the base size.
+    fn font(&self, extra: f64) -> FontDesc<'static> {
+        ("sans-serif", self.font_size + extra).into_font()
+    }
 }
 
 type PlotResult = Result<(), String>;
@@ -83,20 +115,21 @@ fn err<E: std::fmt::Debug>(e: E) -> String {
     format!("{e:?}")
 }
 
-/// The figures written by `formation plot`: file stem, size, and how to draw it.
-fn figures(dynamic: bool) -> Vec<(&'static str, (u32, u32))> {
+/// The figures written by `formation plot`: file stem and size, from the size of a
+/// single panel.
+fn figures(dynamic: bool, (w, h): (u32, u32)) -> Vec<(&'static str, (u32, u32))> {
     let mut f = vec![
-        ("overview", (1700, 900)),
-        ("a-paths", (1000, 600)),
-        ("b-xe", (900, 450)),
-        ("c-ye", (900, 450)),
-        ("d-thetae", (900, 450)),
-        ("e-path-parameter-error", (900, 450)),
-        ("f-velocity", (900, 450)),
+        ("overview", (2 * w, 2 * h)),
+        ("a-paths", (w, (4 * h / 3).min(w))),
+        ("b-xe", (w, h)),
+        ("c-ye", (w, h)),
+        ("d-thetae", (w, h)),
+        ("e-path-parameter-error", (w, h)),
+        ("f-velocity", (w, h)),
     ];
     if dynamic {
-        f.push(("g-torques", (900, 450)));
-        f.push(("h-estimates", (1400, 700)));
+        f.push(("g-torques", (w, h)));
+        f.push(("h-estimates", (3 * w / 2, 3 * h / 2)));
     }
     f
 }
@@ -117,11 +150,16 @@ enum Key {
 }
 
 /// Draws `entries` top to bottom in `area` (the figure's legend column).
-fn legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, entries: &[(Key, String)]) -> PlotResult {
-    let font = ("sans-serif", 14).into_font();
+fn legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    style: &Style,
+    entries: &[(Key, String)],
+) -> PlotResult {
+    let font = style.font(0.0);
+    let row = (1.6 * style.font_size).round() as i32;
     let mut y = 40;
     for (key, label) in entries {
-        let mid = y + 8;
+        let mid = y + row / 2 - 3;
         match key {
             Key::Line(c, w) => area.draw(&PathElement::new(vec![(8, mid), (36, mid)], c.stroke_width(*w))),
             Key::Dashed(c) => {
@@ -139,7 +177,7 @@ fn legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, entries: &[(Key, St
         .map_err(err)?;
         let x = if matches!(key, Key::Heading) { 8 } else { 44 };
         area.draw(&Text::new(label.clone(), (x, y), font.clone())).map_err(err)?;
-        y += 22;
+        y += row;
     }
     Ok(())
 }
@@ -194,9 +232,10 @@ fn closed(points: &[(i32, i32)]) -> Vec<(i32, i32)> {
 /// Splits a figure into the drawing and the legend column at its right.
 fn with_legend<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
+    style: &Style,
 ) -> (DrawingArea<DB, Shift>, DrawingArea<DB, Shift>) {
     let w = area.dim_in_pixel().0;
-    area.split_horizontally(w.saturating_sub(LEGEND_WIDTH))
+    area.split_horizontally(w.saturating_sub(style.scaled(LEGEND_WIDTH)))
 }
 
 /// Draws figure `stem` onto `root`; returns the marks that tie its snapshot lines
@@ -209,10 +248,10 @@ fn draw<DB: DrawingBackend>(
 ) -> Result<Vec<Mark>, String> {
     root.fill(&WHITE).map_err(err)?;
     let single = |keys: Vec<(Key, String)>| -> Result<DrawingArea<DB, Shift>, String> {
-        let (plot, side) = with_legend(root);
+        let (plot, side) = with_legend(root, &run.style);
         let mut all = robot_keys(run);
         all.extend(keys);
-        legend(&side, &all)?;
+        legend(&side, &run.style, &all)?;
         Ok(plot)
     };
     let v_limit = limit(run, |l| l.v_max);
@@ -223,7 +262,7 @@ fn draw<DB: DrawingBackend>(
             let title = format!("formation \"{}\"", run.formation.name);
             let mut keys = paths_keys(run, instants);
             keys.extend(limit_key(v_limit.is_some()));
-            let root = single(keys)?.titled(&title, ("sans-serif", 24)).map_err(err)?;
+            let root = single(keys)?.titled(&title, run.style.font(10.0)).map_err(err)?;
             let areas = root.split_evenly((2, 3));
             marks = paths_panel(&areas[0], run, instants)?;
             error_panel(&areas[1], run, "(b) x_e", "x_e (m)", None, |s, i| s.robots[i].xe)?;
@@ -427,6 +466,7 @@ fn tick(v: f64, span: f64) -> String {
 /// The mesh every panel uses: a light major grid only, and [`tick`] labels.
 fn mesh<DB: DrawingBackend>(
     chart: &mut PlaneChart<'_, DB>,
+    style: &Style,
     x_desc: &str,
     y_desc: &str,
     (x_span, y_span): (f64, f64),
@@ -435,6 +475,8 @@ fn mesh<DB: DrawingBackend>(
     let fy = move |v: &f64| tick(*v, y_span);
     let mut mesh = chart.configure_mesh();
     mesh.light_line_style(TRANSPARENT)
+        .label_style(style.font(-2.0))
+        .axis_desc_style(style.font(-1.0))
         .bold_line_style(BLACK.mix(0.12))
         .x_label_formatter(&fx)
         .y_label_formatter(&fy)
@@ -534,13 +576,13 @@ fn paths_panel<DB: DrawingBackend>(
         "(a) desired paths, trajectories and formation".to_string()
     };
     let mut chart = ChartBuilder::on(area)
-        .caption(caption, ("sans-serif", 18))
+        .caption(caption, run.style.font(4.0))
         .margin(10)
-        .x_label_area_size(35)
-        .y_label_area_size(50)
+        .x_label_area_size(run.style.scaled(35))
+        .y_label_area_size(run.style.scaled(50))
         .build_cartesian_2d(xa..xb, ya..yb)
         .map_err(err)?;
-    mesh(&mut chart, "x (m)", "y (m)", (wx, wy))?;
+    mesh(&mut chart, &run.style, "x (m)", "y (m)", (wx, wy))?;
     for (i, path) in desired.iter().enumerate() {
         let c = colour(i);
         chart.draw_series(LineSeries::new(path.iter().copied(), c.mix(0.45).stroke_width(1))).map_err(err)?;
@@ -650,13 +692,13 @@ fn series_panel<DB: DrawingBackend>(
     let caption = if clipped { format!("{title} (initial transient clipped)") } else { title.to_string() };
     let (t0, t1) = time_range(run);
     let mut chart = ChartBuilder::on(area)
-        .caption(caption, ("sans-serif", 18))
+        .caption(caption, run.style.font(4.0))
         .margin(10)
-        .x_label_area_size(35)
-        .y_label_area_size(60)
+        .x_label_area_size(run.style.scaled(35))
+        .y_label_area_size(run.style.scaled(60))
         .build_cartesian_2d(t0..t1, y0..y1)
         .map_err(err)?;
-    mesh(&mut chart, "t (s)", y_desc, (t1 - t0, y1 - y0))?;
+    mesh(&mut chart, &run.style, "t (s)", y_desc, (t1 - t0, y1 - y0))?;
     for l in series {
         let c = colour(l.robot);
         // Clamp to the drawn range so a clipped transient shows as a line at the edge.
@@ -682,13 +724,13 @@ fn sync_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, run: &Run<'_>) 
     let (y0, y1) = padded(values.iter().map(|v| v.1));
     let y0 = y0.min(0.0);
     let mut chart = ChartBuilder::on(area)
-        .caption("(e) path-parameter error: 0 when the robots are in step", ("sans-serif", 18))
+        .caption("(e) path-parameter error: 0 when the robots are in step", run.style.font(4.0))
         .margin(10)
-        .x_label_area_size(35)
-        .y_label_area_size(60)
+        .x_label_area_size(run.style.scaled(35))
+        .y_label_area_size(run.style.scaled(60))
         .build_cartesian_2d(t0..t1, y0..y1)
         .map_err(err)?;
-    mesh(&mut chart, "t (s)", "√Σ(sᵢ − s₀)²  (unit of s)", (t1 - t0, y1 - y0))?;
+    mesh(&mut chart, &run.style, "t (s)", "√Σ(sᵢ − s₀)²  (unit of s)", (t1 - t0, y1 - y0))?;
     chart.draw_series(LineSeries::new(values, BLACK.stroke_width(2))).map_err(err)?;
     Ok(())
 }
@@ -724,7 +766,7 @@ fn estimates_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, run: &Run<
         "damping D22 (N m s)",
     ];
     let area =
-        area.titled("(h) parameter estimates (true values in black)", ("sans-serif", 20)).map_err(err)?;
+        area.titled("(h) parameter estimates (true values in black)", run.style.font(6.0)).map_err(err)?;
     let (t0, t1) = time_range(run);
     for (j, sub) in area.split_evenly((2, 3)).iter().enumerate() {
         let truth: Vec<f64> = run.true_theta.iter().flatten().map(|th| th[j]).collect();
@@ -735,13 +777,13 @@ fn estimates_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, run: &Run<
                 .chain(truth.iter().copied()),
         );
         let mut chart = ChartBuilder::on(sub)
-            .caption(NAMES[j], ("sans-serif", 16))
+            .caption(NAMES[j], run.style.font(2.0))
             .margin(8)
-            .x_label_area_size(30)
-            .y_label_area_size(55)
+            .x_label_area_size(run.style.scaled(30))
+            .y_label_area_size(run.style.scaled(55))
             .build_cartesian_2d(t0..t1, y0..y1)
             .map_err(err)?;
-        mesh(&mut chart, "t (s)", "", (t1 - t0, y1 - y0))?;
+        mesh(&mut chart, &run.style, "t (s)", "", (t1 - t0, y1 - y0))?;
         for i in 0..run.formation.robots.len() {
             chart
                 .draw_series(LineSeries::new(
@@ -803,32 +845,28 @@ pub fn write_figures(
         samples: &thinned,
         true_theta: run.true_theta.clone(),
         shape: run.shape.clone(),
+        style: run.style,
     };
     let dynamic = run.samples.first().is_some_and(|s| !s.dynamic.is_empty());
     let mut written = Vec::new();
-    for (figure, size) in figures(dynamic) {
+    for (figure, size) in figures(dynamic, run.style.size) {
+        // One SVG document per figure; the PNG is that document rasterised.
+        let mut svg = String::new();
+        let marks;
+        {
+            let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+            marks = draw(&root, figure, run, &instants)?;
+            root.present().map_err(err)?;
+        }
+        let svg = annotate(svg, &marks);
         for &format in formats {
-            let name = format!("{stem}-{figure}.{}", format.extension());
-            let target = dir.join(&name);
-            // The temporary keeps the extension: the PNG encoder picks the format from it.
+            let target = dir.join(format!("{stem}-{figure}.{}", format.extension()));
             let tmp = dir.join(format!(".{stem}-{figure}.tmp-{}.{}", std::process::id(), format.extension()));
-            let result = match format {
-                ImageFormat::Svg => {
-                    let mut svg = String::new();
-                    let marks;
-                    {
-                        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-                        marks = draw(&root, figure, run, &instants)?;
-                        root.present().map_err(err)?;
-                    }
-                    std::fs::write(&tmp, annotate(svg, &marks)).map_err(|e| e.to_string())
-                }
-                ImageFormat::Png => {
-                    let root = BitMapBackend::new(&tmp, size).into_drawing_area();
-                    draw(&root, figure, run, &instants)?;
-                    root.present().map_err(err)
-                }
+            let bytes = match format {
+                ImageFormat::Svg => Ok(svg.clone().into_bytes()),
+                ImageFormat::Png => crate::raster::png(&svg, (run.style.dpi / 96.0) as f32),
             };
+            let result = bytes.and_then(|b| std::fs::write(&tmp, b).map_err(|e| e.to_string()));
             if let Err(e) = result.and_then(|()| std::fs::rename(&tmp, &target).map_err(|e| e.to_string())) {
                 let _ = std::fs::remove_file(&tmp);
                 return Err(format!("cannot write `{}`: {e}", target.display()));

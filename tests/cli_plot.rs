@@ -227,3 +227,63 @@ fn bad_animation_options_are_usage_errors_before_any_work() {
     let o = formation(&["plot", file, "--out", out, "--animate", "--fps", "fast"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
+
+/// The `width` and `height` attributes of an SVG's root.
+fn svg_size(svg: &str) -> (u32, u32) {
+    let root = &svg[..svg.find('>').unwrap()];
+    (attribute(root, "width").parse().unwrap(), attribute(root, "height").parse().unwrap())
+}
+
+#[test]
+fn png_is_the_svg_rasterised_antialiased_at_the_chosen_size_and_dpi() {
+    let dir = temp_dir("png");
+    let file = "tests/inputs/plot/v5.formation";
+    let mut args = vec!["plot", file, "--out", dir.to_str().unwrap(), "--t-end", "10"];
+    args.extend(["--size", "600x300", "--dpi", "192", "--font-size", "12"]);
+    let o = formation(&args);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    for (panel, expected) in [("b-xe", (600, 300)), ("overview", (1200, 600))] {
+        let svg = std::fs::read_to_string(dir.join(format!("v5-{panel}.svg"))).unwrap();
+        assert_eq!(svg_size(&svg), expected, "{panel}: --size is a single panel's");
+    }
+    for panel in ["a-paths", "overview"] {
+        let svg = std::fs::read_to_string(dir.join(format!("v5-{panel}.svg"))).unwrap();
+        let (w, h) = svg_size(&svg);
+        let decoder = png::Decoder::new(std::io::BufReader::new(
+            std::fs::File::open(dir.join(format!("v5-{panel}.png"))).unwrap(),
+        ));
+        let mut reader = decoder.read_info().unwrap();
+        let mut pixels = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut pixels).unwrap();
+        assert_eq!((info.width, info.height), (2 * w, 2 * h), "{panel}: 192 dpi is twice the SVG");
+        // Antialiasing: the edges of the robots' lines mix their colours with the
+        // white ground in many steps (a colour's own channels near 255 say nothing).
+        let channels = info.color_type.samples();
+        let robots = [[31.0, 119.0, 180.0], [214.0, 39.0, 40.0], [44.0, 160.0, 44.0], [255.0, 127.0, 14.0]];
+        let mut mixes = std::collections::BTreeSet::new();
+        for p in pixels.chunks_exact(channels) {
+            for c in &robots {
+                let a: Vec<f64> = (0..3)
+                    .filter(|&k| 255.0 - c[k] > 50.0)
+                    .map(|k| (255.0 - p[k] as f64) / (255.0 - c[k]))
+                    .collect();
+                if a.iter().all(|x| (x - a[0]).abs() < 0.05) && a[0] > 0.1 && a[0] < 0.9 {
+                    mixes.insert([p[0], p[1], p[2]]);
+                }
+            }
+        }
+        assert!(mixes.len() >= 20, "{panel}: {} intermediate colours", mixes.len());
+    }
+    // Bad values are usage errors before any work.
+    for (flag, value, message) in [
+        ("--size", "600", "--size must be WxH"),
+        ("--size", "10x10", "--size must be WxH"),
+        ("--dpi", "0", "--dpi must be from 24 to 600"),
+        ("--font-size", "nan", "--font-size must be from 6 to 48"),
+    ] {
+        let o = formation(&["plot", file, "--out", "/nonexistent/never", flag, value]);
+        assert_eq!(o.status.code(), Some(2), "{flag} {value}");
+        assert!(stderr(&o).contains(message), "{flag} {value}: {}", stderr(&o));
+    }
+    std::fs::remove_dir_all(dir).ok();
+}

@@ -68,16 +68,17 @@ pub fn run(cli: Cli) -> u8 {
             }
             sweep::run(&file, out.as_deref(), format, overrides, &sweep, converged_below)
         }
-        Command::Plot { file, out, format, t_end, animate, fps, duration } => {
+        Command::Plot { file, out, format, t_end, animate, fps, duration, size, dpi, font_size } => {
             let overrides = SimulationOverrides { t_end, ..SimulationOverrides::default() };
-            let animation = match animation_timing(animate, fps, duration) {
-                Ok(a) => a,
+            let options = animation_timing(animate, fps, duration)
+                .and_then(|a| Ok((a, plot_style(size.as_deref(), dpi, font_size)?)));
+            match options {
+                Ok((animation, style)) => plot::run(&file, &out, &format, overrides, animation, style),
                 Err(message) => {
                     diagnostics::error(message);
-                    return exit::INPUT;
+                    exit::INPUT
                 }
-            };
-            plot::run(&file, &out, &format, overrides, animation)
+            }
         }
         Command::Verify { file, json, samples, seed, only, out } => {
             let json = match report_is_json(json, out.as_deref()) {
@@ -119,6 +120,53 @@ fn animation_timing(
         return Err(format!("--duration must be from 0.01 to 3600 seconds, not {duration}"));
     }
     Ok(Some(crate::animate::Timing { fps: fps as u32, duration }))
+}
+
+/// `--size WxH`, `--dpi` and `--font-size`, checked before any work.
+fn plot_style(
+    size: Option<&str>,
+    dpi: Option<f64>,
+    font_size: Option<f64>,
+) -> Result<crate::plot::Style, String> {
+    let mut style = crate::plot::Style::default();
+    if let Some(text) = size {
+        let parsed = text
+            .split_once(['x', 'X'])
+            .and_then(|(w, h)| Some((w.parse::<u32>().ok()?, h.parse::<u32>().ok()?)));
+        match parsed {
+            Some((w, h)) if (200..=8000).contains(&w) && (150..=8000).contains(&h) => style.size = (w, h),
+            _ => {
+                return Err(format!(
+                    "--size must be WxH with W from 200 to 8000 and H from 150 to 8000 pixels, not `{text}`"
+                ))
+            }
+        }
+    }
+    if let Some(d) = dpi {
+        if !(d.is_finite() && (24.0..=600.0).contains(&d)) {
+            return Err(format!("--dpi must be from 24 to 600, not {d}"));
+        }
+        style.dpi = d;
+    }
+    if let Some(f) = font_size {
+        if !(f.is_finite() && (6.0..=48.0).contains(&f)) {
+            return Err(format!("--font-size must be from 6 to 48 pixels, not {f}"));
+        }
+        style.font_size = f;
+    }
+    // The largest PNG, the overview at this size and dpi, within 200 megapixels.
+    let scale = style.dpi / 96.0;
+    let pixels = (2.0 * style.size.0 as f64 * scale) * (2.0 * style.size.1 as f64 * scale);
+    if pixels > 2e8 {
+        return Err(format!(
+            "--size {}x{} at --dpi {} makes an overview of {:.0} megapixels; at most 200",
+            style.size.0,
+            style.size.1,
+            style.dpi,
+            pixels / 1e6
+        ));
+    }
+    Ok(style)
 }
 
 /// The extension of `--out`, if it names a file that is (or will be) a regular one:

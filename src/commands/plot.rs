@@ -1,5 +1,5 @@
-//! `formation plot FILE --out DIR [--format svg,png] [--t-end T] [--animate [--fps N]
-//! [--duration SECONDS]]`.
+//! `formation plot FILE --out DIR [--format svg,png] [--t-end T] [--size WxH] [--dpi D]
+//! [--font-size PX] [--animate [--fps N] [--duration SECONDS]]`.
 
 use std::path::Path;
 
@@ -14,7 +14,7 @@ use crate::config::{self, SimulationOverrides};
 use crate::diagnostics;
 use crate::exit;
 use crate::output::{Distances, Summary};
-use crate::plot::{write_figures, ImageFormat, Run};
+use crate::plot::{write_figures, ImageFormat, Run, Style};
 
 pub fn run(
     file: &Path,
@@ -22,6 +22,7 @@ pub fn run(
     formats: &[PlotFormat],
     overrides: SimulationOverrides,
     animation: Option<Timing>,
+    style: Style,
 ) -> u8 {
     let config::Loaded { compiled, .. } = match config::load(file) {
         Ok(c) => c,
@@ -69,7 +70,7 @@ pub fn run(
         })
         .collect();
     let true_theta = scenario.dynamics().map(|d| d.iter().map(|r| r.plant.theta().into()).collect());
-    let run = Run { formation, samples: &samples, true_theta, shape: compiled.plot.shape.clone() };
+    let run = Run { formation, samples: &samples, true_theta, shape: compiled.plot.shape.clone(), style };
     let written = write_figures(out, &stem, &run, &formats).and_then(|mut files| {
         if let Some(timing) = animation {
             let (gif, plan) = write_animation(out, &stem, &run, timing)?;
