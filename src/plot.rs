@@ -255,13 +255,14 @@ fn draw<DB: DrawingBackend>(
         Ok(plot)
     };
     let v_limit = limit(run, |l| l.v_max);
-    let limit_key = |on: bool| on.then(|| (Key::Dashed(BLACK), "actuator limit".to_string()));
+    let limit_key =
+        |limit: Option<f64>, unit: &str| limit.map(|l| (Key::Line(BLACK, 1), format!("limit ±{l} {unit}")));
     let mut marks = Vec::new();
     match stem {
         "overview" => {
             let title = format!("formation \"{}\"", run.formation.name);
             let mut keys = paths_keys(run, instants);
-            keys.extend(limit_key(v_limit.is_some()));
+            keys.extend(limit_key(v_limit, "m/s"));
             let root = single(keys)?.titled(&title, run.style.font(10.0)).map_err(err)?;
             let areas = root.split_evenly((2, 3));
             marks = paths_panel(&areas[0], run, instants)?;
@@ -287,7 +288,7 @@ fn draw<DB: DrawingBackend>(
         }
         "e-path-parameter-error" => sync_panel(&single(vec![])?, run)?,
         "f-velocity" => {
-            let area = single(limit_key(v_limit.is_some()).into_iter().collect())?;
+            let area = single(limit_key(v_limit, "m/s").into_iter().collect())?;
             error_panel(&area, run, "(f) forward velocity v", "v (m/s)", v_limit, |s, i| s.robots[i].v)?
         }
         "g-torques" => {
@@ -296,9 +297,7 @@ fn draw<DB: DrawingBackend>(
                 (Key::Dashed(BLACK), "left wheel τ_L".to_string()),
             ];
             let tau_limit = limit(run, |l| l.tau_max);
-            if tau_limit.is_some() {
-                keys.push((Key::Line(BLACK, 1), "torque limit".to_string()));
-            }
+            keys.extend(limit_key(tau_limit, "N m"));
             torque_panel(&single(keys)?, run, tau_limit)?
         }
         "h-estimates" => {
@@ -654,7 +653,8 @@ fn annotate(svg: String, marks: &[Mark]) -> String {
 }
 
 /// A time series per robot, clamped to a range that clips an initial transient;
-/// dashed lines at ±`limit` when given.
+/// thin black lines at ±`limit` when given and near the data (else the caption
+/// says the limit is off the scale).
 fn error_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     run: &Run<'_>,
@@ -689,7 +689,13 @@ fn series_panel<DB: DrawingBackend>(
     let values: Vec<f64> = series.iter().flat_map(|l| run.samples.iter().map(|s| (l.value)(s))).collect();
     let (range, clipped) = robust_range(&values);
     let ((y0, y1), lines) = with_limit(range, limit);
-    let caption = if clipped { format!("{title} (initial transient clipped)") } else { title.to_string() };
+    let mut caption = title.to_string();
+    if clipped {
+        caption.push_str(" (initial transient clipped)");
+    }
+    if let (Some(l), true) = (limit, lines.is_empty()) {
+        caption.push_str(&format!(" (limit ±{l} off the scale)"));
+    }
     let (t0, t1) = time_range(run);
     let mut chart = ChartBuilder::on(area)
         .caption(caption, run.style.font(4.0))
@@ -736,7 +742,7 @@ fn sync_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, run: &Run<'_>) 
 }
 
 /// (g): wheel torques per robot, right solid and left dashed (readable in grey),
-/// clipped like the velocity panel; dashed lines at ±`limit`.
+/// clipped like the velocity panel; lines at ±`limit`.
 fn torque_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     run: &Run<'_>,

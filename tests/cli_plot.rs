@@ -287,3 +287,21 @@ fn png_is_the_svg_rasterised_antialiased_at_the_chosen_size_and_dpi() {
     }
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+fn limits_are_drawn_when_the_file_has_them_and_quiet_drops_the_summary() {
+    let dir = temp_dir("limits");
+    let o = plot("examples/etsro-limits.formation", &dir, &["--t-end", "3", "--quiet"]);
+    assert!(!stderr(&o).contains("final errors"), "{}", stderr(&o));
+    let f = std::fs::read_to_string(dir.join("etsro-limits-f-velocity.svg")).unwrap();
+    assert!(texts(&f).iter().any(|t| t == "limit ±1 m/s"), "(f) shows v_max");
+    let g = std::fs::read_to_string(dir.join("etsro-limits-g-torques.svg")).unwrap();
+    assert!(texts(&g).iter().any(|t| t == "limit ±1.5 N m"), "(g) shows tau_max");
+    // τ_max = 1.5 N m is far above torques of about 0.2 N m: said, not drawn.
+    assert!(texts(&g).iter().any(|t| t.contains("(limit ±1.5 off the scale)")), "{:?}", texts(&g));
+    // A file without limits has no limit lines.
+    plot("tests/inputs/plot/v5.formation", &dir, &["--t-end", "3"]);
+    let f = std::fs::read_to_string(dir.join("v5-f-velocity.svg")).unwrap();
+    assert!(!texts(&f).iter().any(|t| t.contains("limit")));
+    std::fs::remove_dir_all(dir).ok();
+}
