@@ -2,6 +2,7 @@
 //! and check the theory of Ghommam et al. (2010) on it. A thin program over the
 //! `formation-core`, `formation-dsl` and `formation-verify` crates.
 
+mod animate;
 mod args;
 pub mod commands;
 mod config;
@@ -13,6 +14,7 @@ mod meta;
 mod output;
 mod plot;
 mod progress;
+mod raster;
 mod replay;
 mod sha256;
 mod terminal;

@@ -1,4 +1,5 @@
-//! `formation plot FILE --out DIR [--format svg,png] [--t-end T]`.
+//! `formation plot FILE --out DIR [--format svg,png] [--t-end T] [--size WxH] [--dpi D]
+//! [--font-size PX] [--animate [--fps N] [--duration SECONDS]]`.
 
 use std::path::Path;
 
@@ -7,13 +8,22 @@ use formation_core::simulate::SimulationError;
 use formation_core::CoreError;
 
 use super::{print_warnings, report_config_error};
+use crate::animate::{write_animation, Timing};
 use crate::args::PlotFormat;
 use crate::config::{self, SimulationOverrides};
 use crate::diagnostics;
 use crate::exit;
-use crate::plot::{write_figures, ImageFormat, Run};
+use crate::output::{Distances, Summary};
+use crate::plot::{write_figures, ImageFormat, Run, Style};
 
-pub fn run(file: &Path, out: &Path, formats: &[PlotFormat], overrides: SimulationOverrides) -> u8 {
+pub fn run(
+    file: &Path,
+    out: &Path,
+    formats: &[PlotFormat],
+    overrides: SimulationOverrides,
+    animation: Option<Timing>,
+    style: Style,
+) -> u8 {
     let config::Loaded { compiled, .. } = match config::load(file) {
         Ok(c) => c,
         Err(e) => return report_config_error(&e),
@@ -28,13 +38,17 @@ pub fn run(file: &Path, out: &Path, formats: &[PlotFormat], overrides: Simulatio
         return exit::INPUT;
     }
     print_warnings(&compiled);
+    let formation = scenario.formation();
+    let names: Vec<String> = formation.robots.iter().map(|r| r.name.clone()).collect();
+    let mut distances = Distances::new(names.len(), formation.safety_radius);
     let mut samples = Vec::new();
     let result = scenario.simulate_with(&RunOptions::default(), crate::interrupt::control(), |s| {
+        distances.record(s);
         samples.push(s.clone());
         Ok(())
     });
-    match result {
-        Ok(_) => {}
+    let summary = match result {
+        Ok(run) => Summary::new(&names, &run, &distances),
         Err(SimulationError::Core(CoreError::Numerical(e))) => {
             diagnostics::error(format!("numerical failure: {e}"));
             return exit::NUMERICAL;
@@ -46,7 +60,7 @@ pub fn run(file: &Path, out: &Path, formats: &[PlotFormat], overrides: Simulatio
             diagnostics::error(e);
             return exit::INPUT;
         }
-    }
+    };
     let stem = file.file_stem().map_or("formation".into(), |s| s.to_string_lossy().into_owned());
     let formats: Vec<ImageFormat> = formats
         .iter()
@@ -56,11 +70,32 @@ pub fn run(file: &Path, out: &Path, formats: &[PlotFormat], overrides: Simulatio
         })
         .collect();
     let true_theta = scenario.dynamics().map(|d| d.iter().map(|r| r.plant.theta().into()).collect());
-    let run = Run { formation: scenario.formation(), samples: &samples, true_theta };
-    match write_figures(out, &stem, &run, &formats) {
+    let run = Run { formation, samples: &samples, true_theta, shape: compiled.plot.shape.clone(), style };
+    let written = write_figures(out, &stem, &run, &formats).and_then(|mut files| {
+        if let Some(timing) = animation {
+            let (gif, plan) = write_animation(out, &stem, &run, timing)?;
+            if let Some(asked) = plan.subsampled_from {
+                // Said even with --quiet: the animation is not what was asked for.
+                diagnostics::warning(format!(
+                    "{asked} frames asked for ({} fps for {} s); the animation has {} frames, one every {} s",
+                    timing.fps,
+                    timing.duration,
+                    plan.frames.len(),
+                    f64::from(plan.delay) / 100.0
+                ));
+            }
+            files.push(gif);
+        }
+        Ok(files)
+    });
+    match written {
         Ok(files) => {
-            for f in files.iter().filter(|_| !crate::ui::quiet()) {
-                eprintln!("wrote {}", f.display());
+            if !crate::ui::quiet() {
+                // The same summary as `simulate`: what the figures show, in numbers.
+                eprintln!("{}", summary.render());
+                for f in &files {
+                    eprintln!("wrote {}", f.display());
+                }
             }
             exit::OK
         }
