@@ -169,7 +169,7 @@ impl Problem {
             settings: scenario.verify_settings().clone(),
             interval_paths,
             interval_omega0,
-            omega0: scenario.omega0_bounds().clone(),
+            omega0: *scenario.omega0_bounds(),
             field: Arc::new(ImplementedField),
             dynamics: scenario.dynamics().map(<[_]>::to_vec),
             dynamic_field: Arc::new(ImplementedDynamicField),
