@@ -128,13 +128,17 @@ pub fn load(path: &Path) -> Result<Loaded, ConfigError> {
         let column = bad - before.iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1) + 1;
         ConfigError::NotUtf8 { path: path.to_path_buf(), line, column }
     })?;
+    load_source(&path.display().to_string(), source)
+}
+
+/// Compiles the text of a `.formation` file named `name` (the name diagnostics show).
+pub fn load_source(name: &str, source: String) -> Result<Loaded, ConfigError> {
     // A UTF-8 byte-order mark is not part of the text (spans and columns start after it).
     let source = match source.strip_prefix('\u{feff}') {
         Some(rest) => rest.to_string(),
         None => source,
     };
-    let name = path.display().to_string();
-    let compiled = formation_dsl::compile(&name, &source).map_err(|d| ConfigError::Compile(Box::new(d)))?;
+    let compiled = formation_dsl::compile(name, &source).map_err(|d| ConfigError::Compile(Box::new(d)))?;
     Ok(Loaded { source, compiled })
 }
 
@@ -152,10 +156,6 @@ pub struct SimulationOverrides {
 }
 
 impl SimulationOverrides {
-    /// The file's settings with the overrides applied; every override must be positive and
-    /// finite, `--rtol` in `[1e-14, 1)`, and `--t-end`/`--output-step` must ask for at
-    /// most [`MAX_OUTPUT_SAMPLES`] samples (the file's own settings are checked by the
-    /// language, at the setting).
     /// `scenario` with the overrides applied, validated again.
     pub fn apply_to(&self, scenario: &Scenario) -> Result<Scenario, ConfigError> {
         let settings = self.apply(*scenario.simulation())?;
@@ -165,6 +165,10 @@ impl SimulationOverrides {
         Ok(scenario.modify(|spec| spec.simulation = settings)?)
     }
 
+    /// The file's settings with the overrides applied; every override must be positive and
+    /// finite, `--rtol` in `[1e-14, 1)`, and `--t-end`/`--output-step` must ask for at
+    /// most [`MAX_OUTPUT_SAMPLES`] samples (the file's own settings are checked by the
+    /// language, at the setting).
     pub fn apply(&self, mut s: SimulationSettings) -> Result<SimulationSettings, ConfigError> {
         let fields: [(&'static str, Option<f64>, &mut f64); 4] = [
             ("t-end", self.t_end, &mut s.t_end),

@@ -111,6 +111,33 @@ pub fn to_json(d: &dyn miette::Diagnostic) -> Value {
     })
 }
 
+/// What the program prints on standard error for a configuration error, without
+/// colour (each diagnostic's report, then `N errors` when there are several), and
+/// the error as JSON objects, one per diagnostic (those of `--message-format json`).
+pub fn config_error(e: &crate::config::ConfigError) -> (String, Vec<Value>) {
+    match e {
+        crate::config::ConfigError::Compile(d) => {
+            let mut text: String = d.errors().iter().map(|e| render(e)).collect();
+            if d.errors().len() > 1 {
+                text += &format!("{} errors\n", d.errors().len());
+            }
+            (text, d.errors().iter().map(|e| to_json(e)).collect())
+        }
+        other => {
+            let v = json!({
+                "file": null, "line": null, "column": null, "end_line": null, "end_column": null,
+                "severity": "error", "code": null, "message": other.to_string(), "help": null, "labels": [],
+            });
+            (format!("error: {other}\n"), vec![v])
+        }
+    }
+}
+
+/// A compiled file's warnings (e.g. a violated (21)), rendered as the program prints them.
+pub fn warnings(compiled: &formation_dsl::Compiled) -> Vec<String> {
+    compiled.warnings.iter().map(|w| render(w)).collect()
+}
+
 /// Longest source line shown in full; longer ones are cut to a window around the span.
 const MAX_LINE: usize = 160;
 

@@ -6,7 +6,7 @@ mod plot;
 pub mod simulate;
 mod sweep;
 mod tune;
-mod verify;
+pub mod verify;
 
 use std::io;
 use std::path::Path;

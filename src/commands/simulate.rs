@@ -37,6 +37,7 @@ pub struct Request<'a> {
     pub replay: Option<(&'a Path, &'a str)>,
 }
 
+/// Runs one `simulate` and returns its exit status.
 pub fn run(req: &Request<'_>) -> u8 {
     let (file, out, format) = (req.file, req.out, req.format);
     let config::Loaded { source, compiled } = match config::load(file) {

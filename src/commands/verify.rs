@@ -3,7 +3,8 @@
 use std::path::Path;
 
 use formation_core::resolution::MAX_VERIFY_SAMPLES;
-use formation_verify::{verify_with, Control, VerifyError, VerifyOptions, CLAIMS};
+use formation_core::Scenario;
+use formation_verify::{verify_with, Control, Report, VerifyError, VerifyOptions, CLAIMS};
 
 use super::{print_warnings, report_config_error, write_text};
 use crate::config;
@@ -11,6 +12,25 @@ use crate::diagnostics;
 use crate::exit;
 use crate::progress::Progress;
 
+/// The report of `verify` on `scenario`: the claims, and the program's warning when
+/// the file's plant is not the ideal loop the claims are about.
+pub fn report(
+    scenario: &Scenario,
+    options: &VerifyOptions,
+    control: Control<'_>,
+) -> Result<Report, VerifyError> {
+    let mut report = verify_with(scenario, options, control)?;
+    if !scenario.plant().is_ideal() {
+        report.warnings.push(
+            "verify analyses the ideal loop: the file's actuator limits and sampled-data settings \
+             apply to `simulate` and `plot` only"
+                .into(),
+        );
+    }
+    Ok(report)
+}
+
+/// Runs one `verify` and returns its exit status.
 pub fn run(file: &Path, json: bool, options: &VerifyOptions, out: Option<&Path>) -> u8 {
     if let Some(samples) = options.samples.filter(|&n| n > MAX_VERIFY_SAMPLES) {
         return report_config_error(&config::ConfigError::TooManyCases { samples, cap: MAX_VERIFY_SAMPLES });
@@ -25,9 +45,9 @@ pub fn run(file: &Path, json: bool, options: &VerifyOptions, out: Option<&Path>)
     let progress = Progress::new("verify", total);
     let mut tick = |_: usize, _: usize, _: &str| progress.tick();
     let control = Control::new().with_cancel(crate::interrupt::cancel()).with_progress(&mut tick);
-    let result = verify_with(scenario, options, control);
+    let result = report(scenario, options, control);
     progress.finish();
-    let mut report = match result {
+    let report = match result {
         Ok(r) => r,
         // Stopped by SIGINT/SIGTERM: no report.
         Err(e @ VerifyError::Cancelled { .. }) => return crate::interrupt::stopped(e),
@@ -36,13 +56,6 @@ pub fn run(file: &Path, json: bool, options: &VerifyOptions, out: Option<&Path>)
             return exit::of_verify_error(&e);
         }
     };
-    if !scenario.plant().is_ideal() {
-        report.warnings.push(
-            "verify analyses the ideal loop: the file's actuator limits and sampled-data settings \
-             apply to `simulate` and `plot` only"
-                .into(),
-        );
-    }
     let status = exit::of_report(&report);
     let text = if json {
         report.to_json() + "\n"

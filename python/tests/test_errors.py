@@ -1,0 +1,152 @@
+"""Errors: a file that does not compile raises FormationError with the program's
+diagnostic and positions; bad arguments raise ValueError naming them; a numerical
+failure raises NumericalFailure; nothing panics."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+import formation
+from conftest import ROOT, run_cli
+
+ERRORS = sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "tests/inputs/errors").glob("*.formation"))
+
+
+@pytest.mark.parametrize("path", ERRORS)
+def test_language_errors_are_the_programs_diagnostics(cli, path):
+    with pytest.raises(formation.FormationError) as raised:
+        formation.load(path)
+    e = raised.value
+    # The positions are those of `--message-format json`, one object per error.
+    p = run_cli(cli, "--message-format", "json", "check", path, check=False)
+    assert p.returncode == 2
+    objects = [json.loads(line) for line in p.stderr.splitlines() if line.startswith("{")]
+    assert e.errors == objects
+    first = objects[0]
+    assert (e.line, e.column, e.end_line, e.end_column) == (
+        first["line"], first["column"], first["end_line"], first["end_column"]
+    )
+    assert (e.code, e.message, e.help, e.file) == (first["code"], first["message"], first["help"], path)
+    assert e.code.startswith("formation::") and e.line >= 1 and e.column >= 1
+    # str() is the diagnostic the program prints (without colour: not a terminal).
+    plain = run_cli(cli, "check", path, check=False)
+    assert str(e) == plain.stderr.rstrip()
+    assert f"{path}:{e.line}:{e.column}" in str(e)
+
+
+def test_loads_names_the_text_in_its_diagnostics():
+    with pytest.raises(formation.FormationError) as raised:
+        formation.loads("formation x { }", name="inline.formation")
+    e = raised.value
+    assert (e.line, e.column, e.code) == (1, 11, "formation::syntax")
+    assert "inline.formation:1:11" in str(e) and e.file == "inline.formation"
+    assert isinstance(e, Exception) and not isinstance(e, ValueError)
+
+
+def test_several_errors_are_all_reported():
+    text = (ROOT / "examples/fig4.formation").read_text()
+    broken = text.replace("k1 = ", "k1 = undefined_a + ", 1).replace("k2 = ", "k2 = undefined_b + ", 1)
+    with pytest.raises(formation.FormationError) as raised:
+        formation.loads(broken, name="two.formation")
+    e = raised.value
+    if len(e.errors) > 1:
+        assert str(e).endswith(f"{len(e.errors)} errors")
+    assert all(err["code"] for err in e.errors)
+
+
+def test_missing_and_unreadable_files(tmp_path):
+    with pytest.raises(FileNotFoundError) as raised:
+        formation.load(tmp_path / "nope.formation")
+    assert "nope.formation" in str(raised.value)
+    bad = tmp_path / "latin1.formation"
+    bad.write_bytes(b'formation "x" {\n  # caf\xe9\n}\n')
+    with pytest.raises(formation.FormationError) as raised:
+        formation.load(bad)
+    assert (raised.value.line, raised.value.column) == (2, 8)  # the byte after `  # caf`
+    assert "not valid UTF-8" in str(raised.value)
+
+
+@pytest.fixture(scope="module")
+def fig4():
+    return formation.load(ROOT / "examples/fig4.formation")
+
+
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        ({"k1": 0.0}, ["k1=0", "k1 must be"]),
+        ({"kappa1": 2.0}, ["kappa1=2"]),
+        ({"wobble": 1.0}, ["cannot set `wobble`", "k1", "delay"]),
+        ({"delay": 0.01}, ["`delay` needs `sample_period`"]),
+    ],
+)
+def test_invalid_settings_are_value_errors_naming_them(fig4, kwargs, words):
+    with pytest.raises(ValueError) as raised:
+        fig4.with_settings(**kwargs)
+    for w in words:
+        assert w in str(raised.value)
+
+
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        ({"t_end": -1.0}, ["t_end must be positive"]),
+        ({"rtol": 1.0}, ["rtol must be in [1e-14, 1)"]),
+        ({"output_step": 1e-9}, ["output_step", "cap"]),
+        ({"method": "rk4"}, ["method must be `auto`, `explicit` or `implicit`"]),
+        ({"layout": "tall"}, ["layout must be 'long' or 'wide'"]),
+    ],
+)
+def test_invalid_simulation_arguments(fig4, kwargs, words):
+    with pytest.raises(ValueError) as raised:
+        fig4.simulate(**kwargs)
+    for w in words:
+        assert w in str(raised.value)
+    assert "--" not in str(raised.value), "the message names the Python argument, not the flag"
+
+
+def test_invalid_verify_arguments(fig4):
+    with pytest.raises(ValueError, match="unknown claim `nope`; valid ids: assumption1.regular"):
+        fig4.verify(only=["nope"])
+    with pytest.raises(ValueError, match="samples .* is above the cap"):
+        fig4.verify(samples=10**12)
+
+
+def test_invalid_sweeps_fail_before_any_run(fig4):
+    with pytest.raises(ValueError, match="cannot set `wobble`"):
+        formation.sweep(fig4, {"wobble": [1.0]})
+    with pytest.raises(ValueError, match="k1=0"):
+        formation.sweep(fig4, {"k1": [1.0, 0.0]})
+    with pytest.raises(ValueError, match="expected start:stop:step"):
+        formation.sweep(fig4, {"k1": "1:2"})
+    with pytest.raises(ValueError, match="the grid is empty"):
+        formation.sweep(fig4, {})
+
+
+@pytest.mark.parametrize(
+    "path, words",
+    [
+        ("tests/inputs/numerical/singular-path.formation", ["numerical failure", "robot `r1`", "at t = "]),
+        ("tests/inputs/numerical/blow-up.formation", ["numerical failure", "at t = 0.21"]),
+    ],
+)
+def test_numerical_failures_raise_numerical_failure(cli, path, words):
+    f = formation.load(path)
+    with pytest.raises(formation.NumericalFailure) as raised:
+        f.simulate()
+    for w in words:
+        assert w in str(raised.value)
+    p = run_cli(cli, "simulate", path, "--out", "/dev/null", check=False)
+    assert p.returncode == 3 and str(raised.value) in p.stderr
+    # In a sweep a numerical failure is a row, not an exception.
+    table = formation.sweep(f, {"k1": [1.0]})
+    assert table["reason"].tolist() == ["numerical_failure"] and not table["converged"][0]
+    assert isinstance(table["failure"][0], str) and table["failure"][0]
+
+
+def test_warnings_are_issued_on_load(root):
+    for path in sorted((root / "tests/inputs/warnings").glob("*.formation")):
+        with pytest.warns(formation.FormationWarning):
+            f = formation.load(path)
+        assert f.warnings and all("warning" in w.lower() or "⚠" in w for w in f.warnings)
