@@ -161,17 +161,35 @@ class Formation:
         self,
         samples: Optional[int] = None,
         seed: Optional[int] = None,
-        only: Optional[Sequence[str]] = None,
+        only: Union[None, str, Sequence[str]] = None,
     ) -> "Report":
         """Checks every claim of the theory on this formation, as ``formation verify``
         does (``samples``, ``seed`` and ``only`` as its options). A refuted claim is a
         result (``report.passed`` is false), not an exception."""
-        out = self._core.verify(samples, seed, None if only is None else list(only))
+        out = self._core.verify(*_verify_arguments(samples, seed, only))
         return Report(out)
 
     def tune(self) -> "Tuning":
         """Chooses the gains with certificates G and U, as ``formation tune`` does."""
         return Tuning(self._core.tune())
+
+
+def _verify_arguments(
+    samples: Optional[int], seed: Optional[int], only: Union[None, str, Sequence[str]]
+) -> Tuple[Optional[int], Optional[int], Optional[List[str]]]:
+    """``verify``'s options checked as the program checks ``--samples``, ``--seed`` and
+    ``--only`` (a string is a comma-separated list of ids, as ``--only`` takes)."""
+    if samples is not None and (not _is_int(samples) or samples < 1):
+        raise ValueError(f"samples must be a positive integer, got {samples!r}")
+    if seed is not None and (not _is_int(seed) or not 0 <= seed < 2**64):
+        raise ValueError(f"seed must be an integer from 0 to 2^64 - 1, got {seed!r}")
+    if isinstance(only, str):
+        only = [i.strip() for i in only.split(",")]
+    return samples, seed, None if only is None else [str(i) for i in only]
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
 
 
 def _restore(source: str, name: str, settings: List[Tuple[str, float]]) -> Formation:

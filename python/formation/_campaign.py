@@ -13,7 +13,7 @@ import time
 from typing import TYPE_CHECKING, Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
 
 from . import _formation
-from ._api import Formation, _pandas, load
+from ._api import Formation, _is_int, _pandas, _verify_arguments, load
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas
@@ -39,14 +39,31 @@ def _grid(grid: Union[Mapping[str, GridValues], Sequence[Tuple[str, GridValues]]
             out.append((parsed_name, parsed))
         else:
             out.append((str(name), [float(v) for v in values]))
+        if not out[-1][1]:
+            raise ValueError(f"`{name}` has no values: give at least one")
     if not out:
         raise ValueError("the grid is empty: give at least one setting and its values")
     return out
 
 
+def _check_threads(threads: Optional[int]) -> None:
+    if threads is not None and (not _is_int(threads) or threads < 1):
+        raise ValueError(f"threads must be a positive integer, got {threads!r}")
+
+
 def _run_chunk(formation: Formation, names: List[str], points: List[List[float]], converged_below: float) -> str:
     """One Dask task: a chunk of sweep points, one after another on the worker."""
     return _formation.run_points(formation._core, names, points, converged_below, 1)
+
+
+def _gather(client: Any, futures: List[Any]) -> List[Any]:
+    """The futures' results in order; a Ctrl-C (or any error) while waiting cancels
+    the tasks not yet done, so that the workers do not go on with an abandoned sweep."""
+    try:
+        return list(client.gather(futures))
+    except BaseException:
+        client.cancel(futures)
+        raise
 
 
 def _chunks(items: List[Any], size: int) -> List[List[Any]]:
@@ -75,6 +92,11 @@ def sweep(
     Dask tasks of ``chunk_size`` points (default: as many as take ``min_task_seconds``
     by the time of one point measured here first). The table is the same either way.
     """
+    if not (isinstance(converged_below, (int, float)) and math.isfinite(converged_below) and converged_below > 0):
+        raise ValueError(f"converged_below must be positive and finite, got {converged_below!r}")
+    if not (math.isfinite(min_task_seconds) and min_task_seconds > 0):
+        raise ValueError(f"min_task_seconds must be positive and finite, got {min_task_seconds!r}")
+    _check_threads(threads)
     grid_list = _grid(grid)
     names = [n for n, _ in grid_list]
     points = _formation.sweep_plan(formation._core, grid_list)
@@ -84,9 +106,9 @@ def sweep(
     else:
         if chunk_size is None:
             chunk_size = _chunk_size(formation, names, points, converged_below, min_task_seconds)
-        if chunk_size < 1:
-            raise ValueError(f"chunk_size must be at least 1, got {chunk_size}")
-        chunks = _chunks(points, chunk_size)
+        if not _is_int(chunk_size) or chunk_size < 1:
+            raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+        chunks = _chunks(points, int(chunk_size))
         futures = client.map(
             _run_chunk,
             [formation] * len(chunks),
@@ -95,7 +117,7 @@ def sweep(
             [converged_below] * len(chunks),
             pure=False,
         )
-        results = [p for text in client.gather(futures) for p in json.loads(text)]
+        results = [p for text in _gather(client, futures) for p in json.loads(text)]
     return _sweep_table(names, formation.robots, results)
 
 
@@ -153,7 +175,7 @@ def verify_many(
     client: Any = None,
     samples: Optional[int] = None,
     seed: Optional[int] = None,
-    only: Optional[Sequence[str]] = None,
+    only: Union[None, str, Sequence[str]] = None,
     chunk_size: int = 1,
     threads: Optional[int] = None,
 ) -> "pandas.DataFrame":
@@ -167,17 +189,18 @@ def verify_many(
     ``dask.distributed.Client`` as Dask tasks of ``chunk_size`` files (a verify takes
     a second or more, so one file per task by default). The table is the same either way.
     """
+    samples, seed, only_list = _verify_arguments(samples, seed, only)
+    _check_threads(threads)
     formations = _formations(items)
-    only_list = None if only is None else list(only)
     if client is None:
         results = list(_formation.verify_many([f._core for f in formations], samples, seed, only_list, threads))
     else:
-        if chunk_size < 1:
-            raise ValueError(f"chunk_size must be at least 1, got {chunk_size}")
-        chunks = _chunks(formations, chunk_size)
+        if not _is_int(chunk_size) or chunk_size < 1:
+            raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+        chunks = _chunks(formations, int(chunk_size))
         n = len(chunks)
         futures = client.map(_verify_chunk, chunks, [samples] * n, [seed] * n, [only_list] * n, pure=False)
-        results = [r for chunk in client.gather(futures) for r in chunk]
+        results = [r for chunk in _gather(client, futures) for r in chunk]
     return _campaign_table(formations, results)
 
 

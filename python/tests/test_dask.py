@@ -77,3 +77,22 @@ def test_verify_many_takes_paths(client):
     assert local["status"].tolist() == ["proved"]
     with pytest.raises(formation.FormationError):
         formation.verify_many(["tests/inputs/errors/syntax.formation"], client=client)
+
+
+def test_an_interrupted_gather_cancels_the_remaining_tasks(client):
+    import os
+    import signal
+    import threading
+    import time
+
+    f = formation.load("examples/etsro-experiment1.formation").with_settings(t_end=3000.0)
+    threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+    with pytest.raises(KeyboardInterrupt):
+        formation.sweep(f, {"k1": [1.0 + 0.01 * i for i in range(40)]}, client=client, chunk_size=1)
+    # The cluster is free again at once: the cancelled tasks do not hold the workers.
+    deadline = time.time() + 10
+    while time.time() < deadline and any(client.processing().values()):
+        time.sleep(0.05)
+    assert not any(client.processing().values()), "the abandoned tasks were cancelled"
+    small = formation.sweep(formation.load("examples/fig4.formation"), {"k1": [1.0]}, client=client)
+    assert len(small) == 1

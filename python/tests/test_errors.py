@@ -150,3 +150,58 @@ def test_warnings_are_issued_on_load(root):
         with pytest.warns(formation.FormationWarning):
             f = formation.load(path)
         assert f.warnings and all("warning" in w.lower() or "⚠" in w for w in f.warnings)
+
+
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        ({"samples": 0}, "samples must be a positive integer, got 0"),
+        ({"samples": -5}, "samples must be a positive integer, got -5"),
+        ({"samples": 2.5}, "samples must be a positive integer, got 2.5"),
+        ({"samples": True}, "samples must be a positive integer, got True"),
+        ({"seed": -1}, "seed must be an integer from 0 to 2^64 - 1, got -1"),
+        ({"seed": 2**64}, "seed must be an integer from 0 to 2^64 - 1"),
+    ],
+)
+def test_verify_counts_are_checked_as_the_program_checks_them(fig4, kwargs, words):
+    with pytest.raises(ValueError) as raised:
+        fig4.verify(**kwargs)
+    assert words in str(raised.value)
+    with pytest.raises(ValueError):
+        formation.verify_many([fig4], **kwargs)
+
+
+def test_only_takes_a_comma_separated_string_as_the_flag_does(fig4):
+    a = fig4.verify(only="assumption1.regular,eq21.gain_condition")
+    b = fig4.verify(only=["assumption1.regular", "eq21.gain_condition"])
+    assert a.claims["id"].tolist() == b.claims["id"].tolist() == ["assumption1.regular", "eq21.gain_condition"]
+
+
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        ({"converged_below": 0.0}, "converged_below must be positive and finite"),
+        ({"converged_below": float("nan")}, "converged_below must be positive and finite"),
+        ({"threads": 0}, "threads must be a positive integer"),
+        ({"chunk_size": 0, "client": object()}, "chunk_size must be a positive integer"),
+        ({"min_task_seconds": -1.0}, "min_task_seconds must be positive and finite"),
+    ],
+)
+def test_sweep_arguments_are_checked_before_any_run(fig4, kwargs, words):
+    with pytest.raises(ValueError) as raised:
+        formation.sweep(fig4, {"k1": [1.0]}, **kwargs)
+    assert words in str(raised.value)
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), -1.0])
+def test_settings_that_are_not_numbers_in_range_are_refused(fig4, value):
+    with pytest.raises(ValueError) as raised:
+        fig4.with_settings(k2=value)
+    assert "k2=" in str(raised.value)
+
+
+def test_a_setting_given_twice_in_a_grid_is_refused(fig4):
+    with pytest.raises(ValueError):
+        formation.sweep(fig4, [("k1", [1.0]), ("k1", [2.0])])
+    with pytest.raises(ValueError, match="`k1` has no values"):
+        formation.sweep(fig4, {"k1": []})
