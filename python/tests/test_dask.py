@@ -9,6 +9,10 @@ from conftest import EXAMPLES
 
 distributed = pytest.importorskip("distributed")
 
+# One cluster per test process: with pytest-xdist (`-n 2 --dist loadgroup`, as CI
+# runs) these tests stay together on one worker.
+pytestmark = pytest.mark.xdist_group("dask")
+
 
 @pytest.fixture(scope="module")
 def client():
