@@ -195,8 +195,17 @@ impl Formatter {
 }
 
 impl CsvRows {
-    /// Rows per block handed to a formatter.
+    /// Rows per block handed to a formatter, at most.
     const BLOCK_ROWS: usize = 128;
+    /// Values per block, at most (but one row at least): with 10,000 robots a row is
+    /// 100,004 values, and 128 of them (with their text, ≈ 20 bytes a value) would
+    /// hold a whole 101-sample trajectory in memory (issue 16: 320 MB peak).
+    const BLOCK_VALUES: usize = 1 << 16;
+
+    /// Rows per block for rows of `width` values.
+    fn block_rows(width: usize) -> usize {
+        (Self::BLOCK_VALUES / width.max(1)).clamp(1, Self::BLOCK_ROWS)
+    }
     /// Formatter threads. One: on 2 cores a second one cost CPU and gained no time
     /// (Fig. 4: 5.7 ms either way, docs/performance.md).
     pub const FORMATTERS: usize = 1;
@@ -232,7 +241,7 @@ impl CsvRows {
         let before = self.block.len();
         row_values(&mut self.block, s, self.columns);
         let width = *self.width.get_or_insert(self.block.len() - before);
-        if self.block.len() >= Self::BLOCK_ROWS * width {
+        if self.block.len() >= Self::block_rows(width) * width {
             self.send(w)?;
             self.write_formatted(w, false)?;
         }
@@ -699,6 +708,41 @@ mod tests {
                 rx.recv_timeout(std::time::Duration::from_secs(10)).expect("CsvRows::finish hung");
             assert_eq!(first, Some(io::ErrorKind::BrokenPipe), "budget {budget}");
             assert!(finished.is_err(), "budget {budget}: finish reports the failure");
+        }
+    }
+
+    #[test]
+    fn blocks_are_bounded_in_values_and_hold_at_least_one_row() {
+        // Fig. 4 (34 values a row) keeps 128-row blocks; 10,000 robots one row each.
+        assert_eq!(CsvRows::block_rows(34), CsvRows::BLOCK_ROWS);
+        assert_eq!(CsvRows::block_rows(100_004), 1);
+        assert_eq!(CsvRows::block_rows(1000), 65);
+        assert_eq!(CsvRows::block_rows(0), CsvRows::BLOCK_ROWS);
+        for width in [1, 33, 512, 5000, 70_000, 1 << 20] {
+            let rows = CsvRows::block_rows(width);
+            assert!(rows >= 1 && (rows == 1 || rows * width <= CsvRows::BLOCK_VALUES), "{width}");
+        }
+    }
+
+    #[test]
+    fn wide_rows_are_written_in_order_one_block_per_row() {
+        let wide = |k: usize| Sample {
+            t: k as f64,
+            robots: vec![RobotSample { x: k as f64, ..RobotSample::default() }; 7000],
+            ..Sample::default()
+        };
+        let mut out = Vec::new();
+        let mut rows = CsvRows::new(Columns::default(), Shape::Wide);
+        for k in 0..20 {
+            rows.push(&mut out, &wide(k)).unwrap();
+        }
+        rows.finish(&mut out).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 20);
+        for (k, line) in lines.iter().enumerate() {
+            assert_eq!(line.split(',').count(), 4 + 10 * 7000);
+            assert_eq!(line.split(',').next(), Some(k.to_string().as_str()));
         }
     }
 
