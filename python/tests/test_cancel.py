@@ -11,6 +11,8 @@ import pytest
 
 import formation
 
+pytest.importorskip("pandas")  # sweeps and claim tables are DataFrames: `pip install "./python[test]"`
+
 pytestmark = pytest.mark.skipif(os.name != "posix", reason="sends SIGINT to itself")
 
 

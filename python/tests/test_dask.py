@@ -1,8 +1,9 @@
 """Sweeps and verify campaigns on a real Dask cluster — a scheduler and two worker
 *processes* — give the same tables as on local threads."""
 
-import pandas as pd
 import pytest
+
+pd = pytest.importorskip("pandas")  # `pip install "./python[test]"`
 
 import formation
 from conftest import EXAMPLES

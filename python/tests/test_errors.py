@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 
 import formation
+
+pytest.importorskip("pandas")  # sweeps and claim tables are DataFrames: `pip install "./python[test]"`
 from conftest import ROOT, run_cli
 
 ERRORS = sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "tests/inputs/errors").glob("*.formation"))

@@ -5,6 +5,9 @@ import runpy
 
 import pytest
 
+for _needed in ("pandas", "matplotlib", "distributed"):  # `pip install "./python[test]"`
+    pytest.importorskip(_needed)
+
 from conftest import ROOT
 
 

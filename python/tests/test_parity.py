@@ -8,8 +8,9 @@ import json
 import re
 
 import numpy as np
-import pandas as pd
 import pytest
+
+pd = pytest.importorskip("pandas")  # `pip install "./python[test]"`
 
 import formation
 from conftest import EXAMPLES, run_cli

@@ -5,7 +5,11 @@ import pickle
 
 import numpy as np
 
+import pytest
+
 import formation
+
+pytest.importorskip("pandas")  # sweeps and claim tables are DataFrames: `pip install "./python[test]"`
 from conftest import ROOT
 
 
