@@ -2,6 +2,7 @@
 oracle the package is compared with), and the examples."""
 
 import os
+import signal
 import subprocess
 from pathlib import Path
 
@@ -31,6 +32,16 @@ def cli() -> Path:
     if not target.is_absolute():
         target = ROOT / target
     return target / "debug" / "formation"
+
+
+@pytest.fixture
+def sigint_raises():
+    """SIGINT raises KeyboardInterrupt, as in an interactive Python or a Jupyter kernel.
+    A process started in the background by a shell without job control inherits
+    SIGINT ignored, and Python then leaves it ignored: CI may run us so."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
 
 
 @pytest.fixture(autouse=True)

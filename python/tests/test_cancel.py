@@ -27,7 +27,7 @@ def interrupt_after(seconds: float) -> dict:
     return sent
 
 
-def test_ctrl_c_stops_a_long_simulation():
+def test_ctrl_c_stops_a_long_simulation(sigint_raises):
     # 30,000 s of the dynamic loop: minutes of work.
     f = formation.load("examples/etsro-experiment1.formation")
     sent = interrupt_after(0.3)
@@ -42,7 +42,7 @@ def test_ctrl_c_stops_a_long_simulation():
     assert len(f.simulate(t_end=1.0)) > 0
 
 
-def test_ctrl_c_stops_a_long_verify():
+def test_ctrl_c_stops_a_long_verify(sigint_raises):
     f = formation.load("examples/diamond-circle.formation")
     sent = interrupt_after(0.3)
     with pytest.raises(KeyboardInterrupt):
@@ -50,7 +50,7 @@ def test_ctrl_c_stops_a_long_verify():
     assert "at" in sent and time.perf_counter() - sent["at"] < 1.0
 
 
-def test_ctrl_c_stops_a_sweep():
+def test_ctrl_c_stops_a_sweep(sigint_raises):
     f = formation.load("examples/etsro-experiment1.formation").with_settings(t_end=3000.0)
     sent = interrupt_after(0.3)
     with pytest.raises(KeyboardInterrupt):

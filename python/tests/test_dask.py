@@ -84,7 +84,7 @@ def test_verify_many_takes_paths(client):
         formation.verify_many(["tests/inputs/errors/syntax.formation"], client=client)
 
 
-def test_an_interrupted_gather_cancels_the_remaining_tasks(client):
+def test_an_interrupted_gather_cancels_the_remaining_tasks(client, sigint_raises):
     import os
     import signal
     import threading
