@@ -52,9 +52,12 @@ def test_several_errors_are_all_reported():
     with pytest.raises(formation.FormationError) as raised:
         formation.loads(broken, name="two.formation")
     e = raised.value
-    if len(e.errors) > 1:
-        assert str(e).endswith(f"{len(e.errors)} errors")
-    assert all(err["code"] for err in e.errors)
+    # Both undefined names, each with its own diagnostic, then the count the program prints.
+    assert len(e.errors) == 2
+    assert [err["code"] for err in e.errors] == ["formation::unknown_name"] * 2
+    assert "undefined_a" in e.errors[0]["message"] + str(e) and "undefined_b" in str(e)
+    assert str(e).endswith("2 errors")
+    assert (e.line, e.column) == (e.errors[0]["line"], e.errors[0]["column"])
 
 
 def test_missing_and_unreadable_files(tmp_path):
