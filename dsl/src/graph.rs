@@ -761,6 +761,11 @@ impl Graph {
             }
             Node::Atan2(y, x) => {
                 let (dy, dx) = (d(self, y), d(self, x));
+                // Constant arguments: exactly 0 (not x·0 − y·0, whose sign of zero the
+                // f64 hot path and the generic interpreter may round differently).
+                if self.is_value(dy, 0.0) && self.is_value(dx, 0.0) {
+                    return zero;
+                }
                 let a = self.mul(x, dy);
                 let b = self.mul(y, dx);
                 let n = self.sub(a, b);

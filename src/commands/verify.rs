@@ -20,12 +20,24 @@ pub fn report(
     control: Control<'_>,
 ) -> Result<Report, VerifyError> {
     let mut report = verify_with(scenario, options, control)?;
-    if !scenario.plant().is_ideal() {
-        report.warnings.push(
-            "verify analyses the ideal loop: the file's actuator limits and sampled-data settings \
-             apply to `simulate` and `plot` only"
-                .into(),
-        );
+    let plant = scenario.plant();
+    let warning = match (plant.saturate, plant.sampled.is_some()) {
+        (false, false) => None,
+        (true, false) => {
+            Some("verify analyses the ideal loop: the file's actuator limits apply to `simulate` and `plot` only")
+        }
+        (false, true) => Some(
+            "verify analyses the continuous loop, except `cert.sampled`, which certifies the file's sample \
+             period and delay (linearised, without measurement noise)",
+        ),
+        (true, true) => Some(
+            "verify analyses the ideal loop, except `cert.sampled`, which certifies the file's sample period \
+             and delay (linearised, without measurement noise and saturation); the actuator limits apply to \
+             `simulate` and `plot` only",
+        ),
+    };
+    if let Some(w) = warning {
+        report.warnings.push(w.into());
     }
     Ok(report)
 }

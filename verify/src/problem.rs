@@ -126,6 +126,8 @@ pub struct Problem {
     pub(crate) simulate: SimulationSettings,
     /// The `verify { ... }` settings.
     pub(crate) settings: VerifySettings,
+    /// The sampled-data settings of `simulate { ... }`, if any (certificate S).
+    pub(crate) sampled: Option<formation_core::plant::SampledControl>,
     /// Interval enclosure of each robot's path, in robot order; `None` where there
     /// is none (then the rigorous claims on that path are inconclusive).
     pub(crate) interval_paths: Vec<Option<Arc<dyn IntervalPath>>>,
@@ -167,6 +169,7 @@ impl Problem {
             formation,
             simulate: *scenario.simulation(),
             settings: scenario.verify_settings().clone(),
+            sampled: scenario.plant().sampled,
             interval_paths,
             interval_omega0,
             omega0: *scenario.omega0_bounds(),

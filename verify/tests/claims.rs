@@ -27,9 +27,11 @@ fn claim<'a>(r: &'a Report, id: &str) -> &'a formation_verify::ClaimResult {
 
 fn assert_all_pass(r: &Report) {
     for c in &r.claims {
-        // cert.gains is not applicable without `limits { v_max, omega_max }`.
-        let dynamic_only =
-            formation_verify::CLAIMS.iter().any(|i| i.id == c.id && i.dynamic_only) || c.id == "cert.gains";
+        // cert.gains is not applicable without `limits { v_max, omega_max }`, cert.sampled
+        // without `sample_period`.
+        let dynamic_only = formation_verify::CLAIMS.iter().any(|i| i.id == c.id && i.dynamic_only)
+            || c.id == "cert.gains"
+            || c.id == "cert.sampled";
         assert!(
             matches!(c.status, Status::Proved | Status::Held)
                 || (dynamic_only && c.status == Status::NotApplicable),

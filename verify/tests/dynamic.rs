@@ -53,8 +53,9 @@ fn etsro_toolkit_claims_pass_and_the_intended_eq37_is_refuted() {
     let r = verify_problem(&etsro_problem(), &options(2000)).unwrap();
     assert_eq!(r.claims.len(), CLAIMS.len());
     for c in &r.claims {
-        // cert.gains: the dynamic LP over diag(K1) is not implemented (not applicable).
-        if c.origin == Origin::Toolkit && c.id != "cert.gains" {
+        // cert.gains: the dynamic LP over diag(K1) is not implemented (not applicable);
+        // cert.sampled: the loop is not sampled.
+        if c.origin == Origin::Toolkit && c.id != "cert.gains" && c.id != "cert.sampled" {
             assert!(matches!(c.status, Status::Proved | Status::Held), "{}: {}", c.id, r.render_human());
         }
     }

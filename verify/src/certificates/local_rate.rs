@@ -76,6 +76,12 @@ impl Linearisation {
         out
     }
 
+    /// A(q) of section 8, in floating point (for the tests of other certificates).
+    #[cfg(test)]
+    pub(crate) fn a_at(&self, q: &[f64; 7]) -> Matrix4<f64> {
+        self.a(q)
+    }
+
     /// A(q) of section 8, in floating point.
     fn a(&self, q: &[f64; 7]) -> Matrix4<f64> {
         let (k1, k2, g, e) = (self.k1, self.k2, self.gamma, self.eps);
@@ -509,14 +515,17 @@ pub(crate) fn sampled_decay(
         .collect())
 }
 
+/// Scenario 1 of docs/theory.md section 8 U (v̄ ∈ [0.1, 0.112], w̄ ∈ [−0.05, 0.05],
+/// ϖ ∈ [2.5, 5], γ = 1) with the given gains: the reference case of U and S.
+#[cfg(test)]
+pub(crate) fn scenario1(k1: f64, k2: f64, eps: f64) -> Linearisation {
+    let pr = PathRanges { v: (0.1, 0.112), w: (-0.05, 0.05), vw: (-0.0056, 0.0056) };
+    Linearisation::new(k1, k2, 1.0, eps, &pr, (2.5, 5.0))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn scenario1(k1: f64, k2: f64, eps: f64) -> Linearisation {
-        let pr = PathRanges { v: (0.1, 0.112), w: (-0.05, 0.05), vw: (-0.0056, 0.0056) };
-        Linearisation::new(k1, k2, 1.0, eps, &pr, (2.5, 5.0))
-    }
 
     #[test]
     fn the_lmi_indexing_matches_a_direct_product() {

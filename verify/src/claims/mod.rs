@@ -28,6 +28,7 @@ mod model;
 pub mod projection;
 mod regular;
 mod s_rate;
+mod sampled;
 mod sanity;
 mod simulation;
 mod v2_decrease;
@@ -72,11 +73,13 @@ pub enum ClaimId {
     Gains,
     /// `cert.local_rate`: Section 8 U: local rate and ultimate bound.
     LocalRate,
+    /// `cert.sampled`: Section 10 S: the sampled-data loop's certified contraction.
+    Sampled,
 }
 
 impl ClaimId {
     /// Every claim, in the fixed (report) order of [`CLAIMS`].
-    pub const ALL: [ClaimId; 18] = [
+    pub const ALL: [ClaimId; 19] = [
         ClaimId::Regular,
         ClaimId::GainCondition,
         ClaimId::Lyapunov,
@@ -95,6 +98,7 @@ impl ClaimId {
         ClaimId::InputBounds,
         ClaimId::Gains,
         ClaimId::LocalRate,
+        ClaimId::Sampled,
     ];
 
     /// The fixed id string.
@@ -118,6 +122,7 @@ impl ClaimId {
             ClaimId::InputBounds => "cert.input_bounds",
             ClaimId::Gains => "cert.gains",
             ClaimId::LocalRate => "cert.local_rate",
+            ClaimId::Sampled => "cert.sampled",
         }
     }
 
@@ -234,7 +239,7 @@ pub fn premises_of(claim: ClaimId, dynamic: bool) -> Vec<ClaimId> {
 /// The claims, in report order: the kinematic ones of issue 3, then the dynamic
 /// ones of issue 4 (model, projection, Lyapunov decrease, the paper's (37)), then the
 /// certificates of issue 8 (docs/theory.md section 8).
-pub const CLAIMS: [ClaimInfo; 18] = [
+pub const CLAIMS: [ClaimInfo; 19] = [
     toolkit(
         ClaimId::Regular,
         "Assumption 1 (4): every path is regular, |ξᵢ'(s)|² ≥ ε₁ > 0 on s_range",
@@ -324,6 +329,10 @@ pub const CLAIMS: [ClaimInfo; 18] = [
         ClaimId::LocalRate,
         "U (local, linearisation): the per-robot error dynamics near the formation decay at a certified rate α > 0, with an ultimate bound per unit actuation error",
         "section 8 (U)", FORWARD),
+    toolkit(
+        ClaimId::Sampled,
+        "S (local, linearisation, sampled): with the file's sample period T and delay D, inputs computed from the state measured at t_k − D and held (v, ω and ṡᵢ), one P contracts the linearised sampled loop by ρ < 1 per sample for every transition the p-box allows (p held within a sample), so it is exponentially stable at rate α_S = −ln ρ / T; dynamic files: not yet certified",
+        "section 10 (S)", FORWARD),
 ];
 
 // The table, ALL and the discriminants agree, and every premise precedes its claim
@@ -385,6 +394,7 @@ fn outcome(cx: &Context<'_>, claim: ClaimId, data: Option<&DynData<'_>>) -> Outc
         ClaimId::InputBounds => input_bounds::run(cx, cx.common()),
         ClaimId::Gains => gains::run(cx, cx.common()),
         ClaimId::LocalRate => local_rate::run(cx, cx.common()),
+        ClaimId::Sampled => sampled::run(cx, cx.common()),
     }
 }
 
