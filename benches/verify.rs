@@ -54,6 +54,7 @@ fn bench_verify(c: &mut Criterion) {
             samples: Some(samples),
             seed: Some(0),
             only: Some(vec![id.into()]),
+            margins: false,
         };
         let report = verify(compiled.scenario(), &opts).expect("verify runs");
         println!("{id}: {:?}", report.claims.iter().map(|c| format!("{:?}", c.status)).collect::<Vec<_>>());

@@ -163,6 +163,11 @@ pub enum Command {
         /// Check only these claims (comma-separated ids).
         #[arg(long, value_delimiter = ',')]
         only: Option<Vec<String>>,
+        /// Also compute the margins of `cert.sampled`: the largest delay D* and sample
+        /// period T* such that S is proved on every D in [0, D*] (at the file's T) and
+        /// every T in [T_file, T*] (at the file's D).
+        #[arg(long)]
+        margins: bool,
         /// Where to write the report (default: standard output): `.json` for JSON,
         /// `.txt` for the readable report.
         #[arg(long, short)]

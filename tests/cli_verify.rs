@@ -189,3 +189,43 @@ fn formation_threads_does_not_change_the_report_and_is_validated() {
         assert!(err.contains("FORMATION_THREADS") && err.contains("positive number of threads"), "{err}");
     }
 }
+
+/// `--margins` (with `--only`): cert.sampled's delay and period margins in JSON (with
+/// their intervals) and as a table after the claim lines; without it, null.
+#[test]
+fn margins_of_the_sampled_certificate() {
+    let file = "tests/verify/line-sampled.formation";
+    let (code, doc) = json_report(&[file, "--only", "cert.sampled", "--margins"]);
+    assert_eq!(code, Some(0));
+    let claim = &doc["claims"][0];
+    assert_eq!(claim["id"], "cert.sampled");
+    assert_eq!(claim["status"], "proved");
+    for key in ["max_delay", "max_sample_period"] {
+        let m = &claim["evidence"][key];
+        let value = m["value"].as_f64().unwrap_or_else(|| panic!("{key}: {m}"));
+        let on = m["proved_on"].as_array().unwrap();
+        assert_eq!(on[1].as_f64(), Some(value));
+        let intervals = m["intervals"].as_array().unwrap();
+        assert!(!intervals.is_empty(), "{key}");
+        // Contiguous from the start to the value, each with ρ < 1.
+        assert_eq!(intervals[0]["lo"], on[0]);
+        for w in intervals.windows(2) {
+            assert_eq!(w[0]["hi"], w[1]["lo"]);
+        }
+        assert_eq!(intervals.last().unwrap()["hi"].as_f64(), Some(value));
+        assert!(intervals.iter().all(|i| i["rho"].as_f64().unwrap() < 1.0));
+    }
+    assert_eq!(claim["evidence"]["max_delay"]["proved_on"][0], 0.0);
+    assert_eq!(claim["evidence"]["max_sample_period"]["proved_on"][0], 0.1);
+    let o = formation(&["verify", file, "--only", "cert.sampled", "--margins"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("cert.sampled margins (S proved on every value of the range):"), "{text}");
+    assert!(
+        text.contains("  max_delay          D* = ") && text.contains("  max_sample_period  T* = "),
+        "{text}"
+    );
+    let (_, doc) = json_report(&[file, "--only", "cert.sampled"]);
+    assert!(doc["claims"][0]["evidence"]["max_delay"].is_null());
+    assert!(!String::from_utf8_lossy(&formation(&["verify", file, "--only", "cert.sampled"]).stdout)
+        .contains("margins"));
+}

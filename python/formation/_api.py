@@ -162,11 +162,15 @@ class Formation:
         samples: Optional[int] = None,
         seed: Optional[int] = None,
         only: Union[None, str, Sequence[str]] = None,
+        margins: bool = False,
     ) -> "Report":
         """Checks every claim of the theory on this formation, as ``formation verify``
-        does (``samples``, ``seed`` and ``only`` as its options). A refuted claim is a
-        result (``report.passed`` is false), not an exception."""
-        out = self._core.verify(*_verify_arguments(samples, seed, only))
+        does (``samples``, ``seed``, ``only`` and ``margins`` as its options; ``margins``
+        computes the delay and period margins of ``cert.sampled``). A refuted claim is
+        a result (``report.passed`` is false), not an exception."""
+        if not isinstance(margins, bool):
+            raise TypeError(f"margins must be True or False, got {margins!r}")
+        out = self._core.verify(*_verify_arguments(samples, seed, only), margins)
         return Report(out)
 
     def tune(self) -> "Tuning":

@@ -47,7 +47,11 @@ class Formation:
         long: bool = True,
     ) -> Dict[str, Any]: ...
     def verify(
-        self, samples: Optional[int] = None, seed: Optional[int] = None, only: Optional[List[str]] = None
+        self,
+        samples: Optional[int] = None,
+        seed: Optional[int] = None,
+        only: Optional[List[str]] = None,
+        margins: bool = False,
     ) -> Dict[str, Any]: ...
     def tune(self) -> Dict[str, str]: ...
 

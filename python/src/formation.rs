@@ -113,6 +113,7 @@ impl Formation {
         samples: Option<u64>,
         seed: Option<u64>,
         only: Option<Vec<String>>,
+        margins: bool,
     ) -> PyResult<VerifyOptions> {
         use formation_core::resolution::MAX_VERIFY_SAMPLES;
         if let Some(n) = samples.filter(|&n| n > MAX_VERIFY_SAMPLES) {
@@ -124,7 +125,7 @@ impl Formation {
                 id.parse::<formation_verify::ClaimId>().map_err(|e| PyValueError::new_err(e.to_string()))?;
             }
         }
-        Ok(VerifyOptions { file: self.name.clone(), samples, seed, only })
+        Ok(VerifyOptions { file: self.name.clone(), samples, seed, only, margins })
     }
 }
 
@@ -328,15 +329,16 @@ impl Formation {
 
     /// Checks every claim; returns the JSON document of `verify --json`, the readable
     /// report, and the verdict.
-    #[pyo3(signature = (samples=None, seed=None, only=None))]
+    #[pyo3(signature = (samples=None, seed=None, only=None, margins=false))]
     fn verify<'py>(
         &self,
         py: Python<'py>,
         samples: Option<u64>,
         seed: Option<u64>,
         only: Option<Vec<String>>,
+        margins: bool,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let options = self.verify_options(samples, seed, only)?;
+        let options = self.verify_options(samples, seed, only, margins)?;
         let v = detach::run(py, |cancel| verify_scenario(&self.scenario, &options, cancel))?;
         let v = v.map_err(|e| match e {
             e @ formation_verify::VerifyError::Cancelled { .. } => cancelled(e),
@@ -481,7 +483,7 @@ pub fn verify_many<'py>(
 ) -> PyResult<Bound<'py, PyList>> {
     let jobs: Vec<(Scenario, VerifyOptions)> = formations
         .iter()
-        .map(|f| Ok((f.scenario.clone(), f.verify_options(samples, seed, only.clone())?)))
+        .map(|f| Ok((f.scenario.clone(), f.verify_options(samples, seed, only.clone(), false)?)))
         .collect::<PyResult<_>>()?;
     let threads = threads.unwrap_or_else(|| thread_count(jobs.len())).max(1);
     let results = detach::run(py, |cancel| {

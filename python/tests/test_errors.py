@@ -210,3 +210,12 @@ def test_a_setting_given_twice_in_a_grid_is_refused(fig4):
         formation.sweep(fig4, [("k1", [1.0]), ("k1", [2.0])])
     with pytest.raises(ValueError, match="`k1` has no values"):
         formation.sweep(fig4, {"k1": []})
+
+
+def test_verify_margins_must_be_a_bool():
+    f = formation.load("tests/verify/line-sampled.formation")
+    with pytest.raises(TypeError, match="margins must be True or False, got 1"):
+        f.verify(only="cert.sampled", margins=1)
+    report = f.verify(only="cert.sampled", margins=True)
+    margin = report.data["claims"][0]["evidence"]["max_delay"]
+    assert margin["proved_on"][0] == 0.0 and margin["value"] > 0.0

@@ -80,13 +80,18 @@ pub fn run(cli: Cli) -> u8 {
                 }
             }
         }
-        Command::Verify { file, json, samples, seed, only, out } => {
+        Command::Verify { file, json, samples, seed, only, margins, out } => {
             let json = match report_is_json(json, out.as_deref()) {
                 Ok(j) => j,
                 Err(status) => return status,
             };
-            let options =
-                formation_verify::VerifyOptions { file: file.display().to_string(), samples, seed, only };
+            let options = formation_verify::VerifyOptions {
+                file: file.display().to_string(),
+                samples,
+                seed,
+                only,
+                margins,
+            };
             verify::run(&file, json, &options, out.as_deref())
         }
         Command::Tune { file, json, write } => tune::run(&file, json, write.as_deref()),

@@ -27,6 +27,8 @@ pub(crate) struct Context<'a> {
     pub cert: std::sync::OnceLock<Common>,
     /// The caller's flag, checked in every long loop ([`crate::control`]).
     pub cancel: Option<Cancel>,
+    /// Compute `cert.sampled`'s margins ([`VerifyOptions::margins`]).
+    pub margins: bool,
 }
 
 impl Context<'_> {
@@ -135,6 +137,7 @@ pub(crate) fn context<'a>(
         margin,
         cert: std::sync::OnceLock::new(),
         cancel,
+        margins: options.margins,
     };
     Ok((cx, warnings))
 }

@@ -618,6 +618,7 @@ mod tests {
             margin,
             cert: Default::default(),
             cancel: None,
+            margins: false,
         };
         let data = DynData::of(&cx).unwrap();
         let d = domain(&cx, &data);

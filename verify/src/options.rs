@@ -13,6 +13,9 @@ pub struct VerifyOptions {
     pub seed: Option<u64>,
     /// Run only these claim ids (in the fixed order); `None`: all.
     pub only: Option<Vec<String>>,
+    /// Compute the margins of `cert.sampled` (`--margins`): the largest delay and
+    /// sample period on whose whole range S is proved.
+    pub margins: bool,
 }
 
 /// Why `verify` could not produce a report.

@@ -298,6 +298,31 @@ pub fn human(r: &Report, style: &Style) -> String {
         lines[0] = lines[0].replacen(word, &style.paint(Status::NotApplicable, word), 1);
         put(&mut out, lines);
     }
+    // The margins of cert.sampled (`--margins`), as a short table.
+    if let Some(c) = r.claims.iter().find(|c| c.id == "cert.sampled") {
+        let rows: Vec<(&str, &str, &Value)> = [("max_delay", "D*"), ("max_sample_period", "T*")]
+            .into_iter()
+            .filter_map(|(key, sym)| c.evidence.get(key).filter(|v| v.is_object()).map(|v| (key, sym, v)))
+            .collect();
+        if !rows.is_empty() {
+            let _ = writeln!(out, "\ncert.sampled margins (S proved on every value of the range):");
+            for (key, sym, m) in rows {
+                let num = |k: &str| m.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN);
+                let on = m.get("proved_on").and_then(Value::as_array);
+                let range = on.map_or_else(String::new, |a| {
+                    let x = |i: usize| a.get(i).and_then(Value::as_f64).unwrap_or(f64::NAN);
+                    format!("[{}, {}]", short(x(0)), short(x(1)))
+                });
+                let count = m.get("intervals").and_then(Value::as_array).map_or(0, Vec::len);
+                let stopped = m.get("stopped").and_then(Value::as_str).unwrap_or("");
+                let text = format!(
+                    "{sym} = {} s, proved on {range} s in {count} intervals; stopped: {stopped}",
+                    short(num("value"))
+                );
+                put(&mut out, wrap(&text, &format!("  {key:<18} "), "                     ", width));
+            }
+        }
+    }
     // Details: every claim not proved, held or not applicable, and every warning.
     for c in &r.claims {
         let quiet = matches!(c.status, Status::Proved | Status::Held | Status::NotApplicable)

@@ -92,6 +92,7 @@ fn only(id: &str, samples: u64) -> VerifyOptions {
         samples: Some(samples),
         seed: None,
         only: Some(vec![id.into()]),
+        margins: false,
     }
 }
 

@@ -18,7 +18,13 @@ mod common;
 use common::strip;
 
 fn options(samples: u64) -> VerifyOptions {
-    VerifyOptions { file: "test.formation".into(), samples: Some(samples), seed: None, only: None }
+    VerifyOptions {
+        file: "test.formation".into(),
+        samples: Some(samples),
+        seed: None,
+        only: None,
+        margins: false,
+    }
 }
 
 fn claim<'a>(r: &'a Report, id: &str) -> &'a formation_verify::ClaimResult {

@@ -31,7 +31,13 @@ const DYNAMIC: [&str; 8] = [
 ];
 
 fn options(samples: u64) -> VerifyOptions {
-    VerifyOptions { file: "etsro.formation".into(), samples: Some(samples), seed: None, only: None }
+    VerifyOptions {
+        file: "etsro.formation".into(),
+        samples: Some(samples),
+        seed: None,
+        only: None,
+        margins: false,
+    }
 }
 
 fn only(samples: u64, ids: &[&str]) -> VerifyOptions {

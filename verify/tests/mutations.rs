@@ -172,6 +172,7 @@ fn run(p: &Problem, ids: &[&str], samples: u64) -> Report {
         samples: Some(samples),
         seed: Some(7),
         only: Some(ids.iter().map(|s| s.to_string()).collect()),
+        margins: false,
     };
     verify_problem(p, &o).unwrap()
 }

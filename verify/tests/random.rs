@@ -160,6 +160,7 @@ proptest! {
             samples: Some(400),
             seed: Some(seed),
             only: Some(vec!["eq19.lyapunov".into(), "eq22.s_rate".into()]),
+            margins: false,
         };
         let r = verify_problem(&p, &options).unwrap();
         for c in &r.claims {

@@ -99,8 +99,13 @@ fn attack(
     };
     let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         let p = Problem::from_scenario(compiled.scenario());
-        let o =
-            VerifyOptions { file: name.into(), samples: Some(SAMPLES), seed: Some(seed), only: only.clone() };
+        let o = VerifyOptions {
+            file: name.into(),
+            samples: Some(SAMPLES),
+            seed: Some(seed),
+            only: only.clone(),
+            margins: false,
+        };
         let t0 = Instant::now();
         match verify_problem(&p, &o) {
             Err(_) => Outcome::Refused,
@@ -399,7 +404,13 @@ fn the_oracles_falsify_planted_false_claims() {
     let compiled = formation_dsl::compile("fig4-tuned", &text).unwrap();
     let scenario = compiled.scenario().modify(|s| s.formation.safety_radius = Some(0.5));
     let p = Problem::from_scenario(&scenario.unwrap());
-    let o = VerifyOptions { file: "fig4-tuned".into(), samples: Some(SAMPLES), seed: Some(1), only: None };
+    let o = VerifyOptions {
+        file: "fig4-tuned".into(),
+        samples: Some(SAMPLES),
+        seed: Some(1),
+        only: None,
+        margins: false,
+    };
     let report = verify_problem(&p, &o).unwrap();
     let honest = oracles::all(&p, &report, &[], &[], Effort::FAST, 1);
     assert!(honest.is_empty(), "the true report is falsified: {honest:?}");

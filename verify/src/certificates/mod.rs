@@ -14,7 +14,7 @@ pub(crate) mod bounds;
 pub(crate) mod cholesky;
 pub(crate) mod gains;
 pub(crate) mod local_rate;
-pub(crate) mod sampled_rate;
+pub(crate) mod sampled;
 pub(crate) mod socp;
 pub(crate) mod torque;
 pub mod tune;

@@ -10,7 +10,8 @@ use formation_core::interval::Interval;
 
 use crate::cert_inputs::Common;
 use crate::certificates::local_rate::Linearisation;
-use crate::certificates::sampled_rate::{certify, SampledFailure, SampledLoop, SampledRate};
+use crate::certificates::sampled::margins::{max_delay, max_sample_period, Margin};
+use crate::certificates::sampled::{certify, SampledFailure, SampledLoop, SampledRate};
 use crate::context::{finite, Context, Outcome};
 use crate::report::Status;
 
@@ -95,6 +96,48 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
             }
         }
     }
+    // The margins (`--margins`): per distinct linearisation, the smallest over robots.
+    let mut margins: [Option<(Margin, String)>; 2] = [None, None];
+    if cx.margins && failure.is_none() && common.missing.is_none() {
+        for (lin, _) in &cache {
+            let robot = f
+                .robots
+                .iter()
+                .zip(&common.paths)
+                .find(|(r, pr)| {
+                    pr.is_some_and(|pr| {
+                        let g = r.gains;
+                        Linearisation::new(g.k1, g.k2, g.gamma, f.sync.eps_omega, &pr, varpi) == *lin
+                    })
+                })
+                .map_or_else(String::new, |(r, _)| r.name.clone());
+            let found =
+                [max_delay(*lin, period, cx.cancel()), max_sample_period(*lin, period, delay, cx.cancel())];
+            if cx.cancelled() {
+                return Outcome::stopped();
+            }
+            for (slot, m) in margins.iter_mut().zip(found) {
+                match m {
+                    Ok(m) => {
+                        if slot.as_ref().is_none_or(|(old, _)| m.value < old.value) {
+                            *slot = Some((m, robot.clone()));
+                        }
+                    }
+                    Err(e) => failure = Some(format!("margins, robot {robot}: {e}")),
+                }
+            }
+        }
+    }
+    let margin_json = |m: &Option<(Margin, String)>| match m {
+        None => Value::Null,
+        Some((m, robot)) => json!({
+            "value": m.value,
+            "proved_on": [m.start, m.value],
+            "intervals": m.intervals.iter().map(|i| json!({ "lo": i.lo, "hi": i.hi, "ell": i.ell, "rho": i.rho })).collect::<Vec<Value>>(),
+            "stopped": m.stopped,
+            "robot": robot,
+        }),
+    };
     let evidence = json!({
         "section": "10 (S)",
         "method": "ζ_{k+1} = M(p) ζ_k with p frozen within a sample and free in the p-box between samples; \
@@ -108,8 +151,8 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         "varpi": [varpi.0, varpi.1],
         "rho": finite(max_rho),
         "alpha_s": finite(min_alpha),
-        "max_sample_period": null,
-        "max_delay": null,
+        "max_sample_period": margin_json(&margins[1]),
+        "max_delay": margin_json(&margins[0]),
         "labels": {
             "certified": ["rho", "alpha_s", "p", "p_box"],
             "candidate": ["candidate_alpha_s"],

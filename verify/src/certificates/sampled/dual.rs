@@ -1,0 +1,194 @@
+//! Forward-mode derivatives in interval arithmetic: an enclosure with its partials in
+//! the four coordinates of a sub-box `(v̄, w̄, ϖ, s)` (s the sample period or the
+//! delay), so the partials enclose the derivative over the whole box; matrices of
+//! them; and the series `φ₁(X) = Σ X^j/(j+1)!` with its tail bounded.
+
+use formation_core::interval::Interval;
+
+/// Coordinates of a sub-box: v̄, w̄, ϖ and the sampling coordinate.
+pub(super) const VARS: usize = 4;
+/// Largest series order of φ₁.
+const MAX_ORDER: i32 = 80;
+
+/// An enclosure with its partial derivatives.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Dual {
+    pub v: Interval,
+    pub d: [Interval; VARS],
+}
+
+impl Dual {
+    pub const ZERO: Dual = Dual { v: Interval::ZERO, d: [Interval::ZERO; VARS] };
+
+    pub fn constant(v: Interval) -> Dual {
+        Dual { v, d: [Interval::ZERO; VARS] }
+    }
+
+    /// The coordinate `k` over `v`.
+    pub fn var(v: Interval, k: usize) -> Dual {
+        let mut d = [Interval::ZERO; VARS];
+        d[k] = Interval::ONE;
+        Dual { v, d }
+    }
+
+    pub fn add(self, o: Dual) -> Dual {
+        Dual { v: self.v + o.v, d: std::array::from_fn(|k| self.d[k] + o.d[k]) }
+    }
+
+    pub fn sub(self, o: Dual) -> Dual {
+        Dual { v: self.v - o.v, d: std::array::from_fn(|k| self.d[k] - o.d[k]) }
+    }
+
+    pub fn mul(self, o: Dual) -> Dual {
+        Dual { v: self.v * o.v, d: std::array::from_fn(|k| self.d[k] * o.v + self.v * o.d[k]) }
+    }
+
+    /// `1/x`, `∂(1/x) = −∂x/x²`.
+    pub fn recip(self) -> Dual {
+        let r = Interval::ONE / self.v;
+        let r2 = r.sqr();
+        Dual { v: r, d: std::array::from_fn(|k| -(self.d[k] * r2)) }
+    }
+
+    pub fn scale(self, s: Interval) -> Dual {
+        Dual { v: self.v * s, d: std::array::from_fn(|k| self.d[k] * s) }
+    }
+
+    pub fn neg(self) -> Dual {
+        self.scale(-Interval::ONE)
+    }
+}
+
+/// A dense matrix of [`Dual`]s.
+#[derive(Clone, Debug)]
+pub(super) struct DualMatrix {
+    pub rows: usize,
+    pub cols: usize,
+    e: Vec<Dual>,
+}
+
+impl DualMatrix {
+    pub fn zeros(rows: usize, cols: usize) -> Self {
+        DualMatrix { rows, cols, e: vec![Dual::ZERO; rows * cols] }
+    }
+
+    pub fn identity(n: usize) -> Self {
+        let mut m = Self::zeros(n, n);
+        for i in 0..n {
+            m.set(i, i, Dual::constant(Interval::ONE));
+        }
+        m
+    }
+
+    pub fn at(&self, i: usize, j: usize) -> Dual {
+        self.e[i * self.cols + j]
+    }
+
+    pub fn set(&mut self, i: usize, j: usize, x: Dual) {
+        self.e[i * self.cols + j] = x;
+    }
+
+    /// Adds `m` into the block at `(r0, c0)`.
+    pub fn add_block(&mut self, r0: usize, c0: usize, m: &DualMatrix) {
+        for i in 0..m.rows {
+            for j in 0..m.cols {
+                let x = self.at(r0 + i, c0 + j).add(m.at(i, j));
+                self.set(r0 + i, c0 + j, x);
+            }
+        }
+    }
+
+    pub fn mul(&self, o: &DualMatrix) -> DualMatrix {
+        let mut out = Self::zeros(self.rows, o.cols);
+        for i in 0..self.rows {
+            for j in 0..o.cols {
+                let mut s = Dual::ZERO;
+                for k in 0..self.cols {
+                    s = s.add(self.at(i, k).mul(o.at(k, j)));
+                }
+                out.set(i, j, s);
+            }
+        }
+        out
+    }
+
+    pub fn add(&self, o: &DualMatrix) -> DualMatrix {
+        let e = self.e.iter().zip(&o.e).map(|(a, b)| a.add(*b)).collect();
+        DualMatrix { rows: self.rows, cols: self.cols, e }
+    }
+
+    pub fn scale(&self, s: Interval) -> DualMatrix {
+        DualMatrix { rows: self.rows, cols: self.cols, e: self.e.iter().map(|a| a.scale(s)).collect() }
+    }
+
+    /// Every entry times the scalar `s` (with the product rule).
+    pub fn scale_dual(&self, s: Dual) -> DualMatrix {
+        DualMatrix { rows: self.rows, cols: self.cols, e: self.e.iter().map(|a| a.mul(s)).collect() }
+    }
+
+    /// Upper bounds of `‖·‖∞` (largest row sum of magnitudes) of the values and of
+    /// each partial, over the box.
+    fn norms(&self) -> (f64, [f64; VARS]) {
+        let row_max = |f: &dyn Fn(&Dual) -> Interval| {
+            (0..self.rows)
+                .map(|i| {
+                    (0..self.cols)
+                        .fold(Interval::ZERO, |s, j| s + Interval::point(f(&self.at(i, j)).mag()))
+                        .hi()
+                })
+                .fold(0.0f64, f64::max)
+        };
+        (row_max(&|x| x.v), std::array::from_fn(|k| row_max(&|x| x.d[k])))
+    }
+}
+
+/// `φ₁(X) = Σ_{j≥0} X^j/(j+1)!` enclosed with its partials, the series truncated at
+/// order J with the tail bounded in `‖·‖∞` (so entrywise):
+/// `Σ_{j>J} x^j/(j+1)! ≤ x^{J+1}/(J+2)! / (1 − x/(J+3))` for the value and
+/// `Σ_{j>J} j x^{j−1} dx/(j+1)! ≤ dx (J+1)x^J/(J+2)! / (1 − (J+2)x/((J+1)(J+3)))`
+/// for each partial (`‖∂X^j‖ ≤ j‖X‖^{j−1}‖∂X‖`), `x ≥ ‖X‖∞`, `dx ≥ ‖∂X‖∞` over the box.
+/// `None` when the series does not settle (x too large).
+pub(super) fn phi1(x: &DualMatrix) -> Option<DualMatrix> {
+    let n = x.rows;
+    let (xn, dxn) = x.norms();
+    if !xn.is_finite() || dxn.iter().any(|d| !d.is_finite()) {
+        return None;
+    }
+    let dmax = dxn.iter().fold(0.0f64, |a, b| a.max(*b));
+    let xi = Interval::point(xn);
+    let mut sum = DualMatrix::identity(n);
+    let mut term = DualMatrix::identity(n);
+    // c = x^j/(j+1)! after order j, enclosed.
+    let mut c = Interval::ONE;
+    for j in 1..=MAX_ORDER {
+        term = term.mul(x).scale(Interval::ONE / Interval::point(f64::from(j + 1)));
+        sum = sum.add(&term);
+        c = c * xi / Interval::point(f64::from(j + 1));
+        let jf = f64::from(j);
+        if jf + 3.0 <= 2.0 * xn {
+            continue;
+        }
+        // The tail after order J = j.
+        let next = c * xi / Interval::point(jf + 2.0); // x^{J+1}/(J+2)!
+        let value_tail = next / (Interval::ONE - xi / Interval::point(jf + 3.0));
+        // (J+1) x^J/(J+2)! = c (J+1)/(J+2).
+        let q = Interval::point(jf + 2.0) * xi / (Interval::point(jf + 1.0) * Interval::point(jf + 3.0));
+        let d_tail = c * Interval::point(jf + 1.0) / Interval::point(jf + 2.0) / (Interval::ONE - q);
+        let small = value_tail.hi() <= 1e-18 && d_tail.hi() * dmax <= 1e-18;
+        if small || j == MAX_ORDER {
+            if !(value_tail.hi().is_finite() && d_tail.hi().is_finite()) || q.hi() >= 1.0 {
+                return None;
+            }
+            let tv = value_tail.hi();
+            for e in &mut sum.e {
+                e.v += Interval::new(-tv, tv);
+                for (k, d) in e.d.iter_mut().enumerate() {
+                    let t = (d_tail * Interval::point(dxn[k])).hi();
+                    *d += Interval::new(-t, t);
+                }
+            }
+            return Some(sum);
+        }
+    }
+    None
+}

@@ -1,0 +1,163 @@
+//! Certificate S (docs/theory.md section 10) for the kinematic loop: the linearised
+//! sampled-data loop near the formation, with the inputs `u = (δv, δω, δṡᵢ)` computed
+//! from the state measured at `t_k − D` and held on `[t_k, t_k+1)`, is exponentially
+//! stable with one Lyapunov matrix P for every transition the p-box allows.
+//!
+//! Per robot, `ż = F(p) z + G(p) u`, `u = −K(p) z`, `p = (v̄, w̄, ϖ)`. With
+//! `D = ℓT + D'`, `0 ≤ D' < T`, and `z_k = z(t_k − D)`:
+//!
+//! ```text
+//! z_{k+1} = Φ z_k + Γ₀ u_{k−ℓ} + Γ₁ u_{k−ℓ−1},     u_k = −K z_k,
+//! Φ = e^{FT},  Γ₀ = ∫₀^{T−D'} e^{Fr} dr G,  Γ₁ = e^{F(T−D')} ∫₀^{D'} e^{Fr} dr G,
+//! ```
+//!
+//! so `ζ_k = (z_k, u_{k−1}, …, u_{k−ℓ−1})` (dimension `4 + 3(ℓ + 1)`) obeys
+//! `ζ_{k+1} = M(p) ζ_k`. The model holds p constant within a sample and lets it jump
+//! anywhere in the box between samples (the limit the claim states).
+//!
+//! Conditioning: `N = (M − I)/T` is built from `φ₁(X) = Σ X^j/(j+1)!` (never as
+//! `M − I`), and `MᵀPM ⪯ ρ²P` is checked as
+//! `Q = cP − (NᵀP + PN) − T NᵀPN ⪰ 0`, `c = (ρ² − 1)/T`.
+//!
+//! Modules: [`dual`] (interval forward-mode derivatives and φ₁), [`model`] (F, G, K,
+//! N), [`search`] (a candidate P, floating point), [`proof`] (the branch and bound
+//! that proves it), [`margins`] (the delay and period margins).
+
+mod dual;
+pub(crate) mod margins;
+pub(crate) mod model;
+pub(crate) mod proof;
+mod search;
+#[cfg(test)]
+mod tests;
+
+use nalgebra::DMatrix;
+
+use formation_core::interval::Interval;
+use formation_core::Cancel;
+
+pub(crate) use model::{SampledLoop, SetupError};
+use proof::{prove, BoxProof, FailedBox};
+
+/// A certified sampled rate for one robot.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct SampledRate {
+    /// Certified `ρ` (an upper bound): `MᵀPM ⪯ ρ²P` for every transition.
+    pub rho: f64,
+    /// `α_S = −ln ρ / T` (a lower bound).
+    pub alpha_s: f64,
+    /// The P that proves it (λmin(P) = 1 in floating point).
+    pub p: DMatrix<f64>,
+    /// Sub-boxes of the proof.
+    pub sub_boxes: usize,
+    /// Deepest bisection.
+    pub depth: u32,
+    /// The frozen spectral radius over a grid of the p-box (floating point) and its p.
+    pub frozen_radius: (f64, [f64; 3]),
+    /// A candidate, not certified: `α_S` P shows at the grid points in floats.
+    pub candidate_alpha_s: f64,
+}
+
+/// Why S gave no rate for a robot.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) enum SampledFailure {
+    /// T, D outside what S handles.
+    Setup(SetupError),
+    /// The frozen loop is not Schur stable at a p of the box (floating point: evidence).
+    FrozenUnstable {
+        /// The largest |λ| found.
+        radius: f64,
+        /// Where.
+        p: [f64; 3],
+    },
+    /// No P found, or the proof failed on a sub-box.
+    NotProved {
+        /// What failed.
+        reason: String,
+        /// The failing sub-box, if the branch and bound ran.
+        failed: Option<FailedBox>,
+    },
+    /// The caller's flag stopped the work.
+    Cancelled,
+}
+
+impl std::fmt::Display for SampledFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SampledFailure::Setup(e) => write!(f, "{e}"),
+            SampledFailure::FrozenUnstable { radius, p } => write!(
+                f,
+                "the frozen sampled loop has spectral radius {radius:.6} ≥ 1 at (v̄, w̄, ϖ) = ({:.6}, {:.6}, {:.6}) (floating point)",
+                p[0], p[1], p[2]
+            ),
+            SampledFailure::NotProved { reason, failed } => {
+                f.write_str(reason)?;
+                if let Some(b) = failed {
+                    write!(
+                        f,
+                        " (failing sub-box v̄ ∈ [{:.6e}, {:.6e}], w̄ ∈ [{:.6e}, {:.6e}], ϖ ∈ [{:.6e}, {:.6e}] at depth {})",
+                        b.p_box[0].0, b.p_box[0].1, b.p_box[1].0, b.p_box[1].1, b.p_box[2].0, b.p_box[2].1, b.depth
+                    )?;
+                }
+                Ok(())
+            }
+            SampledFailure::Cancelled => f.write_str("cancelled"),
+        }
+    }
+}
+
+/// `ρ = sqrt(1 + cT)` rounded up: the contraction `c` proves at the period T.
+pub(crate) fn rho_bound(c: f64, period: f64) -> f64 {
+    (Interval::ONE + Interval::point(c) * Interval::point(period)).sqrt().hi()
+}
+
+/// `(ρ, α_S)` certified by `c`: `ρ = sqrt(1 + cT)` rounded up, `α_S = −ln(1 + cT)/(2T)`
+/// rounded down.
+fn rate_of(c: f64, period: f64) -> (f64, f64) {
+    let r2 = Interval::ONE + Interval::point(c) * Interval::point(period);
+    let alpha = (-(r2.ln()) / (Interval::point(2.0) * Interval::point(period))).lo();
+    (rho_bound(c, period), alpha)
+}
+/// Certificate S for one robot's sampled loop.
+pub(crate) fn certify(sl: &SampledLoop, cancel: Option<&Cancel>) -> Result<SampledRate, SampledFailure> {
+    let frozen = sl.frozen_radius().ok_or_else(|| SampledFailure::NotProved {
+        reason: "the series for e^{FT} did not settle on the p-box".into(),
+        failed: None,
+    })?;
+    if frozen.0.is_nan() || frozen.0 >= 1.0 {
+        return Err(SampledFailure::FrozenUnstable { radius: frozen.0, p: frozen.1 });
+    }
+    let (p, c_float) =
+        sl.candidate(cancel).map_err(|reason| SampledFailure::NotProved { reason, failed: None })?;
+    let candidate_alpha_s = -(1.0 + c_float * sl.period.0).ln() / (2.0 * sl.period.0);
+    let mut last = None;
+    for f in [0.995, 0.95, 0.8, 0.5, 0.2] {
+        let c = c_float * f;
+        let r = prove(sl, &p, c, cancel);
+        match r {
+            BoxProof::Proved { sub_boxes, depth } => {
+                let (rho, alpha_s) = rate_of(c, sl.period.0);
+                if !(rho < 1.0 && alpha_s > 0.0) {
+                    break;
+                }
+                return Ok(SampledRate {
+                    rho,
+                    alpha_s,
+                    p,
+                    sub_boxes,
+                    depth,
+                    frozen_radius: frozen,
+                    candidate_alpha_s,
+                });
+            }
+            BoxProof::Failed(b) => last = Some(b),
+            BoxProof::Cancelled => return Err(SampledFailure::Cancelled),
+        }
+    }
+    Err(SampledFailure::NotProved {
+        reason: format!(
+            "the candidate P (α_S = {candidate_alpha_s:.6e} at the sample points) was not proved on the whole p-box, even at a fifth of its rate"
+        ),
+        failed: last,
+    })
+}

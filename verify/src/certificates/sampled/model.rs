@@ -1,0 +1,307 @@
+//! The linearised sampled loop of one robot (docs/theory.md section 10): F, G, K and
+//! `N = (M − I)/T`, enclosed over a sub-box of `(v̄, w̄, ϖ)` and of the sample period
+//! or the delay.
+
+use nalgebra::DMatrix;
+
+use formation_core::interval::Interval;
+
+use super::dual::{phi1, Dual, DualMatrix};
+use crate::certificates::local_rate::Linearisation;
+
+/// Longest delay handled, in sample periods: `D < (MAX_DELAY_PERIODS + 1) T` (the
+/// state has `4 + 3(ℓ + 1)` entries).
+pub(crate) const MAX_DELAY_PERIODS: usize = 4;
+
+/// Which of T and D the fourth coordinate of a sub-box ranges over.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Sweep {
+    /// The sample period (a point for the file's own T, D).
+    Periods,
+    /// The delay, at a fixed period.
+    Delays,
+    /// The sampling rate h = 1/T, at a fixed delay: N's input rows are affine in h
+    /// (−K h, −I h), so a range of periods costs fewer sub-boxes than in T.
+    Rates,
+}
+
+/// The sampled loop of one robot: gains, p-box, and T, D (one of them possibly a range
+/// within one band of ℓ = ⌊D/T⌋).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct SampledLoop {
+    /// Gains and the p-box of certificate U (its q-box is not used).
+    pub lin: Linearisation,
+    /// Sample periods `[lo, hi]`, T > 0.
+    pub period: (f64, f64),
+    /// Delays `[lo, hi]`, D ≥ 0.
+    pub delay: (f64, f64),
+    /// ℓ = ⌊D/T⌋ on the whole range.
+    pub ell: usize,
+    /// The fourth coordinate.
+    pub sweep: Sweep,
+}
+
+/// Why S could not be set up for a (T, D).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) enum SetupError {
+    /// D ≥ (MAX_DELAY_PERIODS + 1) T.
+    DelayTooLong(f64),
+    /// D is within rounding of a multiple of T: ℓ is not decided by the arithmetic.
+    Undecided,
+    /// T or D out of range.
+    Range,
+}
+
+impl std::fmt::Display for SetupError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SetupError::DelayTooLong(r) => write!(
+                f,
+                "the delay is {r:.3} sample periods; S handles less than {} (a state of 4 + 3(ℓ + 1) entries)",
+                MAX_DELAY_PERIODS + 1
+            ),
+            SetupError::Undecided => {
+                f.write_str("delay / sample_period is within rounding of an integer: ℓ = ⌊D/T⌋ is not decided")
+            }
+            SetupError::Range => f.write_str("sample_period must be > 0 and delay ≥ 0, both finite"),
+        }
+    }
+}
+
+impl SampledLoop {
+    /// The loop at the file's period `period` and delay `delay`.
+    pub fn new(lin: Linearisation, period: f64, delay: f64) -> Result<Self, SetupError> {
+        if !(period.is_finite() && period > 0.0 && delay.is_finite() && delay >= 0.0) {
+            return Err(SetupError::Range);
+        }
+        let ratio = delay / period;
+        if ratio >= (MAX_DELAY_PERIODS + 1) as f64 {
+            return Err(SetupError::DelayTooLong(ratio));
+        }
+        let ell = ratio.floor() as usize;
+        if delay > 0.0 {
+            // D' = D − ℓT, rigorously in [0, T): otherwise ℓ is not decided (exactly
+            // zero, D = ℓT in binary, is fine).
+            let f = Interval::point(delay) - Interval::point(period) * Interval::point(ell as f64);
+            if f.lo() < 0.0 && f.hi() > 0.0 || f.hi() >= period || f.hi() < 0.0 {
+                return Err(SetupError::Undecided);
+            }
+        }
+        Ok(SampledLoop { lin, period: (period, period), delay: (delay, delay), ell, sweep: Sweep::Periods })
+    }
+
+    /// The loop for every delay of `delays` at `period`, with the model of band `ell`.
+    /// The enclosures extend the band's formulas analytically to the whole range, so
+    /// a proof covers exactly the delays of the range where the band's model holds,
+    /// `ℓT ≤ D ≤ (ℓ + 1)T`.
+    pub fn over_delays(lin: Linearisation, period: f64, delays: (f64, f64), ell: usize) -> Self {
+        SampledLoop { lin, period: (period, period), delay: delays, ell, sweep: Sweep::Delays }
+    }
+
+    /// The loop for every period of `periods` at `delay`, with the model of band
+    /// `ell` (valid where `ℓT ≤ D ≤ (ℓ + 1)T`, as for [`Self::over_delays`]).
+    pub fn over_periods(lin: Linearisation, periods: (f64, f64), delay: f64, ell: usize) -> Self {
+        SampledLoop { lin, period: periods, delay: (delay, delay), ell, sweep: Sweep::Rates }
+    }
+
+    /// The state dimension `4 + 3(ℓ + 1)`.
+    pub fn dim(&self) -> usize {
+        4 + 3 * (self.ell + 1)
+    }
+
+    /// The range of the fourth coordinate.
+    pub fn sampling_range(&self) -> Interval {
+        let (lo, hi) = match self.sweep {
+            Sweep::Periods => self.period,
+            Sweep::Delays => self.delay,
+            // h = 1/T over [1/T_hi, 1/T_lo], rounded outward.
+            Sweep::Rates => {
+                let (a, b) = self.period;
+                return (Interval::ONE / Interval::new(a, b)).hull(Interval::ONE / Interval::new(a, b));
+            }
+        };
+        Interval::new(lo, hi)
+    }
+
+    /// The periods a sub-box with fourth coordinate `s` covers.
+    pub fn periods_of(&self, s: Interval) -> Interval {
+        match self.sweep {
+            Sweep::Periods => s,
+            Sweep::Delays => Interval::point(self.period.0),
+            Sweep::Rates => Interval::ONE / s,
+        }
+    }
+
+    /// T, 1/T and D' = D − ℓT as functions of the fourth coordinate over `s`.
+    fn scalars(&self, s: Interval) -> (Dual, Dual, Dual) {
+        let ell = Interval::point(self.ell as f64);
+        let frac_at = |t: Dual| {
+            if self.delay.1 == 0.0 {
+                Dual::ZERO
+            } else {
+                Dual::constant(Interval::point(self.delay.0)).sub(t.scale(ell))
+            }
+        };
+        match self.sweep {
+            Sweep::Periods => {
+                let t = Dual::var(s, 3);
+                (t, t.recip(), frac_at(t))
+            }
+            Sweep::Rates => {
+                let h = Dual::var(s, 3);
+                let t = h.recip();
+                (t, h, frac_at(t))
+            }
+            Sweep::Delays => {
+                let t = Interval::point(self.period.0);
+                let td = Dual::constant(t);
+                (td, td.recip(), Dual::var(s, 3).sub(Dual::constant(t * ell)))
+            }
+        }
+    }
+
+    /// F, G, K of section 10 at p (any enclosure).
+    pub(super) fn fgk(&self, p: [Dual; 3]) -> (DualMatrix, DualMatrix, DualMatrix) {
+        let [v, w, varpi] = p;
+        let c = |x: f64| Dual::constant(Interval::point(x));
+        let l = &self.lin;
+        let a = w.mul(varpi);
+        let b = v.mul(varpi);
+        // (8) linearised: ẋ_e = w̄ϖ y_e + δv − v̄ δṡ, ẏ_e = −w̄ϖ x_e + v̄ϖ θ_e, θ̇_e = δω − w̄ δṡ, σ̇ = δṡ.
+        let mut f = DualMatrix::zeros(4, 4);
+        f.set(0, 1, a);
+        f.set(1, 0, a.neg());
+        f.set(1, 2, b);
+        let mut g = DualMatrix::zeros(4, 3);
+        g.set(0, 0, c(1.0));
+        g.set(0, 2, v.neg());
+        g.set(2, 1, c(1.0));
+        g.set(2, 2, w.neg());
+        g.set(3, 2, c(1.0));
+        // (12), (18), the ṡᵢ of (17) linearised: δv = −k1 x_e, δω = −v̄ϖ y_e − k2 θ_e,
+        // δṡ = ε_ω(v̄ x_e + w̄ θ_e − γσ).
+        let mut k = DualMatrix::zeros(3, 4);
+        let eps = Interval::point(l.eps);
+        k.set(0, 0, c(l.k1));
+        k.set(1, 1, b);
+        k.set(1, 2, c(l.k2));
+        k.set(2, 0, v.scale(-eps));
+        k.set(2, 2, w.scale(-eps));
+        k.set(2, 3, Dual::constant(eps * Interval::point(l.gamma)));
+        (f, g, k)
+    }
+
+    /// `N = (M − I)/T` enclosed with its partials over the sub-box `(p, s)`.
+    pub(super) fn n_matrix(&self, p: [Dual; 3], s: Interval) -> Option<DualMatrix> {
+        let (f, g, k) = self.fgk(p);
+        let (t, inv_t, frac) = self.scalars(s);
+        let ra = t.sub(frac);
+        let rb = frac;
+        // (Φ − I)/T = F φ₁(FT).
+        let phi_t = phi1(&f.scale_dual(t))?;
+        let phi_minus_i = f.mul(&phi_t);
+        // Γ₀/T = ((T − D')/T) φ₁(F(T − D')) G.
+        let fa = f.scale_dual(ra);
+        let phi_a = phi1(&fa)?;
+        let gamma0 = phi_a.mul(&g).scale_dual(ra.mul(inv_t));
+        // Γ₁/T = e^{F(T−D')} (D'/T) φ₁(F D') G, e^{X} = I + X φ₁(X).
+        let exp_a = DualMatrix::identity(4).add(&fa.mul(&phi_a));
+        let gamma1 = exp_a.mul(&phi1(&f.scale_dual(rb))?).mul(&g).scale_dual(rb.mul(inv_t));
+        let ell = self.ell;
+        let slot = |s: usize| 4 + 3 * s;
+        let mut out = DualMatrix::zeros(self.dim(), self.dim());
+        // Row z: (Φ − I)/T z + Γ₀/T u_{k−ℓ} + Γ₁/T u_{k−ℓ−1}.
+        out.add_block(0, 0, &phi_minus_i);
+        if ell == 0 {
+            // u_k = −K z_k acts at once.
+            out.add_block(0, 0, &gamma0.mul(&k).scale(-Interval::ONE));
+        } else {
+            out.add_block(0, slot(ell - 1), &gamma0);
+        }
+        out.add_block(0, slot(ell), &gamma1);
+        // Slot 0 (u_k): (−K z_k − u_{k−1})/T; slot s: (u_{k−s} − u_{k−s−1})/T.
+        let minus_inv_t = inv_t.neg();
+        out.add_block(slot(0), 0, &k.scale_dual(minus_inv_t));
+        let eye = DualMatrix::identity(3);
+        for s in 0..=ell {
+            out.add_block(slot(s), slot(s), &eye.scale_dual(minus_inv_t));
+            if s > 0 {
+                out.add_block(slot(s), slot(s - 1), &eye.scale_dual(inv_t));
+            }
+        }
+        Some(out)
+    }
+
+    /// The midpoint of the fourth coordinate.
+    fn mid_s(&self) -> f64 {
+        self.sampling_range().mid()
+    }
+
+    /// The period at the midpoint of the fourth coordinate.
+    pub fn mid_period(&self) -> f64 {
+        self.periods_of(Interval::point(self.mid_s())).mid()
+    }
+
+    /// N at p (and the midpoint of the fourth coordinate), in floating point.
+    pub fn n_at(&self, p: [f64; 3]) -> Option<DMatrix<f64>> {
+        let m =
+            self.n_matrix(p.map(|x| Dual::constant(Interval::point(x))), Interval::point(self.mid_s()))?;
+        Some(DMatrix::from_fn(m.rows, m.cols, |i, j| m.at(i, j).v.mid()))
+    }
+
+    /// The one-step map `M = I + T N` at p, in floating point.
+    pub fn m_at(&self, p: [f64; 3]) -> Option<DMatrix<f64>> {
+        let n = self.n_at(p)?;
+        Some(DMatrix::identity(n.nrows(), n.nrows()) + n * self.mid_period())
+    }
+
+    /// The whole box `(v̄, w̄, ϖ, s)`.
+    pub fn whole_box(&self) -> [Interval; 4] {
+        let p = self.lin.p;
+        [
+            Interval::new(p[0].0, p[0].1),
+            Interval::new(p[1].0, p[1].1),
+            Interval::new(p[2].0, p[2].1),
+            self.sampling_range(),
+        ]
+    }
+
+    /// Sample points of the p-box: `k` per axis (and w̄ = 0 when inside).
+    pub fn grid(&self, k: usize) -> Vec<[f64; 3]> {
+        let axis = |(lo, hi): (f64, f64), zero: bool| {
+            let mut v: Vec<f64> = if k <= 1 || lo == hi {
+                vec![0.5 * (lo + hi)]
+            } else {
+                (0..k).map(|i| lo + (hi - lo) * i as f64 / (k - 1) as f64).collect()
+            };
+            if zero && lo < 0.0 && hi > 0.0 && !v.contains(&0.0) {
+                v.push(0.0);
+            }
+            v
+        };
+        let mut out = Vec::new();
+        for &v in &axis(self.lin.p[0], false) {
+            for &w in &axis(self.lin.p[1], true) {
+                for &o in &axis(self.lin.p[2], false) {
+                    out.push([v, w, o]);
+                }
+            }
+        }
+        out
+    }
+
+    /// The frozen spectral radius `max ρ(M(p))` over a grid of the p-box (at the
+    /// midpoint of the fourth coordinate), with the p that attains it: a lower bound
+    /// of what any common P must beat (floating point).
+    pub fn frozen_radius(&self) -> Option<(f64, [f64; 3])> {
+        let mut best: Option<(f64, [f64; 3])> = None;
+        for p in self.grid(9) {
+            let m = self.m_at(p)?;
+            let r = m.complex_eigenvalues().iter().map(|c| c.norm()).fold(0.0f64, f64::max);
+            if best.is_none_or(|(b, _)| r > b) {
+                best = Some((r, p));
+            }
+        }
+        best
+    }
+}

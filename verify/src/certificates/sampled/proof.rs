@@ -1,0 +1,176 @@
+//! The proof of section 10: `Q = cP − (NᵀP + PN) − T NᵀPN ≻ 0` for every N of the
+//! sub-boxes `(v̄, w̄, ϖ, s)`, by branch and bound.
+//!
+//! On a sub-box B the centred form gives `N(q) = N(q_c) + Σ_j J_j Δq_j + R`: J_j any
+//! matrices (here the midpoints of the interval derivatives `[∂N/∂q_j](B)`), R their
+//! spread times the radii (mean value theorem, entry by entry). Q is matrix-concave
+//! in N (`NᵀPN` is matrix-convex for P ⪰ 0), so Q ≻ 0 at the vertices of the affine
+//! part, each with the interval remainder, proves Q ≻ 0 on B; T enters Q as the
+//! interval of the sub-box's periods. Each vertex by the interval Cholesky test of
+//! section 8; P ≻ 0 by the same test.
+
+use nalgebra::DMatrix;
+
+use formation_core::interval::Interval;
+use formation_core::Cancel;
+
+use super::dual::{Dual, VARS};
+use super::model::SampledLoop;
+use crate::certificates::cholesky::is_positive_definite;
+use crate::control::check;
+
+/// Sub-boxes the branch and bound may examine per proof.
+const MAX_BOXES: usize = 40_000;
+/// Bisections of one sub-box at most.
+pub(crate) const MAX_DEPTH: u32 = 40;
+
+/// One failed sub-box of the branch and bound.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct FailedBox {
+    /// The sub-box of p = (v̄, w̄, ϖ).
+    pub p_box: [(f64, f64); 3],
+    /// Its range of the fourth coordinate (period or delay).
+    pub s: (f64, f64),
+    /// Its depth.
+    pub depth: u32,
+}
+
+/// The branch and bound's answer for one `c`.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) enum BoxProof {
+    /// `Q ≻ 0` on every sub-box.
+    Proved {
+        /// Sub-boxes proved.
+        sub_boxes: usize,
+        /// Deepest bisection.
+        depth: u32,
+    },
+    /// A sub-box failed at the depth limit, or the budget ran out.
+    Failed(FailedBox),
+    /// The caller's flag stopped it.
+    Cancelled,
+}
+
+/// Proves `cP − (NᵀP + PN) − T NᵀPN ≻ 0` on the loop's whole box, and P ≻ 0.
+pub(crate) fn prove(sl: &SampledLoop, p: &DMatrix<f64>, c: f64, cancel: Option<&Cancel>) -> BoxProof {
+    prove_within(sl, p, c, MAX_BOXES, cancel)
+}
+
+/// [`prove`] with at most `max_boxes` sub-boxes.
+pub(crate) fn prove_within(
+    sl: &SampledLoop,
+    p: &DMatrix<f64>,
+    c: f64,
+    max_boxes: usize,
+    cancel: Option<&Cancel>,
+) -> BoxProof {
+    let d = sl.dim();
+    let pi: Vec<Vec<Interval>> =
+        (0..d).map(|i| (0..d).map(|j| Interval::point(0.5 * (p[(i, j)] + p[(j, i)]))).collect()).collect();
+    let whole = sl.whole_box();
+    let fail = |b: &[Interval; 4], depth| {
+        BoxProof::Failed(FailedBox {
+            p_box: [(b[0].lo(), b[0].hi()), (b[1].lo(), b[1].hi()), (b[2].lo(), b[2].hi())],
+            s: (b[3].lo(), b[3].hi()),
+            depth,
+        })
+    };
+    if p.nrows() != d || !is_positive_definite(&pi) {
+        return fail(&whole, 0);
+    }
+    let mut stack = vec![(whole, 0u32)];
+    let (mut done, mut deepest) = (0usize, 0u32);
+    while let Some((b, depth)) = stack.pop() {
+        if check(cancel).is_err() {
+            return BoxProof::Cancelled;
+        }
+        done += 1;
+        deepest = deepest.max(depth);
+        let split = match check_box(sl, &pi, c, &b) {
+            Some(Ok(())) => continue,
+            Some(Err(k)) => k,
+            None => (0..4).max_by(|&i, &j| b[i].width().total_cmp(&b[j].width())).unwrap_or(0),
+        };
+        if depth >= MAX_DEPTH || done + stack.len() >= max_boxes || b[split].width() <= 0.0 {
+            return fail(&b, depth);
+        }
+        let (lo, hi) = b[split].bisect();
+        let (mut b1, mut b2) = (b, b);
+        b1[split] = lo;
+        b2[split] = hi;
+        stack.push((b1, depth + 1));
+        stack.push((b2, depth + 1));
+    }
+    BoxProof::Proved { sub_boxes: done, depth: deepest }
+}
+
+/// `Some(Ok(()))` when `Q ≻ 0` is proved on the box b; `Some(Err(k))` when not, with
+/// the coordinate whose variation weighs most; `None` when N could not be enclosed.
+fn check_box(sl: &SampledLoop, pi: &[Vec<Interval>], c: f64, b: &[Interval; 4]) -> Option<Result<(), usize>> {
+    let d = sl.dim();
+    let centre: [f64; 4] = b.map(|x| x.mid());
+    let radius: [f64; 4] =
+        std::array::from_fn(|k| (b[k].hi() - centre[k]).max(centre[k] - b[k].lo()).next_up());
+    let over = sl.n_matrix(std::array::from_fn(|k| Dual::var(b[k], k)), b[3])?;
+    let at_c = sl.n_matrix(
+        std::array::from_fn(|k| Dual::constant(Interval::point(centre[k]))),
+        Interval::point(centre[3]),
+    )?;
+    // W = N(q_c) + Σ_j ([∂N/∂q_j](B) − J_j)[−r_j, r_j], J_j the midpoints.
+    let mut w = vec![vec![Interval::ZERO; d]; d];
+    let mut jac = vec![vec![[0.0f64; VARS]; d]; d];
+    let mut weight = [0.0f64; VARS];
+    for i in 0..d {
+        for j in 0..d {
+            let e = over.at(i, j);
+            let mut x = at_c.at(i, j).v;
+            for k in 0..VARS {
+                let m = e.d[k].mid();
+                jac[i][j][k] = m;
+                x += (e.d[k] - Interval::point(m)) * Interval::new(-radius[k], radius[k]);
+                weight[k] += radius[k] * e.d[k].mag();
+            }
+            w[i][j] = x;
+        }
+    }
+    let split = (0..VARS).max_by(|&i, &j| weight[i].total_cmp(&weight[j])).unwrap_or(0);
+    let ci = Interval::point(c);
+    let t = sl.periods_of(b[3]);
+    // The vertices of the affine part: ± r_k in every coordinate of positive width.
+    let live: Vec<usize> = (0..VARS).filter(|&k| radius[k] > 0.0 && b[k].width() > 0.0).collect();
+    for mask in 0..(1u32 << live.len()) {
+        let mut sigma = [0.0f64; VARS];
+        for (bit, &k) in live.iter().enumerate() {
+            sigma[k] = if mask >> bit & 1 == 1 { radius[k] } else { -radius[k] };
+        }
+        let nv: Vec<Vec<Interval>> = (0..d)
+            .map(|i| {
+                (0..d)
+                    .map(|j| {
+                        (0..VARS).fold(w[i][j], |x, k| {
+                            x + Interval::point(jac[i][j][k]) * Interval::point(sigma[k])
+                        })
+                    })
+                    .collect()
+            })
+            .collect();
+        // PN, then Q = cP − (NᵀP + PN) − T Nᵀ(PN).
+        let pn: Vec<Vec<Interval>> = (0..d)
+            .map(|i| (0..d).map(|j| (0..d).fold(Interval::ZERO, |s, k| s + pi[i][k] * nv[k][j])).collect())
+            .collect();
+        let q: Vec<Vec<Interval>> = (0..d)
+            .map(|i| {
+                (0..d)
+                    .map(|j| {
+                        let ntpn = (0..d).fold(Interval::ZERO, |s, k| s + nv[k][i] * pn[k][j]);
+                        ci * pi[i][j] - (pn[j][i] + pn[i][j]) - t * ntpn
+                    })
+                    .collect()
+            })
+            .collect();
+        if !is_positive_definite(&q) {
+            return Some(Err(split));
+        }
+    }
+    Some(Ok(()))
+}

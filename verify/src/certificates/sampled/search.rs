@@ -1,0 +1,311 @@
+//! Finding a candidate P in floating point (docs/theory.md section 10): Stein
+//! solutions at sample points of the box, then the SDD inner approximation of the
+//! LMIs `cP − (N_sᵀP + PN_s) − T_s N_sᵀPN_s ⪰ 0` at those points (section 8's
+//! machinery): bisection on α_S for the file's (T, D), one feasibility solve at a
+//! modest rate for a margin's interval. Nothing here is a proof: [`super::proof`] is.
+
+use nalgebra::DMatrix;
+
+use formation_core::Cancel;
+
+use super::model::{SampledLoop, Sweep};
+use crate::certificates::socp::{constrain_sdd, Affine, AffineMatrix, Socp};
+use crate::control::check;
+
+/// One sample point of a box: N there and its period.
+struct Sample {
+    n: DMatrix<f64>,
+    t: f64,
+}
+
+/// What the SDD search looks for.
+#[derive(Clone, Copy)]
+enum Target {
+    /// The largest α_S up to the cap, by bisection.
+    Best { cap: f64 },
+    /// Any P at this α_S.
+    At(f64),
+}
+
+/// `c = (ρ² − 1)/T` that P shows at the samples, in floating point: the largest
+/// generalised eigenvalue of `H = NᵀP + PN + T NᵀPN` against P.
+fn c_of(p: &DMatrix<f64>, samples: &[Sample]) -> Option<f64> {
+    let li = p.clone().cholesky()?.l().try_inverse()?;
+    let mut c = f64::NEG_INFINITY;
+    for s in samples {
+        let h = s.n.transpose() * p + p * &s.n + s.n.transpose() * p * &s.n * s.t;
+        let m = &li * h * li.transpose();
+        let m = (&m + m.transpose()) * 0.5;
+        c = c.max(m.symmetric_eigen().eigenvalues.max());
+    }
+    Some(c)
+}
+
+/// The Stein solution `NᵀP + PN + T NᵀPN = −I` (that is `MᵀPM − P = −T I`).
+fn stein(s: &Sample) -> Option<DMatrix<f64>> {
+    let d = s.n.nrows();
+    let nt = s.n.transpose();
+    let eye = DMatrix::<f64>::identity(d, d);
+    // vec(NᵀP) = (I ⊗ Nᵀ) vec P, vec(PN) = (Nᵀ ⊗ I) vec P, vec(NᵀPN) = (Nᵀ ⊗ Nᵀ) vec P.
+    let op = nt.kronecker(&eye) + eye.kronecker(&nt) + nt.kronecker(&nt) * s.t;
+    let rhs = -nalgebra::DVector::from_iterator(d * d, eye.iter().copied());
+    let x = op.lu().solve(&rhs)?;
+    let p = DMatrix::from_column_slice(d, d, x.as_slice());
+    let p = (&p + p.transpose()) * 0.5;
+    p.clone().cholesky().map(|_| p)
+}
+
+/// `L = chol(M)⁻ᵀ` as rows, the basis change of section 8.
+fn basis_of(m: &DMatrix<f64>) -> Option<Vec<Vec<f64>>> {
+    let d = m.nrows();
+    let m = (m + m.transpose()) * 0.5;
+    let l = m.cholesky()?.l().try_inverse()?.transpose();
+    Some((0..d).map(|i| (0..d).map(|j| l[(i, j)]).collect()).collect())
+}
+
+impl SampledLoop {
+    /// The samples: `k` per axis of the p-box, at the ends and the midpoint of the
+    /// fourth coordinate (just its midpoint when it is a point).
+    fn samples(&self, k: usize) -> Option<Vec<Sample>> {
+        let s = self.sampling_range();
+        let at: Vec<f64> = if s.width() > 0.0 { vec![s.lo(), s.mid(), s.hi()] } else { vec![s.mid()] };
+        let mut out = Vec::new();
+        for x in at {
+            let point = match self.sweep {
+                Sweep::Periods => SampledLoop { period: (x, x), ..*self },
+                Sweep::Delays => SampledLoop { delay: (x, x), ..*self },
+                Sweep::Rates => SampledLoop { period: (1.0 / x, 1.0 / x), sweep: Sweep::Periods, ..*self },
+            };
+            for p in self.grid(k) {
+                out.push(Sample { n: point.n_at(p)?, t: point.mid_period() });
+            }
+        }
+        Some(out)
+    }
+
+    /// A candidate P for the file's (T, D) and the `c` it shows at a fine grid: the
+    /// best of the Stein solution at the box centre, the sum of the Stein solutions at
+    /// the grid points, and the SDD bisection started from them.
+    pub(super) fn candidate(&self, cancel: Option<&Cancel>) -> Result<(DMatrix<f64>, f64), String> {
+        let unsettled = "the series for e^{FT} did not settle";
+        let samples = self.samples(3).ok_or(unsettled)?;
+        let fine = self.samples(5).ok_or(unsettled)?;
+        let mut cands = self.steins(&samples);
+        let rank = |cands: &[DMatrix<f64>]| {
+            let mut best: Option<(DMatrix<f64>, f64)> = None;
+            for p in cands {
+                let Some(c) = c_of(p, &fine) else { continue };
+                if best.as_ref().is_none_or(|(_, b)| c < *b) {
+                    best = Some((p.clone(), c));
+                }
+            }
+            best
+        };
+        let start =
+            rank(&cands).ok_or("no positive definite Stein solution (a frozen M(p) is not Schur stable)")?;
+        let t = self.mid_period();
+        let cap = -self.frozen_radius().map_or(0.0, |(r, _)| r.ln()) / t;
+        if cap > 0.0 {
+            if let Some(p) = self.sdd_search(&start.0, &samples, Target::Best { cap }, cancel)? {
+                cands.push(p);
+            }
+        }
+        let (p, c) = rank(&cands).ok_or("no candidate P")?;
+        if c.is_nan() || c >= 0.0 {
+            return Err(format!("no candidate P contracts at every sample point (c = {c:.3e})"));
+        }
+        Ok((normalised(p), c))
+    }
+
+    /// A candidate P for a margin's interval: LMIs at the interval's ends and
+    /// midpoint, one feasibility solve at a fraction of the frozen rate (a margin needs
+    /// only ρ < 1); `None` when none is found.
+    pub(super) fn margin_candidate(
+        &self,
+        cancel: Option<&Cancel>,
+    ) -> Result<Option<(DMatrix<f64>, f64)>, String> {
+        let Some(samples) = self.samples(2) else { return Ok(None) };
+        let cands = self.steins(&samples);
+        let Some(start) =
+            cands.iter().filter_map(|p| c_of(p, &samples).map(|c| (p, c))).min_by(|a, b| a.1.total_cmp(&b.1))
+        else {
+            return Ok(None);
+        };
+        if start.1 < 0.0 {
+            return Ok(Some((normalised(start.0.clone()), start.1)));
+        }
+        let cap = -self.frozen_radius().map_or(0.0, |(r, _)| r.ln()) / self.period.1;
+        if cap.is_nan() || cap <= 0.0 {
+            return Ok(None);
+        }
+        for frac in [0.3, 0.05] {
+            if let Some(p) = self.sdd_search(start.0, &samples, Target::At(frac * cap), cancel)? {
+                if let Some(c) = c_of(&p, &samples).filter(|c| *c < 0.0) {
+                    return Ok(Some((normalised(p), c)));
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    /// Stein solutions: at the box centre (the middle sample), and their sum.
+    fn steins(&self, samples: &[Sample]) -> Vec<DMatrix<f64>> {
+        let mut cands = Vec::new();
+        if let Some(p) = samples.get(samples.len() / 2).and_then(stein) {
+            cands.push(p);
+        }
+        let all: Option<Vec<DMatrix<f64>>> = samples.iter().map(stein).collect();
+        if let Some(ps) = all {
+            let d = self.dim();
+            cands.push(ps.iter().fold(DMatrix::zeros(d, d), |a, p| a + p));
+        }
+        cands
+    }
+
+    /// The SDD inner approximation of `{P ⪰ I, c_s P − (N_sᵀP + PN_s) − T_s N_sᵀPN_s ⪰ 0
+    /// at every sample}`, `c_s = (e^{−2αT_s} − 1)/T_s`, in the basis of `p0` (its
+    /// Cholesky factor) and, for [`Target::Best`], once more in the bases of the first
+    /// answer's LMIs; its P. Floating point: a candidate only.
+    fn sdd_search(
+        &self,
+        p0: &DMatrix<f64>,
+        samples: &[Sample],
+        target: Target,
+        cancel: Option<&Cancel>,
+    ) -> Result<Option<DMatrix<f64>>, String> {
+        let d = self.dim();
+        let c_of_alpha = |a: f64, t: f64| (-2.0 * a * t).exp_m1() / t;
+        // P = Σ x_k unit(a, b) (P_ab = P_ba = x_k), a ≤ b.
+        let pairs: Vec<(usize, usize)> = (0..d).flat_map(|a| (a..d).map(move |b| (a, b))).collect();
+        let index = |i: usize, j: usize| pairs.iter().position(|&q| q == (i.min(j), i.max(j))).unwrap_or(0);
+        let unit = |a: usize, b: usize| {
+            let mut e = DMatrix::<f64>::zeros(d, d);
+            e[(a, b)] = 1.0;
+            e[(b, a)] = 1.0;
+            e
+        };
+        // H_s(unit_k) = N_sᵀE + EN_s + T_s N_sᵀEN_s.
+        let h: Vec<Vec<DMatrix<f64>>> = samples
+            .iter()
+            .map(|s| {
+                pairs
+                    .iter()
+                    .map(|&(a, b)| {
+                        let e = unit(a, b);
+                        s.n.transpose() * &e + &e * &s.n + s.n.transpose() * &e * &s.n * s.t
+                    })
+                    .collect()
+            })
+            .collect();
+        let lmi_value = |p: &DMatrix<f64>, s: usize, c: f64| {
+            let mut q = p * c;
+            for (k, &(a, b)) in pairs.iter().enumerate() {
+                q -= &h[s][k] * p[(a, b)];
+            }
+            q
+        };
+        let solve = |alpha: f64,
+                     bp: &Option<Vec<Vec<f64>>>,
+                     bl: &[Option<Vec<Vec<f64>>>]|
+         -> Result<Option<DMatrix<f64>>, String> {
+            check(cancel).map_err(|_| "cancelled".to_string())?;
+            let mut sp = Socp::new(pairs.len());
+            // P − I.
+            let pm: AffineMatrix = (0..d)
+                .map(|i| {
+                    (0..d)
+                        .map(|j| {
+                            let mut e = Affine::var(index(i, j), 1.0);
+                            if i == j {
+                                e.constant -= 1.0;
+                            }
+                            e
+                        })
+                        .collect()
+                })
+                .collect();
+            constrain_sdd(&mut sp, &pm, bp.as_deref());
+            for (s, hs) in h.iter().enumerate() {
+                let c = c_of_alpha(alpha, samples[s].t);
+                let m: AffineMatrix = (0..d)
+                    .map(|i| {
+                        (0..d)
+                            .map(|j| {
+                                let mut e = Affine::default();
+                                for (k, &(a, b)) in pairs.iter().enumerate() {
+                                    let mut v = -hs[k][(i, j)];
+                                    if (i, j) == (a, b) || (i, j) == (b, a) {
+                                        v += c;
+                                    }
+                                    if v != 0.0 {
+                                        e.add_var(k, v);
+                                    }
+                                }
+                                e
+                            })
+                            .collect()
+                    })
+                    .collect();
+                constrain_sdd(&mut sp, &m, bl.get(s).and_then(|b| b.as_deref()));
+            }
+            for (k, &(a, b)) in pairs.iter().enumerate() {
+                if a == b {
+                    sp.minimise_linear(k, 1.0);
+                }
+            }
+            let sol = sp.solve().map_err(|e| e.to_string())?;
+            Ok(sol.solved().then(|| DMatrix::from_fn(d, d, |i, j| sol.x[index(i, j)])))
+        };
+        let bisect = |lo: f64,
+                      cap: f64,
+                      bp: &Option<Vec<Vec<f64>>>,
+                      bl: &[Option<Vec<Vec<f64>>>]|
+         -> Result<Option<(f64, DMatrix<f64>)>, String> {
+            let Some(p) = solve(lo, bp, bl)? else { return Ok(None) };
+            let mut best = (lo, p);
+            let (mut a, mut b) = (lo, cap);
+            for _ in 0..14 {
+                if b - a <= 2e-3 * b {
+                    break;
+                }
+                let m = 0.5 * (a + b);
+                match solve(m, bp, bl)? {
+                    Some(p) => {
+                        best = (m, p);
+                        a = m;
+                    }
+                    None => b = m,
+                }
+            }
+            Ok(Some(best))
+        };
+        // Pass 1: every block in the basis of p0 (scaled so that p0 ⪰ 2I).
+        let lmin = p0.clone().symmetric_eigen().eigenvalues.min();
+        let p0 = p0 * (2.0 / lmin);
+        let b0 = basis_of(&p0);
+        let same = vec![b0.clone(); samples.len()];
+        let cap = match target {
+            Target::At(alpha) => return solve(alpha, &b0, &same),
+            Target::Best { cap } => cap,
+        };
+        let Some((a1, p1)) = bisect(1e-6 * cap, cap, &b0, &same)? else { return Ok(None) };
+        // Pass 2: the bases of the first answer's LMIs at half its rate.
+        let mut pm = p1.clone();
+        for k in 0..d {
+            pm[(k, k)] -= 0.5;
+        }
+        let bl: Vec<Option<Vec<Vec<f64>>>> = (0..samples.len())
+            .map(|s| basis_of(&lmi_value(&p1, s, c_of_alpha(0.5 * a1, samples[s].t))))
+            .collect();
+        match bisect(0.5 * a1, cap, &basis_of(&pm), &bl)? {
+            Some((a2, p2)) if a2 > a1 => Ok(Some(p2)),
+            _ => Ok(Some(p1)),
+        }
+    }
+}
+
+/// P scaled to λmin = 1, so the interval test's margins are relative.
+fn normalised(p: DMatrix<f64>) -> DMatrix<f64> {
+    let lmin = p.clone().symmetric_eigen().eigenvalues.min();
+    p / lmin
+}

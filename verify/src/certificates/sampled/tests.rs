@@ -1,0 +1,307 @@
+//! The oracles of certificate S (docs/theory.md section 10).
+
+use nalgebra::DMatrix;
+
+use formation_core::interval::Interval;
+use formation_core::Cancel;
+
+use super::dual::{Dual, DualMatrix};
+use super::margins::{max_delay, max_sample_period};
+use super::proof::{prove, BoxProof};
+use super::{certify, SampledLoop, SampledRate, SetupError};
+use crate::certificates::local_rate::scenario1;
+
+/// F − GK = A(p) of section 8 U (the linearised law closes the loop of U).
+#[test]
+fn f_minus_gk_is_a_of_u() {
+    let lin = scenario1(2.3, 1.7, 0.4);
+    let sl = SampledLoop::new(lin, 0.05, 0.0).unwrap();
+    for p in sl.grid(3) {
+        let (f, g, k) = sl.fgk(p.map(|x| Dual::constant(Interval::point(x))));
+        let gk = g.mul(&k);
+        let [v, w, o] = p;
+        let a = lin.a_at(&[v * v, v * w, w * w, v * o, w * o, v, w]);
+        for i in 0..4 {
+            for j in 0..4 {
+                let x = f.at(i, j).v.mid() - gk.at(i, j).v.mid();
+                assert!((x - a[(i, j)]).abs() <= 1e-12, "({i}, {j}): {x} vs {}", a[(i, j)]);
+            }
+        }
+    }
+}
+
+/// M by Van Loan's block exponential, an independent formulation:
+/// `exp([[F, G], [0, 0]] r) = [[e^{Fr}, ∫₀^r e^{Fs} ds G], [0, I]]`.
+fn van_loan_m(sl: &SampledLoop, p: [f64; 3]) -> DMatrix<f64> {
+    let (f, g, k) = sl.fgk(p.map(|x| Dual::constant(Interval::point(x))));
+    let fl = |m: &DualMatrix| DMatrix::from_fn(m.rows, m.cols, |i, j| m.at(i, j).v.mid());
+    let (f, g, k) = (fl(&f), fl(&g), fl(&k));
+    let block = |r: f64| {
+        let mut a = DMatrix::<f64>::zeros(7, 7);
+        a.view_mut((0, 0), (4, 4)).copy_from(&(&f * r));
+        a.view_mut((0, 4), (4, 3)).copy_from(&(&g * r));
+        a.exp()
+    };
+    let t = sl.period.0;
+    let frac = sl.delay.0 - sl.ell as f64 * t;
+    let ea = block(t - frac);
+    let eb = block(frac);
+    let phi = block(t).view((0, 0), (4, 4)).into_owned();
+    let gamma0 = ea.view((0, 4), (4, 3)).into_owned();
+    let gamma1 = ea.view((0, 0), (4, 4)) * eb.view((0, 4), (4, 3));
+    let d = sl.dim();
+    let mut m = DMatrix::<f64>::zeros(d, d);
+    let slot = |s: usize| 4 + 3 * s;
+    m.view_mut((0, 0), (4, 4)).copy_from(&phi);
+    if sl.ell == 0 {
+        let z = m.view((0, 0), (4, 4)) - &gamma0 * &k;
+        m.view_mut((0, 0), (4, 4)).copy_from(&z);
+    } else {
+        m.view_mut((0, slot(sl.ell - 1)), (4, 3)).copy_from(&gamma0);
+    }
+    m.view_mut((0, slot(sl.ell)), (4, 3)).copy_from(&gamma1);
+    m.view_mut((4, 0), (3, 4)).copy_from(&(-&k));
+    for s in 1..=sl.ell {
+        m.view_mut((slot(s), slot(s - 1)), (3, 3)).copy_from(&DMatrix::identity(3, 3));
+    }
+    m
+}
+
+#[test]
+fn the_discretisation_matches_van_loan() {
+    let lin = scenario1(2.0, 1.0, 0.5);
+    for (t, d) in [(0.05, 0.0), (0.05, 0.01), (0.02, 0.05), (0.1, 0.1)] {
+        let sl = SampledLoop::new(lin, t, d).unwrap();
+        for p in sl.grid(2) {
+            let m = sl.m_at(p).unwrap();
+            let want = van_loan_m(&sl, p);
+            let err = (&m - &want).abs().max();
+            assert!(err <= 1e-12, "T {t} D {d} p {p:?}: {err:e}\n{m}\n{want}");
+        }
+    }
+}
+
+/// Fig. 4 with the tuned gains (2, 1, 0.5) at T = 50 ms, D = 10 ms (issue 17's
+/// kinematic sampled example: frozen spectral radius about 0.9967, α_S ≈ 0.067).
+fn fig4_tuned_sampled() -> SampledLoop {
+    SampledLoop::new(scenario1(2.0, 1.0, 0.5), 0.05, 0.01).unwrap()
+}
+
+/// Its certificate, computed once for the tests that use it.
+fn fig4_tuned_sampled_rate() -> &'static SampledRate {
+    static RATE: std::sync::OnceLock<SampledRate> = std::sync::OnceLock::new();
+    RATE.get_or_init(|| certify(&fig4_tuned_sampled(), None).unwrap())
+}
+
+#[test]
+fn the_frozen_radius_of_fig4_tuned_sampled() {
+    let (r, p) = fig4_tuned_sampled().frozen_radius().unwrap();
+    assert!((r - 0.9967).abs() < 1e-4, "{r}");
+    // The slowest p: the smallest v̄ϖ, on the straight part (w̄ = 0).
+    assert_eq!(p, [0.1, 0.0, 2.5]);
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 24, ..Default::default() })]
+
+    /// The enclosure over a sub-box contains N at points of it, and its partials
+    /// contain central differences at the centre (up to their truncation error).
+    #[test]
+    fn the_enclosures_contain_points_and_derivatives(
+        (t, d) in period_and_delay(),
+        u in proptest::array::uniform3(0.0..1.0f64),
+        w in 1e-3..0.2f64,
+    ) {
+        let sl = SampledLoop::new(scenario1(2.0, 1.0, 0.5), t, d).unwrap();
+        let b: [Interval; 3] = std::array::from_fn(|k| {
+            let (lo, hi) = sl.lin.p[k];
+            let a = lo + (hi - lo) * u[k] * (1.0 - w);
+            Interval::new(a, a + (hi - lo) * w)
+        });
+        let over = sl.n_matrix(std::array::from_fn(|k| Dual::var(b[k], k)), Interval::point(t)).unwrap();
+        let n = sl.dim();
+        for corner in 0..8u32 {
+            let p: [f64; 3] = std::array::from_fn(|k| if corner >> k & 1 == 1 { b[k].hi() } else { b[k].lo() });
+            let at = sl.n_at(p).unwrap();
+            for i in 0..n {
+                for j in 0..n {
+                    proptest::prop_assert!(over.at(i, j).v.contains(at[(i, j)]));
+                }
+            }
+        }
+        let c = b.map(|x| x.mid());
+        for k in 0..3 {
+            let h = 1e-5 * b[k].width().max(1e-3);
+            let (mut up, mut dn) = (c, c);
+            up[k] += h;
+            dn[k] -= h;
+            let fd = (sl.n_at(up).unwrap() - sl.n_at(dn).unwrap()) / (2.0 * h);
+            for i in 0..n {
+                for j in 0..n {
+                    let e = over.at(i, j).d[k];
+                    let slack = 1e-6 * (1.0 + fd[(i, j)].abs());
+                    proptest::prop_assert!(
+                        e.lo() - slack <= fd[(i, j)] && fd[(i, j)] <= e.hi() + slack,
+                        "∂N[{i}][{j}]/∂p{k}: {} not in {e}", fd[(i, j)]
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// Sample periods and delays, the delay up to two periods (ℓ ≤ 2).
+fn period_and_delay() -> impl proptest::strategy::Strategy<Value = (f64, f64)> {
+    use proptest::strategy::Strategy;
+    (0.005..0.2f64, 0.0..2.0f64).prop_map(|(t, r)| (t, if r < 0.2 { 0.0 } else { r * t }))
+}
+
+/// The certificate's meaning, checked with an independent discretisation (Van
+/// Loan): with p jumping at random in the box at every sample, every step of the
+/// linear loop contracts in the P-norm by ρ.
+#[test]
+fn random_switching_contracts_by_rho_in_the_p_norm() {
+    let sl = fig4_tuned_sampled();
+    let r = fig4_tuned_sampled_rate();
+    let mut rng = formation_core::random::Xoshiro256::seed_from(17);
+    let d = sl.dim();
+    let mut zeta = nalgebra::DVector::from_fn(d, |_, _| rng.uniform() - 0.5);
+    for _ in 0..400 {
+        let p: [f64; 3] = std::array::from_fn(|k| {
+            let (lo, hi) = sl.lin.p[k];
+            lo + (hi - lo) * rng.uniform()
+        });
+        let next = van_loan_m(&sl, p) * &zeta;
+        let v0 = (zeta.transpose() * &r.p * &zeta)[0];
+        let v1 = (next.transpose() * &r.p * &next)[0];
+        assert!(v1 <= r.rho * r.rho * v0 * (1.0 + 1e-9), "{v1} > ρ² {v0}");
+        zeta = next / v1.sqrt();
+    }
+}
+
+#[test]
+fn nothing_is_proved_beyond_the_frozen_radius() {
+    let sl = fig4_tuned_sampled();
+    let r = fig4_tuned_sampled_rate();
+    let (frozen, _) = r.frozen_radius;
+    assert!(r.rho >= frozen, "certified ρ {} below the frozen radius {frozen}", r.rho);
+    assert!(r.alpha_s <= 0.067 && r.alpha_s > 0.06, "{r:?}");
+    // Any P must fail just below the frozen radius: ρ(M(p)) ≤ ρ is necessary.
+    let rho = frozen * (1.0 - 1e-5);
+    let c = (rho * rho - 1.0) / sl.period.0;
+    assert!(matches!(prove(&sl, &r.p, c, None), BoxProof::Failed(_)));
+    // A P that is not a Lyapunov matrix fails too.
+    let eye = DMatrix::identity(sl.dim(), sl.dim());
+    assert!(matches!(prove(&sl, &eye, 0.5 * c, None), BoxProof::Failed(_)));
+    // A set flag stops the proof.
+    let cancel = Cancel::new();
+    cancel.cancel();
+    assert_eq!(prove(&sl, &r.p, 0.5 * c, Some(&cancel)), BoxProof::Cancelled);
+}
+
+#[test]
+fn the_setup_refuses_what_it_cannot_decide() {
+    let lin = scenario1(2.0, 1.0, 0.5);
+    assert_eq!(SampledLoop::new(lin, 0.0, 0.0), Err(SetupError::Range));
+    assert_eq!(SampledLoop::new(lin, 0.01, -1.0), Err(SetupError::Range));
+    assert!(matches!(SampledLoop::new(lin, 0.01, 0.06), Err(SetupError::DelayTooLong(_))));
+    // 0.15 − 3 · 0.05 straddles 0 in floating point.
+    let r = SampledLoop::new(lin, 0.05, 0.15);
+    assert!(
+        matches!(r, Err(SetupError::Undecided)) || r.as_ref().is_ok_and(|s| s.ell == 3 || s.ell == 2),
+        "{r:?}"
+    );
+    // D = T exactly: ℓ = 1, D' = 0.
+    let s = SampledLoop::new(lin, 0.05, 0.05).unwrap();
+    assert_eq!((s.ell, s.dim()), (1, 10));
+    assert_eq!(
+        SetupError::Undecided.to_string(),
+        "delay / sample_period is within rounding of an integer: ℓ = ⌊D/T⌋ is not decided"
+    );
+}
+
+/// Section 10's consistency with U, in its direction: with D = 0, α_S(T) tends to
+/// the continuous rate as T → 0, and `α_U − tol ≤ α_S(T) ≤ cap + C·T` at
+/// T = 1e-2/‖A‖ and 1e-3/‖A‖ (U over the q-box, which contains the p-box's A).
+#[test]
+fn as_t_shrinks_alpha_s_meets_u() {
+    let lin = scenario1(2.0, 1.0, 0.5);
+    let u = crate::certificates::local_rate::certify(&lin, false, None).unwrap();
+    let centre = lin.p.map(|(lo, hi)| 0.5 * (lo + hi));
+    let [v, w, o] = centre;
+    let a_norm = lin.a_at(&[v * v, v * w, w * w, v * o, w * o, v, w]).norm();
+    for scale in [1e-2, 1e-3] {
+        let t = scale / a_norm;
+        let sl = SampledLoop::new(lin, t, 0.0).unwrap();
+        let now = std::time::Instant::now();
+        let r = certify(&sl, None).unwrap();
+        eprintln!(
+            "T {t:e}: α_S {} α_U {} cap {} ({:?}) boxes {}",
+            r.alpha_s,
+            u.alpha,
+            u.eigenvalue_cap,
+            now.elapsed(),
+            r.sub_boxes
+        );
+        assert!(r.alpha_s >= u.alpha - 1e-3, "α_S {} < α_U {}", r.alpha_s, u.alpha);
+        assert!(r.alpha_s <= u.eigenvalue_cap + 10.0 * t, "α_S {} > cap {}", r.alpha_s, u.eigenvalue_cap);
+    }
+}
+
+/// The line case of `tests/verify/line-sampled.formation`: v̄ = 1, w̄ = 0, ϖ ∈ [0.5, 1].
+fn line(k1: f64, k2: f64) -> crate::certificates::local_rate::Linearisation {
+    let pr = crate::certificates::PathRanges { v: (1.0, 1.0), w: (0.0, 0.0), vw: (0.0, 0.0) };
+    crate::certificates::local_rate::Linearisation::new(k1, k2, 1.0, 0.2, &pr, (0.5, 1.0))
+}
+
+/// The largest frozen spectral radius over a grid of ϖ, with Van Loan's M.
+fn frozen_at(lin: crate::certificates::local_rate::Linearisation, t: f64, d: f64) -> f64 {
+    let sl = SampledLoop::new(lin, t, d).unwrap();
+    sl.grid(9)
+        .into_iter()
+        .map(|p| van_loan_m(&sl, p).complex_eigenvalues().iter().map(|c| c.norm()).fold(0.0, f64::max))
+        .fold(0.0, f64::max)
+}
+
+/// The margins cover their range with contiguous intervals of ρ < 1, and every (T, D)
+/// of the range is frozen-stable (a necessary condition checked with Van Loan's M);
+/// with gains whose delay margin ends inside the search, D* stays below the first
+/// frozen-unstable delay.
+#[test]
+fn margins_cover_their_range_and_stay_below_the_frozen_boundary() {
+    let lin = line(1.0, 1.0);
+    let (t, d) = (0.1, 0.05);
+    for (m, start) in
+        [(max_delay(lin, t, None).unwrap(), 0.0), (max_sample_period(lin, t, d, None).unwrap(), t)]
+    {
+        assert_eq!(m.start, start);
+        assert!(m.value > start, "{m:?}");
+        assert_eq!(m.intervals.first().unwrap().lo, start);
+        assert_eq!(m.intervals.last().unwrap().hi, m.value);
+        assert!(m.intervals.windows(2).all(|w| w[0].hi == w[1].lo));
+        assert!(m.intervals.iter().all(|i| i.rho < 1.0));
+    }
+    let md = max_delay(lin, t, None).unwrap();
+    for k in 0..=12 {
+        let dk = md.value * k as f64 / 12.0;
+        if SampledLoop::new(lin, t, dk).is_ok() {
+            assert!(frozen_at(lin, t, dk) < 1.0, "D = {dk}");
+        }
+    }
+    let mt = max_sample_period(lin, t, d, None).unwrap();
+    for k in 0..=12 {
+        let tk = t + (mt.value - t) * k as f64 / 12.0;
+        if SampledLoop::new(lin, tk, d).is_ok() {
+            assert!(frozen_at(lin, tk, d) < 1.0, "T = {tk}");
+        }
+    }
+    // High gains: the delay margin ends inside [0, 2T], below the frozen boundary.
+    let stiff = line(10.0, 4.0);
+    let m = max_delay(stiff, t, None).unwrap();
+    let boundary = (0..=400)
+        .map(|k| 2.0 * t * k as f64 / 400.0)
+        .find(|&dk| SampledLoop::new(stiff, t, dk).is_ok_and(|_| frozen_at(stiff, t, dk) >= 1.0));
+    let boundary = boundary.expect("the stiff loop has a frozen-unstable delay below 2T");
+    assert!(m.value < boundary, "D* {} ≥ the frozen boundary {boundary}", m.value);
+    assert!(m.stopped.starts_with("not proved") || m.stopped.starts_with("the budget"), "{m:?}");
+}
