@@ -132,3 +132,36 @@ fn the_sampled_nonlinear_loop_decays_near_the_formation() {
     assert!(worst <= 1.0, "the difference outgrew sqrt(cond P) e^(−α_S t): ratio {worst}");
     assert!(final_diff <= 1e-3 * (-4.0f64).exp(), "{final_diff:e}");
 }
+
+/// S linearises the unsaturated loop: with an actuator limit the nominal inputs can
+/// reach, the claim is inconclusive and says which; with limits far above them it is
+/// proved as without.
+#[test]
+fn limits_the_nominal_inputs_reach_make_s_inconclusive() {
+    let rel = "tests/verify/line-sampled.formation";
+    let run = |v_max: f64| {
+        let s = scenario(rel)
+            .modify(|s| {
+                for r in &mut s.formation.robots {
+                    r.limits.v_max = Some(v_max);
+                }
+            })
+            .unwrap();
+        let options = VerifyOptions {
+            file: rel.into(),
+            samples: Some(100),
+            only: Some(vec![SAMPLED.to_string()]),
+            ..VerifyOptions::default()
+        };
+        verify(&s, &options).unwrap()
+    };
+    // v̄ϖ reaches 1 · 1 = 1 m/s on the line.
+    let r = run(0.9);
+    let c = claim(&r, SAMPLED);
+    assert_eq!(c.status, Status::Inconclusive);
+    assert_eq!(
+        c.reason.as_deref(),
+        Some("robot a: the nominal input v̄ϖ reaches 1.000000, not below v_max = 0.9: S linearises the unsaturated loop")
+    );
+    assert_eq!(claim(&run(5.0), SAMPLED).status, Status::Proved);
+}

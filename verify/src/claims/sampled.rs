@@ -43,6 +43,22 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
     let (mut min_alpha, mut max_rho, mut ell) = (f64::INFINITY, f64::NEG_INFINITY, None);
     for (i, robot) in f.robots.iter().enumerate() {
         let Some(pr) = common.paths[i] else { continue };
+        // S linearises the unsaturated loop: the nominal inputs v̄ϖ, w̄ϖ must stay
+        // strictly inside the actuator limits (then small errors do too).
+        let w_hi = Interval::point(common.w_hi);
+        let nominal = [
+            ("v_max", robot.limits.v_max, (Interval::point(pr.v_max()) * w_hi).hi(), "v̄ϖ"),
+            ("omega_max", robot.limits.omega_max, (Interval::point(pr.w_abs_max()) * w_hi).hi(), "|w̄|ϖ"),
+        ];
+        if let Some((name, Some(l), bound, what)) =
+            nominal.into_iter().find(|(_, l, b, _)| l.is_some_and(|l| l <= *b))
+        {
+            failure.get_or_insert(format!(
+                "robot {}: the nominal input {what} reaches {bound:.6}, not below {name} = {l}: S linearises the unsaturated loop",
+                robot.name
+            ));
+            continue;
+        }
         let g = robot.gains;
         let lin = Linearisation::new(g.k1, g.k2, g.gamma, f.sync.eps_omega, &pr, varpi);
         let res = match cache.iter().find(|(l, _)| *l == lin) {
