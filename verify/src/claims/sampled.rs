@@ -39,7 +39,8 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
     let varpi = ((Interval::point(common.w_lo) * (Interval::ONE - f.sync.kappa1)).lo(), common.w_hi);
     let mut robots = Vec::new();
     let mut failure: Option<String> = None;
-    let mut cache: Vec<(Linearisation, Result<SampledRate, SampledFailure>)> = Vec::new();
+    // Per distinct linearisation: its result and the first robot that has it.
+    let mut cache: Vec<(Linearisation, Result<SampledRate, SampledFailure>, String)> = Vec::new();
     let (mut min_alpha, mut max_rho, mut ell) = (f64::INFINITY, f64::NEG_INFINITY, None);
     for (i, robot) in f.robots.iter().enumerate() {
         let Some(pr) = common.paths[i] else { continue };
@@ -61,8 +62,8 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         }
         let g = robot.gains;
         let lin = Linearisation::new(g.k1, g.k2, g.gamma, f.sync.eps_omega, &pr, varpi);
-        let res = match cache.iter().find(|(l, _)| *l == lin) {
-            Some((_, r)) => r.clone(),
+        let res = match cache.iter().find(|(l, _, _)| *l == lin) {
+            Some((_, r, _)) => r.clone(),
             None => {
                 let r = SampledLoop::new(lin, period, delay).map_err(SampledFailure::Setup).and_then(|sl| {
                     ell = Some(sl.ell);
@@ -71,7 +72,7 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
                 if cx.cancelled() {
                     return Outcome::stopped();
                 }
-                cache.push((lin, r.clone()));
+                cache.push((lin, r.clone(), robot.name.clone()));
                 r
             }
         };
@@ -115,18 +116,7 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
     // The margins (`--margins`): per distinct linearisation, the smallest over robots.
     let mut margins: [Option<(Margin, String)>; 2] = [None, None];
     if cx.margins && failure.is_none() && common.missing.is_none() {
-        for (lin, _) in &cache {
-            let robot = f
-                .robots
-                .iter()
-                .zip(&common.paths)
-                .find(|(r, pr)| {
-                    pr.is_some_and(|pr| {
-                        let g = r.gains;
-                        Linearisation::new(g.k1, g.k2, g.gamma, f.sync.eps_omega, &pr, varpi) == *lin
-                    })
-                })
-                .map_or_else(String::new, |(r, _)| r.name.clone());
+        for (lin, _, robot) in &cache {
             let found =
                 [max_delay(*lin, period, cx.cancel()), max_sample_period(*lin, period, delay, cx.cancel())];
             if cx.cancelled() {

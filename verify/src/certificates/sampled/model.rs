@@ -178,7 +178,7 @@ impl SampledLoop {
         g.set(2, 1, c(1.0));
         g.set(2, 2, w.neg());
         g.set(3, 2, c(1.0));
-        // (12), (18), the ṡᵢ of (17) linearised: δv = −k1 x_e, δω = −v̄ϖ y_e − k2 θ_e,
+        // (12), (18) and ṡᵢ = s̃̇ᵢ + ϖ of (16), (18) linearised: δv = −k1 x_e, δω = −v̄ϖ y_e − k2 θ_e,
         // δṡ = ε_ω(v̄ x_e + w̄ θ_e − γσ).
         let mut k = DualMatrix::zeros(3, 4);
         let eps = Interval::point(l.eps);
