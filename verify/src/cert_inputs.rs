@@ -86,6 +86,47 @@ pub(crate) fn path_ranges(
     }
 }
 
+/// Certified ranges of `v̄′ = dv̄/ds = ξ′·ξ″/|ξ′|` and
+/// `ω̄′ = dω̄/ds = (x′y‴ − x‴y′)/|ξ′|² − 2(x′y″ − x″y′)(ξ′·ξ″)/|ξ′|⁴` over `s_range`
+/// (third path derivatives; the dynamic S needs them, as α̇ does), or why not.
+pub(crate) fn path_rates(
+    p: &dyn IntervalPath,
+    (lo, hi): (f64, f64),
+    cancel: Option<&Cancel>,
+) -> Result<[(f64, f64); 2], String> {
+    let budget = Budget { rel: 1e-4, abs: 1e-9, max_boxes: PATH_BOXES };
+    let rough = Rough::default();
+    let d123 = |s: Interval| {
+        let mut d = [[Interval::ZERO; 2]; 4];
+        rough.note(s, derivatives(p, s, &mut d));
+        (d[1], d[2], d[3])
+    };
+    let v_prime = |s: Interval| {
+        let (d1, d2, _) = d123(s);
+        (d1[0] * d2[0] + d1[1] * d2[1]) / (d1[0].sqr() + d1[1].sqr()).sqrt()
+    };
+    let w_prime = |s: Interval| {
+        let (d1, d2, d3) = d123(s);
+        let n2 = d1[0].sqr() + d1[1].sqr();
+        let cross = d1[0] * d2[1] - d2[0] * d1[1];
+        let cross_prime = d1[0] * d3[1] - d3[0] * d1[1];
+        let dot = d1[0] * d2[0] + d1[1] * d2[1];
+        cross_prime / n2 - cross * dot * 2.0 / n2.sqr()
+    };
+    let range = |f: &dyn Fn(Interval) -> Interval| {
+        let a = minimise_until(lo, hi, f, budget, cancel).lower;
+        let b = maximise_until(lo, hi, f, budget, cancel).upper;
+        (a.is_finite() && b.is_finite()).then_some((a, b))
+    };
+    match ((|| Some([range(&v_prime)?, range(&w_prime)?]))(), rough.describe()) {
+        (Some(r), _) => Ok(r),
+        (None, Some(where_)) => {
+            Err(format!("the path is not known to be C³ on {where_}, so v̄′ and ω̄′ are not certified"))
+        }
+        (None, None) => Err("the bounds of v̄′ and ω̄′ over s_range are not finite".into()),
+    }
+}
+
 /// An upper bound on one robot's term of V (14), `½(x_e² + y_e² + θ_e² + γσ²)`, over
 /// a box of poses (a point box for the file's start): `x_e² + y_e² = |p − ξ|²`
 /// (a rotation), and `|θ_e| ≤ min(|θ − θ_d − 2πk|, π)` for any integer k.

@@ -322,6 +322,40 @@ pub fn human(r: &Report, style: &Style) -> String {
                 put(&mut out, wrap(&text, &format!("  {key:<18} "), "                     ", width));
             }
         }
+        // The dynamic loop's robust block (the `true_within` box), one line per loop.
+        for b in c.evidence.get("robust").and_then(Value::as_array).into_iter().flatten() {
+            let get = |k: &str| b.get(k).and_then(Value::as_str).unwrap_or("");
+            let detail = match get("verdict") {
+                "refuted" => {
+                    let w = &b["witness"];
+                    let l = |i: usize| w["lambda"].get(i).and_then(Value::as_f64).unwrap_or(f64::NAN);
+                    let theta: Vec<String> = w["theta"]
+                        .as_array()
+                        .into_iter()
+                        .flatten()
+                        .map(|x| short(x.as_f64().unwrap_or(f64::NAN)))
+                        .collect();
+                    format!(
+                        "an eigenvalue λ ∈ [{}, {}] of the frozen map at Θ = ({}) (re-checked)",
+                        short(l(0)),
+                        short(l(1)),
+                        theta.join(", ")
+                    )
+                }
+                "proved" => format!(
+                    "ρ ≤ {}, α_S ≥ {}",
+                    short(b["rho"].as_f64().unwrap_or(f64::NAN)),
+                    short(b["alpha_s"].as_f64().unwrap_or(f64::NAN))
+                ),
+                _ => get("reason").to_string(),
+            };
+            let text = format!("{} for robot {}: {detail}", get("verdict"), get("robot"));
+            let _ = writeln!(
+                out,
+                "\ncert.sampled over the `true_within` box (evidence, not the claim's status):"
+            );
+            put(&mut out, wrap(&text, "  ", "    ", width));
+        }
     }
     // Details: every claim not proved, held or not applicable, and every warning.
     for c in &r.claims {

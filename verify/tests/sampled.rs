@@ -57,10 +57,32 @@ fn the_kinematic_sampled_example_is_proved_and_the_others_say_why_not() {
     assert_eq!(c.status, Status::NotApplicable);
     assert_eq!(c.reason.as_deref(), Some("no `sample_period` in `simulate { }`: the loop is not sampled"));
 
+    // The dynamic example: proved for the file's model (near the frozen cap), and the
+    // `true_within` box refuted at M̄22 low with an enclosed eigenvalue.
     let r = run_sampled("examples/etsro-sampled.formation");
     let c = claim(&r, SAMPLED);
-    assert_eq!(c.status, Status::Inconclusive);
-    assert!(c.reason.as_deref().unwrap().starts_with("S for the dynamic loop"), "{:?}", c.reason);
+    assert_eq!(c.status, Status::Proved, "{c:?}");
+    let e = &c.evidence;
+    assert_eq!(e["model"], "file");
+    let alpha = e["alpha_s"].as_f64().unwrap();
+    for robot in e["robots"].as_array().unwrap() {
+        let frozen = robot["frozen_radius"].as_f64().unwrap();
+        assert!(robot["rho"].as_f64().unwrap() >= frozen && frozen > 0.99998, "{robot}");
+    }
+    // The cap is −ln(0.9999861)/T ≈ 2.78e-3; the proof starts at 0.7 of the candidate.
+    assert!(alpha > 1.5e-3 && alpha < 2.8e-3, "{alpha}");
+    let robust = &c.evidence["robust"][0];
+    assert_eq!(robust["model"], "true_within");
+    assert_eq!(robust["verdict"], "refuted", "{robust}");
+    let w = &robust["witness"];
+    assert_eq!(w["rechecked"], true);
+    let lambda = w["lambda"].as_array().unwrap();
+    assert!(lambda[1].as_f64().unwrap() < -1.0, "{w}");
+    // M̄22 at the bottom of its box (half the nominal 0.0905).
+    let m22 = w["theta"][2].as_f64().unwrap();
+    assert!(m22 == robust["theta_box"][2][0].as_f64().unwrap() && m22 < 0.05, "{w}");
+    let json = serde_json::to_value(&r).unwrap();
+    assert!(formation_verify::schema::validate_report(&json).is_empty());
 }
 
 /// Section 10's simulation oracle. The nonlinear sampled loop (`simulate`'s semantics:

@@ -447,6 +447,28 @@ fn sup_over_s(
     Ok(best)
 }
 
+/// An enclosure of ω₀' over `[0, t_end]`, from ω₀'s interval enclosure on
+/// `T_PIECES` pieces (s̈₀ and ϖ̇ need it), or why there is none.
+pub(crate) fn omega0_prime(p: &crate::problem::Problem, t_end: f64) -> Result<Interval, String> {
+    let omega0 = p.interval_omega0.as_ref().ok_or("ω₀ has no interval enclosure")?;
+    let mut om1: Option<Interval> = None;
+    for k in 0..T_PIECES {
+        let a = t_end * k as f64 / T_PIECES as f64;
+        let z = if k + 1 == T_PIECES { t_end } else { t_end * (k + 1) as f64 / T_PIECES as f64 };
+        let (e, smooth) = omega0
+            .eval_derivative_interval(Interval::new(a, z), 1)
+            .filter(|(e, _)| e.is_finite())
+            .ok_or("ω₀' has no finite interval enclosure on [0, t_end] (s̈₀ needs it)")?;
+        if let Some(why) = smooth.singularity() {
+            return Err(format!(
+                "ω₀ is not known to be C¹ on t ∈ [{a}, {z}] ({why}), so ω₀' (s̈₀ needs it) is not bounded there"
+            ));
+        }
+        om1 = Some(om1.map_or(e, |h| h.hull(e)));
+    }
+    Ok(om1.unwrap_or(Interval::ZERO))
+}
+
 /// The inputs of the dynamic G, or why they are not certified.
 pub(crate) fn inputs(cx: &Context<'_>, common: &Common) -> Result<DynamicInputs, String> {
     let p = cx.problem;
@@ -471,25 +493,7 @@ pub(crate) fn inputs(cx: &Context<'_>, common: &Common) -> Result<DynamicInputs,
     let th = Interval::new(-th_b, th_b);
     let sinc_lo = (Interval::point(th_b).sin() / th_b).lo();
     let w = &sync.weights;
-    // ω₀' over [0, t_end].
-    let omega0 = p.interval_omega0.as_ref().ok_or("ω₀ has no interval enclosure")?;
-    let t_end = cx.t_range.1;
-    let mut om1: Option<Interval> = None;
-    for k in 0..T_PIECES {
-        let a = t_end * k as f64 / T_PIECES as f64;
-        let z = if k + 1 == T_PIECES { t_end } else { t_end * (k + 1) as f64 / T_PIECES as f64 };
-        let (e, smooth) = omega0
-            .eval_derivative_interval(Interval::new(a, z), 1)
-            .filter(|(e, _)| e.is_finite())
-            .ok_or("ω₀' has no finite interval enclosure on [0, t_end] (s̈₀ needs it)")?;
-        if let Some(why) = smooth.singularity() {
-            return Err(format!(
-                "ω₀ is not known to be C¹ on t ∈ [{a}, {z}] ({why}), so ω₀' (s̈₀ needs it) is not bounded there"
-            ));
-        }
-        om1 = Some(om1.map_or(e, |h| h.hull(e)));
-    }
-    let om1 = om1.unwrap_or(Interval::ZERO);
+    let om1 = omega0_prime(p, cx.t_range.1)?;
     let mut boxes = Vec::new();
     for (i, (robot, d)) in f.robots.iter().zip(dynamics).enumerate() {
         let off_diagonal = (0..6).any(|a| (0..6).any(|b| a != b && d.gain[(a, b)] != 0.0));

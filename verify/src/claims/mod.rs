@@ -331,7 +331,7 @@ pub const CLAIMS: [ClaimInfo; 19] = [
         "section 8 (U)", FORWARD),
     toolkit(
         ClaimId::Sampled,
-        "S (local, linearisation, sampled): with the file's sample period T and delay D, inputs computed from the state measured at t_k − D and held (v, ω and ṡᵢ), one P contracts the linearised sampled loop by ρ < 1 per sample for every transition the p-box allows (p held within a sample), so it is exponentially stable at rate α_S = −ln ρ / T; dynamic files: not yet certified",
+        "S (local, linearisation, sampled): with the file's sample period T and delay D, inputs computed from the state measured at t_k − D and held (v, ω and ṡᵢ), one P contracts the linearised sampled loop by ρ < 1 per sample for every transition the p-box allows (p held within a sample), so it is exponentially stable at rate α_S = −ln ρ / T; dynamic files: torques and ṡᵢ held, ν_e in the state, estimates held at Θ̂ = Θ, stated for the file's `model` (the `true_within` box is the evidence block `robust`)",
         "section 10 (S)", FORWARD),
 ];
 

@@ -10,8 +10,10 @@ use formation_core::interval::Interval;
 
 use crate::cert_inputs::Common;
 use crate::certificates::local_rate::Linearisation;
+use crate::certificates::sampled::dynamic::DynamicModel;
 use crate::certificates::sampled::margins::{max_delay, max_sample_period, Margin};
-use crate::certificates::sampled::{certify, SampledFailure, SampledLoop, SampledRate};
+use crate::certificates::sampled::refute::unstable_eigenvalue;
+use crate::certificates::sampled::{certify, Plant, SampledFailure, SampledLoop, SampledRate};
 use crate::context::{finite, Context, Outcome};
 use crate::report::Status;
 
@@ -26,21 +28,15 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         return out;
     };
     let (period, delay) = (sampled.period, sampled.delay);
-    if p.dynamics.is_some() {
-        let mut out = Outcome::new(Status::Inconclusive, json!({ "T": period, "D": delay }));
-        out.summary = "dynamic loop: not certified".into();
-        out.reason = Some(
-            "S for the dynamic loop (torques and ṡᵢ held, ν_e in the state; section 10) is not implemented yet, \
-             and the kinematic S does not describe a loop whose held inputs are torques"
-                .into(),
-        );
-        return out;
-    }
     let varpi = ((Interval::point(common.w_lo) * (Interval::ONE - f.sync.kappa1)).lo(), common.w_hi);
+    // The dynamic loop's extra parameters (ϖ̇ is shared; v̄′, ω̄′ per robot).
+    let omega0 = p.dynamics.as_ref().map(|_| omega0_ranges(cx, common));
     let mut robots = Vec::new();
     let mut failure: Option<String> = None;
     // Per distinct linearisation: its result and the first robot that has it.
-    let mut cache: Vec<(Linearisation, Result<SampledRate, SampledFailure>, String)> = Vec::new();
+    let mut cache: Vec<(Linearisation, Plant, Result<SampledRate, SampledFailure>, String)> = Vec::new();
+    // The dynamic loop over the `true_within` box: per distinct loop, its verdict.
+    let mut robust: Vec<(Linearisation, Plant, Value)> = Vec::new();
     let (mut min_alpha, mut max_rho, mut ell) = (f64::INFINITY, f64::NEG_INFINITY, None);
     for (i, robot) in f.robots.iter().enumerate() {
         let Some(pr) = common.paths[i] else { continue };
@@ -62,17 +58,33 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         }
         let g = robot.gains;
         let lin = Linearisation::new(g.k1, g.k2, g.gamma, f.sync.eps_omega, &pr, varpi);
-        let res = match cache.iter().find(|(l, _, _)| *l == lin) {
-            Some((_, r, _)) => r.clone(),
+        let (plant, box_plant) = match (&p.dynamics, &omega0) {
+            (None, _) => (Plant::Kinematic, None),
+            (Some(dynamics), Some(om)) => match dynamic_model(cx, i, &dynamics[i], om) {
+                Ok((file, within)) => (Plant::Dynamic(file), Some(Plant::Dynamic(within))),
+                Err(e) => {
+                    failure.get_or_insert(format!("robot {}: {e}", robot.name));
+                    continue;
+                }
+            },
+            (Some(_), None) => continue,
+        };
+        let res = match cache.iter().find(|(l, pl, _, _)| *l == lin && *pl == plant) {
+            Some((_, _, r, _)) => r.clone(),
             None => {
-                let r = SampledLoop::new(lin, period, delay).map_err(SampledFailure::Setup).and_then(|sl| {
+                let built = SampledLoop::new(lin, period, delay).map_err(SampledFailure::Setup);
+                let r = built.clone().and_then(|sl| {
                     ell = Some(sl.ell);
-                    certify(&sl, cx.cancel())
+                    certify(&sl.with_plant(plant), cx.cancel())
                 });
+                if let (Ok(sl), Some(bp)) = (&built, box_plant) {
+                    let verdict = robust_block(&sl.with_plant(bp), &robot.name, cx.cancel());
+                    robust.push((lin, bp, verdict));
+                }
                 if cx.cancelled() {
                     return Outcome::stopped();
                 }
-                cache.push((lin, r.clone(), robot.name.clone()));
+                cache.push((lin, plant, r.clone(), robot.name.clone()));
                 r
             }
         };
@@ -116,9 +128,11 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
     // The margins (`--margins`): per distinct linearisation, the smallest over robots.
     let mut margins: [Option<(Margin, String)>; 2] = [None, None];
     if cx.margins && failure.is_none() && common.missing.is_none() {
-        for (lin, _, robot) in &cache {
-            let found =
-                [max_delay(*lin, period, cx.cancel()), max_sample_period(*lin, period, delay, cx.cancel())];
+        for (lin, plant, _, robot) in &cache {
+            let found = [
+                max_delay(*lin, *plant, period, cx.cancel()),
+                max_sample_period(*lin, *plant, period, delay, cx.cancel()),
+            ];
             if cx.cancelled() {
                 return Outcome::stopped();
             }
@@ -134,11 +148,13 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
             }
         }
     }
-    let margin_json = |m: &Option<(Margin, String)>| match m {
+    // A delay margin none of whose intervals was proved has no value: D = 0 itself is
+    // not the file's (proved) point. The period margin starts at the file's T.
+    let margin_json = |m: &Option<(Margin, String)>, from_file: bool| match m {
         None => Value::Null,
         Some((m, robot)) => json!({
-            "value": m.value,
-            "proved_on": [m.start, m.value],
+            "value": (from_file || !m.intervals.is_empty()).then_some(m.value),
+            "proved_on": (from_file || !m.intervals.is_empty()).then_some([m.start, m.value]),
             "intervals": m.intervals.iter().map(|i| json!({ "lo": i.lo, "hi": i.hi, "ell": i.ell, "rho": i.rho })).collect::<Vec<Value>>(),
             "stopped": m.stopped,
             "robot": robot,
@@ -148,7 +164,7 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         "section": "10 (S)",
         "method": "ζ_{k+1} = M(p) ζ_k with p frozen within a sample and free in the p-box between samples; \
                    P from SDD LMIs at sample points (Stein start); proof by branch and bound over sub-boxes: \
-                   centred form of N = (M − I)/T (interval forward-mode derivatives), its 8 affine vertices \
+                   centred form of N = (M − I)/T (interval forward-mode derivatives), the vertices of its affine part \
                    (Q is matrix-concave in N), interval Cholesky of cP − (NᵀP + PN) − T NᵀPN",
         "model": "file",
         "T": period,
@@ -157,8 +173,8 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         "varpi": [varpi.0, varpi.1],
         "rho": finite(max_rho),
         "alpha_s": finite(min_alpha),
-        "max_sample_period": margin_json(&margins[1]),
-        "max_delay": margin_json(&margins[0]),
+        "max_sample_period": margin_json(&margins[1], true),
+        "max_delay": margin_json(&margins[0], delay == 0.0),
         "labels": {
             "certified": ["rho", "alpha_s", "p", "p_box"],
             "candidate": ["candidate_alpha_s"],
@@ -166,6 +182,7 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
             "meaning": "certified: proved in interval arithmetic; candidate: the floating-point value at the sample points, not certified; cap: the largest spectral radius of a frozen M(p) on a grid (floating point), which no P can beat",
         },
         "robots": robots,
+        "robust": robust_json(&robust),
     });
     let mut out = Outcome::new(Status::Proved, evidence);
     out.warnings = vec![
@@ -174,6 +191,14 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
          feed-forward keeps the errors at a small ultimate bound, not at zero"
             .into(),
     ];
+    if p.dynamics.is_some() {
+        out.warnings.push(
+            "dynamic loop: S holds the estimates at Θ̂ = Θ (adaptation gain → 0) and is stated for the file's \
+             `model`; with adaptation on, Θ̃ couples at first order and its marginal modes are not certified; \
+             the `true_within` box is the evidence block `robust`"
+                .into(),
+        );
+    }
     if let Some(m) = &common.missing {
         out.status = Status::Inconclusive;
         out.summary = "inputs not certified".into();
@@ -188,4 +213,129 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         );
     }
     out
+}
+
+/// ω₀ and ω₀′ over the run and the ramp `[1 − κ1, 1]` (ϖ̇ of the dynamic S), or why not.
+fn omega0_ranges(cx: &Context<'_>, common: &Common) -> Result<[(f64, f64); 3], String> {
+    let sync = &cx.problem.formation.sync;
+    let om1 = crate::certificates::torque::omega0_prime(cx.problem, cx.t_range.1)?;
+    let ramp = ((Interval::ONE - sync.kappa1).lo(), 1.0);
+    (om1.is_finite() && common.w_lo.is_finite() && common.w_hi.is_finite())
+        .then_some([(common.w_lo, common.w_hi), (om1.lo(), om1.hi()), ramp])
+        .ok_or_else(|| "ω₀ or ω₀′ has no finite bound".to_string())
+}
+
+/// Robot i's dynamic data for S: the file's model (Θ of the true `model`) and the
+/// `true_within` box, with K1, v̄′, ω̄′ and ϖ̇; or why S cannot describe the loop.
+fn dynamic_model(
+    cx: &Context<'_>,
+    i: usize,
+    d: &formation_core::dynamic_loop::RobotDynamics,
+    omega0: &Result<[(f64, f64); 3], String>,
+) -> Result<(DynamicModel, DynamicModel), String> {
+    let robot = &cx.problem.formation.robots[i];
+    if robot.limits.tau_max.is_some() {
+        return Err(
+            "`tau_max` is set: S linearises the unsaturated loop and does not bound the nominal torque"
+                .into(),
+        );
+    }
+    let [omega0, omega0_prime, ramp] = omega0.clone()?;
+    let m = &d.plant;
+    if m.m_bar[(0, 1)] != 0.0 || m.m_bar[(1, 0)] != 0.0 {
+        return Err("M̄ is not diagonal: Θ does not describe the model".into());
+    }
+    if m.b_bar != d.b_bar {
+        return Err("the controller's B̄ differs from the plant's: (34) does not cancel it".into());
+    }
+    let path = cx
+        .problem
+        .interval_paths
+        .get(i)
+        .and_then(|x| x.as_ref())
+        .ok_or("the path has no interval enclosure")?;
+    let [v_prime, w_prime] = crate::cert_inputs::path_rates(path.as_ref(), cx.s_range, cx.cancel())?;
+    let theta = m.theta();
+    let file = DynamicModel {
+        theta: std::array::from_fn(|j| (theta[j], theta[j])),
+        k1: [[d.k1[(0, 0)], d.k1[(0, 1)]], [d.k1[(1, 0)], d.k1[(1, 1)]]],
+        v_prime,
+        w_prime,
+        omega0,
+        omega0_prime,
+        ramp,
+        kappa2: cx.problem.formation.sync.kappa2,
+    };
+    let within = DynamicModel {
+        theta: std::array::from_fn(|j| {
+            let b = &d.bounds[j];
+            ((Interval::point(b.centre) - b.radius).lo(), (Interval::point(b.centre) + b.radius).hi())
+        }),
+        ..file
+    };
+    if within.theta[1].0 <= 0.0 || within.theta[2].0 <= 0.0 {
+        return Err("the `true_within` box allows M̄ᵢᵢ ≤ 0".into());
+    }
+    Ok((file, within))
+}
+
+/// The robust block: S over the `true_within` box (Θ̂ = Θ at every Θ of the box). First
+/// the box's vertices at grid points of the p-box in floating point; an unstable frozen
+/// map there is re-checked by an enclosed eigenpair (refuted) or stays evidence
+/// (inconclusive); otherwise the branch and bound over the whole box.
+fn robust_block(sl: &SampledLoop, robot: &str, cancel: Option<&formation_core::Cancel>) -> Value {
+    let Plant::Dynamic(model) = sl.plant else { return Value::Null };
+    let theta_box: Vec<Value> = model.theta.iter().map(|(a, b)| json!([a, b])).collect();
+    let mut worst: Option<(f64, [f64; 6], [f64; 3])> = None;
+    for mask in 0..64u32 {
+        let theta: [f64; 6] =
+            std::array::from_fn(|j| if mask >> j & 1 == 1 { model.theta[j].1 } else { model.theta[j].0 });
+        let vertex = sl.with_plant(Plant::Dynamic(model.at_theta(theta)));
+        for p in vertex.grid(3) {
+            let Some(m) = vertex.m_at(p) else { continue };
+            let r = m.complex_eigenvalues().iter().map(|c| c.norm()).fold(0.0f64, f64::max);
+            if worst.is_none_or(|(w, _, _)| r > w) {
+                worst = Some((r, theta, p));
+            }
+        }
+    }
+    let Some((radius, theta, p)) = worst else {
+        return json!({ "model": "true_within", "robot": robot, "theta_box": theta_box, "verdict": "inconclusive",
+                       "reason": "the series for e^{FT} did not settle on the box" });
+    };
+    if radius >= 1.0 {
+        let vertex = sl.with_plant(Plant::Dynamic(model.at_theta(theta)));
+        return match unstable_eigenvalue(&vertex, p) {
+            Some(e) => json!({
+                "model": "true_within", "robot": robot, "theta_box": theta_box, "verdict": "refuted",
+                "statement": "no P serves the whole true_within box: with the true Θ below (a vertex of the box, Θ̂ = Θ) \
+                              the frozen sampled loop at p has a real eigenvalue λ with |λ| > 1 (enclosed by Krawczyk's \
+                              operator), so it is unstable wherever the path holds p constant",
+                "witness": { "theta": theta, "p": e.p, "lambda": [e.lambda.0, e.lambda.1], "rechecked": true },
+            }),
+            None => json!({
+                "model": "true_within", "robot": robot, "theta_box": theta_box, "verdict": "inconclusive",
+                "reason": format!("the frozen loop has spectral radius {radius:.6} ≥ 1 at a vertex of the box (floating point; \
+                                   the eigenvalue is complex or its enclosure failed, so it is not re-checked)"),
+                "witness": { "theta": theta, "p": p, "radius": radius, "rechecked": false },
+            }),
+        };
+    }
+    match certify(sl, cancel) {
+        Ok(r) => json!({ "model": "true_within", "robot": robot, "theta_box": theta_box, "verdict": "proved",
+                         "rho": r.rho, "alpha_s": r.alpha_s, "sub_boxes": r.sub_boxes }),
+        Err(e) => {
+            json!({ "model": "true_within", "robot": robot, "theta_box": theta_box, "verdict": "inconclusive",
+                          "reason": e.to_string() })
+        }
+    }
+}
+
+/// The robust blocks, one per distinct loop (null for kinematic files).
+fn robust_json(blocks: &[(Linearisation, Plant, Value)]) -> Value {
+    if blocks.is_empty() {
+        Value::Null
+    } else {
+        Value::Array(blocks.iter().map(|(_, _, v)| v.clone()).collect())
+    }
 }

@@ -1,73 +1,79 @@
 //! Forward-mode derivatives in interval arithmetic: an enclosure with its partials in
-//! the four coordinates of a sub-box `(v̄, w̄, ϖ, s)` (s the sample period or the
-//! delay), so the partials enclose the derivative over the whole box; matrices of
-//! them; and the series `φ₁(X) = Σ X^j/(j+1)!` with its tail bounded.
+//! the six coordinates of a sub-box `(v̄, w̄, ϖ, s, v̄′, ω̄′)` (s the sample period or
+//! the delay; v̄′, ω̄′ only in the dynamic loop), so the partials enclose the
+//! derivative over the whole box; matrices of them; and the series
+//! `φ₁(X) = Σ X^j/(j+1)!` with its tail bounded.
 
 use formation_core::interval::Interval;
 
-/// Coordinates of a sub-box: v̄, w̄, ϖ and the sampling coordinate.
-pub(super) const VARS: usize = 4;
+/// Coordinates of a sub-box: v̄, w̄, ϖ, the sampling coordinate, v̄′ and ω̄′.
+pub(super) const VARS: usize = 6;
 /// Largest series order of φ₁.
 const MAX_ORDER: i32 = 80;
 
 /// An enclosure with its partial derivatives.
 #[derive(Clone, Copy, Debug)]
-pub(super) struct Dual {
+/// `N` partials: [`VARS`] for the proof's enclosures, 0 for values alone (the centre
+/// of a sub-box, the floating-point grids), which then cost no derivative work.
+pub(super) struct Dual<const N: usize = VARS> {
     pub v: Interval,
-    pub d: [Interval; VARS],
+    pub d: [Interval; N],
 }
 
-impl Dual {
-    pub const ZERO: Dual = Dual { v: Interval::ZERO, d: [Interval::ZERO; VARS] };
+impl<const N: usize> Dual<N> {
+    pub const ZERO: Dual<N> = Dual { v: Interval::ZERO, d: [Interval::ZERO; N] };
 
-    pub fn constant(v: Interval) -> Dual {
-        Dual { v, d: [Interval::ZERO; VARS] }
+    pub fn constant(v: Interval) -> Dual<N> {
+        Dual { v, d: [Interval::ZERO; N] }
     }
 
-    /// The coordinate `k` over `v`.
-    pub fn var(v: Interval, k: usize) -> Dual {
-        let mut d = [Interval::ZERO; VARS];
-        d[k] = Interval::ONE;
+    /// The coordinate `k` over `v` (its partial is not tracked when `k ≥ N`: values
+    /// alone).
+    pub fn var(v: Interval, k: usize) -> Dual<N> {
+        let mut d = [Interval::ZERO; N];
+        if let Some(x) = d.get_mut(k) {
+            *x = Interval::ONE;
+        }
         Dual { v, d }
     }
 
-    pub fn add(self, o: Dual) -> Dual {
+    pub fn add(self, o: Dual<N>) -> Dual<N> {
         Dual { v: self.v + o.v, d: std::array::from_fn(|k| self.d[k] + o.d[k]) }
     }
 
-    pub fn sub(self, o: Dual) -> Dual {
+    pub fn sub(self, o: Dual<N>) -> Dual<N> {
         Dual { v: self.v - o.v, d: std::array::from_fn(|k| self.d[k] - o.d[k]) }
     }
 
-    pub fn mul(self, o: Dual) -> Dual {
+    pub fn mul(self, o: Dual<N>) -> Dual<N> {
         Dual { v: self.v * o.v, d: std::array::from_fn(|k| self.d[k] * o.v + self.v * o.d[k]) }
     }
 
     /// `1/x`, `∂(1/x) = −∂x/x²`.
-    pub fn recip(self) -> Dual {
+    pub fn recip(self) -> Dual<N> {
         let r = Interval::ONE / self.v;
         let r2 = r.sqr();
         Dual { v: r, d: std::array::from_fn(|k| -(self.d[k] * r2)) }
     }
 
-    pub fn scale(self, s: Interval) -> Dual {
+    pub fn scale(self, s: Interval) -> Dual<N> {
         Dual { v: self.v * s, d: std::array::from_fn(|k| self.d[k] * s) }
     }
 
-    pub fn neg(self) -> Dual {
+    pub fn neg(self) -> Dual<N> {
         self.scale(-Interval::ONE)
     }
 }
 
 /// A dense matrix of [`Dual`]s.
 #[derive(Clone, Debug)]
-pub(super) struct DualMatrix {
+pub(super) struct DualMatrix<const N: usize = VARS> {
     pub rows: usize,
     pub cols: usize,
-    e: Vec<Dual>,
+    e: Vec<Dual<N>>,
 }
 
-impl DualMatrix {
+impl<const N: usize> DualMatrix<N> {
     pub fn zeros(rows: usize, cols: usize) -> Self {
         DualMatrix { rows, cols, e: vec![Dual::ZERO; rows * cols] }
     }
@@ -80,16 +86,16 @@ impl DualMatrix {
         m
     }
 
-    pub fn at(&self, i: usize, j: usize) -> Dual {
+    pub fn at(&self, i: usize, j: usize) -> Dual<N> {
         self.e[i * self.cols + j]
     }
 
-    pub fn set(&mut self, i: usize, j: usize, x: Dual) {
+    pub fn set(&mut self, i: usize, j: usize, x: Dual<N>) {
         self.e[i * self.cols + j] = x;
     }
 
     /// Adds `m` into the block at `(r0, c0)`.
-    pub fn add_block(&mut self, r0: usize, c0: usize, m: &DualMatrix) {
+    pub fn add_block(&mut self, r0: usize, c0: usize, m: &DualMatrix<N>) {
         for i in 0..m.rows {
             for j in 0..m.cols {
                 let x = self.at(r0 + i, c0 + j).add(m.at(i, j));
@@ -98,7 +104,7 @@ impl DualMatrix {
         }
     }
 
-    pub fn mul(&self, o: &DualMatrix) -> DualMatrix {
+    pub fn mul(&self, o: &DualMatrix<N>) -> DualMatrix<N> {
         let mut out = Self::zeros(self.rows, o.cols);
         for i in 0..self.rows {
             for j in 0..o.cols {
@@ -112,24 +118,39 @@ impl DualMatrix {
         out
     }
 
-    pub fn add(&self, o: &DualMatrix) -> DualMatrix {
+    /// The block of `rows × cols` entries at `(r0, c0)`.
+    pub fn block(&self, r0: usize, c0: usize, rows: usize, cols: usize) -> DualMatrix<N> {
+        let mut out = Self::zeros(rows, cols);
+        for i in 0..rows {
+            for j in 0..cols {
+                out.set(i, j, self.at(r0 + i, c0 + j));
+            }
+        }
+        out
+    }
+
+    pub fn sub(&self, o: &DualMatrix<N>) -> DualMatrix<N> {
+        self.add(&o.scale(-Interval::ONE))
+    }
+
+    pub fn add(&self, o: &DualMatrix<N>) -> DualMatrix<N> {
         let e = self.e.iter().zip(&o.e).map(|(a, b)| a.add(*b)).collect();
         DualMatrix { rows: self.rows, cols: self.cols, e }
     }
 
-    pub fn scale(&self, s: Interval) -> DualMatrix {
+    pub fn scale(&self, s: Interval) -> DualMatrix<N> {
         DualMatrix { rows: self.rows, cols: self.cols, e: self.e.iter().map(|a| a.scale(s)).collect() }
     }
 
     /// Every entry times the scalar `s` (with the product rule).
-    pub fn scale_dual(&self, s: Dual) -> DualMatrix {
+    pub fn scale_dual(&self, s: Dual<N>) -> DualMatrix<N> {
         DualMatrix { rows: self.rows, cols: self.cols, e: self.e.iter().map(|a| a.mul(s)).collect() }
     }
 
     /// Upper bounds of `‖·‖∞` (largest row sum of magnitudes) of the values and of
     /// each partial, over the box.
-    fn norms(&self) -> (f64, [f64; VARS]) {
-        let row_max = |f: &dyn Fn(&Dual) -> Interval| {
+    fn norms(&self) -> (f64, [f64; N]) {
+        let row_max = |f: &dyn Fn(&Dual<N>) -> Interval| {
             (0..self.rows)
                 .map(|i| {
                     (0..self.cols)
@@ -148,7 +169,7 @@ impl DualMatrix {
 /// `Σ_{j>J} j x^{j−1} dx/(j+1)! ≤ dx (J+1)x^J/(J+2)! / (1 − (J+2)x/((J+1)(J+3)))`
 /// for each partial (`‖∂X^j‖ ≤ j‖X‖^{j−1}‖∂X‖`), `x ≥ ‖X‖∞`, `dx ≥ ‖∂X‖∞` over the box.
 /// `None` when the series does not settle (x too large).
-pub(super) fn phi1(x: &DualMatrix) -> Option<DualMatrix> {
+pub(super) fn phi1<const N: usize>(x: &DualMatrix<N>) -> Option<DualMatrix<N>> {
     let n = x.rows;
     let (xn, dxn) = x.norms();
     if !xn.is_finite() || dxn.iter().any(|d| !d.is_finite()) {

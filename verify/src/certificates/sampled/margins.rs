@@ -10,7 +10,7 @@ use nalgebra::DMatrix;
 use formation_core::interval::Interval;
 use formation_core::Cancel;
 
-use super::model::{SampledLoop, MAX_DELAY_PERIODS};
+use super::model::{Plant, SampledLoop, MAX_DELAY_PERIODS};
 use super::proof::{prove_within, BoxProof};
 use super::{rho_bound, SampledFailure};
 use crate::certificates::local_rate::Linearisation;
@@ -149,6 +149,7 @@ fn walk(w: &Walk<'_>, start: f64, cancel: Option<&Cancel>) -> Result<Margin, Sam
 /// `max_delay`: the largest D* with S proved on every D ∈ [0, D*] at `period`.
 pub(crate) fn max_delay(
     lin: Linearisation,
+    plant: Plant,
     period: f64,
     cancel: Option<&Cancel>,
 ) -> Result<Margin, SampledFailure> {
@@ -159,7 +160,8 @@ pub(crate) fn max_delay(
         let ell = if d >= (t * Interval::point((ell + 1) as f64)).hi() { ell + 1 } else { ell };
         (ell <= MAX_DELAY_PERIODS).then(|| (ell, (t * Interval::point((ell + 1) as f64)).hi()))
     };
-    let loop_of = move |lo: f64, hi: f64, ell: usize| SampledLoop::over_delays(lin, period, (lo, hi), ell);
+    let loop_of =
+        move |lo: f64, hi: f64, ell: usize| SampledLoop::over_delays(lin, plant, period, (lo, hi), ell);
     let limit = (t * Interval::point(MARGIN_DELAY_PERIODS.min(MAX_DELAY_PERIODS + 1) as f64)).lo();
     walk(&Walk { band: &band, loop_of: &loop_of, limit, unit: period }, 0.0, cancel)
 }
@@ -169,6 +171,7 @@ pub(crate) fn max_delay(
 /// without bound).
 pub(crate) fn max_sample_period(
     lin: Linearisation,
+    plant: Plant,
     period: f64,
     delay: f64,
     cancel: Option<&Cancel>,
@@ -190,6 +193,7 @@ pub(crate) fn max_sample_period(
         let ell = if ell > 0 && t >= end(ell) { ell - 1 } else { ell };
         (ell <= MAX_DELAY_PERIODS).then(|| (ell, end(ell)))
     };
-    let loop_of = move |lo: f64, hi: f64, ell: usize| SampledLoop::over_periods(lin, (lo, hi), delay, ell);
+    let loop_of =
+        move |lo: f64, hi: f64, ell: usize| SampledLoop::over_periods(lin, plant, (lo, hi), delay, ell);
     walk(&Walk { band: &band, loop_of: &loop_of, limit, unit: period }, period, cancel)
 }

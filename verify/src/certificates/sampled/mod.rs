@@ -24,19 +24,23 @@
 //! that proves it), [`margins`] (the delay and period margins).
 
 mod dual;
+pub(crate) mod dynamic;
 pub(crate) mod margins;
 pub(crate) mod model;
 pub(crate) mod proof;
+pub(crate) mod refute;
 mod search;
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_dynamic;
 
 use nalgebra::DMatrix;
 
 use formation_core::interval::Interval;
 use formation_core::Cancel;
 
-pub(crate) use model::{SampledLoop, SetupError};
+pub(crate) use model::{Plant, SampledLoop, SetupError};
 use proof::{prove, BoxProof, FailedBox};
 
 /// A certified sampled rate for one robot.
@@ -75,7 +79,7 @@ pub(crate) enum SampledFailure {
         /// What failed.
         reason: String,
         /// The failing sub-box, if the branch and bound ran.
-        failed: Option<FailedBox>,
+        failed: Option<Box<FailedBox>>,
     },
     /// The caller's flag stopped the work.
     Cancelled,
@@ -131,7 +135,14 @@ pub(crate) fn certify(sl: &SampledLoop, cancel: Option<&Cancel>) -> Result<Sampl
         sl.candidate(cancel).map_err(|reason| SampledFailure::NotProved { reason, failed: None })?;
     let candidate_alpha_s = -(1.0 + c_float * sl.period.0).ln() / (2.0 * sl.period.0);
     let mut last = None;
-    for f in [0.995, 0.95, 0.8, 0.5, 0.2] {
+    // The fractions of the candidate's rate tried. The dynamic loop's sub-boxes have
+    // five live coordinates, and near its frozen cap the proof needs far more of them
+    // (EtsRo: 27,039 sub-boxes at 0.995, 2,905 at 0.7), so it starts lower.
+    let ladder: &[f64] = match sl.plant {
+        Plant::Kinematic => &[0.995, 0.95, 0.8, 0.5, 0.2],
+        Plant::Dynamic(_) => &[0.7, 0.4, 0.2],
+    };
+    for &f in ladder {
         let c = c_float * f;
         let r = prove(sl, &p, c, cancel);
         match r {
@@ -158,6 +169,6 @@ pub(crate) fn certify(sl: &SampledLoop, cancel: Option<&Cancel>) -> Result<Sampl
         reason: format!(
             "the candidate P (α_S = {candidate_alpha_s:.6e} at the sample points) was not proved on the whole p-box, even at a fifth of its rate"
         ),
-        failed: last,
+        failed: last.map(Box::new),
     })
 }

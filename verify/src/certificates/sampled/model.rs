@@ -6,7 +6,8 @@ use nalgebra::DMatrix;
 
 use formation_core::interval::Interval;
 
-use super::dual::{phi1, Dual, DualMatrix};
+use super::dual::{phi1, Dual, DualMatrix, VARS};
+use super::dynamic::{self, DynamicModel};
 use crate::certificates::local_rate::Linearisation;
 
 /// Longest delay handled, in sample periods: `D < (MAX_DELAY_PERIODS + 1) T` (the
@@ -25,12 +26,37 @@ pub(crate) enum Sweep {
     Rates,
 }
 
+/// Which loop is sampled: the kinematic one (held v, ω, ṡᵢ) or the dynamic one (held
+/// torques and ṡᵢ, ν_e in the state, [`dynamic`]).
+// The loop is plain Copy data, copied with every sub-loop; boxing the model would
+// cost that for 200 bytes.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Plant {
+    /// `z = (x_e, y_e, θ_e, σ)`, `u = (δv, δω, δṡᵢ)`.
+    Kinematic,
+    /// `z = (x_e, y_e, θ_e, σ, v_e, ω_e)`, `u = (f_v, f_ω, δṡᵢ)`.
+    Dynamic(DynamicModel),
+}
+
+impl Plant {
+    /// The dimension of z.
+    pub fn states(&self) -> usize {
+        match self {
+            Plant::Kinematic => 4,
+            Plant::Dynamic(_) => 6,
+        }
+    }
+}
+
 /// The sampled loop of one robot: gains, p-box, and T, D (one of them possibly a range
 /// within one band of ℓ = ⌊D/T⌋).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct SampledLoop {
     /// Gains and the p-box of certificate U (its q-box is not used).
     pub lin: Linearisation,
+    /// The loop.
+    pub plant: Plant,
     /// Sample periods `[lo, hi]`, T > 0.
     pub period: (f64, f64),
     /// Delays `[lo, hi]`, D ≥ 0.
@@ -87,26 +113,50 @@ impl SampledLoop {
                 return Err(SetupError::Undecided);
             }
         }
-        Ok(SampledLoop { lin, period: (period, period), delay: (delay, delay), ell, sweep: Sweep::Periods })
+        Ok(SampledLoop {
+            lin,
+            plant: Plant::Kinematic,
+            period: (period, period),
+            delay: (delay, delay),
+            ell,
+            sweep: Sweep::Periods,
+        })
     }
 
     /// The loop for every delay of `delays` at `period`, with the model of band `ell`.
     /// The enclosures extend the band's formulas analytically to the whole range, so
     /// a proof covers exactly the delays of the range where the band's model holds,
     /// `ℓT ≤ D ≤ (ℓ + 1)T`.
-    pub fn over_delays(lin: Linearisation, period: f64, delays: (f64, f64), ell: usize) -> Self {
-        SampledLoop { lin, period: (period, period), delay: delays, ell, sweep: Sweep::Delays }
+    pub fn over_delays(
+        lin: Linearisation,
+        plant: Plant,
+        period: f64,
+        delays: (f64, f64),
+        ell: usize,
+    ) -> Self {
+        SampledLoop { lin, plant, period: (period, period), delay: delays, ell, sweep: Sweep::Delays }
     }
 
     /// The loop for every period of `periods` at `delay`, with the model of band
     /// `ell` (valid where `ℓT ≤ D ≤ (ℓ + 1)T`, as for [`Self::over_delays`]).
-    pub fn over_periods(lin: Linearisation, periods: (f64, f64), delay: f64, ell: usize) -> Self {
-        SampledLoop { lin, period: periods, delay: (delay, delay), ell, sweep: Sweep::Rates }
+    pub fn over_periods(
+        lin: Linearisation,
+        plant: Plant,
+        periods: (f64, f64),
+        delay: f64,
+        ell: usize,
+    ) -> Self {
+        SampledLoop { lin, plant, period: periods, delay: (delay, delay), ell, sweep: Sweep::Rates }
     }
 
-    /// The state dimension `4 + 3(ℓ + 1)`.
+    /// The same loop for another plant.
+    pub fn with_plant(self, plant: Plant) -> Self {
+        SampledLoop { plant, ..self }
+    }
+
+    /// The state dimension `n + 3(ℓ + 1)`, n = 4 (kinematic) or 6 (dynamic).
     pub fn dim(&self) -> usize {
-        4 + 3 * (self.ell + 1)
+        self.plant.states() + 3 * (self.ell + 1)
     }
 
     /// The range of the fourth coordinate.
@@ -133,9 +183,9 @@ impl SampledLoop {
     }
 
     /// T, 1/T and D' = D − ℓT as functions of the fourth coordinate over `s`.
-    fn scalars(&self, s: Interval) -> (Dual, Dual, Dual) {
+    fn scalars<const N: usize>(&self, s: Interval) -> (Dual<N>, Dual<N>, Dual<N>) {
         let ell = Interval::point(self.ell as f64);
-        let frac_at = |t: Dual| {
+        let frac_at = |t: Dual<N>| {
             if self.delay.1 == 0.0 {
                 Dual::ZERO
             } else {
@@ -160,10 +210,37 @@ impl SampledLoop {
         }
     }
 
-    /// F, G, K of section 10 at p (any enclosure).
-    pub(super) fn fgk(&self, p: [Dual; 3]) -> (DualMatrix, DualMatrix, DualMatrix) {
+    /// F, G, K of section 10 at p (any enclosure): the kinematic ones, or the dynamic
+    /// loop's built from them ([`dynamic::fgk`]).
+    #[cfg(test)]
+    pub(super) fn fgk<const N: usize>(
+        &self,
+        p: [Dual<N>; 3],
+    ) -> (DualMatrix<N>, DualMatrix<N>, DualMatrix<N>) {
+        self.fgk_in(p, None)
+    }
+
+    /// [`Self::fgk`] with `(v̄′, ω̄′)` given (sub-box coordinates); without them the
+    /// dynamic loop takes its model's ranges as constants.
+    pub(super) fn fgk_in<const N: usize>(
+        &self,
+        p: [Dual<N>; 3],
+        primes: Option<[Dual<N>; 2]>,
+    ) -> (DualMatrix<N>, DualMatrix<N>, DualMatrix<N>) {
+        let kinematic = self.fgk_kinematic(p);
+        match &self.plant {
+            Plant::Kinematic => kinematic,
+            Plant::Dynamic(m) => dynamic::fgk(m, p, primes, kinematic),
+        }
+    }
+
+    /// The kinematic F, G, K at p.
+    fn fgk_kinematic<const N: usize>(
+        &self,
+        p: [Dual<N>; 3],
+    ) -> (DualMatrix<N>, DualMatrix<N>, DualMatrix<N>) {
         let [v, w, varpi] = p;
-        let c = |x: f64| Dual::constant(Interval::point(x));
+        let c = |x: f64| Dual::<N>::constant(Interval::point(x));
         let l = &self.lin;
         let a = w.mul(varpi);
         let b = v.mul(varpi);
@@ -192,8 +269,28 @@ impl SampledLoop {
     }
 
     /// `N = (M − I)/T` enclosed with its partials over the sub-box `(p, s)`.
-    pub(super) fn n_matrix(&self, p: [Dual; 3], s: Interval) -> Option<DualMatrix> {
-        let (f, g, k) = self.fgk(p);
+    pub(super) fn n_matrix<const N: usize>(&self, p: [Dual<N>; 3], s: Interval) -> Option<DualMatrix<N>> {
+        self.n_matrix_in(p, None, s)
+    }
+
+    /// [`Self::n_matrix`] over a whole sub-box `(v̄, w̄, ϖ, s, v̄′, ω̄′)`, with `b` given
+    /// as duals (the sampling coordinate as its interval `s`).
+    pub(super) fn n_matrix_of<const N: usize>(
+        &self,
+        b: [Dual<N>; VARS],
+        s: Interval,
+    ) -> Option<DualMatrix<N>> {
+        let primes = matches!(self.plant, Plant::Dynamic(_)).then_some([b[4], b[5]]);
+        self.n_matrix_in([b[0], b[1], b[2]], primes, s)
+    }
+
+    fn n_matrix_in<const N: usize>(
+        &self,
+        p: [Dual<N>; 3],
+        primes: Option<[Dual<N>; 2]>,
+        s: Interval,
+    ) -> Option<DualMatrix<N>> {
+        let (f, g, k) = self.fgk_in(p, primes);
         let (t, inv_t, frac) = self.scalars(s);
         let ra = t.sub(frac);
         let rb = frac;
@@ -205,10 +302,11 @@ impl SampledLoop {
         let phi_a = phi1(&fa)?;
         let gamma0 = phi_a.mul(&g).scale_dual(ra.mul(inv_t));
         // Γ₁/T = e^{F(T−D')} (D'/T) φ₁(F D') G, e^{X} = I + X φ₁(X).
-        let exp_a = DualMatrix::identity(4).add(&fa.mul(&phi_a));
+        let nx = self.plant.states();
+        let exp_a = DualMatrix::identity(nx).add(&fa.mul(&phi_a));
         let gamma1 = exp_a.mul(&phi1(&f.scale_dual(rb))?).mul(&g).scale_dual(rb.mul(inv_t));
         let ell = self.ell;
-        let slot = |s: usize| 4 + 3 * s;
+        let slot = |s: usize| nx + 3 * s;
         let mut out = DualMatrix::zeros(self.dim(), self.dim());
         // Row z: (Φ − I)/T z + Γ₀/T u_{k−ℓ} + Γ₁/T u_{k−ℓ−1}.
         out.add_block(0, 0, &phi_minus_i);
@@ -245,7 +343,7 @@ impl SampledLoop {
     /// N at p (and the midpoint of the fourth coordinate), in floating point.
     pub fn n_at(&self, p: [f64; 3]) -> Option<DMatrix<f64>> {
         let m =
-            self.n_matrix(p.map(|x| Dual::constant(Interval::point(x))), Interval::point(self.mid_s()))?;
+            self.n_matrix(p.map(|x| Dual::<0>::constant(Interval::point(x))), Interval::point(self.mid_s()))?;
         Some(DMatrix::from_fn(m.rows, m.cols, |i, j| m.at(i, j).v.mid()))
     }
 
@@ -255,14 +353,21 @@ impl SampledLoop {
         Some(DMatrix::identity(n.nrows(), n.nrows()) + n * self.mid_period())
     }
 
-    /// The whole box `(v̄, w̄, ϖ, s)`.
-    pub fn whole_box(&self) -> [Interval; 4] {
+    /// The whole box `(v̄, w̄, ϖ, s, v̄′, ω̄′)` (v̄′ = ω̄′ = 0 for the kinematic loop,
+    /// which does not use them).
+    pub fn whole_box(&self) -> [Interval; VARS] {
         let p = self.lin.p;
+        let (vp, wp) = match &self.plant {
+            Plant::Kinematic => ((0.0, 0.0), (0.0, 0.0)),
+            Plant::Dynamic(m) => (m.v_prime, m.w_prime),
+        };
         [
             Interval::new(p[0].0, p[0].1),
             Interval::new(p[1].0, p[1].1),
             Interval::new(p[2].0, p[2].1),
             self.sampling_range(),
+            Interval::new(vp.0, vp.1),
+            Interval::new(wp.0, wp.1),
         ]
     }
 

@@ -1,5 +1,5 @@
 //! The proof of section 10: `Q = cP − (NᵀP + PN) − T NᵀPN ≻ 0` for every N of the
-//! sub-boxes `(v̄, w̄, ϖ, s)`, by branch and bound.
+//! sub-boxes `(v̄, w̄, ϖ, s, v̄′, ω̄′)`, by branch and bound.
 //!
 //! On a sub-box B the centred form gives `N(q) = N(q_c) + Σ_j J_j Δq_j + R`: J_j any
 //! matrices (here the midpoints of the interval derivatives `[∂N/∂q_j](B)`), R their
@@ -31,6 +31,8 @@ pub(crate) struct FailedBox {
     pub p_box: [(f64, f64); 3],
     /// Its range of the fourth coordinate (period or delay).
     pub s: (f64, f64),
+    /// Its `(v̄′, ω̄′)` (the dynamic loop; zero otherwise).
+    pub primes: [(f64, f64); 2],
     /// Its depth.
     pub depth: u32,
 }
@@ -68,10 +70,11 @@ pub(crate) fn prove_within(
     let pi: Vec<Vec<Interval>> =
         (0..d).map(|i| (0..d).map(|j| Interval::point(0.5 * (p[(i, j)] + p[(j, i)]))).collect()).collect();
     let whole = sl.whole_box();
-    let fail = |b: &[Interval; 4], depth| {
+    let fail = |b: &[Interval; VARS], depth| {
         BoxProof::Failed(FailedBox {
             p_box: [(b[0].lo(), b[0].hi()), (b[1].lo(), b[1].hi()), (b[2].lo(), b[2].hi())],
             s: (b[3].lo(), b[3].hi()),
+            primes: [(b[4].lo(), b[4].hi()), (b[5].lo(), b[5].hi())],
             depth,
         })
     };
@@ -89,7 +92,7 @@ pub(crate) fn prove_within(
         let split = match check_box(sl, &pi, c, &b) {
             Some(Ok(())) => continue,
             Some(Err(k)) => k,
-            None => (0..4).max_by(|&i, &j| b[i].width().total_cmp(&b[j].width())).unwrap_or(0),
+            None => (0..VARS).max_by(|&i, &j| b[i].width().total_cmp(&b[j].width())).unwrap_or(0),
         };
         if depth >= MAX_DEPTH || done + stack.len() >= max_boxes || b[split].width() <= 0.0 {
             return fail(&b, depth);
@@ -106,14 +109,19 @@ pub(crate) fn prove_within(
 
 /// `Some(Ok(()))` when `Q ≻ 0` is proved on the box b; `Some(Err(k))` when not, with
 /// the coordinate whose variation weighs most; `None` when N could not be enclosed.
-fn check_box(sl: &SampledLoop, pi: &[Vec<Interval>], c: f64, b: &[Interval; 4]) -> Option<Result<(), usize>> {
+fn check_box(
+    sl: &SampledLoop,
+    pi: &[Vec<Interval>],
+    c: f64,
+    b: &[Interval; VARS],
+) -> Option<Result<(), usize>> {
     let d = sl.dim();
-    let centre: [f64; 4] = b.map(|x| x.mid());
-    let radius: [f64; 4] =
+    let centre: [f64; VARS] = b.map(|x| x.mid());
+    let radius: [f64; VARS] =
         std::array::from_fn(|k| (b[k].hi() - centre[k]).max(centre[k] - b[k].lo()).next_up());
-    let over = sl.n_matrix(std::array::from_fn(|k| Dual::var(b[k], k)), b[3])?;
-    let at_c = sl.n_matrix(
-        std::array::from_fn(|k| Dual::constant(Interval::point(centre[k]))),
+    let over = sl.n_matrix_of(std::array::from_fn(|k| Dual::<VARS>::var(b[k], k)), b[3])?;
+    let at_c = sl.n_matrix_of(
+        std::array::from_fn(|k| Dual::<0>::constant(Interval::point(centre[k]))),
         Interval::point(centre[3]),
     )?;
     // W = N(q_c) + Σ_j ([∂N/∂q_j](B) − J_j)[−r_j, r_j], J_j the midpoints.

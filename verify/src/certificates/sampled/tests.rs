@@ -5,10 +5,10 @@ use nalgebra::DMatrix;
 use formation_core::interval::Interval;
 use formation_core::Cancel;
 
-use super::dual::{Dual, DualMatrix};
+use super::dual::{Dual, DualMatrix, VARS};
 use super::margins::{max_delay, max_sample_period};
 use super::proof::{prove, BoxProof};
-use super::{certify, SampledLoop, SampledRate, SetupError};
+use super::{certify, Plant, SampledLoop, SampledRate, SetupError};
 use crate::certificates::local_rate::scenario1;
 
 /// F − GK = A(p) of section 8 U (the linearised law closes the loop of U).
@@ -17,7 +17,7 @@ fn f_minus_gk_is_a_of_u() {
     let lin = scenario1(2.3, 1.7, 0.4);
     let sl = SampledLoop::new(lin, 0.05, 0.0).unwrap();
     for p in sl.grid(3) {
-        let (f, g, k) = sl.fgk(p.map(|x| Dual::constant(Interval::point(x))));
+        let (f, g, k) = sl.fgk(p.map(|x| Dual::<0>::constant(Interval::point(x))));
         let gk = g.mul(&k);
         let [v, w, o] = p;
         let a = lin.a_at(&[v * v, v * w, w * w, v * o, w * o, v, w]);
@@ -33,8 +33,8 @@ fn f_minus_gk_is_a_of_u() {
 /// M by Van Loan's block exponential, an independent formulation:
 /// `exp([[F, G], [0, 0]] r) = [[e^{Fr}, ∫₀^r e^{Fs} ds G], [0, I]]`.
 fn van_loan_m(sl: &SampledLoop, p: [f64; 3]) -> DMatrix<f64> {
-    let (f, g, k) = sl.fgk(p.map(|x| Dual::constant(Interval::point(x))));
-    let fl = |m: &DualMatrix| DMatrix::from_fn(m.rows, m.cols, |i, j| m.at(i, j).v.mid());
+    let (f, g, k) = sl.fgk(p.map(|x| Dual::<0>::constant(Interval::point(x))));
+    let fl = |m: &DualMatrix<0>| DMatrix::from_fn(m.rows, m.cols, |i, j| m.at(i, j).v.mid());
     let (f, g, k) = (fl(&f), fl(&g), fl(&k));
     let block = |r: f64| {
         let mut a = DMatrix::<f64>::zeros(7, 7);
@@ -118,14 +118,19 @@ proptest::proptest! {
             let a = lo + (hi - lo) * u[k] * (1.0 - w);
             Interval::new(a, a + (hi - lo) * w)
         });
-        let over = sl.n_matrix(std::array::from_fn(|k| Dual::var(b[k], k)), Interval::point(t)).unwrap();
+        let over = sl.n_matrix(std::array::from_fn(|k| Dual::<VARS>::var(b[k], k)), Interval::point(t)).unwrap();
         let n = sl.dim();
         for corner in 0..8u32 {
             let p: [f64; 3] = std::array::from_fn(|k| if corner >> k & 1 == 1 { b[k].hi() } else { b[k].lo() });
-            let at = sl.n_at(p).unwrap();
+            // Both are enclosures of the same N(p): they must meet (the float n_at is
+            // only as close as the point's own series tail).
+            let at = sl
+                .n_matrix(p.map(|x| Dual::<0>::constant(Interval::point(x))), Interval::point(t))
+                .unwrap();
             for i in 0..n {
                 for j in 0..n {
-                    proptest::prop_assert!(over.at(i, j).v.contains(at[(i, j)]));
+                    let (a, e) = (at.at(i, j).v, over.at(i, j).v);
+                    proptest::prop_assert!(a.intersect(e).is_some(), "N[{i}][{j}]: {a} vs {e}");
                 }
             }
         }
@@ -271,9 +276,10 @@ fn frozen_at(lin: crate::certificates::local_rate::Linearisation, t: f64, d: f64
 fn margins_cover_their_range_and_stay_below_the_frozen_boundary() {
     let lin = line(1.0, 1.0);
     let (t, d) = (0.1, 0.05);
-    for (m, start) in
-        [(max_delay(lin, t, None).unwrap(), 0.0), (max_sample_period(lin, t, d, None).unwrap(), t)]
-    {
+    for (m, start) in [
+        (max_delay(lin, Plant::Kinematic, t, None).unwrap(), 0.0),
+        (max_sample_period(lin, Plant::Kinematic, t, d, None).unwrap(), t),
+    ] {
         assert_eq!(m.start, start);
         assert!(m.value > start, "{m:?}");
         assert_eq!(m.intervals.first().unwrap().lo, start);
@@ -281,14 +287,14 @@ fn margins_cover_their_range_and_stay_below_the_frozen_boundary() {
         assert!(m.intervals.windows(2).all(|w| w[0].hi == w[1].lo));
         assert!(m.intervals.iter().all(|i| i.rho < 1.0));
     }
-    let md = max_delay(lin, t, None).unwrap();
+    let md = max_delay(lin, Plant::Kinematic, t, None).unwrap();
     for k in 0..=12 {
         let dk = md.value * k as f64 / 12.0;
         if SampledLoop::new(lin, t, dk).is_ok() {
             assert!(frozen_at(lin, t, dk) < 1.0, "D = {dk}");
         }
     }
-    let mt = max_sample_period(lin, t, d, None).unwrap();
+    let mt = max_sample_period(lin, Plant::Kinematic, t, d, None).unwrap();
     for k in 0..=12 {
         let tk = t + (mt.value - t) * k as f64 / 12.0;
         if SampledLoop::new(lin, tk, d).is_ok() {
@@ -297,7 +303,7 @@ fn margins_cover_their_range_and_stay_below_the_frozen_boundary() {
     }
     // High gains: the delay margin ends inside [0, 2T], below the frozen boundary.
     let stiff = line(10.0, 4.0);
-    let m = max_delay(stiff, t, None).unwrap();
+    let m = max_delay(stiff, Plant::Kinematic, t, None).unwrap();
     let boundary = (0..=400)
         .map(|k| 2.0 * t * k as f64 / 400.0)
         .find(|&dk| SampledLoop::new(stiff, t, dk).is_ok_and(|_| frozen_at(stiff, t, dk) >= 1.0));
