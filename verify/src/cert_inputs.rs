@@ -53,7 +53,6 @@ pub(crate) fn path_ranges(
     (lo, hi): (f64, f64),
     cancel: Option<&Cancel>,
 ) -> Result<PathRanges, String> {
-    let budget = Budget { rel: 1e-4, abs: 1e-9, max_boxes: PATH_BOXES };
     let rough = Rough::default();
     let v = |s: Interval| {
         let (d1, _) = derivs(p, s, &rough);
@@ -68,21 +67,46 @@ pub(crate) fn path_ranges(
         cross(s) / (d1[0].sqr() + d1[1].sqr())
     };
     let vw = |s: Interval| cross(s) / v(s);
-    let range = |f: &dyn Fn(Interval) -> Interval| {
+    let [v, w, vw] = certified_ranges(
+        (lo, hi),
+        [&v, &w, &vw],
+        &rough,
+        cancel,
+        "the path is not known to be C¹ on {where}, so V̄ and Ω̄ are not certified",
+        "the path bounds over s_range are not finite",
+    )?;
+    Ok(PathRanges { v, w, vw })
+}
+
+/// The certified range of each of `fs` over `[lo, hi]` by branch and bound, or why
+/// not: `rough_reason` (with `{where}` replaced by where the path was not smooth) or
+/// `not_finite`. A box that is not smooth gives ENTIRE derivatives, so finite bounds
+/// come from a cover by smooth boxes (the branch and bound refines a rough box until
+/// its parts are smooth, or the bound stays infinite).
+fn certified_ranges<const K: usize>(
+    (lo, hi): (f64, f64),
+    fs: [&dyn Fn(Interval) -> Interval; K],
+    rough: &Rough,
+    cancel: Option<&Cancel>,
+    rough_reason: &str,
+    not_finite: &str,
+) -> Result<[(f64, f64); K], String> {
+    let budget = Budget { rel: 1e-4, abs: 1e-9, max_boxes: PATH_BOXES };
+    let mut out = [(0.0, 0.0); K];
+    let mut finite = true;
+    for (o, f) in out.iter_mut().zip(fs) {
         let a = minimise_until(lo, hi, f, budget, cancel).lower;
         let b = maximise_until(lo, hi, f, budget, cancel).upper;
-        (a.is_finite() && b.is_finite()).then_some((a, b))
-    };
-    let ranges = (|| Some(PathRanges { v: range(&v)?, w: range(&w)?, vw: range(&vw)? }))();
-    // A box that is not smooth gives ENTIRE derivatives, so finite bounds come from a
-    // cover by smooth boxes (the branch and bound refines a rough box until its parts
-    // are smooth, or the bound stays infinite).
-    match (ranges, rough.describe()) {
-        (Some(r), _) => Ok(r),
-        (None, Some(where_)) => {
-            Err(format!("the path is not known to be C¹ on {where_}, so V̄ and Ω̄ are not certified"))
+        finite = a.is_finite() && b.is_finite();
+        if !finite {
+            break;
         }
-        (None, None) => Err("the path bounds over s_range are not finite".into()),
+        *o = (a, b);
+    }
+    match (finite, rough.describe()) {
+        (true, _) => Ok(out),
+        (false, Some(where_)) => Err(rough_reason.replace("{where}", &where_)),
+        (false, None) => Err(not_finite.into()),
     }
 }
 
@@ -94,7 +118,6 @@ pub(crate) fn path_rates(
     (lo, hi): (f64, f64),
     cancel: Option<&Cancel>,
 ) -> Result<[(f64, f64); 2], String> {
-    let budget = Budget { rel: 1e-4, abs: 1e-9, max_boxes: PATH_BOXES };
     let rough = Rough::default();
     let d123 = |s: Interval| {
         let mut d = [[Interval::ZERO; 2]; 4];
@@ -113,18 +136,14 @@ pub(crate) fn path_rates(
         let dot = d1[0] * d2[0] + d1[1] * d2[1];
         cross_prime / n2 - cross * dot * 2.0 / n2.sqr()
     };
-    let range = |f: &dyn Fn(Interval) -> Interval| {
-        let a = minimise_until(lo, hi, f, budget, cancel).lower;
-        let b = maximise_until(lo, hi, f, budget, cancel).upper;
-        (a.is_finite() && b.is_finite()).then_some((a, b))
-    };
-    match ((|| Some([range(&v_prime)?, range(&w_prime)?]))(), rough.describe()) {
-        (Some(r), _) => Ok(r),
-        (None, Some(where_)) => {
-            Err(format!("the path is not known to be C³ on {where_}, so v̄′ and ω̄′ are not certified"))
-        }
-        (None, None) => Err("the bounds of v̄′ and ω̄′ over s_range are not finite".into()),
-    }
+    certified_ranges(
+        (lo, hi),
+        [&v_prime, &w_prime],
+        &rough,
+        cancel,
+        "the path is not known to be C³ on {where}, so v̄′ and ω̄′ are not certified",
+        "the bounds of v̄′ and ω̄′ over s_range are not finite",
+    )
 }
 
 /// An upper bound on one robot's term of V (14), `½(x_e² + y_e² + θ_e² + γσ²)`, over

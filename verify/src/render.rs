@@ -322,8 +322,15 @@ pub fn human(r: &Report, style: &Style) -> String {
                 put(&mut out, wrap(&text, &format!("  {key:<18} "), "                     ", width));
             }
         }
-        // The dynamic loop's robust block (the `true_within` box), one line per loop.
-        for b in c.evidence.get("robust").and_then(Value::as_array).into_iter().flatten() {
+        // The dynamic loop's robust blocks (the `true_within` box), one line per loop.
+        let blocks = c.evidence.get("robust").and_then(Value::as_array).map_or(&[][..], Vec::as_slice);
+        if !blocks.is_empty() {
+            let _ = writeln!(
+                out,
+                "\ncert.sampled over the `true_within` box (evidence, not the claim's status):"
+            );
+        }
+        for b in blocks {
             let get = |k: &str| b.get(k).and_then(Value::as_str).unwrap_or("");
             let detail = match get("verdict") {
                 "refuted" => {
@@ -350,10 +357,6 @@ pub fn human(r: &Report, style: &Style) -> String {
                 _ => get("reason").to_string(),
             };
             let text = format!("{} for robot {}: {detail}", get("verdict"), get("robot"));
-            let _ = writeln!(
-                out,
-                "\ncert.sampled over the `true_within` box (evidence, not the claim's status):"
-            );
             put(&mut out, wrap(&text, "  ", "    ", width));
         }
     }

@@ -458,10 +458,10 @@ pub(crate) fn omega0_prime(p: &crate::problem::Problem, t_end: f64) -> Result<In
         let (e, smooth) = omega0
             .eval_derivative_interval(Interval::new(a, z), 1)
             .filter(|(e, _)| e.is_finite())
-            .ok_or("ω₀' has no finite interval enclosure on [0, t_end] (s̈₀ needs it)")?;
+            .ok_or("ω₀' has no finite interval enclosure on [0, t_end] (s̈₀ and ϖ̇ need it)")?;
         if let Some(why) = smooth.singularity() {
             return Err(format!(
-                "ω₀ is not known to be C¹ on t ∈ [{a}, {z}] ({why}), so ω₀' (s̈₀ needs it) is not bounded there"
+                "ω₀ is not known to be C¹ on t ∈ [{a}, {z}] ({why}), so ω₀' (s̈₀ and ϖ̇ need it) is not bounded there"
             ));
         }
         om1 = Some(om1.map_or(e, |h| h.hull(e)));

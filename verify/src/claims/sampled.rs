@@ -36,7 +36,7 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
     // Per distinct linearisation: its result and the first robot that has it.
     let mut cache: Vec<(Linearisation, Plant, Result<SampledRate, SampledFailure>, String)> = Vec::new();
     // The dynamic loop over the `true_within` box: per distinct loop, its verdict.
-    let mut robust: Vec<(Linearisation, Plant, Value)> = Vec::new();
+    let mut robust: Vec<Value> = Vec::new();
     let (mut min_alpha, mut max_rho, mut ell) = (f64::INFINITY, f64::NEG_INFINITY, None);
     for (i, robot) in f.robots.iter().enumerate() {
         let Some(pr) = common.paths[i] else { continue };
@@ -58,16 +58,15 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         }
         let g = robot.gains;
         let lin = Linearisation::new(g.k1, g.k2, g.gamma, f.sync.eps_omega, &pr, varpi);
-        let (plant, box_plant) = match (&p.dynamics, &omega0) {
-            (None, _) => (Plant::Kinematic, None),
-            (Some(dynamics), Some(om)) => match dynamic_model(cx, i, &dynamics[i], om) {
+        let (plant, box_plant) = match p.dynamics.as_ref().zip(omega0.as_ref()) {
+            None => (Plant::Kinematic, None),
+            Some((dynamics, om)) => match dynamic_model(cx, i, &dynamics[i], om) {
                 Ok((file, within)) => (Plant::Dynamic(file), Some(Plant::Dynamic(within))),
                 Err(e) => {
                     failure.get_or_insert(format!("robot {}: {e}", robot.name));
                     continue;
                 }
             },
-            (Some(_), None) => continue,
         };
         let res = match cache.iter().find(|(l, pl, _, _)| *l == lin && *pl == plant) {
             Some((_, _, r, _)) => r.clone(),
@@ -79,7 +78,7 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
                 });
                 if let (Ok(sl), Some(bp)) = (&built, box_plant) {
                     let verdict = robust_block(&sl.with_plant(bp), &robot.name, cx.cancel());
-                    robust.push((lin, bp, verdict));
+                    robust.push(verdict);
                 }
                 if cx.cancelled() {
                     return Outcome::stopped();
@@ -182,7 +181,8 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
             "meaning": "certified: proved in interval arithmetic; candidate: the floating-point value at the sample points, not certified; cap: the largest spectral radius of a frozen M(p) on a grid (floating point), which no P can beat",
         },
         "robots": robots,
-        "robust": robust_json(&robust),
+        // One block per distinct dynamic loop; null for kinematic files.
+        "robust": if robust.is_empty() { Value::Null } else { Value::Array(robust) },
     });
     let mut out = Outcome::new(Status::Proved, evidence);
     out.warnings = vec![
@@ -328,14 +328,5 @@ fn robust_block(sl: &SampledLoop, robot: &str, cancel: Option<&formation_core::C
             json!({ "model": "true_within", "robot": robot, "theta_box": theta_box, "verdict": "inconclusive",
                           "reason": e.to_string() })
         }
-    }
-}
-
-/// The robust blocks, one per distinct loop (null for kinematic files).
-fn robust_json(blocks: &[(Linearisation, Plant, Value)]) -> Value {
-    if blocks.is_empty() {
-        Value::Null
-    } else {
-        Value::Array(blocks.iter().map(|(_, _, v)| v.clone()).collect())
     }
 }

@@ -135,14 +135,7 @@ pub(crate) fn certify(sl: &SampledLoop, cancel: Option<&Cancel>) -> Result<Sampl
         sl.candidate(cancel).map_err(|reason| SampledFailure::NotProved { reason, failed: None })?;
     let candidate_alpha_s = -(1.0 + c_float * sl.period.0).ln() / (2.0 * sl.period.0);
     let mut last = None;
-    // The fractions of the candidate's rate tried. The dynamic loop's sub-boxes have
-    // five live coordinates, and near its frozen cap the proof needs far more of them
-    // (EtsRo: 27,039 sub-boxes at 0.995, 2,905 at 0.7), so it starts lower.
-    let ladder: &[f64] = match sl.plant {
-        Plant::Kinematic => &[0.995, 0.95, 0.8, 0.5, 0.2],
-        Plant::Dynamic(_) => &[0.7, 0.4, 0.2],
-    };
-    for &f in ladder {
+    for &f in sl.plant.tuning().ladder {
         let c = c_float * f;
         let r = prove(sl, &p, c, cancel);
         match r {

@@ -39,7 +39,39 @@ pub(crate) enum Plant {
     Dynamic(DynamicModel),
 }
 
+/// The search and proof settings of a loop (floating-point guidance only: none of
+/// them changes what a proof proves).
+pub(super) struct Tuning {
+    /// Fractions of the candidate's rate the proof tries, in order.
+    pub ladder: &'static [f64],
+    /// Grid points per axis for the LMIs of the candidate search.
+    pub lmi_grid: usize,
+    /// Grid points per axis for ranking the candidates.
+    pub rank_grid: usize,
+    /// The relative tolerance of the SDD bisection on α_S.
+    pub bisection_tolerance: f64,
+}
+
 impl Plant {
+    /// The dynamic loop's sub-boxes have five live coordinates, and near its frozen cap
+    /// the proof needs far more of them (EtsRo: 27,039 sub-boxes at 0.995, 2,905 at
+    /// 0.7), so it starts lower; its 9 × 9 SDD solves dominate the search, so the
+    /// candidates are ranked on a coarser grid and the bisection stops sooner (2 LMI
+    /// points per axis found no candidate on EtsRo).
+    pub(super) fn tuning(&self) -> Tuning {
+        match self {
+            Plant::Kinematic => Tuning {
+                ladder: &[0.995, 0.95, 0.8, 0.5, 0.2],
+                lmi_grid: 3,
+                rank_grid: 5,
+                bisection_tolerance: 2e-3,
+            },
+            Plant::Dynamic(_) => {
+                Tuning { ladder: &[0.7, 0.4, 0.2], lmi_grid: 3, rank_grid: 3, bisection_tolerance: 5e-2 }
+            }
+        }
+    }
+
     /// The dimension of z.
     pub fn states(&self) -> usize {
         match self {

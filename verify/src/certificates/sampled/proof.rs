@@ -31,8 +31,6 @@ pub(crate) struct FailedBox {
     pub p_box: [(f64, f64); 3],
     /// Its range of the fourth coordinate (period or delay).
     pub s: (f64, f64),
-    /// Its `(v̄′, ω̄′)` (the dynamic loop; zero otherwise).
-    pub primes: [(f64, f64); 2],
     /// Its depth.
     pub depth: u32,
 }
@@ -74,7 +72,6 @@ pub(crate) fn prove_within(
         BoxProof::Failed(FailedBox {
             p_box: [(b[0].lo(), b[0].hi()), (b[1].lo(), b[1].hi()), (b[2].lo(), b[2].hi())],
             s: (b[3].lo(), b[3].hi()),
-            primes: [(b[4].lo(), b[4].hi()), (b[5].lo(), b[5].hi())],
             depth,
         })
     };

@@ -8,7 +8,7 @@ use nalgebra::DMatrix;
 
 use formation_core::Cancel;
 
-use super::model::{Plant, SampledLoop, Sweep};
+use super::model::{SampledLoop, Sweep};
 use crate::certificates::socp::{constrain_sdd, Affine, AffineMatrix, Socp};
 use crate::control::check;
 
@@ -88,15 +88,9 @@ impl SampledLoop {
     /// the grid points, and the SDD bisection started from them.
     pub(super) fn candidate(&self, cancel: Option<&Cancel>) -> Result<(DMatrix<f64>, f64), String> {
         let unsettled = "the series for e^{FT} did not settle";
-        // Grid points per axis for the LMIs and for ranking the candidates: the dynamic
-        // loop's LMIs are 9 × 9 or larger, and its SDD solves dominate (EtsRo: 29 s
-        // with 3 per axis), so it samples more coarsely; the proof covers the box anyway.
-        let (k_lmi, k_fine) = match self.plant {
-            Plant::Kinematic => (3, 5),
-            Plant::Dynamic(_) => (3, 3),
-        };
-        let samples = self.samples(k_lmi).ok_or(unsettled)?;
-        let fine = self.samples(k_fine).ok_or(unsettled)?;
+        let tuning = self.plant.tuning();
+        let samples = self.samples(tuning.lmi_grid).ok_or(unsettled)?;
+        let fine = self.samples(tuning.rank_grid).ok_or(unsettled)?;
         let mut cands = self.steins(&samples);
         let rank = |cands: &[DMatrix<f64>]| {
             let mut best: Option<(DMatrix<f64>, f64)> = None;
@@ -263,12 +257,7 @@ impl SampledLoop {
             let sol = sp.solve().map_err(|e| e.to_string())?;
             Ok(sol.solved().then(|| DMatrix::from_fn(d, d, |i, j| sol.x[index(i, j)])))
         };
-        // The bisection's relative tolerance: the dynamic proof starts at 0.7 of the
-        // candidate's rate (mod.rs), so a finer rate buys nothing there.
-        let tolerance = match self.plant {
-            Plant::Kinematic => 2e-3,
-            Plant::Dynamic(_) => 5e-2,
-        };
+        let tolerance = self.plant.tuning().bisection_tolerance;
         let bisect = |lo: f64,
                       cap: f64,
                       bp: &Option<Vec<Vec<f64>>>,
