@@ -173,7 +173,8 @@ pub enum Command {
         #[arg(long, short)]
         out: Option<PathBuf>,
     },
-    /// Search gains for the largest certified local rate (certificates G and U).
+    /// Search gains for the largest certified local rate (certificates G and U; on a
+    /// sampled file, S's rate at its sample period and delay).
     ///
     /// Exit status 0 when gains are found, 1 when the limits are infeasible, 2 on an
     /// input error.

@@ -174,7 +174,7 @@ class Formation:
         return Report(out)
 
     def tune(self) -> "Tuning":
-        """Chooses the gains with certificates G and U, as ``formation tune`` does."""
+        """Chooses the gains with certificates G and U (S on a sampled file), as ``formation tune`` does."""
         return Tuning(self._core.tune())
 
 

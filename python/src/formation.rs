@@ -347,7 +347,7 @@ impl Formation {
         verified_dict(py, &v)
     }
 
-    /// Chooses the gains (certificates G and U); returns the JSON of `tune --json` and
+    /// Chooses the gains (certificates G and U; S on a sampled file); returns the JSON of `tune --json` and
     /// the `.formation` fragment `tune` prints.
     fn tune<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let outcome = detach::run(py, |cancel| {

@@ -307,19 +307,10 @@ pub fn human(r: &Report, style: &Style) -> String {
         if !rows.is_empty() {
             let _ = writeln!(out, "\ncert.sampled margins (S proved on every value of the range):");
             for (key, sym, m) in rows {
-                let num = |k: &str| m.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN);
-                let on = m.get("proved_on").and_then(Value::as_array);
-                let range = on.map_or_else(String::new, |a| {
-                    let x = |i: usize| a.get(i).and_then(Value::as_f64).unwrap_or(f64::NAN);
-                    format!("[{}, {}]", short(x(0)), short(x(1)))
-                });
-                let count = m.get("intervals").and_then(Value::as_array).map_or(0, Vec::len);
-                let stopped = m.get("stopped").and_then(Value::as_str).unwrap_or("");
-                let text = format!(
-                    "{sym} = {} s, proved on {range} s in {count} intervals; stopped: {stopped}",
-                    short(num("value"))
+                put(
+                    &mut out,
+                    wrap(&margin_line(sym, m), &format!("  {key:<18} "), "                     ", width),
                 );
-                put(&mut out, wrap(&text, &format!("  {key:<18} "), "                     ", width));
             }
         }
         // The dynamic loop's robust blocks (the `true_within` box), one line per loop.
@@ -419,6 +410,26 @@ pub fn human(r: &Report, style: &Style) -> String {
     out
 }
 
+/// One margin of cert.sampled in words: its value and range, or that none was proved.
+fn margin_line(sym: &str, m: &Value) -> String {
+    let count = m.get("intervals").and_then(Value::as_array).map_or(0, Vec::len);
+    let stopped = m.get("stopped").and_then(Value::as_str).unwrap_or("");
+    let on = m.get("proved_on").and_then(Value::as_array);
+    match (m.get("value").and_then(Value::as_f64), on) {
+        (Some(v), Some(a)) => {
+            let x = |i: usize| a.get(i).and_then(Value::as_f64).unwrap_or(f64::NAN);
+            format!(
+                "{sym} = {} s, proved on [{}, {}] s in {count} intervals; stopped: {stopped}",
+                short(v),
+                short(x(0)),
+                short(x(1))
+            )
+        }
+        // A delay margin none of whose intervals from 0 was proved.
+        _ => format!("{sym}: no range from 0 proved; stopped: {stopped}"),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -453,6 +464,17 @@ mod tests {
         assert!(lines[2].starts_with("  a very long"), "{lines:?}");
         let words: Vec<&str> = lines.iter().flat_map(|l| l.split_whitespace()).collect();
         assert_eq!(words.join(" "), format!("ce: {}", parts.join("; ")));
+    }
+
+    #[test]
+    fn a_margin_reads_as_its_range_or_as_none_proved() {
+        let m = serde_json::json!({ "value": 0.1, "proved_on": [0.0, 0.1], "intervals": [{}, {}], "stopped": "the search limit 0.1 was reached" });
+        assert_eq!(
+            margin_line("D*", &m),
+            "D* = 0.1 s, proved on [0, 0.1] s in 2 intervals; stopped: the search limit 0.1 was reached"
+        );
+        let none = serde_json::json!({ "value": null, "proved_on": null, "intervals": [], "stopped": "not searched" });
+        assert_eq!(margin_line("D*", &none), "D*: no range from 0 proved; stopped: not searched");
     }
 
     #[test]

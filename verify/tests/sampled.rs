@@ -85,12 +85,8 @@ fn the_kinematic_sampled_example_is_proved_and_the_others_say_why_not() {
     assert!(formation_verify::schema::validate_report(&json).is_empty());
 }
 
-/// Section 10's simulation oracle. The nonlinear sampled loop (`simulate`'s semantics:
-/// measured at t_k − D, held on [t_k, t_k+1)), noise off, runs from the formation and
-/// from 1 mm beside it for 5/α_S. On the curved path neither run reaches zero error
-/// (the held feed-forward leaves a floor), but their difference obeys the linearised
-/// sampled loop to first order — the loop S certifies — so it must decay like
-/// `sqrt(cond P) e^{−α_S t}`, up to second-order terms.
+/// Section 10's simulation oracle at the file's T and D, with the certified rate and
+/// the worst condition number over robots.
 #[test]
 fn the_sampled_nonlinear_loop_decays_near_the_formation() {
     let rel = "examples/fig4-tuned-sampled.formation";
@@ -109,7 +105,49 @@ fn the_sampled_nonlinear_loop_decays_near_the_formation() {
             ev.max() / ev.min()
         })
         .fold(0.0f64, f64::max);
+    assert_decays_near_the_formation(&scenario(rel), alpha, cond);
+}
+
+/// The same oracle at the ends of the margins: at (T_file, D*) and at (T*, D_file),
+/// with the rate and the condition number of the interval that proves each.
+#[test]
+fn the_sampled_loop_decays_at_the_ends_of_its_margins() {
+    let rel = "examples/fig4-tuned-sampled.formation";
+    let options = VerifyOptions {
+        file: rel.into(),
+        samples: Some(200),
+        only: Some(vec![SAMPLED.to_string()]),
+        margins: true,
+        ..VerifyOptions::default()
+    };
     let base = scenario(rel);
+    let r = verify(&base, &options).unwrap();
+    let e = &claim(&r, SAMPLED).evidence;
+    let file = base.plant().sampled.unwrap();
+    for key in ["max_delay", "max_sample_period"] {
+        let m = &e[key];
+        let value = m["value"].as_f64().unwrap_or_else(|| panic!("{key}: {m}"));
+        let last = m["intervals"].as_array().unwrap().last().unwrap_or_else(|| panic!("{key}: {m}"));
+        let (rho, cond) = (last["rho"].as_f64().unwrap(), last["cond_p"].as_f64().unwrap());
+        // Just inside the interval's top (an end at a multiple of T leaves ℓ undecided).
+        let at = value - 1e-9 * file.period;
+        let (period, delay) = if key == "max_delay" { (file.period, at) } else { (at, file.delay) };
+        let alpha = -rho.ln() / period;
+        eprintln!("{key}: T = {period}, D = {delay}, α_S = {alpha}, cond P = {cond}");
+        let near = base
+            .modify(|s| s.sampled = Some(formation_core::plant::SampledControl { period, delay, ..file }))
+            .unwrap();
+        assert_decays_near_the_formation(&near, alpha, cond);
+    }
+}
+
+/// Section 10's simulation oracle. The nonlinear sampled loop (`simulate`'s semantics:
+/// measured at t_k − D, held on [t_k, t_k+1)), noise off, runs from the formation and
+/// from 1 mm beside it for 5/α_S. On the curved path neither run reaches zero error
+/// (the held feed-forward leaves a floor), but their difference obeys the linearised
+/// sampled loop to first order — the loop S certifies — so it must decay like
+/// `sqrt(cond P) e^{−α_S t}`, up to second-order terms.
+fn assert_decays_near_the_formation(base: &Scenario, alpha: f64, cond: f64) {
     let t_end = 5.0 / alpha;
     let run = |offset: f64| {
         let near = base
@@ -186,4 +224,76 @@ fn limits_the_nominal_inputs_reach_make_s_inconclusive() {
         Some("robot a: the nominal input v̄ϖ reaches 1.000000, not below v_max = 0.9: S linearises the unsaturated loop")
     );
     assert_eq!(claim(&run(5.0), SAMPLED).status, Status::Proved);
+}
+
+/// The file's own loop refuted: fig4-tuned held for 1.25 s (k1 T = 2.5) has, at the p
+/// the ideal run visits, a real eigenvalue beyond −1, enclosed by Krawczyk's operator;
+/// the witness names the robot, the time, its p inside the p-box and λ.
+#[test]
+fn a_too_slow_sample_period_is_refuted_at_a_p_the_run_visits() {
+    let rel = "examples/fig4-tuned-sampled.formation";
+    let slow = scenario(rel)
+        .modify(|s| {
+            let held = s.sampled.expect("the example is sampled");
+            s.sampled = Some(formation_core::plant::SampledControl { period: 1.25, delay: 0.0, ..held });
+        })
+        .unwrap();
+    let options =
+        VerifyOptions { file: rel.into(), only: Some(vec![SAMPLED.to_string()]), ..VerifyOptions::default() };
+    let r = verify(&slow, &options).unwrap();
+    let c = claim(&r, SAMPLED);
+    assert_eq!(c.status, Status::Refuted, "{c:?}");
+    let w = c.counterexample.as_ref().unwrap();
+    assert_eq!(w["rechecked"], true);
+    let lambda: [f64; 2] = serde_json::from_value(w["lambda"].clone()).unwrap();
+    assert!(lambda[0] <= lambda[1] && lambda[1] < -1.0, "{w}");
+    let t = w["t"].as_f64().unwrap();
+    assert!((0.0..=30.0).contains(&t), "{w}");
+    let robot = c.evidence["robots"].as_array().unwrap().iter().find(|x| x["robot"] == w["robot"]).unwrap();
+    let p: [f64; 3] = serde_json::from_value(w["p"].clone()).unwrap();
+    let p_box: Vec<[f64; 2]> = serde_json::from_value(robot["p_box"].clone()).unwrap();
+    for (x, [lo, hi]) in p.iter().zip(&p_box) {
+        assert!(lo <= x && x <= hi, "{p:?} outside {p_box:?}");
+    }
+    assert!(c.summary.contains("|λ| > 1"), "{}", c.summary);
+    let json = serde_json::to_value(&r).unwrap();
+    assert!(formation_verify::schema::validate_report(&json).is_empty());
+}
+
+/// `tune` on a sampled file maximises S's α_S at the file's T and D: the tuned gains
+/// beat the file's, and `verify` proves cert.sampled with them at the rate `tune`
+/// reports (the winner re-proved by an independent run of the claim).
+#[test]
+fn tune_on_a_sampled_file_maximises_alpha_s_and_verify_proves_it() {
+    use formation_verify::{tune, TuneOutcome};
+    let rel = "examples/fig4-tuned-sampled.formation";
+    let base = scenario(rel);
+    let TuneOutcome::Found(g) = tune(&base).unwrap() else { panic!("no gains") };
+    assert_eq!(g.sampled, Some((0.05, 0.01)), "{g:?}");
+    let file = g.alpha_file.expect("the file's gains are proved");
+    assert!((file - 0.066515).abs() < 1e-5, "{g:?}");
+    assert!(g.alpha > file && g.alpha <= g.alpha_best, "{g:?}");
+    let json = TuneOutcome::Found(g.clone()).to_json();
+    assert_eq!((json["rate"].as_str(), json["sample_period"].as_f64()), (Some("S"), Some(0.05)));
+    assert!(TuneOutcome::Found(g.clone()).fragment(1.0).contains("certified sampled rate α_S = "));
+    let tuned = base
+        .modify(|s| {
+            for r in &mut s.formation.robots {
+                r.gains.k1 = g.k1;
+                r.gains.k2 = g.k2;
+            }
+            s.formation.sync.eps_omega = g.eps_omega;
+        })
+        .unwrap();
+    let options =
+        VerifyOptions { file: rel.into(), only: Some(vec![SAMPLED.to_string()]), ..VerifyOptions::default() };
+    let r = verify(&tuned, &options).unwrap();
+    let c = claim(&r, SAMPLED);
+    assert_eq!(c.status, Status::Proved, "{c:?}");
+    let alpha = c.evidence["alpha_s"].as_f64().unwrap();
+    assert!(alpha >= g.alpha * (1.0 - 1e-12), "verify proves {alpha}, tune said {}", g.alpha);
+    for robot in c.evidence["robots"].as_array().unwrap() {
+        let cap = -robot["frozen_radius"].as_f64().unwrap().ln() / 0.05;
+        assert!(alpha <= cap, "{alpha} above the frozen cap {cap}");
+    }
 }

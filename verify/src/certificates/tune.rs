@@ -6,6 +6,13 @@
 //! then certifies candidates with U. On a dynamic file: k1, k2, ε_ω by U on the
 //! kinematic part, then K1 by the LP of the dynamic G (`torque`) with those gains
 //! (c₂ and the Φ bound recomputed); the file's k1, k2, ε_ω if they leave no K1.
+//!
+//! On a sampled file that S can describe (docs/theory.md section 10) the rate is S's
+//! α_S at the file's T and D instead ([`Goal`]): the grid is ranked by the frozen cap
+//! `−ln ρ(M(p))/T` on a coarse p-grid, the candidates are rounded as they will be
+//! written and proved by S, so the chosen gains are proved as printed. On a dynamic
+//! file S uses the file's model and K1 (S does not describe a loop with `tau_max`, so
+//! there U's α is used, and the limits say so).
 
 use serde_json::{json, Value};
 use thiserror::Error;
@@ -14,7 +21,8 @@ use formation_core::interval::Interval;
 use formation_core::Scenario;
 
 use super::gains::{GainAnswer, GainProblem, Objective, EPS_LO, K_BOX, MARGIN};
-use super::local_rate::{certify, Linearisation, Rate, RateFailure};
+use super::local_rate::{certify, Linearisation, RateFailure};
+use super::sampled::{self, Plant, SampledFailure, SampledLoop};
 use super::torque::{self, TorqueAnswer};
 use super::Common;
 use crate::context::Context;
@@ -67,14 +75,19 @@ pub struct TunedGains {
     pub k2: f64,
     /// ε_ω.
     pub eps_omega: f64,
-    /// Certified α with these gains (U, re-checked).
+    /// Certified α with these gains (U, re-checked; or S's α_S, proved, when
+    /// [`Self::sampled`] is set).
     pub alpha: f64,
     /// Certified α with the file's gains, if U certified one.
     pub alpha_file: Option<f64>,
     /// The best certified α seen (the chosen gains are within 5 % of it).
     pub alpha_best: f64,
-    /// Ultimate bound per unit actuation error (x_e, y_e, θ_e, σ), worst robot.
+    /// Ultimate bound per unit actuation error (x_e, y_e, θ_e, σ), worst robot (U's, or
+    /// S's at the sampling instants).
     pub ultimate: Option<[f64; 4]>,
+    /// `(T, D)` when α is S's α_S at the file's sample period and delay (a sampled
+    /// file), `None` when it is U's α.
+    pub sampled: Option<(f64, f64)>,
     /// B: the level c and sqrt(2c), and the horizon T*.
     pub c: f64,
     /// `sqrt(2c)`.
@@ -136,6 +149,10 @@ impl TuneOutcome {
                 "alpha": g.alpha,
                 "alpha_file": g.alpha_file,
                 "alpha_best": g.alpha_best,
+                // Which rate alpha is: U's, or S's α_S at the file's T and D.
+                "rate": if g.sampled.is_some() { "S" } else { "U" },
+                "sample_period": g.sampled.map(|s| s.0),
+                "delay": g.sampled.map(|s| s.1),
                 "ultimate_bound_per_unit_d": g.ultimate.map(|u| json!({"xe": u[0], "ye": u[1], "thetae": u[2], "s_minus_s0": u[3]})),
                 "c": g.c,
                 "radius": g.radius,
@@ -158,6 +175,7 @@ impl TuneOutcome {
                 "limits": g.limits,
                 "boxes": { "K1": [g.k1_box.0, g.k1_box.1] },
                 "kinematic_tuned": g.tuned.is_some(),
+                "rate": g.tuned.as_ref().map(|t| if t.sampled.is_some() { "S" } else { "U" }),
                 "alpha": g.tuned.as_ref().map(|t| t.alpha),
                 "alpha_file": g.tuned.as_ref().and_then(|t| t.alpha_file),
             }),
@@ -172,10 +190,16 @@ impl TuneOutcome {
         match self {
             TuneOutcome::Found(g) => {
                 let mut s = String::new();
-                s += &format!(
-                    "// formation tune: certified local rate α = {:.6} (U, docs/theory.md section 8; local, linearisation)\n",
-                    g.alpha
-                );
+                s += &match g.sampled {
+                    None => format!(
+                        "// formation tune: certified local rate α = {:.6} (U, docs/theory.md section 8; local, linearisation)\n",
+                        g.alpha
+                    ),
+                    Some((t, d)) => format!(
+                        "// formation tune: certified sampled rate α_S = {:.6} at T = {t} s, D = {d} s (S, docs/theory.md section 10; local, linearisation)\n",
+                        g.alpha
+                    ),
+                };
                 if let Some(a) = g.alpha_file {
                     s += &format!("// with the file's gains α = {a:.6}\n");
                 }
@@ -208,10 +232,16 @@ impl TuneOutcome {
                 let mut s = "// formation tune (dynamic controller): K1 from the LP of certificate G (docs/theory.md section 8)\n".to_string();
                 match &g.tuned {
                     Some(t) => {
-                        s += &format!(
-                            "// k1, k2, ε_ω: certified local rate α = {:.6} of U on the kinematic part (local, linearisation, ν_e = 0)\n",
-                            t.alpha
-                        );
+                        s += &match t.sampled {
+                            None => format!(
+                                "// k1, k2, ε_ω: certified local rate α = {:.6} of U on the kinematic part (local, linearisation, ν_e = 0)\n",
+                                t.alpha
+                            ),
+                            Some((period, delay)) => format!(
+                                "// k1, k2, ε_ω: certified sampled rate α_S = {:.6} of S at T = {period} s, D = {delay} s (the dynamic loop with the file's model and K1, estimates held; local, linearisation)\n",
+                                t.alpha
+                            ),
+                        };
                         if let Some(a) = t.alpha_file {
                             s += &format!("// with the file's gains α = {a:.6}\n");
                         }
@@ -469,30 +499,43 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
         )]));
     }
     let varpi = ((Interval::point(common.w_lo) * (Interval::ONE - f.sync.kappa1)).lo(), common.w_hi);
-    // Distinct robots (gamma, path ranges).
-    let mut kinds: Vec<(f64, super::PathRanges)> = Vec::new();
-    for (r, pr) in f.robots.iter().zip(&common.paths) {
-        let pr = pr.expect("checked by missing");
-        if !kinds.contains(&(r.gains.gamma, pr)) {
-            kinds.push((r.gains.gamma, pr));
+    let goal = goal_of(cx, common, &mut limits);
+    // Distinct robots (gamma, path ranges, and S's plant).
+    let mut kinds: Vec<(f64, super::PathRanges, Plant)> = Vec::new();
+    for (r, kind) in f.robots.iter().zip(&common.paths).zip(goal.plants()) {
+        let kind = (r.0.gains.gamma, r.1.expect("checked by missing"), kind);
+        if !kinds.contains(&kind) {
+            kinds.push(kind);
         }
     }
-    let lins = |k1: f64, k2: f64, e: f64| -> Vec<Linearisation> {
-        kinds.iter().map(|(g, pr)| Linearisation::new(k1, k2, *g, e, pr, varpi)).collect()
+    let lins = |k1: f64, k2: f64, e: f64| -> Vec<(Linearisation, Plant)> {
+        kinds.iter().map(|(g, pr, pl)| (Linearisation::new(k1, k2, *g, e, pr, varpi), *pl)).collect()
     };
     let eig = |k: &(f64, f64, f64)| {
-        lins(k.0, k.1, k.2).iter().map(Linearisation::vertex_bound).fold(f64::INFINITY, f64::min)
+        lins(k.0, k.1, k.2).iter().map(|(l, pl)| goal.cap(l, *pl)).fold(f64::INFINITY, f64::min)
     };
+    // Certified answers by gains (S proves each candidate once).
+    let seen: std::cell::RefCell<Vec<(Gains, Certified)>> = Default::default();
     // A cancelled bisection is no answer: it stops the search (`Err(Err(..))`).
-    let certified = |k: &(f64, f64, f64), ultimate: bool| -> Result<Result<Vec<Rate>, String>, ()> {
-        let rates: Result<Vec<Rate>, RateFailure> =
-            lins(k.0, k.1, k.2).iter().map(|l| certify(l, ultimate, cx.cancel())).collect();
-        match rates {
-            Err(RateFailure::Cancelled) => Err(()),
-            r => Ok(r.map_err(|e| e.to_string())),
+    let certified = |k: &(f64, f64, f64), ultimate: bool| -> Result<Result<Certified, String>, ()> {
+        if let Some((_, c)) =
+            seen.borrow().iter().find(|(g, c)| g == k && (c.ultimate.is_some() || !ultimate))
+        {
+            return Ok(Ok(*c));
+        }
+        let c = goal.certify(&lins(k.0, k.1, k.2), ultimate, cx.cancel())?;
+        if let Ok(c) = &c {
+            seen.borrow_mut().push((*k, *c));
+        }
+        Ok(c)
+    };
+    // S's candidates are rounded as they will be written, so the chosen one is proved.
+    let written = |k: (f64, f64, f64)| match goal {
+        Goal::Continuous => k,
+        Goal::Sampled { .. } => {
+            (round_down(k.0, k1_box.0), round_down(k.1, k2_box.0), round_down(k.2, eps_box.0))
         }
     };
-    let min_alpha = |rs: &[Rate]| rs.iter().map(|r| r.alpha).fold(f64::INFINITY, f64::min);
     // Rank the grid by the eigenvalue bound.
     steps.begin("ranking the gain grid")?;
     let mut cands: Vec<((f64, f64, f64), f64)> = Vec::new();
@@ -516,28 +559,30 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
     let dist = |k: &(f64, f64, f64)| {
         (k.0 / file.0).ln().powi(2) + (k.1 / file.1).ln().powi(2) + (k.2 / f.sync.eps_omega).ln().powi(2)
     };
-    let best_k = cands[0].0;
+    let best_k = written(cands[0].0);
     let mut last_err = String::new();
     let mut best: Option<((f64, f64, f64), f64)> = None;
     let mut flat: Vec<(f64, f64, f64)> =
-        cands.iter().filter(|c| c.1 >= (1.0 - FLAT) * best_eig).map(|c| c.0).collect();
+        cands.iter().filter(|c| c.1 >= (1.0 - FLAT) * best_eig).map(|c| written(c.0)).collect();
     flat.sort_by(|a, b| dist(a).total_cmp(&dist(b)));
-    let n = 1 + flat.len().min(MAX_CERTIFIED);
+    let max_certified = goal.max_certified();
+    let n = 1 + flat.len().min(max_certified);
     steps.skip(1 + MAX_CERTIFIED - n);
-    steps.begin(format!("certifying candidate 1 of {n} (U)"))?;
+    let name = goal.name();
+    steps.begin(format!("certifying candidate 1 of {n} ({name})"))?;
     match certified(&best_k, false).map_err(|()| steps.stopped())? {
-        Ok(rs) => best = Some((best_k, min_alpha(&rs))),
+        Ok(c) => best = Some((best_k, c.alpha)),
         Err(e) => last_err = e,
     }
     steps.end();
     let mut chosen: Option<((f64, f64, f64), f64)> = None;
-    for (i, k) in flat.iter().take(MAX_CERTIFIED).enumerate() {
-        steps.begin(format!("certifying candidate {} of {n} (U)", i + 2))?;
+    for (i, k) in flat.iter().take(max_certified).enumerate() {
+        steps.begin(format!("certifying candidate {} of {n} ({name})", i + 2))?;
         let answer = certified(k, false).map_err(|()| steps.stopped())?;
         steps.end();
         match answer {
-            Ok(rs) => {
-                let a = min_alpha(&rs);
+            Ok(c) => {
+                let a = c.alpha;
                 if best.is_none_or(|b| a > b.1) {
                     best = Some((*k, a));
                 }
@@ -554,32 +599,34 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
         return Err(TuneError::NoCertificate { what: last_err });
     };
     let (k, _) = chosen.unwrap_or((best_k, best_a));
-    let k = (round_down(k.0, k1_box.0), round_down(k.1, k2_box.0), round_down(k.2, eps_box.0));
-    steps.begin("certifying the chosen gains (U)")?;
-    let rates = certified(&k, true)
+    let k = match goal {
+        Goal::Continuous => {
+            (round_down(k.0, k1_box.0), round_down(k.1, k2_box.0), round_down(k.2, eps_box.0))
+        }
+        // Already rounded, and proved as written.
+        Goal::Sampled { .. } => k,
+    };
+    steps.begin(format!("certifying the chosen gains ({name})"))?;
+    let chosen = certified(&k, true)
         .map_err(|()| steps.stopped())?
         .map_err(|what| TuneError::NoCertificate { what })?;
     steps.end();
-    let alpha = min_alpha(&rates);
-    let ultimate =
-        rates.iter().filter_map(|r| r.ultimate).reduce(|a, b| std::array::from_fn(|i| a[i].max(b[i])));
+    let (alpha, ultimate) = (chosen.alpha, chosen.ultimate);
     // The file's own α, for comparison.
-    steps.begin("certifying the file's gains (U)")?;
-    let alpha_file = {
-        let rs: Result<Vec<Rate>, _> = f
-            .robots
-            .iter()
-            .zip(&common.paths)
-            .map(|(r, pr)| {
-                let pr = pr.expect("checked");
-                certify(
-                    &Linearisation::new(r.gains.k1, r.gains.k2, r.gains.gamma, f.sync.eps_omega, &pr, varpi),
-                    false,
-                    cx.cancel(),
-                )
-            })
-            .collect();
-        rs.ok().map(|rs| min_alpha(&rs))
+    steps.begin(format!("certifying the file's gains ({name})"))?;
+    let file_lins: Vec<(Linearisation, Plant)> = f
+        .robots
+        .iter()
+        .zip(&common.paths)
+        .zip(goal.plants())
+        .map(|((r, pr), pl)| {
+            let pr = pr.expect("checked");
+            (Linearisation::new(r.gains.k1, r.gains.k2, r.gains.gamma, f.sync.eps_omega, &pr, varpi), pl)
+        })
+        .collect();
+    let alpha_file = match goal.certify(&file_lins, false, cx.cancel()) {
+        Err(()) => return Err(steps.stopped()),
+        Ok(c) => c.ok().map(|c| c.alpha),
     };
     steps.check()?;
     steps.end();
@@ -591,12 +638,163 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
         alpha_file,
         alpha_best: best_a.max(alpha),
         ultimate,
+        sampled: match goal {
+            Goal::Continuous => None,
+            Goal::Sampled { period, delay, .. } => Some((period, delay)),
+        },
         c: common.c(),
         radius: common.radius(),
         t_star: common.t_star,
         limits,
         boxes: [k1_box, k2_box, eps_box],
     }))
+}
+
+/// k1, k2, ε_ω.
+type Gains = (f64, f64, f64);
+
+/// A certified answer for one set of gains: the smallest rate over robots and the
+/// worst ultimate bound per unit actuation error (if every robot has one).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Certified {
+    alpha: f64,
+    ultimate: Option<[f64; 4]>,
+}
+
+/// What `tune` maximises: U's α of the continuous loop, or, on a sampled file that S
+/// can describe, S's α_S at the file's sample period and delay (docs/theory.md
+/// section 10), each robot with its plant.
+#[derive(Clone, Debug)]
+enum Goal {
+    /// U's α.
+    Continuous,
+    /// S's α_S.
+    Sampled {
+        /// The file's T.
+        period: f64,
+        /// The file's D.
+        delay: f64,
+        /// Per robot, its sampled plant (dynamic: the file's model and K1).
+        plants: Vec<Plant>,
+    },
+}
+
+/// Candidates S proves at most besides the best (each proof takes seconds).
+const MAX_CERTIFIED_S: usize = 2;
+
+impl Goal {
+    /// The certificate's name.
+    fn name(&self) -> &'static str {
+        match self {
+            Goal::Continuous => "U",
+            Goal::Sampled { .. } => "S",
+        }
+    }
+
+    /// Per robot, its plant (kinematic for U).
+    fn plants(&self) -> impl Iterator<Item = Plant> + '_ {
+        let given: &[Plant] = match self {
+            Goal::Sampled { plants, .. } => plants,
+            Goal::Continuous => &[],
+        };
+        given.iter().copied().chain(std::iter::repeat(Plant::Kinematic))
+    }
+
+    /// Candidates certified besides the best.
+    fn max_certified(&self) -> usize {
+        match self {
+            Goal::Continuous => MAX_CERTIFIED,
+            Goal::Sampled { .. } => MAX_CERTIFIED_S,
+        }
+    }
+
+    /// An upper bound on the rate, cheap, for ranking: U's vertex eigenvalue bound, or
+    /// S's frozen cap `−ln ρ(M(p))/T` at the points of a coarse grid (an upper bound on
+    /// α_S, since any P must beat every frozen map).
+    fn cap(&self, lin: &Linearisation, plant: Plant) -> f64 {
+        match self {
+            Goal::Continuous => lin.vertex_bound(),
+            Goal::Sampled { period, delay, .. } => SampledLoop::new(*lin, *period, *delay)
+                .ok()
+                .and_then(|sl| sl.with_plant(plant).frozen_radius_on(3))
+                .filter(|(r, _)| r.is_finite())
+                .map_or(f64::NEG_INFINITY, |(r, _)| -r.ln() / period),
+        }
+    }
+
+    /// The certified rate of every robot's loop: `Err(())` when cancelled, `Ok(Err(..))`
+    /// with the first failure.
+    fn certify(
+        &self,
+        lins: &[(Linearisation, Plant)],
+        ultimate: bool,
+        cancel: Option<&formation_core::Cancel>,
+    ) -> Result<Result<Certified, String>, ()> {
+        let mut out = Certified { alpha: f64::INFINITY, ultimate: Some([0.0; 4]) };
+        let mut join = |alpha: f64, u: Option<[f64; 4]>| {
+            out.alpha = out.alpha.min(alpha);
+            out.ultimate = out.ultimate.zip(u).map(|(a, b)| std::array::from_fn(|i| a[i].max(b[i])));
+        };
+        for (lin, plant) in lins {
+            match self {
+                Goal::Continuous => match certify(lin, ultimate, cancel) {
+                    Ok(r) => join(r.alpha, r.ultimate),
+                    Err(RateFailure::Cancelled) => return Err(()),
+                    Err(e) => return Ok(Err(e.to_string())),
+                },
+                Goal::Sampled { period, delay, .. } => {
+                    let sl = match SampledLoop::new(*lin, *period, *delay) {
+                        Ok(sl) => sl.with_plant(*plant),
+                        Err(e) => return Ok(Err(e.to_string())),
+                    };
+                    match sampled::certify(&sl, cancel) {
+                        Ok(r) => {
+                            let u = r
+                                .ultimate
+                                .as_ref()
+                                .filter(|u| u.len() >= 4)
+                                .map(|u| [u[0], u[1], u[2], u[3]]);
+                            join(r.alpha_s, u)
+                        }
+                        Err(SampledFailure::Cancelled) => return Err(()),
+                        Err(e) => return Ok(Err(e.to_string())),
+                    }
+                }
+            }
+        }
+        Ok(Ok(out))
+    }
+}
+
+/// The goal of a file: S's on a sampled file whose every robot S can describe, else
+/// U's, with a line in `limits` saying which and why.
+fn goal_of(cx: &Context<'_>, common: &Common, limits: &mut Vec<String>) -> Goal {
+    let p = cx.problem;
+    let Some(sampled) = p.sampled else { return Goal::Continuous };
+    let (period, delay) = (sampled.period, sampled.delay);
+    let omega0 = p.dynamics.as_ref().map(|_| sampled::inputs::omega0_ranges(cx, common));
+    let mut plants = Vec::new();
+    for (i, robot) in p.formation.robots.iter().enumerate() {
+        let plant = common.paths[i]
+            .ok_or_else(|| "the path has no certified bounds".to_string())
+            .and_then(|pr| sampled::inputs::unsaturated(robot, &pr, common))
+            .and_then(|()| sampled::inputs::plant_of(cx, i, omega0.as_ref()).map(|(pl, _)| pl));
+        match plant {
+            Ok(pl) => plants.push(pl),
+            Err(e) => {
+                limits.push(format!(
+                    "sampled file (T = {period} s, D = {delay} s), but S cannot describe robot {}'s loop ({e}): the gains maximise U's α of the continuous loop",
+                    robot.name
+                ));
+                return Goal::Continuous;
+            }
+        }
+    }
+    limits.push(format!(
+        "sampled file: the gains maximise S's certified α_S at T = {period} s, D = {delay} s (docs/theory.md section 10; linearised, p held within a sample{})",
+        if p.dynamics.is_some() { ", estimates held at Θ̂ = Θ, the file's model and K1" } else { "" }
+    ));
+    Goal::Sampled { period, delay, plants }
 }
 
 /// K1 for a dynamic file with its k1, k2, ε_ω as they are in `cx` (the dynamic G of

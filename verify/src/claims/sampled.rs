@@ -10,7 +10,7 @@ use formation_core::interval::Interval;
 
 use crate::cert_inputs::Common;
 use crate::certificates::local_rate::Linearisation;
-use crate::certificates::sampled::dynamic::DynamicModel;
+use crate::certificates::sampled::inputs::{omega0_ranges, plant_of, unsaturated};
 use crate::certificates::sampled::margins::{max_delay, max_sample_period, Margin};
 use crate::certificates::sampled::refute::unstable_eigenvalue;
 use crate::certificates::sampled::{certify, Plant, SampledFailure, SampledLoop, SampledRate};
@@ -37,36 +37,23 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
     let mut cache: Vec<(Linearisation, Plant, Result<SampledRate, SampledFailure>, String)> = Vec::new();
     // The dynamic loop over the `true_within` box: per distinct loop, its verdict.
     let mut robust: Vec<Value> = Vec::new();
+    // Robots whose frozen loop is unstable somewhere on the p-box: refutation candidates.
+    let mut unstable: Vec<(usize, SampledLoop)> = Vec::new();
     let (mut min_alpha, mut max_rho, mut ell) = (f64::INFINITY, f64::NEG_INFINITY, None);
     for (i, robot) in f.robots.iter().enumerate() {
         let Some(pr) = common.paths[i] else { continue };
-        // S linearises the unsaturated loop: the nominal inputs v̄ϖ, w̄ϖ must stay
-        // strictly inside the actuator limits (then small errors do too).
-        let w_hi = Interval::point(common.w_hi);
-        let nominal = [
-            ("v_max", robot.limits.v_max, (Interval::point(pr.v_max()) * w_hi).hi(), "v̄ϖ"),
-            ("omega_max", robot.limits.omega_max, (Interval::point(pr.w_abs_max()) * w_hi).hi(), "|w̄|ϖ"),
-        ];
-        if let Some((name, Some(l), bound, what)) =
-            nominal.into_iter().find(|(_, l, b, _)| l.is_some_and(|l| l <= *b))
-        {
-            failure.get_or_insert(format!(
-                "robot {}: the nominal input {what} reaches {bound:.6}, not below {name} = {l}: S linearises the unsaturated loop",
-                robot.name
-            ));
+        if let Err(e) = unsaturated(robot, &pr, common) {
+            failure.get_or_insert(format!("robot {}: {e}", robot.name));
             continue;
         }
         let g = robot.gains;
         let lin = Linearisation::new(g.k1, g.k2, g.gamma, f.sync.eps_omega, &pr, varpi);
-        let (plant, box_plant) = match p.dynamics.as_ref().zip(omega0.as_ref()) {
-            None => (Plant::Kinematic, None),
-            Some((dynamics, om)) => match dynamic_model(cx, i, &dynamics[i], om) {
-                Ok((file, within)) => (Plant::Dynamic(file), Some(Plant::Dynamic(within))),
-                Err(e) => {
-                    failure.get_or_insert(format!("robot {}: {e}", robot.name));
-                    continue;
-                }
-            },
+        let (plant, box_plant) = match plant_of(cx, i, omega0.as_ref()) {
+            Ok(pl) => pl,
+            Err(e) => {
+                failure.get_or_insert(format!("robot {}: {e}", robot.name));
+                continue;
+            }
         };
         let res = match cache.iter().find(|(l, pl, _, _)| *l == lin && *pl == plant) {
             Some((_, _, r, _)) => r.clone(),
@@ -106,10 +93,15 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
                     "sub_boxes": r.sub_boxes,
                     "depth": r.depth,
                     "rechecked": true,
-                    "ultimate_bound_per_unit_d": null,
+                    "ultimate_bound_per_unit_d": r.ultimate.as_ref().map(|u| ultimate_json(u)),
                 }));
             }
             Err(e) => {
+                if let (SampledFailure::FrozenUnstable { .. }, Ok(sl)) =
+                    (&e, SampledLoop::new(lin, period, delay))
+                {
+                    unstable.push((i, sl.with_plant(plant)));
+                }
                 failure.get_or_insert(format!("robot {}: {e}", robot.name));
                 let failed = match &e {
                     SampledFailure::NotProved { failed: Some(b), .. } => {
@@ -127,10 +119,11 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
     // The margins (`--margins`): per distinct linearisation, the smallest over robots.
     let mut margins: [Option<(Margin, String)>; 2] = [None, None];
     if cx.margins && failure.is_none() && common.missing.is_none() {
-        for (lin, plant, _, robot) in &cache {
+        for (lin, plant, rate, robot) in &cache {
+            let seed = rate.as_ref().ok().map(|r| (r.p.clone(), r.c));
             let found = [
-                max_delay(*lin, *plant, period, cx.cancel()),
-                max_sample_period(*lin, *plant, period, delay, cx.cancel()),
+                max_delay(*lin, *plant, period, seed.clone(), cx.cancel()),
+                max_sample_period(*lin, *plant, period, delay, seed, cx.cancel()),
             ];
             if cx.cancelled() {
                 return Outcome::stopped();
@@ -154,7 +147,7 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         Some((m, robot)) => json!({
             "value": (from_file || !m.intervals.is_empty()).then_some(m.value),
             "proved_on": (from_file || !m.intervals.is_empty()).then_some([m.start, m.value]),
-            "intervals": m.intervals.iter().map(|i| json!({ "lo": i.lo, "hi": i.hi, "ell": i.ell, "rho": i.rho })).collect::<Vec<Value>>(),
+            "intervals": m.intervals.iter().map(|i| json!({ "lo": i.lo, "hi": i.hi, "ell": i.ell, "rho": i.rho, "cond_p": i.cond })).collect::<Vec<Value>>(),
             "stopped": m.stopped,
             "robot": robot,
         }),
@@ -199,10 +192,27 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
                 .into(),
         );
     }
+    let refutation = if unstable.is_empty() || common.missing.is_some() {
+        None
+    } else {
+        match refute_on_run(cx, &unstable) {
+            Ok(r) => r,
+            Err(RunFailure::Cancelled) => return Outcome::stopped(),
+            Err(RunFailure::Failed(e)) => {
+                out.warnings.push(format!("no refutation: the ideal run failed ({e})"));
+                None
+            }
+        }
+    };
     if let Some(m) = &common.missing {
         out.status = Status::Inconclusive;
         out.summary = "inputs not certified".into();
         out.reason = Some(m.clone());
+    } else if let Some((summary, witness)) = refutation {
+        out.status = Status::Refuted;
+        out.summary = summary;
+        out.reason = failure;
+        out.counterexample = Some(witness);
     } else if let Some(m) = failure {
         out.status = Status::Inconclusive;
         out.summary = "no certified sampled rate".into();
@@ -215,68 +225,116 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
     out
 }
 
-/// ω₀ and ω₀′ over the run and the ramp `[1 − κ1, 1]` (ϖ̇ of the dynamic S), or why not.
-fn omega0_ranges(cx: &Context<'_>, common: &Common) -> Result<[(f64, f64); 3], String> {
-    let sync = &cx.problem.formation.sync;
-    let om1 = crate::certificates::torque::omega0_prime(cx.problem, cx.t_range.1)?;
-    let ramp = ((Interval::ONE - sync.kappa1).lo(), 1.0);
-    (om1.is_finite() && common.w_lo.is_finite() && common.w_hi.is_finite())
-        .then_some([(common.w_lo, common.w_hi), (om1.lo(), om1.hi()), ramp])
-        .ok_or_else(|| "ω₀ or ω₀′ has no finite bound".to_string())
+/// The ultimate bound per unit disturbance as JSON: per coordinate of z, and what it
+/// bounds.
+fn ultimate_json(u: &[f64]) -> Value {
+    const NAMES: [&str; 6] = ["xe", "ye", "thetae", "s_minus_s0", "ve", "omegae"];
+    let mut m = serde_json::Map::new();
+    for (name, v) in NAMES.iter().zip(u) {
+        m.insert((*name).into(), json!(v));
+    }
+    m.insert(
+        "disturbance".into(),
+        json!(if u.len() > 4 {
+            "|d| ≤ 1 added to the held generalised forces (f_v, f_ω) = B̄δτ"
+        } else {
+            "|d| ≤ 1 added to the held commands (δv, δω)"
+        }),
+    );
+    m.insert("at".into(), json!("the sampling instants t_k − D, ultimately (limsup)"));
+    Value::Object(m)
 }
 
-/// Robot i's dynamic data for S: the file's model (Θ of the true `model`) and the
-/// `true_within` box, with K1, v̄′, ω̄′ and ϖ̇; or why S cannot describe the loop.
-fn dynamic_model(
+/// Why the ideal run gave no refutation.
+enum RunFailure {
+    /// The caller's flag stopped it.
+    Cancelled,
+    /// The simulation failed.
+    Failed(String),
+}
+
+/// A p the ideal run visits: the frozen spectral radius there, t, sᵢ and p.
+type Visited = (f64, f64, f64, [f64; 3]);
+
+/// Output samples of the ideal run examined for a refutation, at most.
+const REFUTATION_SAMPLES: usize = 400;
+
+/// Refutation of the file's loop (docs/theory.md section 10): the ideal run (the one
+/// `theorem2.simulation` computes) visits `p(t) = (v̄(sᵢ(t)), w̄(sᵢ(t)), ω₀(t)(1 − κ1
+/// e^{−κ2 t}))`; the worst frozen `M(p(t))` over its samples, if its spectral radius is
+/// ≥ 1 in floating point, is re-checked by an enclosed real eigenvalue with |λ| > 1
+/// ([`unstable_eigenvalue`]). Returns the summary and the witness.
+fn refute_on_run(
     cx: &Context<'_>,
-    i: usize,
-    d: &formation_core::dynamic_loop::RobotDynamics,
-    omega0: &Result<[(f64, f64); 3], String>,
-) -> Result<(DynamicModel, DynamicModel), String> {
-    let robot = &cx.problem.formation.robots[i];
-    if robot.limits.tau_max.is_some() {
-        return Err(
-            "`tau_max` is set: S linearises the unsaturated loop and does not bound the nominal torque"
-                .into(),
+    unstable: &[(usize, SampledLoop)],
+) -> Result<Option<(String, Value)>, RunFailure> {
+    use formation_core::dynamic_loop::DynamicLoop;
+    use formation_core::quantities::PathQuantities;
+    use formation_core::simulate::{simulate_loop_with, simulate_with, Sample, SimulationError};
+    let p = cx.problem;
+    let f = &p.formation;
+    let every = (formation_core::simulate::output_count(p.simulate.t_end, p.simulate.output_step)
+        / REFUTATION_SAMPLES as f64)
+        .ceil()
+        .max(1.0) as usize;
+    // Per unstable robot, its worst visited p.
+    let mut worst: Vec<Option<Visited>> = vec![None; unstable.len()];
+    let mut k = 0usize;
+    let mut sink = |smp: &Sample| {
+        k += 1;
+        if !(k - 1).is_multiple_of(every) {
+            return Ok(());
+        }
+        let varpi = f.sync.omega0.value(smp.t) * f.sync.ramp(smp.t);
+        for (w, (i, sl)) in worst.iter_mut().zip(unstable) {
+            let Some(r) = smp.robots.get(*i) else { continue };
+            let q = PathQuantities::from_derivatives(&f.robots[*i].path.derivatives(r.s, 2));
+            let at = [q.v_bar, q.omega_bar, varpi];
+            let Some(m) = sl.m_at(at) else { continue };
+            let radius = m.complex_eigenvalues().iter().map(|c| c.norm()).fold(0.0f64, f64::max);
+            if radius.is_finite() && w.is_none_or(|(b, ..)| radius > b) {
+                *w = Some((radius, smp.t, r.s, at));
+            }
+        }
+        Ok(())
+    };
+    let control = crate::control::run_control(cx.cancel());
+    let run = match &p.dynamics {
+        Some(dynamics) => simulate_loop_with(DynamicLoop::new(f, dynamics), &p.simulate, control, &mut sink),
+        None => simulate_with(f, &p.simulate, control, &mut sink),
+    };
+    match run {
+        Ok(_) => {}
+        Err(SimulationError::Cancelled { .. }) => return Err(RunFailure::Cancelled),
+        Err(e) => return Err(RunFailure::Failed(e.to_string())),
+    }
+    for (w, (i, sl)) in worst.iter().zip(unstable) {
+        let Some((radius, t, s, at)) = *w else { continue };
+        if radius < 1.0 {
+            continue;
+        }
+        let Some(e) = unstable_eigenvalue(sl, at) else { continue };
+        let robot = &f.robots[*i].name;
+        let summary = format!(
+            "robot {robot}: at t = {t} of the ideal run the frozen sampled loop has λ ∈ [{:.6}, {:.6}], |λ| > 1",
+            e.lambda.0, e.lambda.1
         );
+        let witness = json!({
+            "statement": "no P contracts the sampled loop at the p the ideal run visits at t: the frozen one-step map \
+                          M(p) there has a real eigenvalue λ with |λ| > 1 (enclosed by Krawczyk's operator), so the \
+                          linearised sampled loop is unstable wherever the path holds this p constant (a line, a circle, \
+                          constant ω₀); it does not prove divergence on a path whose p varies",
+            "robot": robot,
+            "t": t,
+            "s": s,
+            "p": at,
+            "lambda": [e.lambda.0, e.lambda.1],
+            "frozen_radius": radius,
+            "rechecked": true,
+        });
+        return Ok(Some((summary, witness)));
     }
-    let [omega0, omega0_prime, ramp] = omega0.clone()?;
-    let m = &d.plant;
-    if m.m_bar[(0, 1)] != 0.0 || m.m_bar[(1, 0)] != 0.0 {
-        return Err("M̄ is not diagonal: Θ does not describe the model".into());
-    }
-    if m.b_bar != d.b_bar {
-        return Err("the controller's B̄ differs from the plant's: (34) does not cancel it".into());
-    }
-    let path = cx
-        .problem
-        .interval_paths
-        .get(i)
-        .and_then(|x| x.as_ref())
-        .ok_or("the path has no interval enclosure")?;
-    let [v_prime, w_prime] = crate::cert_inputs::path_rates(path.as_ref(), cx.s_range, cx.cancel())?;
-    let theta = m.theta();
-    let file = DynamicModel {
-        theta: std::array::from_fn(|j| (theta[j], theta[j])),
-        k1: [[d.k1[(0, 0)], d.k1[(0, 1)]], [d.k1[(1, 0)], d.k1[(1, 1)]]],
-        v_prime,
-        w_prime,
-        omega0,
-        omega0_prime,
-        ramp,
-        kappa2: cx.problem.formation.sync.kappa2,
-    };
-    let within = DynamicModel {
-        theta: std::array::from_fn(|j| {
-            let b = &d.bounds[j];
-            ((Interval::point(b.centre) - b.radius).lo(), (Interval::point(b.centre) + b.radius).hi())
-        }),
-        ..file
-    };
-    if within.theta[1].0 <= 0.0 || within.theta[2].0 <= 0.0 {
-        return Err("the `true_within` box allows M̄ᵢᵢ ≤ 0".into());
-    }
-    Ok((file, within))
+    Ok(None)
 }
 
 /// The robust block: S over the `true_within` box (Θ̂ = Θ at every Θ of the box). First

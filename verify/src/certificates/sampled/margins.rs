@@ -3,7 +3,9 @@
 //! that it is proved on every T ∈ [T_file, T*] at the file's delay. Stability is not
 //! monotone in D, so an end point proves nothing below it: the range is covered by
 //! intervals, each proved with its own P as one more dimension of the branch and
-//! bound, walked upward until an interval fails at the smallest width.
+//! bound, walked upward until an interval fails at the smallest width. The walk starts
+//! from the file's own P (proved at its T and D) and tries each interval's P on the
+//! next one first.
 
 use nalgebra::DMatrix;
 
@@ -40,6 +42,9 @@ pub(crate) struct MarginInterval {
     pub ell: usize,
     /// The contraction proved on it (an upper bound; < 1).
     pub rho: f64,
+    /// The condition number of its P (floating point, evidence): the transient factor
+    /// `sqrt(cond P)` of the decay it proves.
+    pub cond: f64,
 }
 
 /// A margin: proved on every value of `[start, value]`.
@@ -100,10 +105,15 @@ fn prove_interval(
 }
 
 /// Walks upward from `start` (see the module doc).
-fn walk(w: &Walk<'_>, start: f64, cancel: Option<&Cancel>) -> Result<Margin, SampledFailure> {
+fn walk(
+    w: &Walk<'_>,
+    start: f64,
+    seed: Option<(DMatrix<f64>, f64)>,
+    cancel: Option<&Cancel>,
+) -> Result<Margin, SampledFailure> {
     let mut lo = start;
     let mut width = FIRST_WIDTH * w.unit;
-    let mut prev: Option<(DMatrix<f64>, f64)> = None;
+    let mut prev = seed;
     let mut intervals = Vec::new();
     let mut attempts = 0;
     // Successes since the last failure: the width grows again only after two.
@@ -126,7 +136,8 @@ fn walk(w: &Walk<'_>, start: f64, cancel: Option<&Cancel>) -> Result<Margin, Sam
         let sl = (w.loop_of)(lo, hi, ell);
         match prove_interval(&sl, prev.as_ref(), cancel)? {
             Some((p, c, rho)) => {
-                intervals.push(MarginInterval { lo, hi, ell, rho });
+                let ev = p.clone().symmetric_eigen().eigenvalues;
+                intervals.push(MarginInterval { lo, hi, ell, rho, cond: ev.max() / ev.min() });
                 prev = Some((p, c));
                 lo = hi;
                 streak += 1;
@@ -146,13 +157,32 @@ fn walk(w: &Walk<'_>, start: f64, cancel: Option<&Cancel>) -> Result<Margin, Sam
     Ok(Margin { value: lo, start, intervals, stopped })
 }
 
+/// The dynamic loop's margins are not searched: its contraction margin is tiny (EtsRo:
+/// 2α_S T ≈ 2e-5), the file's P fails a sub-box at the depth limit already on delays
+/// [0, T/256], and a fresh candidate per interval took over five minutes for the
+/// first one. `None` for the kinematic loop.
+fn not_searched(plant: &Plant, start: f64) -> Option<Margin> {
+    matches!(plant, Plant::Dynamic(_)).then(|| Margin {
+        value: start,
+        start,
+        intervals: Vec::new(),
+        stopped: "not searched for a dynamic loop: its contraction margin per sample is too small for an interval of \
+                  T or D to be proved in time (S is proved at the file's T and D only)"
+            .into(),
+    })
+}
+
 /// `max_delay`: the largest D* with S proved on every D ∈ [0, D*] at `period`.
 pub(crate) fn max_delay(
     lin: Linearisation,
     plant: Plant,
     period: f64,
+    seed: Option<(DMatrix<f64>, f64)>,
     cancel: Option<&Cancel>,
 ) -> Result<Margin, SampledFailure> {
+    if let Some(m) = not_searched(&plant, 0.0) {
+        return Ok(m);
+    }
     let t = Interval::point(period);
     let band = move |d: f64| {
         let ell = (d / period).floor() as usize;
@@ -163,7 +193,7 @@ pub(crate) fn max_delay(
     let loop_of =
         move |lo: f64, hi: f64, ell: usize| SampledLoop::over_delays(lin, plant, period, (lo, hi), ell);
     let limit = (t * Interval::point(MARGIN_DELAY_PERIODS.min(MAX_DELAY_PERIODS + 1) as f64)).lo();
-    walk(&Walk { band: &band, loop_of: &loop_of, limit, unit: period }, 0.0, cancel)
+    walk(&Walk { band: &band, loop_of: &loop_of, limit, unit: period }, 0.0, seed, cancel)
 }
 
 /// `max_sample_period`: the largest T* with S proved on every T ∈ [T_file, T*] at
@@ -174,8 +204,12 @@ pub(crate) fn max_sample_period(
     plant: Plant,
     period: f64,
     delay: f64,
+    seed: Option<(DMatrix<f64>, f64)>,
     cancel: Option<&Cancel>,
 ) -> Result<Margin, SampledFailure> {
+    if let Some(m) = not_searched(&plant, period) {
+        return Ok(m);
+    }
     let limit = PERIOD_LIMIT * period;
     let band = move |t: f64| {
         if delay == 0.0 {
@@ -195,5 +229,5 @@ pub(crate) fn max_sample_period(
     };
     let loop_of =
         move |lo: f64, hi: f64, ell: usize| SampledLoop::over_periods(lin, plant, (lo, hi), delay, ell);
-    walk(&Walk { band: &band, loop_of: &loop_of, limit, unit: period }, period, cancel)
+    walk(&Walk { band: &band, loop_of: &loop_of, limit, unit: period }, period, seed, cancel)
 }

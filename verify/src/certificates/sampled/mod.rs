@@ -21,10 +21,12 @@
 //!
 //! Modules: [`dual`] (interval forward-mode derivatives and φ₁), [`model`] (F, G, K,
 //! N), [`search`] (a candidate P, floating point), [`proof`] (the branch and bound
-//! that proves it), [`margins`] (the delay and period margins).
+//! that proves it), [`margins`] (the delay and period margins), [`ultimate`] (the
+//! ultimate bound per unit disturbance), [`refute`] (an enclosed unstable eigenvalue).
 
 mod dual;
 pub(crate) mod dynamic;
+pub(crate) mod inputs;
 pub(crate) mod margins;
 pub(crate) mod model;
 pub(crate) mod proof;
@@ -34,6 +36,7 @@ mod search;
 mod tests;
 #[cfg(test)]
 mod tests_dynamic;
+pub(crate) mod ultimate;
 
 use nalgebra::DMatrix;
 
@@ -52,6 +55,11 @@ pub(crate) struct SampledRate {
     pub alpha_s: f64,
     /// The P that proves it (λmin(P) = 1 in floating point).
     pub p: DMatrix<f64>,
+    /// The contraction `c = (ρ² − 1)/T` proved with P.
+    pub c: f64,
+    /// The ultimate bound per unit actuation error on each coordinate of z
+    /// ([`ultimate::per_unit_disturbance`]), if its enclosures succeed.
+    pub ultimate: Option<Vec<f64>>,
     /// Sub-boxes of the proof.
     pub sub_boxes: usize,
     /// Deepest bisection.
@@ -144,10 +152,13 @@ pub(crate) fn certify(sl: &SampledLoop, cancel: Option<&Cancel>) -> Result<Sampl
                 if !(rho < 1.0 && alpha_s > 0.0) {
                     break;
                 }
+                let ultimate = ultimate::per_unit_disturbance(sl, &p, rho);
                 return Ok(SampledRate {
                     rho,
                     alpha_s,
                     p,
+                    c,
+                    ultimate,
                     sub_boxes,
                     depth,
                     frozen_radius: frozen,

@@ -431,8 +431,13 @@ impl SampledLoop {
     /// midpoint of the fourth coordinate), with the p that attains it: a lower bound
     /// of what any common P must beat (floating point).
     pub fn frozen_radius(&self) -> Option<(f64, [f64; 3])> {
+        self.frozen_radius_on(9)
+    }
+
+    /// [`Self::frozen_radius`] on a grid of `k` points per axis.
+    pub fn frozen_radius_on(&self, k: usize) -> Option<(f64, [f64; 3])> {
         let mut best: Option<(f64, [f64; 3])> = None;
-        for p in self.grid(9) {
+        for p in self.grid(k) {
             let m = self.m_at(p)?;
             let r = m.complex_eigenvalues().iter().map(|c| c.norm()).fold(0.0f64, f64::max);
             if best.is_none_or(|(b, _)| r > b) {

@@ -277,8 +277,8 @@ fn margins_cover_their_range_and_stay_below_the_frozen_boundary() {
     let lin = line(1.0, 1.0);
     let (t, d) = (0.1, 0.05);
     for (m, start) in [
-        (max_delay(lin, Plant::Kinematic, t, None).unwrap(), 0.0),
-        (max_sample_period(lin, Plant::Kinematic, t, d, None).unwrap(), t),
+        (max_delay(lin, Plant::Kinematic, t, None, None).unwrap(), 0.0),
+        (max_sample_period(lin, Plant::Kinematic, t, d, None, None).unwrap(), t),
     ] {
         assert_eq!(m.start, start);
         assert!(m.value > start, "{m:?}");
@@ -287,14 +287,14 @@ fn margins_cover_their_range_and_stay_below_the_frozen_boundary() {
         assert!(m.intervals.windows(2).all(|w| w[0].hi == w[1].lo));
         assert!(m.intervals.iter().all(|i| i.rho < 1.0));
     }
-    let md = max_delay(lin, Plant::Kinematic, t, None).unwrap();
+    let md = max_delay(lin, Plant::Kinematic, t, None, None).unwrap();
     for k in 0..=12 {
         let dk = md.value * k as f64 / 12.0;
         if SampledLoop::new(lin, t, dk).is_ok() {
             assert!(frozen_at(lin, t, dk) < 1.0, "D = {dk}");
         }
     }
-    let mt = max_sample_period(lin, Plant::Kinematic, t, d, None).unwrap();
+    let mt = max_sample_period(lin, Plant::Kinematic, t, d, None, None).unwrap();
     for k in 0..=12 {
         let tk = t + (mt.value - t) * k as f64 / 12.0;
         if SampledLoop::new(lin, tk, d).is_ok() {
@@ -303,11 +303,76 @@ fn margins_cover_their_range_and_stay_below_the_frozen_boundary() {
     }
     // High gains: the delay margin ends inside [0, 2T], below the frozen boundary.
     let stiff = line(10.0, 4.0);
-    let m = max_delay(stiff, Plant::Kinematic, t, None).unwrap();
+    let m = max_delay(stiff, Plant::Kinematic, t, None, None).unwrap();
     let boundary = (0..=400)
         .map(|k| 2.0 * t * k as f64 / 400.0)
         .find(|&dk| SampledLoop::new(stiff, t, dk).is_ok_and(|_| frozen_at(stiff, t, dk) >= 1.0));
     let boundary = boundary.expect("the stiff loop has a frozen-unstable delay below 2T");
     assert!(m.value < boundary, "D* {} ≥ the frozen boundary {boundary}", m.value);
     assert!(m.stopped.starts_with("not proved") || m.stopped.starts_with("the budget"), "{m:?}");
+    // Seeded with the P proved at D = 0 (as `verify --margins` seeds the walk with the
+    // file's), the walk may get further, never past the boundary.
+    let at_zero = certify(&SampledLoop::new(stiff, t, 0.0).unwrap(), None).unwrap();
+    let seeded = max_delay(stiff, Plant::Kinematic, t, Some((at_zero.p.clone(), at_zero.c)), None).unwrap();
+    assert!(!seeded.intervals.is_empty() && seeded.value < boundary, "{seeded:?} vs {boundary}");
+}
+
+/// `∫₀^T e^{Fs} ds G[:, 0..2]` by Van Loan's block exponential: the step a constant
+/// unit actuation error adds to z.
+fn van_loan_disturbance(sl: &SampledLoop, p: [f64; 3]) -> DMatrix<f64> {
+    let (f, g, _) = sl.fgk(p.map(|x| Dual::<0>::constant(Interval::point(x))));
+    let fl = |m: &DualMatrix<0>| DMatrix::from_fn(m.rows, m.cols, |i, j| m.at(i, j).v.mid());
+    let t = sl.period.0;
+    let mut a = DMatrix::<f64>::zeros(7, 7);
+    a.view_mut((0, 0), (4, 4)).copy_from(&(fl(&f) * t));
+    a.view_mut((0, 4), (4, 3)).copy_from(&(fl(&g) * t));
+    a.exp().view((0, 4), (4, 2)).into_owned()
+}
+
+/// The ultimate bound per unit disturbance holds against an adversary: p jumping at
+/// random in the box, and at every sample the unit actuation error that pushes ζ
+/// outward in the P-norm most (Van Loan's discretisation, independent of the
+/// enclosures). It is no looser than the P-norm argument needs: without its factor
+/// 1/(1 − ρ) the adversary's run would exceed it.
+#[test]
+fn the_ultimate_bound_holds_against_the_worst_held_disturbance() {
+    let sl = fig4_tuned_sampled();
+    let r = fig4_tuned_sampled_rate();
+    let bound = r.ultimate.clone().expect("the enclosures settle on fig4-tuned-sampled");
+    assert_eq!(bound.len(), 4);
+    let mut rng = formation_core::random::Xoshiro256::seed_from(29);
+    let d = sl.dim();
+    let mut zeta = nalgebra::DVector::<f64>::zeros(d);
+    let mut seen = [0.0f64; 4];
+    for step in 0..6000 {
+        let p: [f64; 3] = std::array::from_fn(|k| {
+            let (lo, hi) = sl.lin.p[k];
+            lo + (hi - lo) * rng.uniform()
+        });
+        let next = van_loan_m(&sl, p) * &zeta;
+        let gd = van_loan_disturbance(&sl, p);
+        // d maximising ‖Mζ + (Γ_d d, 0)‖_P over |d| = 1, to first order: along Γ_dᵀ P_z· Mζ.
+        let push = gd.transpose() * (r.p.view((0, 0), (4, d)) * &next);
+        let dir = if push.norm() > 0.0 {
+            push.normalize()
+        } else {
+            nalgebra::DVector::from_element(2, 0.5f64.sqrt())
+        };
+        let mut z = next;
+        let kick = &gd * dir;
+        for i in 0..4 {
+            z[i] += kick[i];
+        }
+        zeta = z;
+        if step > 3000 {
+            for (s, x) in seen.iter_mut().zip(zeta.iter()) {
+                *s = s.max(x.abs());
+            }
+        }
+    }
+    for j in 0..4 {
+        assert!(seen[j] <= bound[j], "z_{j}: {} > {}", seen[j], bound[j]);
+    }
+    let gap = 1.0 - r.rho;
+    assert!((0..4).any(|j| seen[j] > gap * bound[j]), "{seen:?} vs {bound:?} (1 − ρ = {gap:e})");
 }
