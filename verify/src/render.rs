@@ -333,12 +333,19 @@ pub fn human(r: &Report, style: &Style) -> String {
                         .flatten()
                         .map(|x| short(x.as_f64().unwrap_or(f64::NAN)))
                         .collect();
-                    format!(
-                        "an eigenvalue λ ∈ [{}, {}] of the frozen map at Θ = ({}) (re-checked)",
-                        short(l(0)),
-                        short(l(1)),
-                        theta.join(", ")
-                    )
+                    let im = |i: usize| w["lambda_im"].get(i).and_then(Value::as_f64);
+                    let lambda = match (im(0), im(1)) {
+                        (Some(b0), Some(b1)) => format!(
+                            "an eigenvalue pair a ± ib, a ∈ [{}, {}], b ∈ [{}, {}], |λ| ≥ {}",
+                            short(l(0)),
+                            short(l(1)),
+                            short(b0),
+                            short(b1),
+                            short(w["modulus_lower"].as_f64().unwrap_or(f64::NAN))
+                        ),
+                        _ => format!("an eigenvalue λ ∈ [{}, {}]", short(l(0)), short(l(1))),
+                    };
+                    format!("{lambda} of the frozen map at Θ = ({}) (re-checked)", theta.join(", "))
                 }
                 "proved" => format!(
                     "ρ ≤ {}, α_S ≥ {}",

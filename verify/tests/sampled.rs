@@ -228,9 +228,10 @@ fn limits_the_nominal_inputs_reach_make_s_inconclusive() {
 
 /// The file's own loop refuted: fig4-tuned held for 1.25 s (k1 T = 2.5) has, at the p
 /// the ideal run visits, a real eigenvalue beyond −1, enclosed by Krawczyk's operator;
-/// the witness names the robot, the time, its p inside the p-box and λ.
+/// the witness names the robot, the time, its p inside the p-box and λ. With high
+/// gains and a delay beyond a period the loop oscillates: a complex pair.
 #[test]
-fn a_too_slow_sample_period_is_refuted_at_a_p_the_run_visits() {
+fn too_slow_or_too_late_sampling_is_refuted_at_a_p_the_run_visits() {
     let rel = "examples/fig4-tuned-sampled.formation";
     let slow = scenario(rel)
         .modify(|s| {
@@ -256,8 +257,36 @@ fn a_too_slow_sample_period_is_refuted_at_a_p_the_run_visits() {
         assert!(lo <= x && x <= hi, "{p:?} outside {p_box:?}");
     }
     assert!(c.summary.contains("|λ| > 1"), "{}", c.summary);
+    assert!(w["lambda_im"].is_null(), "{w}");
     let json = serde_json::to_value(&r).unwrap();
     assert!(formation_verify::schema::validate_report(&json).is_empty());
+
+    // High gains with a delay beyond a period: an oscillation, refuted by an enclosed
+    // complex pair; the nonlinear sampled loop (`simulate`) indeed runs away.
+    let shaky = scenario(rel)
+        .modify(|s| {
+            let held = s.sampled.expect("the example is sampled");
+            s.sampled = Some(formation_core::plant::SampledControl { period: 0.1, delay: 0.12, ..held });
+            for r in &mut s.formation.robots {
+                r.gains.k1 = 12.0;
+                r.gains.k2 = 6.0;
+            }
+        })
+        .unwrap();
+    let r = verify(&shaky, &options).unwrap();
+    let c = claim(&r, SAMPLED);
+    assert_eq!(c.status, Status::Refuted, "{c:?}");
+    let w = c.counterexample.as_ref().unwrap();
+    let im: [f64; 2] = serde_json::from_value(w["lambda_im"].clone()).unwrap();
+    assert!(im[0] > 0.0 && w["modulus_lower"].as_f64().unwrap() > 1.0, "{w}");
+    let mut worst = 0.0f64;
+    shaky
+        .simulate(&RunOptions::default(), |smp| {
+            worst = smp.robots.iter().fold(worst, |m, r| m.max(r.xe.abs()).max(r.ye.abs()));
+            Ok(())
+        })
+        .unwrap();
+    assert!(worst > 100.0, "the refuted loop stayed near its paths: {worst}");
 }
 
 /// `tune` on a sampled file maximises S's α_S at the file's T and D: the tuned gains

@@ -12,7 +12,7 @@ use crate::cert_inputs::Common;
 use crate::certificates::local_rate::Linearisation;
 use crate::certificates::sampled::inputs::{omega0_ranges, plant_of, unsaturated};
 use crate::certificates::sampled::margins::{max_delay, max_sample_period, Margin};
-use crate::certificates::sampled::refute::unstable_eigenvalue;
+use crate::certificates::sampled::refute::{unstable_eigenvalue, Eigenvalue};
 use crate::certificates::sampled::{certify, Plant, SampledFailure, SampledLoop, SampledRate};
 use crate::context::{finite, Context, Outcome};
 use crate::report::Status;
@@ -253,6 +253,26 @@ enum RunFailure {
     Failed(String),
 }
 
+/// An enclosed eigenvalue in words: `λ ∈ [..]` or the pair `a ± ib`, with |λ| > 1.
+fn eigenvalue_words(e: &Eigenvalue) -> String {
+    match e.lambda_im {
+        None => format!("λ ∈ [{:.6}, {:.6}], |λ| > 1", e.lambda.0, e.lambda.1),
+        Some(b) => format!(
+            "the pair λ = a ± ib, a ∈ [{:.6}, {:.6}], b ∈ [{:.6}, {:.6}], |λ| ≥ {:.6} > 1",
+            e.lambda.0, e.lambda.1, b.0, b.1, e.modulus
+        ),
+    }
+}
+
+/// The enclosure's fields of a witness: `lambda` (λ, or the pair's real part),
+/// `lambda_im` (null for a real λ), `modulus_lower`, `rechecked`.
+fn eigenvalue_json(e: &Eigenvalue, witness: &mut Value) {
+    witness["lambda"] = json!([e.lambda.0, e.lambda.1]);
+    witness["lambda_im"] = e.lambda_im.map_or(Value::Null, |b| json!([b.0, b.1]));
+    witness["modulus_lower"] = json!(e.modulus);
+    witness["rechecked"] = json!(true);
+}
+
 /// A p the ideal run visits: the frozen spectral radius there, t, sᵢ and p.
 type Visited = (f64, f64, f64, [f64; 3]);
 
@@ -262,7 +282,7 @@ const REFUTATION_SAMPLES: usize = 400;
 /// Refutation of the file's loop (docs/theory.md section 10): the ideal run (the one
 /// `theorem2.simulation` computes) visits `p(t) = (v̄(sᵢ(t)), w̄(sᵢ(t)), ω₀(t)(1 − κ1
 /// e^{−κ2 t}))`; the worst frozen `M(p(t))` over its samples, if its spectral radius is
-/// ≥ 1 in floating point, is re-checked by an enclosed real eigenvalue with |λ| > 1
+/// ≥ 1 in floating point, is re-checked by an enclosed eigenvalue (real, or a complex pair) with |λ| > 1
 /// ([`unstable_eigenvalue`]). Returns the summary and the witness.
 fn refute_on_run(
     cx: &Context<'_>,
@@ -316,22 +336,21 @@ fn refute_on_run(
         let Some(e) = unstable_eigenvalue(sl, at) else { continue };
         let robot = &f.robots[*i].name;
         let summary = format!(
-            "robot {robot}: at t = {t} of the ideal run the frozen sampled loop has λ ∈ [{:.6}, {:.6}], |λ| > 1",
-            e.lambda.0, e.lambda.1
+            "robot {robot}: at t = {t} of the ideal run the frozen sampled loop has {}",
+            eigenvalue_words(&e)
         );
-        let witness = json!({
+        let mut witness = json!({
             "statement": "no P contracts the sampled loop at the p the ideal run visits at t: the frozen one-step map \
-                          M(p) there has a real eigenvalue λ with |λ| > 1 (enclosed by Krawczyk's operator), so the \
-                          linearised sampled loop is unstable wherever the path holds this p constant (a line, a circle, \
-                          constant ω₀); it does not prove divergence on a path whose p varies",
+                          M(p) there has an eigenvalue λ (real, or a complex pair) with |λ| > 1, enclosed by Krawczyk's \
+                          operator, so the linearised sampled loop is unstable wherever the path holds this p constant \
+                          (a line, a circle, constant ω₀); it does not prove divergence on a path whose p varies",
             "robot": robot,
             "t": t,
             "s": s,
             "p": at,
-            "lambda": [e.lambda.0, e.lambda.1],
             "frozen_radius": radius,
-            "rechecked": true,
         });
+        eigenvalue_json(&e, &mut witness);
         return Ok(Some((summary, witness)));
     }
     Ok(None)
@@ -364,17 +383,21 @@ fn robust_block(sl: &SampledLoop, robot: &str, cancel: Option<&formation_core::C
     if radius >= 1.0 {
         let vertex = sl.with_plant(Plant::Dynamic(model.at_theta(theta)));
         return match unstable_eigenvalue(&vertex, p) {
-            Some(e) => json!({
-                "model": "true_within", "robot": robot, "theta_box": theta_box, "verdict": "refuted",
-                "statement": "no P serves the whole true_within box: with the true Θ below (a vertex of the box, Θ̂ = Θ) \
-                              the frozen sampled loop at p has a real eigenvalue λ with |λ| > 1 (enclosed by Krawczyk's \
-                              operator), so it is unstable wherever the path holds p constant",
-                "witness": { "theta": theta, "p": e.p, "lambda": [e.lambda.0, e.lambda.1], "rechecked": true },
-            }),
+            Some(e) => {
+                let mut witness = json!({ "theta": theta, "p": e.p });
+                eigenvalue_json(&e, &mut witness);
+                json!({
+                    "model": "true_within", "robot": robot, "theta_box": theta_box, "verdict": "refuted",
+                    "statement": "no P serves the whole true_within box: with the true Θ below (a vertex of the box, Θ̂ = Θ) \
+                                  the frozen sampled loop at p has an eigenvalue λ (real, or a complex pair) with |λ| > 1, \
+                                  enclosed by Krawczyk's operator, so it is unstable wherever the path holds p constant",
+                    "witness": witness,
+                })
+            }
             None => json!({
                 "model": "true_within", "robot": robot, "theta_box": theta_box, "verdict": "inconclusive",
                 "reason": format!("the frozen loop has spectral radius {radius:.6} ≥ 1 at a vertex of the box (floating point; \
-                                   the eigenvalue is complex or its enclosure failed, so it is not re-checked)"),
+                                   its enclosure by Krawczyk's operator failed, so it is not re-checked)"),
                 "witness": { "theta": theta, "p": p, "radius": radius, "rechecked": false },
             }),
         };

@@ -411,7 +411,17 @@ pub fn draft(seed: u64, index: u64) -> Draft {
     if !limits.is_empty() {
         text += &format!("limits {{ {} }}\n\n", limits.join("; "));
     }
-    text += &format!("simulate {{ t_end = {}; output_step = {} }}\n", q(t_end), q(t_end / 100.0));
+    // Sampled-data control (kinematic files only: certificate S of a dynamic loop takes
+    // tens of seconds): cert.sampled runs and its oracle attacks what it proves.
+    let sampled = if !dynamic && r.chance(0.2) {
+        features.push("sampled");
+        let period = r.log_u(0.01, 0.2);
+        let delay = if r.chance(0.4) { 0.0 } else { period * r.u(0.0, 1.5) };
+        format!("; sample_period = {}; delay = {}", q(period), q(delay))
+    } else {
+        String::new()
+    };
+    text += &format!("simulate {{ t_end = {}; output_step = {}{sampled} }}\n", q(t_end), q(t_end / 100.0));
     text += &format!("verify {{ samples = 100; seed = {index} }}\n");
     features.sort_unstable();
     features.dedup();

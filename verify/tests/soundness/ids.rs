@@ -13,12 +13,14 @@ pub const BOUNDS: &str = "cert.bounds";
 pub const INPUT_BOUNDS: &str = "cert.input_bounds";
 pub const GAINS: &str = "cert.gains";
 pub const LOCAL_RATE: &str = "cert.local_rate";
+pub const SAMPLED: &str = "cert.sampled";
 
 /// The claims the oracles attack, and their premises, that the verifier knows (so a
 /// claim not on this branch yet is skipped); `cert.local_rate` (a bisection of
-/// solves, the slowest claim) only when `rate`.
+/// solves, the slowest claim) only when `rate`; `cert.sampled` is not applicable (and
+/// instant) unless the file is sampled.
 pub fn attacked(rate: bool) -> Vec<String> {
-    let wanted = [REGULAR, GAIN21, SANITY, BOUNDS, INPUT_BOUNDS, GAINS, LOCAL_RATE];
+    let wanted = [REGULAR, GAIN21, SANITY, BOUNDS, INPUT_BOUNDS, GAINS, LOCAL_RATE, SAMPLED];
     formation_verify::CLAIMS
         .iter()
         .map(|c| c.id)

@@ -7,7 +7,7 @@ use formation_core::closed_loop::{ClosedLoop, ROBOT_STATES};
 use formation_core::dynamic_loop::{DynamicLoop, DYNAMIC_ROBOT_STATES};
 use formation_core::path::Path;
 use formation_verify::{Problem, Report};
-use nalgebra::{Matrix4, Vector2};
+use nalgebra::{DMatrix, Matrix4, Vector2};
 
 use super::gen::Rng;
 use super::ids;
@@ -649,6 +649,169 @@ pub fn local_rate(p: &Problem, r: &Report, e: Effort, out: &mut Vec<Falsified>) 
     }
 }
 
+/// F, G, K of the linearised sampled loop at p (docs/theory.md section 10), written
+/// here from the linearisation of (8) with the held inputs u = (δv, δω, δṡᵢ) and the
+/// linearised law (12), (18), (22).
+fn sampled_fgk(
+    k1: f64,
+    k2: f64,
+    g: f64,
+    e: f64,
+    v: f64,
+    w: f64,
+    pw: f64,
+) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+    #[rustfmt::skip]
+    let f = DMatrix::from_row_slice(4, 4, &[
+        0.0, w * pw, 0.0, 0.0,
+        -w * pw, 0.0, v * pw, 0.0,
+        0.0, 0.0, 0.0, 0.0,
+        0.0, 0.0, 0.0, 0.0,
+    ]);
+    #[rustfmt::skip]
+    let gm = DMatrix::from_row_slice(4, 3, &[
+        1.0, 0.0, -v,
+        0.0, 0.0, 0.0,
+        0.0, 1.0, -w,
+        0.0, 0.0, 1.0,
+    ]);
+    #[rustfmt::skip]
+    let k = DMatrix::from_row_slice(3, 4, &[
+        k1, 0.0, 0.0, 0.0,
+        0.0, v * pw, k2, 0.0,
+        -e * v, 0.0, -e * w, e * g,
+    ]);
+    (f, gm, k)
+}
+
+/// The one-step map of the sampled loop with the state `(z_k, u_{k−1}, …, u_{k−ℓ−1})`,
+/// by Van Loan's block exponential `exp([[F, G], [0, 0]] r) = [[e^{Fr}, ∫₀^r e^{Fs} ds G], [0, I]]`.
+fn sampled_map(fgk: &(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>), t: f64, d: f64, ell: usize) -> DMatrix<f64> {
+    let (f, g, k) = fgk;
+    let block = |r: f64| {
+        let mut a = DMatrix::<f64>::zeros(7, 7);
+        a.view_mut((0, 0), (4, 4)).copy_from(&(f * r));
+        a.view_mut((0, 4), (4, 3)).copy_from(&(g * r));
+        a.exp()
+    };
+    let frac = d - ell as f64 * t;
+    let (ea, eb) = (block(t - frac), block(frac));
+    let phi = block(t).view((0, 0), (4, 4)).into_owned();
+    let gamma0 = ea.view((0, 4), (4, 3)).into_owned();
+    let gamma1 = ea.view((0, 0), (4, 4)) * eb.view((0, 4), (4, 3));
+    let n = 4 + 3 * (ell + 1);
+    let slot = |s: usize| 4 + 3 * s;
+    let mut m = DMatrix::<f64>::zeros(n, n);
+    m.view_mut((0, 0), (4, 4)).copy_from(&phi);
+    if ell == 0 {
+        let z = &phi - &gamma0 * k;
+        m.view_mut((0, 0), (4, 4)).copy_from(&z);
+    } else {
+        m.view_mut((0, slot(ell - 1)), (4, 3)).copy_from(&gamma0);
+    }
+    m.view_mut((0, slot(ell)), (4, 3)).copy_from(&gamma1);
+    m.view_mut((4, 0), (3, 4)).copy_from(&(-k));
+    for s in 1..=ell {
+        m.view_mut((slot(s), slot(s - 1)), (3, 3)).copy_from(&DMatrix::identity(3, 3));
+    }
+    m
+}
+
+/// cert.sampled proved ρ with P (kinematic files): at p = (v̄, w̄, ϖ) sampled from the
+/// paths over s_range and from ω₀ (as for cert.local_rate: the box the claim covers must
+/// contain them), the frozen one-step map M(p) built here has spectral radius ≤ ρ, and
+/// P contracts it: `ρ²P − MᵀPM ⪰ 0` up to rounding.
+pub fn sampled(p: &Problem, r: &Report, e: Effort, out: &mut Vec<Falsified>) {
+    let Some(c) = ids::proved(r, ids::SAMPLED) else { return };
+    if p.dynamics().is_some() {
+        return;
+    }
+    let ev = &c.evidence;
+    let (Some(t), Some(d), Some(ell)) = (ids::num(ev, "T"), ids::num(ev, "D"), ev["ell"].as_u64()) else {
+        return;
+    };
+    let f = p.formation();
+    let s = &f.sync;
+    let (t0, t1) = (r.t_range[0], r.t_range[1]);
+    let n_t = 400;
+    let omegas: Vec<f64> = (0..=n_t)
+        .map(|k| s.omega0.value(t0 + (t1 - t0) * k as f64 / n_t as f64))
+        .filter(|w| w.is_finite())
+        .collect();
+    let (w_lo, w_hi) =
+        omegas.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &w| (a.min(w), b.max(w)));
+    if w_lo.is_nan() || w_lo <= 0.0 {
+        return;
+    }
+    let varpis = [w_lo * (1.0 - s.kappa1), w_hi, 0.5 * (w_lo * (1.0 - s.kappa1) + w_hi)];
+    let range = (r.s_range[0], r.s_range[1]);
+    let n_s = (e.s_samples / 16).max(40);
+    let Some(rows) = ev.get("robots").and_then(serde_json::Value::as_array) else { return };
+    for (robot, row) in f.robots.iter().zip(rows) {
+        let (Some(rho), Some(pm)) =
+            (ids::num(row, "rho"), row.get("p").and_then(serde_json::Value::as_array))
+        else {
+            continue;
+        };
+        let n = pm.len();
+        let pmat = DMatrix::from_fn(n, n, |i, j| pm[i][j].as_f64().unwrap_or(f64::NAN));
+        if n != 4 + 3 * (ell as usize + 1) {
+            out.push(Falsified {
+                claim: ids::SAMPLED,
+                what: format!("{} P of dimension 4 + 3(ℓ + 1)", robot.name),
+                bound: (4 + 3 * (ell + 1)) as f64,
+                value: n as f64,
+                at: "the evidence".into(),
+            });
+            continue;
+        }
+        let scale = pmat.abs().max();
+        let g = robot.gains;
+        let mut worst = (f64::NEG_INFINITY, f64::INFINITY, String::new());
+        for k in 0..=n_s {
+            let sv = range.0 + (range.1 - range.0) * k as f64 / n_s as f64;
+            let dd = derivs(robot.path.as_ref(), sv);
+            let sp = dd[1].norm_squared();
+            let (v, w) = (sp.sqrt(), (dd[1].x * dd[2].y - dd[2].x * dd[1].y) / sp);
+            if !(v.is_finite() && w.is_finite() && v > 0.0) {
+                continue;
+            }
+            for &pw in &varpis {
+                let m =
+                    sampled_map(&sampled_fgk(g.k1, g.k2, g.gamma, s.eps_omega, v, w, pw), t, d, ell as usize);
+                let radius = m.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max);
+                let q = &pmat * (rho * rho) - m.transpose() * &pmat * &m;
+                let lmin = ((&q + q.transpose()) * 0.5).symmetric_eigen().eigenvalues.min();
+                let at = format!("s = {sv:.6e}: v̄ = {v:.6e}, w̄ = {w:.6e}, ϖ = {pw:.6e}");
+                if radius > worst.0 {
+                    worst.0 = radius;
+                    worst.2 = at.clone();
+                }
+                if lmin < -1e-10 * scale {
+                    out.push(Falsified {
+                        claim: ids::SAMPLED,
+                        what: format!("{} λmin(ρ²P − MᵀPM) ≥ 0", robot.name),
+                        bound: 0.0,
+                        value: lmin,
+                        at,
+                    });
+                    return;
+                }
+                worst.1 = worst.1.min(lmin);
+            }
+        }
+        if worst.0 > rho * (1.0 + 1e-12) {
+            out.push(Falsified {
+                claim: ids::SAMPLED,
+                what: format!("{} ρ ≥ spectral radius of M(p)", robot.name),
+                bound: rho,
+                value: worst.0,
+                at: worst.2,
+            });
+        }
+    }
+}
+
 /// Every oracle on one verified file.
 pub fn all(
     p: &Problem,
@@ -664,5 +827,6 @@ pub fn all(
     sanity(p, r, s_hints, e, &mut out);
     trajectories(p, r, t_hints, e, seed, &mut out);
     local_rate(p, r, e, &mut out);
+    sampled(p, r, e, &mut out);
     out
 }

@@ -376,3 +376,42 @@ fn the_ultimate_bound_holds_against_the_worst_held_disturbance() {
     let gap = 1.0 - r.rho;
     assert!((0..4).any(|j| seen[j] > gap * bound[j]), "{seen:?} vs {bound:?} (1 − ρ = {gap:e})");
 }
+
+/// Refutation by a complex pair: the stiff line loop just beyond its first
+/// frozen-unstable delay loses stability by an oscillation; Krawczyk's test on the real
+/// form encloses the pair, whose float value (Van Loan's M, independent) lies inside
+/// the enclosure, and |λ| > 1. Below the boundary nothing is refuted.
+#[test]
+fn an_oscillatory_instability_is_refuted_by_an_enclosed_complex_pair() {
+    let stiff = line(10.0, 4.0);
+    let t = 0.1;
+    let grid: Vec<f64> = (0..=400).map(|k| 2.0 * t * k as f64 / 400.0).collect();
+    let boundary = grid
+        .iter()
+        .copied()
+        .find(|&dk| SampledLoop::new(stiff, t, dk).is_ok_and(|_| frozen_at(stiff, t, dk) >= 1.0))
+        .expect("the stiff loop has a frozen-unstable delay below 2T");
+    let d = boundary + 0.01 * t;
+    let sl = SampledLoop::new(stiff, t, d).unwrap();
+    // The worst p of the grid, and its dominant eigenvalue (Van Loan).
+    let (p, lambda) = sl
+        .grid(9)
+        .into_iter()
+        .map(|p| {
+            let ev = van_loan_m(&sl, p).complex_eigenvalues();
+            let top = ev.iter().copied().max_by(|a, b| a.norm().total_cmp(&b.norm())).unwrap();
+            (p, top)
+        })
+        .max_by(|a, b| a.1.norm().total_cmp(&b.1.norm()))
+        .unwrap();
+    assert!(lambda.norm() > 1.0 && lambda.im.abs() > 1e-3, "not an oscillation: {lambda}");
+    let e = super::refute::unstable_eigenvalue(&sl, p).expect("the pair is enclosed");
+    let (re, im) = (e.lambda, e.lambda_im.expect("a complex pair"));
+    // Van Loan's float exponential carries its own rounding (about 1e-15).
+    let near = |(lo, hi): (f64, f64), x: f64| lo - 1e-12 <= x && x <= hi + 1e-12;
+    assert!(near(re, lambda.re), "{re:?} ∌ {}", lambda.re);
+    assert!(near(im, lambda.im.abs()), "{im:?} ∌ {}", lambda.im.abs());
+    assert!(e.modulus > 1.0 && e.modulus <= lambda.norm() + 1e-12, "{} vs {}", e.modulus, lambda.norm());
+    let below = SampledLoop::new(stiff, t, 0.5 * boundary).unwrap();
+    assert_eq!(super::refute::unstable_eigenvalue(&below, p), None);
+}
