@@ -631,9 +631,32 @@ impl Mul for Interval {
             return Interval::NAI;
         }
         let (a, b) = (self, rhs);
-        let pairs = [(a.lo, b.lo), (a.lo, b.hi), (a.hi, b.lo), (a.hi, b.hi)];
-        let lo = pairs.iter().map(|&(x, y)| mul_down(x, y)).fold(f64::INFINITY, f64::min);
-        let hi = pairs.iter().map(|&(x, y)| mul_up(x, y)).fold(f64::NEG_INFINITY, f64::max);
+        // By the signs of the factors, the end points that attain the exact extremes:
+        // two rounded products instead of eight, except when both straddle 0 (the
+        // verifier's branch and bound spends most of its time here).
+        let (lo, hi) = if a.lo >= 0.0 {
+            if b.lo >= 0.0 {
+                (mul_down(a.lo, b.lo), mul_up(a.hi, b.hi))
+            } else if b.hi <= 0.0 {
+                (mul_down(a.hi, b.lo), mul_up(a.lo, b.hi))
+            } else {
+                (mul_down(a.hi, b.lo), mul_up(a.hi, b.hi))
+            }
+        } else if a.hi <= 0.0 {
+            if b.lo >= 0.0 {
+                (mul_down(a.lo, b.hi), mul_up(a.hi, b.lo))
+            } else if b.hi <= 0.0 {
+                (mul_down(a.hi, b.hi), mul_up(a.lo, b.lo))
+            } else {
+                (mul_down(a.lo, b.hi), mul_up(a.lo, b.lo))
+            }
+        } else if b.lo >= 0.0 {
+            (mul_down(a.lo, b.hi), mul_up(a.hi, b.hi))
+        } else if b.hi <= 0.0 {
+            (mul_down(a.hi, b.lo), mul_up(a.lo, b.lo))
+        } else {
+            (mul_down(a.lo, b.hi).min(mul_down(a.hi, b.lo)), mul_up(a.lo, b.lo).max(mul_up(a.hi, b.hi)))
+        };
         Interval::raw(lo, hi)
     }
 }
@@ -733,6 +756,35 @@ mod tests {
 
     fn iv(lo: f64, hi: f64) -> Interval {
         Interval::new(lo, hi)
+    }
+
+    /// The sign cases of `*` against the rounded products of all four end-point
+    /// pairs, on every combination of signs, zeros (signed), infinities and straddles.
+    #[test]
+    fn mul_by_sign_cases_matches_the_four_products() {
+        let reference = |a: Interval, b: Interval| {
+            let pairs = [(a.lo, b.lo), (a.lo, b.hi), (a.hi, b.lo), (a.hi, b.hi)];
+            let lo = pairs.iter().map(|&(x, y)| mul_down(x, y)).fold(f64::INFINITY, f64::min);
+            let hi = pairs.iter().map(|&(x, y)| mul_up(x, y)).fold(f64::NEG_INFINITY, f64::max);
+            Interval::raw(lo, hi)
+        };
+        let ends = [f64::NEG_INFINITY, -3.7, -1.0 / 3.0, -0.0, 0.0, 0.1, 2.0, 1e300, f64::INFINITY];
+        let mut all = Vec::new();
+        for &lo in &ends {
+            for &hi in &ends {
+                let x = Interval::new(lo, hi);
+                if !x.is_nai() {
+                    all.push(x);
+                }
+            }
+        }
+        for &a in &all {
+            for &b in &all {
+                let (p, r) = (a * b, reference(a, b));
+                assert!(p.lo().to_bits() == r.lo().to_bits() || p.lo() == r.lo(), "{a} * {b}: {p} vs {r}");
+                assert!(p.hi().to_bits() == r.hi().to_bits() || p.hi() == r.hi(), "{a} * {b}: {p} vs {r}");
+            }
+        }
     }
 
     #[test]

@@ -165,6 +165,7 @@ impl Socp {
             });
         }
         let m = b.len();
+        let (ai, aj, av) = column_major(n, ai, aj, av);
         let (pi, pj, pv): (Vec<_>, Vec<_>, Vec<_>) = {
             let mut i = Vec::new();
             let mut j = Vec::new();
@@ -269,6 +270,36 @@ pub(crate) fn constrain_sdd(socp: &mut Socp, m: &AffineMatrix, l: Option<&[Vec<f
         eqs.push(e);
     }
     socp.constrain(Cone::Zero, eqs);
+}
+
+/// The triplets of A in column-major order, stably (rows stay in the order they were
+/// emitted, ascending): Clarabel's triplet constructor sorts by (column, row) with a
+/// stable sort, which on an already sorted run takes linear time. The matrix it builds
+/// is the same, repeated entries summed in the same order; the sort of row-major
+/// triplets was a fifth of the dynamic S's run time.
+fn column_major(
+    n: usize,
+    ai: Vec<usize>,
+    aj: Vec<usize>,
+    av: Vec<f64>,
+) -> (Vec<usize>, Vec<usize>, Vec<f64>) {
+    let mut start = vec![0usize; n + 1];
+    for &j in &aj {
+        start[j + 1] += 1;
+    }
+    for k in 0..n {
+        start[k + 1] += start[k];
+    }
+    let mut order = vec![0usize; aj.len()];
+    for (t, &j) in aj.iter().enumerate() {
+        order[start[j]] = t;
+        start[j] += 1;
+    }
+    (
+        order.iter().map(|&t| ai[t]).collect(),
+        order.iter().map(|&t| aj[t]).collect(),
+        order.iter().map(|&t| av[t]).collect(),
+    )
 }
 
 #[cfg(test)]
