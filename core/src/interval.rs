@@ -88,12 +88,14 @@ const NO_UNDERFLOW: f64 = f64::from_bits((1023 - 300) << 52); // 2^-300
 // `0 · ∞` is 0 here, never NaN.
 
 /// The rounding error `(x + y) − s` of `s = x + y` (Knuth's TwoSum), for finite `s`.
+#[inline]
 fn two_sum_err(x: f64, y: f64, s: f64) -> f64 {
     let yy = s - x;
     let xx = s - yy;
     (x - xx) + (y - yy)
 }
 
+#[inline]
 fn add_down(x: f64, y: f64) -> f64 {
     let s = x + y;
     if s.is_finite() && two_sum_err(x, y, s) >= 0.0 {
@@ -103,6 +105,7 @@ fn add_down(x: f64, y: f64) -> f64 {
     }
 }
 
+#[inline]
 fn add_up(x: f64, y: f64) -> f64 {
     let s = x + y;
     if s.is_finite() && two_sum_err(x, y, s) <= 0.0 {
@@ -113,10 +116,12 @@ fn add_up(x: f64, y: f64) -> f64 {
 }
 
 /// The sign of `x·y − p` (exactly `x·y − p` by FMA), if that is reliable.
+#[inline]
 fn mul_err(x: f64, y: f64, p: f64) -> Option<f64> {
     (p.is_finite() && p.abs() >= NO_UNDERFLOW).then(|| x.mul_add(y, -p))
 }
 
+#[inline]
 fn mul_down(x: f64, y: f64) -> f64 {
     if x == 0.0 || y == 0.0 {
         return 0.0;
@@ -128,6 +133,7 @@ fn mul_down(x: f64, y: f64) -> f64 {
     }
 }
 
+#[inline]
 fn mul_up(x: f64, y: f64) -> f64 {
     if x == 0.0 || y == 0.0 {
         return 0.0;
@@ -243,6 +249,7 @@ impl Interval {
 
     /// `[lo, hi]`; NaI if `lo > hi`, either is NaN, `lo = +∞` or `hi = −∞` (the last two
     /// contain no real).
+    #[inline]
     pub fn new(lo: f64, hi: f64) -> Interval {
         if lo <= hi && lo < f64::INFINITY && hi > f64::NEG_INFINITY {
             Interval { lo, hi }
@@ -252,12 +259,14 @@ impl Interval {
     }
 
     /// `[x, x]`; NaI for NaN or an infinite `x`.
+    #[inline]
     pub fn point(x: f64) -> Interval {
         Interval::new(x, x)
     }
 
     /// Builds an interval from endpoints an operation has computed. They are valid by
     /// construction; a NaN here would be a bug, and is widened to be safe in release.
+    #[inline]
     fn raw(lo: f64, hi: f64) -> Interval {
         debug_assert!(lo <= hi, "interval endpoints out of order: [{lo}, {hi}]");
         let lo = if lo.is_nan() { f64::NEG_INFINITY } else { lo };
@@ -266,11 +275,13 @@ impl Interval {
     }
 
     /// The lower endpoint (NaN for NaI).
+    #[inline]
     pub fn lo(self) -> f64 {
         self.lo
     }
 
     /// The upper endpoint (NaN for NaI).
+    #[inline]
     pub fn hi(self) -> f64 {
         self.hi
     }
@@ -317,6 +328,7 @@ impl Interval {
     }
 
     /// Whether this is NaI.
+    #[inline]
     pub fn is_nai(self) -> bool {
         self.lo.is_nan()
     }
@@ -601,6 +613,7 @@ impl fmt::Display for Interval {
 
 impl Neg for Interval {
     type Output = Interval;
+    #[inline]
     fn neg(self) -> Interval {
         Interval { lo: -self.hi, hi: -self.lo }
     }
@@ -608,6 +621,7 @@ impl Neg for Interval {
 
 impl Add for Interval {
     type Output = Interval;
+    #[inline]
     fn add(self, rhs: Interval) -> Interval {
         if self.is_nai() || rhs.is_nai() {
             return Interval::NAI;
@@ -619,6 +633,7 @@ impl Add for Interval {
 
 impl Sub for Interval {
     type Output = Interval;
+    #[inline]
     fn sub(self, rhs: Interval) -> Interval {
         self + (-rhs)
     }
@@ -626,6 +641,7 @@ impl Sub for Interval {
 
 impl Mul for Interval {
     type Output = Interval;
+    #[inline]
     fn mul(self, rhs: Interval) -> Interval {
         if self.is_nai() || rhs.is_nai() {
             return Interval::NAI;

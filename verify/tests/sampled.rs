@@ -298,6 +298,14 @@ fn tune_on_a_sampled_file_maximises_alpha_s_and_verify_proves_it() {
     let rel = "examples/fig4-tuned-sampled.formation";
     let base = scenario(rel);
     let TuneOutcome::Found(g) = tune(&base).unwrap() else { panic!("no gains") };
+    // Its first proofs run side by side: the answer is the serial one.
+    let serial = formation_core::parallel::with_threads(1, || tune(&base).unwrap());
+    assert_eq!(
+        serial,
+        TuneOutcome::Found(g.clone()),
+        "one thread against {}",
+        formation_core::parallel::thread_count(3)
+    );
     assert_eq!(g.sampled, Some((0.05, 0.01)), "{g:?}");
     let file = g.alpha_file.expect("the file's gains are proved");
     assert!((file - 0.066515).abs() < 1e-5, "{g:?}");

@@ -18,6 +18,7 @@ use serde_json::{json, Value};
 use thiserror::Error;
 
 use formation_core::interval::Interval;
+use formation_core::parallel::{parallel_map, thread_count};
 use formation_core::Scenario;
 
 use super::gains::{GainAnswer, GainProblem, Objective, EPS_LO, K_BOX, MARGIN};
@@ -517,11 +518,16 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
     // Certified answers by gains (S proves each candidate once).
     let seen: std::cell::RefCell<Vec<(Gains, Certified)>> = Default::default();
     // A cancelled bisection is no answer: it stops the search (`Err(Err(..))`).
+    // Failures of the proofs made ahead (without the ultimate bound), by gains.
+    let failed: std::cell::RefCell<Vec<(Gains, String)>> = Default::default();
     let certified = |k: &(f64, f64, f64), ultimate: bool| -> Result<Result<Certified, String>, ()> {
         if let Some((_, c)) =
             seen.borrow().iter().find(|(g, c)| g == k && (c.ultimate.is_some() || !ultimate))
         {
             return Ok(Ok(*c));
+        }
+        if let Some((_, e)) = failed.borrow().iter().find(|(g, _)| g == k && !ultimate) {
+            return Ok(Err(e.clone()));
         }
         let c = goal.certify(&lins(k.0, k.1, k.2), ultimate, cx.cancel())?;
         if let Ok(c) = &c {
@@ -538,15 +544,17 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
     };
     // Rank the grid by the eigenvalue bound.
     steps.begin("ranking the gain grid")?;
-    let mut cands: Vec<((f64, f64, f64), f64)> = Vec::new();
+    let mut grid_k: Vec<Gains> = Vec::new();
     for &k1 in &grid(k1_box.0, k1_box.1, GRID) {
         for &k2 in &grid(k2_box.0, k2_box.1, GRID) {
             for &e in &grid(eps_box.0, eps_box.1, GRID / 2) {
-                let k = (k1, k2, e);
-                cands.push((k, eig(&k)));
+                grid_k.push((k1, k2, e));
             }
         }
     }
+    // Independent bounds, side by side (in grid order whatever the thread count).
+    let caps = parallel_map(grid_k.len(), thread_count(grid_k.len()), || (), |_, j| eig(&grid_k[j]));
+    let mut cands: Vec<((f64, f64, f64), f64)> = grid_k.into_iter().zip(caps).collect();
     cands.sort_by(|a, b| b.1.total_cmp(&a.1));
     let best_eig = cands.first().map_or(f64::NEG_INFINITY, |c| c.1);
     steps.end();
@@ -570,6 +578,41 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
     steps.skip(1 + MAX_CERTIFIED - n);
     let name = goal.name();
     steps.begin(format!("certifying candidate 1 of {n} ({name})"))?;
+    let file_lins: Vec<(Linearisation, Plant)> = f
+        .robots
+        .iter()
+        .zip(&common.paths)
+        .zip(goal.plants())
+        .map(|((r, pr), pl)| {
+            let pr = pr.expect("checked");
+            (Linearisation::new(r.gains.k1, r.gains.k2, r.gains.gamma, f.sync.eps_omega, &pr, varpi), pl)
+        })
+        .collect();
+    // The search below always proves the best, the nearest flat candidate and the
+    // file's gains; each proof is independent of the others, so they run side by side
+    // (the answers are the serial ones).
+    let mut ahead = vec![best_k];
+    if let Some(k) = flat.first().filter(|k| **k != best_k && max_certified > 0) {
+        ahead.push(*k);
+    }
+    let cancel = cx.cancel();
+    let jobs = ahead.len() + 1;
+    let mut answers = parallel_map(
+        jobs,
+        thread_count(jobs),
+        || (),
+        |_, j| match ahead.get(j) {
+            Some(k) => goal.certify(&lins(k.0, k.1, k.2), false, cancel),
+            None => goal.certify(&file_lins, false, cancel),
+        },
+    );
+    let file_answer = answers.pop().expect("the file's gains were a job");
+    for (k, answer) in ahead.iter().zip(answers) {
+        match answer.map_err(|()| steps.stopped())? {
+            Ok(c) => seen.borrow_mut().push((*k, c)),
+            Err(e) => failed.borrow_mut().push((*k, e)),
+        }
+    }
     match certified(&best_k, false).map_err(|()| steps.stopped())? {
         Ok(c) => best = Some((best_k, c.alpha)),
         Err(e) => last_err = e,
@@ -614,17 +657,7 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
     let (alpha, ultimate) = (chosen.alpha, chosen.ultimate);
     // The file's own α, for comparison.
     steps.begin(format!("certifying the file's gains ({name})"))?;
-    let file_lins: Vec<(Linearisation, Plant)> = f
-        .robots
-        .iter()
-        .zip(&common.paths)
-        .zip(goal.plants())
-        .map(|((r, pr), pl)| {
-            let pr = pr.expect("checked");
-            (Linearisation::new(r.gains.k1, r.gains.k2, r.gains.gamma, f.sync.eps_omega, &pr, varpi), pl)
-        })
-        .collect();
-    let alpha_file = match goal.certify(&file_lins, false, cx.cancel()) {
+    let alpha_file = match file_answer {
         Err(()) => return Err(steps.stopped()),
         Ok(c) => c.ok().map(|c| c.alpha),
     };

@@ -7,6 +7,7 @@
 use serde_json::{json, Value};
 
 use formation_core::interval::Interval;
+use formation_core::parallel::{parallel_map, thread_count};
 
 use crate::cert_inputs::Common;
 use crate::certificates::local_rate::Linearisation;
@@ -121,10 +122,17 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
     if cx.margins && failure.is_none() && common.missing.is_none() {
         for (lin, plant, rate, robot) in &cache {
             let seed = rate.as_ref().ok().map(|r| (r.p.clone(), r.c));
-            let found = [
-                max_delay(*lin, *plant, period, seed.clone(), cx.cancel()),
-                max_sample_period(*lin, *plant, period, delay, seed, cx.cancel()),
-            ];
+            // The two searches are independent: side by side (the answers are the serial ones).
+            let cancel = cx.cancel();
+            let found = parallel_map(
+                2,
+                thread_count(2),
+                || (),
+                |_, j| match j {
+                    0 => max_delay(*lin, *plant, period, seed.clone(), cancel),
+                    _ => max_sample_period(*lin, *plant, period, delay, seed.clone(), cancel),
+                },
+            );
             if cx.cancelled() {
                 return Outcome::stopped();
             }

@@ -63,6 +63,17 @@ impl<const N: usize> Dual<N> {
     pub fn neg(self) -> Dual<N> {
         self.scale(-Interval::ONE)
     }
+
+    /// Whether the value and every partial are exactly `[0, 0]`.
+    fn is_zero(&self) -> bool {
+        let z = |x: &Interval| x.lo() == 0.0 && x.hi() == 0.0;
+        z(&self.v) && self.d.iter().all(z)
+    }
+
+    /// Whether the value or a partial is NaI.
+    fn has_nai(&self) -> bool {
+        self.v.is_nai() || self.d.iter().any(|x| x.is_nai())
+    }
 }
 
 /// A dense matrix of [`Dual`]s.
@@ -105,11 +116,20 @@ impl<const N: usize> DualMatrix<N> {
     }
 
     pub fn mul(&self, o: &DualMatrix<N>) -> DualMatrix<N> {
+        // An exactly zero factor (F's structure, the identity's off-diagonal) adds
+        // exactly [0, 0] (0·∞ is 0 here), so it is skipped, unless a NaI would have
+        // spread through it.
+        let skip = !self.e.iter().chain(&o.e).any(Dual::has_nai);
+        let zero = |m: &DualMatrix<N>| -> Vec<bool> { m.e.iter().map(|x| skip && x.is_zero()).collect() };
+        let (za, zb) = (zero(self), zero(o));
         let mut out = Self::zeros(self.rows, o.cols);
         for i in 0..self.rows {
             for j in 0..o.cols {
                 let mut s = Dual::ZERO;
                 for k in 0..self.cols {
+                    if za[i * self.cols + k] || zb[k * o.cols + j] {
+                        continue;
+                    }
                     s = s.add(self.at(i, k).mul(o.at(k, j)));
                 }
                 out.set(i, j, s);
