@@ -19,7 +19,8 @@ pub struct Minimum {
     pub arg: f64,
     /// Boxes evaluated.
     pub boxes: u64,
-    /// Whether the gap closed within the budget.
+    /// Whether the gap closed within the budget, or ([`minimise_above`]) the minimum
+    /// was proved at or above the cutoff.
     pub converged: bool,
 }
 
@@ -88,6 +89,22 @@ pub fn minimise_until(
     budget: Budget,
     cancel: Option<&Cancel>,
 ) -> Minimum {
+    minimise_above(lo, hi, f, budget, f64::INFINITY, cancel)
+}
+
+/// [`minimise_until`] that also stops once `min f ≥ cutoff` is proved (every box left
+/// has its lower bound at or above `cutoff`): the bracket is then certified but may be
+/// wide, `lower ≥ cutoff` (or `lower = upper`) and `converged` is true. A caller that
+/// only needs to know whether `min f` is below `cutoff`, and how far below, loses
+/// nothing; with `cutoff = +∞` this is [`minimise_until`].
+pub fn minimise_above(
+    lo: f64,
+    hi: f64,
+    f: impl Fn(Interval) -> Interval,
+    budget: Budget,
+    cutoff: f64,
+    cancel: Option<&Cancel>,
+) -> Minimum {
     let mut best =
         Minimum { lower: f64::NEG_INFINITY, upper: f64::INFINITY, arg: lo, boxes: 0, converged: false };
     let range = Interval::new(lo, hi);
@@ -112,6 +129,12 @@ pub fn minimise_until(
     let gap = |upper: f64, b: &Budget| (b.rel * upper.abs()).max(b.abs);
     while let Some(c) = heap.pop() {
         if c.lower >= best.upper - gap(best.upper, &budget) {
+            best.lower = c.lower.min(discarded).min(best.upper);
+            best.converged = true;
+            return best;
+        }
+        // Every box left is at or above the cutoff; boxes set aside count too.
+        if c.lower >= cutoff && discarded >= cutoff {
             best.lower = c.lower.min(discarded).min(best.upper);
             best.converged = true;
             return best;
@@ -331,6 +354,30 @@ mod tests {
             Some(&Cancel::new()),
         );
         assert_eq!(unset, full);
+    }
+
+    #[test]
+    fn a_cutoff_stops_once_the_minimum_is_proved_above_it() {
+        // (x − 1/3)² + 2 on [−3, 5]: min 2. Either the search stops with lower ≥ cutoff,
+        // or it is the full search, bit for bit; the bracket always holds the minimum.
+        let f = |x: Interval| (x - 1.0 / 3.0).sqr() + 2.0;
+        let full = minimise(-3.0, 5.0, f, Budget::default());
+        for cutoff in [f64::NEG_INFINITY, -1.0, 0.0, 1.0, 1.9, 1.99, 2.0, 2.01, 2.5, 10.0, f64::INFINITY] {
+            let m = minimise_above(-3.0, 5.0, f, Budget::default(), cutoff, None);
+            assert!(m.converged, "{cutoff}: {m:?}");
+            assert!(m.lower <= 2.0 && m.upper >= 2.0, "{cutoff}: {m:?}");
+            assert!(m.lower >= cutoff || m == full, "{cutoff}: {m:?} against {full:?}");
+            if cutoff > 2.0 {
+                assert_eq!(m, full, "{cutoff}: a cutoff above the minimum changes nothing");
+            }
+        }
+        let early = minimise_above(-3.0, 5.0, f, Budget::default(), 1.0, None);
+        assert!(early.boxes < full.boxes / 4, "{} boxes against {}", early.boxes, full.boxes);
+        // Boxes set aside below the cutoff keep it from stopping early: cos + 2 on [0, 20]
+        // has min 1 at π and 3π; a cutoff of 0.5 stops with a lower bound of at least 0.5.
+        let g = |x: Interval| x.cos() + 2.0;
+        let m = minimise_above(0.0, 20.0, g, Budget::default(), 0.5, None);
+        assert!(m.converged && m.lower >= 0.5 && m.lower <= 1.0, "{m:?}");
     }
 
     #[test]

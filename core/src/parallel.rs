@@ -1,15 +1,15 @@
 //! Independent jobs on several threads with results in job order, and the thread
-//! count (`FORMATION_THREADS`): the machinery of `verify`'s sampled claims, its
-//! margin searches, `tune`'s first proofs and sweeps. Results never depend on the
-//! thread count.
+//! count (`FORMATION_THREADS`): the machinery of `verify`'s sampled claims, U's
+//! distinct robot loops, the margin searches, `tune`'s first proofs and sweeps.
+//! Results never depend on the thread count.
 
 use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The environment variable that sets how many threads the sampled claims of
-/// `verify` and its margin searches, `tune`'s first proofs and the points of a sweep
-/// run on: a positive integer (1: serial). Unset
-/// or empty: the machine's parallelism. Results never depend on it.
+/// `verify`, U's distinct robot loops, the margin searches, `tune`'s first proofs and
+/// the points of a sweep run on: a positive integer (1: serial). Unset or empty: the
+/// machine's parallelism. Results never depend on it.
 pub const THREADS_ENV: &str = "FORMATION_THREADS";
 
 thread_local! {

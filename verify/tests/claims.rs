@@ -253,6 +253,31 @@ fn reports_do_not_depend_on_the_thread_count() {
     }
 }
 
+/// cert.local_rate certifies its distinct linearisations side by side: the report is
+/// the serial one on any thread count (Fig. 4 with three different k1 gives three).
+#[test]
+fn local_rate_does_not_depend_on_the_thread_count() {
+    use formation_verify::sampling::with_threads;
+    let mut o = options(64);
+    o.only = Some(vec!["cert.local_rate".into()]);
+    let scenario = fig4()
+        .modify(|s| {
+            for (r, k1) in s.formation.robots.iter_mut().zip([150.0, 100.0, 60.0]) {
+                r.gains.k1 = k1;
+            }
+        })
+        .unwrap();
+    let p = Problem::from_scenario(&scenario);
+    let serial = with_threads(1, || verify_problem(&p, &o).unwrap());
+    let c = claim(&serial, "cert.local_rate");
+    assert_eq!(c.status, Status::Proved, "{c:?}");
+    let alphas: Vec<f64> =
+        c.evidence["robots"].as_array().unwrap().iter().map(|r| r["alpha"].as_f64().unwrap()).collect();
+    assert!(alphas.len() == 3 && alphas[0] != alphas[1] && alphas[1] != alphas[2], "{alphas:?}");
+    let parallel = with_threads(2, || verify_problem(&p, &o).unwrap());
+    assert_eq!(strip(&parallel), strip(&serial), "2 threads");
+}
+
 #[test]
 fn report_validates_against_the_schema() {
     for p in [fig4_problem(), cusp_problem()] {

@@ -8,6 +8,7 @@ use nalgebra::Matrix4;
 use serde_json::{json, Value};
 
 use formation_core::interval::Interval;
+use formation_core::parallel::{parallel_map, thread_count};
 
 use crate::cert_inputs::Common;
 use crate::certificates::local_rate::{certify, sampled_decay, Linearisation, Rate, RateFailure};
@@ -22,26 +23,45 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
     let mut robots = Vec::new();
     let mut rates: Vec<Option<(f64, Matrix4<f64>)>> = Vec::new();
     let mut failure: Option<String> = None;
-    let mut cache: Vec<(Linearisation, Result<Rate, RateFailure>)> = Vec::new();
+    let lins: Vec<Option<Linearisation>> = f
+        .robots
+        .iter()
+        .zip(&common.paths)
+        .map(|(robot, pr)| {
+            let g = robot.gains;
+            pr.map(|pr| Linearisation::new(g.k1, g.k2, g.gamma, f.sync.eps_omega, &pr, varpi))
+        })
+        .collect();
+    // Each distinct linearisation certified once, side by side (in robot order,
+    // whatever the thread count).
+    let mut distinct: Vec<Linearisation> = Vec::new();
+    for lin in lins.iter().flatten() {
+        if !distinct.contains(lin) {
+            distinct.push(*lin);
+        }
+    }
+    let cancel = cx.cancel();
+    let results = parallel_map(
+        distinct.len(),
+        thread_count(distinct.len()),
+        || (),
+        |_, k| certify(&distinct[k], true, cancel),
+    );
+    if cx.cancelled() {
+        return Outcome::stopped();
+    }
+    let cache: Vec<(Linearisation, Result<Rate, RateFailure>)> = distinct.into_iter().zip(results).collect();
     let mut min_alpha = f64::INFINITY;
-    for (i, robot) in f.robots.iter().enumerate() {
-        let Some(pr) = common.paths[i] else {
+    for (robot, lin) in f.robots.iter().zip(&lins) {
+        let Some(lin) = *lin else {
             rates.push(None);
             continue;
         };
-        let g = robot.gains;
-        let lin = Linearisation::new(g.k1, g.k2, g.gamma, f.sync.eps_omega, &pr, varpi);
-        let res = match cache.iter().find(|(l, _)| *l == lin) {
-            Some((_, r)) => r.clone(),
-            None => {
-                let r = certify(&lin, true, cx.cancel());
-                if cx.cancelled() {
-                    return Outcome::stopped();
-                }
-                cache.push((lin, r.clone()));
-                r
-            }
-        };
+        let res = cache
+            .iter()
+            .find(|(l, _)| *l == lin)
+            .map(|(_, r)| r.clone())
+            .expect("every distinct linearisation");
         match res {
             Ok(rate) => {
                 min_alpha = min_alpha.min(rate.alpha);

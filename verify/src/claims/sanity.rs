@@ -9,7 +9,7 @@ use formation_core::interval::Interval;
 
 use formation_core::smoothness::Smoothness;
 
-use crate::bounds::{centred, minimise_until, Budget, Minimum};
+use crate::bounds::{centred, minimise_above, Budget, Minimum};
 use crate::context::{Context, Outcome};
 use crate::problem::IntervalPath;
 use crate::report::Status;
@@ -54,14 +54,17 @@ fn gap2_at(a: &dyn IntervalPath, b: &dyn IntervalPath, s: f64) -> f64 {
     }
 }
 
-/// Closest approach of one pair: squared distance bracketed, and where.
-fn closest(cx: &Context<'_>, i: usize, j: usize) -> (Minimum, bool) {
+/// Closest approach of one pair: squared distance bracketed, and where. The branch and
+/// bound stops once the pair is proved no closer than `cutoff` (the closest pair so
+/// far): its bracket then only says so, which is all the claim needs of it.
+fn closest(cx: &Context<'_>, i: usize, j: usize, cutoff: f64) -> (Minimum, bool) {
     let p = cx.problem;
     let (lo, hi) = cx.s_range;
     if let (Some(a), Some(b)) = (&p.interval_paths[i], &p.interval_paths[j]) {
         let budget = Budget { rel: 1e-4, abs: 1e-18, max_boxes: 50_000 };
         let rough = Rough::default();
-        let mut m = minimise_until(lo, hi, |s| gap2(a.as_ref(), b.as_ref(), s, &rough), budget, cx.cancel());
+        let gap = |s| gap2(a.as_ref(), b.as_ref(), s, &rough);
+        let mut m = minimise_above(lo, hi, gap, budget, cutoff, cx.cancel());
         // The upper bound is a refutation's witness: re-checked at its point, by itself.
         m.upper = gap2_at(a.as_ref(), b.as_ref(), m.arg);
         return (m, true);
@@ -109,7 +112,13 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
     let mut min_lower = f64::INFINITY;
     for i in 0..n {
         for j in i + 1..n {
-            let (m, certified) = closest(cx, i, j);
+            // A pair proved no closer than the closest so far changes neither the
+            // closest pair nor the smallest lower bound (the closest's is below it).
+            let cutoff = match &closest_desired {
+                Some((c, true, ..)) if all_enclosed => c.upper,
+                _ => f64::INFINITY,
+            };
+            let (m, certified) = closest(cx, i, j, cutoff);
             if cx.cancelled() {
                 return Outcome::stopped();
             }
