@@ -1,4 +1,4 @@
-//! Refutation of S (docs/theory.md section 10): a frozen p (and model) whose one-step
+//! Refutation of S (docs/theory.md section 10, "Refutation"): a frozen p (and model) whose one-step
 //! map `M(p)` has an eigenvalue of modulus > 1, proved by Krawczyk's operator on
 //! `(M − λI)x = 0`, `x_k = 1`: for a real λ in the unknowns (λ, x_j, j ≠ k); for a
 //! complex pair λ = a + ib, x = u + iv, in the real form

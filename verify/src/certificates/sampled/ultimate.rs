@@ -1,5 +1,5 @@
 //! The ultimate bound of certificate S per unit disturbance (docs/theory.md section
-//! 10). An actuation error d(t), `|d(t)| ≤ 1`, added to the first two held inputs
+//! 10, "Ultimate bound per unit disturbance"). An actuation error d(t), `|d(t)| ≤ 1`, added to the first two held inputs
 //! (δv, δω, or the generalised forces f = B̄δτ of the dynamic loop) on top of the held
 //! commands, adds to each step of the sampled loop
 //!
@@ -60,9 +60,9 @@ pub(crate) fn per_unit_disturbance(sl: &SampledLoop, p: &DMatrix<f64>, rho: f64)
     let ultimate =
         Interval::point(t.hi()) * Interval::point(lmax.hi().max(0.0)).sqrt() / Interval::point(gap);
     let inverse = DMatrix::from_fn(d, d, |i, j| 0.5 * (p[(i, j)] + p[(j, i)])).try_inverse()?;
+    let pi: Vec<Vec<Interval>> = (0..d).map(|a| (0..d).map(|bb| sym(a, bb)).collect()).collect();
     (0..n)
         .map(|j| {
-            let pi: Vec<Vec<Interval>> = (0..d).map(|a| (0..d).map(|bb| sym(a, bb)).collect()).collect();
             let mut bound = inverse[(j, j)] * (1.0 + 1e-9) + f64::MIN_POSITIVE;
             for _ in 0..8 {
                 let mut m = pi.clone();
