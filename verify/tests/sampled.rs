@@ -69,8 +69,9 @@ fn the_kinematic_sampled_example_is_proved_and_the_others_say_why_not() {
         let frozen = robot["frozen_radius"].as_f64().unwrap();
         assert!(robot["rho"].as_f64().unwrap() >= frozen && frozen > 0.99998, "{robot}");
     }
-    // The cap is −ln(0.9999861)/T ≈ 2.78e-3; the proof starts at 0.7 of the candidate.
-    assert!(alpha > 1.5e-3 && alpha < 2.8e-3, "{alpha}");
+    // The cap is −ln(0.9999861)/T ≈ 2.78e-3; the proof, in the basis of each sub-box's
+    // centre, holds at 0.995 of the candidate (2.672e-3).
+    assert!(alpha > 2.5e-3 && alpha < 2.78e-3, "{alpha}");
     let robust = &c.evidence["robust"][0];
     assert_eq!(robust["model"], "true_within");
     assert_eq!(robust["verdict"], "refuted", "{robust}");

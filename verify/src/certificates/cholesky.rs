@@ -47,6 +47,71 @@ pub(crate) fn is_positive_definite(m: &[Vec<Interval>]) -> bool {
     cholesky_completes(&mut a)
 }
 
+/// A congruence `X ↦ SᵀXS` by an upper-triangular S with a finite, nonzero diagonal
+/// (so S is invertible, whatever its rounding): `X ≻ 0` exactly when `SᵀXS ≻ 0`.
+///
+/// Why: [`is_positive_definite`] compares `λmin(mid)` with a norm of the radii, which
+/// is basis-dependent; on a badly scaled matrix (slow and fast modes side by side) the
+/// radii of the heavy coordinates swamp the slack of the light ones. In the basis
+/// `S = L⁻ᵀ` of a float `A = LLᵀ` near the matrix tested, `SᵀXS ≈ I` and the test is
+/// nearly tight.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct Congruence {
+    /// S, row-major; zero below the diagonal.
+    s: Vec<Vec<f64>>,
+}
+
+impl Congruence {
+    /// `S = L⁻ᵀ` for the Cholesky factor L of the symmetric `a`; `None` when `a` is not
+    /// positive definite in floating point or S is not finite.
+    pub(crate) fn of(a: &[Vec<f64>]) -> Option<Self> {
+        let n = a.len();
+        let mut l: Vec<Vec<f64>> = a.to_vec();
+        if l.iter().any(|r| r.len() != n) || !cholesky_completes(&mut l) {
+            return None;
+        }
+        // L⁻¹ by forward substitution (lower triangular), then S = (L⁻¹)ᵀ.
+        let mut inv = vec![vec![0.0; n]; n];
+        for j in 0..n {
+            inv[j][j] = 1.0 / l[j][j];
+            for i in j + 1..n {
+                let s: f64 = (j..i).map(|k| l[i][k] * inv[k][j]).sum();
+                inv[i][j] = -s / l[i][i];
+            }
+        }
+        let s: Vec<Vec<f64>> =
+            (0..n).map(|i| (0..n).map(|j| if j >= i { inv[j][i] } else { 0.0 }).collect()).collect();
+        let invertible = (0..n).all(|i| s[i][i].is_finite() && s[i][i] != 0.0);
+        (invertible && s.iter().flatten().all(|x| x.is_finite())).then_some(Congruence { s })
+    }
+
+    /// `SᵀXS`, enclosed (S is exact: its entries are the floats stored).
+    pub(crate) fn apply(&self, x: &[Vec<Interval>]) -> Vec<Vec<Interval>> {
+        let n = self.s.len();
+        let s = &self.s;
+        // Y = XS (S[k][j] = 0 for k > j), then SᵀY (S[k][i] = 0 for k > i).
+        let y: Vec<Vec<Interval>> = (0..n)
+            .map(|i| {
+                (0..n)
+                    .map(|j| (0..=j).fold(Interval::ZERO, |a, k| a + x[i][k] * Interval::point(s[k][j])))
+                    .collect()
+            })
+            .collect();
+        (0..n)
+            .map(|i| {
+                (0..n)
+                    .map(|j| (0..=i).fold(Interval::ZERO, |a, k| a + Interval::point(s[k][i]) * y[k][j]))
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// Whether every symmetric matrix of `x` is positive definite, tested in the basis S.
+    pub(crate) fn is_positive_definite(&self, x: &[Vec<Interval>]) -> bool {
+        x.len() == self.s.len() && is_positive_definite(&self.apply(x))
+    }
+}
+
 /// Plain floating-point Cholesky in place; true when every pivot is positive.
 fn cholesky_completes(a: &mut [Vec<f64>]) -> bool {
     let n = a.len();
@@ -97,5 +162,81 @@ mod tests {
         };
         assert!(is_positive_definite(&m(0.9)));
         assert!(!is_positive_definite(&m(1.1)));
+    }
+
+    /// Slow and fast scales side by side: the plain test compares the light
+    /// coordinate's slack with the heavy one's radius and fails; in the basis of the
+    /// midpoint every member's definiteness shows.
+    #[test]
+    fn the_congruence_sees_through_bad_scaling() {
+        let m = vec![
+            vec![Interval::point(1e-3), Interval::new(-1e-4, 1e-4)],
+            vec![Interval::new(-1e-4, 1e-4), Interval::new(999.0, 1001.0)],
+        ];
+        assert!(!is_positive_definite(&m));
+        let s = Congruence::of(&[vec![1e-3, 0.0], vec![0.0, 1e3]]).unwrap();
+        assert!(s.is_positive_definite(&m));
+        // A member with the off-diagonal at 1.1: [[1e-3, 1.1], [1.1, 1e3]] is indefinite.
+        let bad = vec![
+            vec![Interval::point(1e-3), Interval::new(-1.1, 1.1)],
+            vec![Interval::new(-1.1, 1.1), Interval::point(1e3)],
+        ];
+        assert!(!s.is_positive_definite(&bad));
+        assert!(Congruence::of(&[vec![1.0, 2.0], vec![2.0, 1.0]]).is_none(), "not definite");
+        assert!(!s.is_positive_definite(&points(&[vec![1.0]])), "dimension");
+    }
+
+    /// Random well- and ill-scaled symmetric A = D(QΛQᵀ)D with entry radii r: whatever
+    /// the test says of the interval matrix must hold for its members. A member
+    /// `mid − r·sign(vvᵀ)` (v the eigenvector of λmin of mid) lies in the box; when it
+    /// is not positive definite, the congruence test must not accept.
+    #[test]
+    fn the_congruence_accepts_no_indefinite_member() {
+        use nalgebra::DMatrix;
+        use proptest::prelude::*;
+        use proptest::test_runner::{Config, TestRunner};
+        let strategy = (
+            2usize..7,
+            proptest::collection::vec(-1.0f64..1.0, 49),
+            proptest::collection::vec(-4.0f64..4.0, 7),
+            -8.0f64..0.0,
+            -6.0f64..0.0,
+        );
+        let mut runner = TestRunner::new(Config { cases: 400, ..Config::default() });
+        let (accepted, rejected_bad) = (std::cell::Cell::new(0), std::cell::Cell::new(0));
+        runner
+            .run(&strategy, |(n, g, scales, lmin_exp, r_exp)| {
+                let b = DMatrix::from_fn(n, n, |i, j| g[i * 7 + j]);
+                let d = DMatrix::from_diagonal(&nalgebra::DVector::from_fn(n, |i, _| 10f64.powf(scales[i])));
+                let a = &d * (&b * b.transpose() + DMatrix::identity(n, n) * 10f64.powf(lmin_exp)) * &d;
+                let a = (&a + a.transpose()) * 0.5;
+                let r = 10f64.powf(r_exp) * a.diagonal().min();
+                let m: Vec<Vec<Interval>> = (0..n)
+                    .map(|i| (0..n).map(|j| Interval::new(a[(i, j)] - r, a[(i, j)] + r)).collect())
+                    .collect();
+                let rows: Vec<Vec<f64>> = (0..n).map(|i| (0..n).map(|j| a[(i, j)]).collect()).collect();
+                let Some(s) = Congruence::of(&rows) else { return Ok(()) };
+                // The worst member along λmin's eigenvector of the midpoint.
+                let e = a.clone().symmetric_eigen();
+                let k = e.eigenvalues.imin();
+                let v = e.eigenvectors.column(k).into_owned();
+                let member = DMatrix::from_fn(n, n, |i, j| a[(i, j)] - r * (v[i] * v[j]).signum());
+                let lmin = member.symmetric_eigen().eigenvalues.min();
+                let says = s.is_positive_definite(&m);
+                if says {
+                    accepted.set(accepted.get() + 1);
+                    prop_assert!(lmin > -1e-12 * a.norm(), "accepted a box with a member of λmin {lmin:e}");
+                } else if lmin < 0.0 {
+                    rejected_bad.set(rejected_bad.get() + 1);
+                }
+                Ok(())
+            })
+            .unwrap();
+        // Both branches were exercised.
+        let (accepted, rejected_bad) = (accepted.get(), rejected_bad.get());
+        assert!(
+            accepted > 50 && rejected_bad > 20,
+            "{accepted} accepted, {rejected_bad} rejected indefinite"
+        );
     }
 }

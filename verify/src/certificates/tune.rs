@@ -578,16 +578,16 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
     steps.skip(1 + MAX_CERTIFIED - n);
     let name = goal.name();
     steps.begin(format!("certifying candidate 1 of {n} ({name})"))?;
-    let file_lins: Vec<(Linearisation, Plant)> = f
-        .robots
-        .iter()
-        .zip(&common.paths)
-        .zip(goal.plants())
-        .map(|((r, pr), pl)| {
-            let pr = pr.expect("checked");
-            (Linearisation::new(r.gains.k1, r.gains.k2, r.gains.gamma, f.sync.eps_omega, &pr, varpi), pl)
-        })
-        .collect();
+    // The file's distinct loops (robots that share one are certified once).
+    let mut file_lins: Vec<(Linearisation, Plant)> = Vec::new();
+    for ((r, pr), pl) in f.robots.iter().zip(&common.paths).zip(goal.plants()) {
+        let pr = pr.expect("checked");
+        let lin =
+            (Linearisation::new(r.gains.k1, r.gains.k2, r.gains.gamma, f.sync.eps_omega, &pr, varpi), pl);
+        if !file_lins.contains(&lin) {
+            file_lins.push(lin);
+        }
+    }
     // The search below always proves the best, the nearest flat candidate and the
     // file's gains; each proof is independent of the others, so they run side by side
     // (the answers are the serial ones).

@@ -73,7 +73,7 @@ struct Walk<'a> {
 }
 
 /// A proved P for `sl`, trying the previous one first: `(P, c, ρ)`.
-fn prove_interval(
+pub(super) fn prove_interval(
     sl: &SampledLoop,
     prev: Option<&(DMatrix<f64>, f64)>,
     cancel: Option<&Cancel>,
@@ -97,7 +97,7 @@ fn prove_interval(
             return Ok(Some(r));
         }
     }
-    match sl.margin_candidate(cancel) {
+    match sl.margin_candidate(prev.map(|(p, _)| p), cancel) {
         Ok(Some((p, c))) => attempt(&p, c, &[0.5, 0.1]),
         Ok(None) => Ok(None),
         Err(_) => Err(SampledFailure::Cancelled),
@@ -157,21 +157,6 @@ fn walk(
     Ok(Margin { value: lo, start, intervals, stopped })
 }
 
-/// The dynamic loop's margins are not searched: its contraction margin is tiny (EtsRo:
-/// 2α_S T ≈ 2e-5), the file's P fails a sub-box at the depth limit already on delays
-/// [0, T/256], and a fresh candidate per interval took over five minutes for the
-/// first one. `None` for the kinematic loop.
-fn not_searched(plant: &Plant, start: f64) -> Option<Margin> {
-    matches!(plant, Plant::Dynamic(_)).then(|| Margin {
-        value: start,
-        start,
-        intervals: Vec::new(),
-        stopped: "not searched for a dynamic loop: its contraction margin per sample is too small for an interval of \
-                  T or D to be proved in time (S is proved at the file's T and D only)"
-            .into(),
-    })
-}
-
 /// `max_delay`: the largest D* with S proved on every D ∈ [0, D*] at `period`.
 pub(crate) fn max_delay(
     lin: Linearisation,
@@ -180,9 +165,6 @@ pub(crate) fn max_delay(
     seed: Option<(DMatrix<f64>, f64)>,
     cancel: Option<&Cancel>,
 ) -> Result<Margin, SampledFailure> {
-    if let Some(m) = not_searched(&plant, 0.0) {
-        return Ok(m);
-    }
     let t = Interval::point(period);
     let band = move |d: f64| {
         let ell = (d / period).floor() as usize;
@@ -207,9 +189,6 @@ pub(crate) fn max_sample_period(
     seed: Option<(DMatrix<f64>, f64)>,
     cancel: Option<&Cancel>,
 ) -> Result<Margin, SampledFailure> {
-    if let Some(m) = not_searched(&plant, period) {
-        return Ok(m);
-    }
     let limit = PERIOD_LIMIT * period;
     let band = move |t: f64| {
         if delay == 0.0 {

@@ -53,21 +53,18 @@ pub(super) struct Tuning {
 }
 
 impl Plant {
-    /// The dynamic loop's sub-boxes have five live coordinates, and near its frozen cap
-    /// the proof needs far more of them (EtsRo: 27,039 sub-boxes at 0.995, 2,905 at
-    /// 0.7), so it starts lower; its 9 × 9 SDD solves dominate the search, so the
+    /// The dynamic loop's 9 × 9 SDD solves dominate its search (its proof, in the
+    /// basis of each sub-box's centre, takes 71 sub-boxes on EtsRo at 0.995), so its
     /// candidates are ranked on a coarser grid and the bisection stops sooner (2 LMI
     /// points per axis found no candidate on EtsRo).
     pub(super) fn tuning(&self) -> Tuning {
+        const LADDER: &[f64] = &[0.995, 0.95, 0.8, 0.5, 0.2];
         match self {
-            Plant::Kinematic => Tuning {
-                ladder: &[0.995, 0.95, 0.8, 0.5, 0.2],
-                lmi_grid: 3,
-                rank_grid: 5,
-                bisection_tolerance: 2e-3,
-            },
+            Plant::Kinematic => {
+                Tuning { ladder: LADDER, lmi_grid: 3, rank_grid: 5, bisection_tolerance: 2e-3 }
+            }
             Plant::Dynamic(_) => {
-                Tuning { ladder: &[0.7, 0.4, 0.2], lmi_grid: 3, rank_grid: 3, bisection_tolerance: 5e-2 }
+                Tuning { ladder: LADDER, lmi_grid: 3, rank_grid: 3, bisection_tolerance: 5e-2 }
             }
         }
     }

@@ -16,7 +16,7 @@ use formation_core::Cancel;
 
 use super::dual::{Dual, VARS};
 use super::model::SampledLoop;
-use crate::certificates::cholesky::is_positive_definite;
+use crate::certificates::cholesky::{is_positive_definite, Congruence};
 use crate::control::check;
 
 /// Sub-boxes the branch and bound may examine per proof.
@@ -141,6 +141,7 @@ fn check_box(
     let split = (0..VARS).max_by(|&i, &j| weight[i].total_cmp(&weight[j])).unwrap_or(0);
     let ci = Interval::point(c);
     let t = sl.periods_of(b[3]);
+    let basis = centre_basis(pi, &at_c, c, t.mid());
     // The vertices of the affine part: ± r_k in every coordinate of positive width.
     let live: Vec<usize> = (0..VARS).filter(|&k| radius[k] > 0.0 && b[k].width() > 0.0).collect();
     for mask in 0..(1u32 << live.len()) {
@@ -173,9 +174,33 @@ fn check_box(
                     .collect()
             })
             .collect();
-        if !is_positive_definite(&q) {
+        let definite = match &basis {
+            Some(s) => s.is_positive_definite(&q),
+            None => is_positive_definite(&q),
+        };
+        if !definite {
             return Some(Err(split));
         }
     }
     Some(Ok(()))
+}
+
+/// The basis in which the vertices' Q are tested: `S = L⁻ᵀ` for the float
+/// `Q(N(q_c)) = LLᵀ` at the box centre ([`Congruence`]: Q ≻ 0 exactly when SᵀQS ≻ 0,
+/// and SᵀQS ≈ I near the centre whatever the scales of the modes). `None` when the
+/// float Q there is not positive definite (then the plain test runs, and fails).
+fn centre_basis(
+    pi: &[Vec<Interval>],
+    at_c: &super::dual::DualMatrix<0>,
+    c: f64,
+    t: f64,
+) -> Option<Congruence> {
+    let d = pi.len();
+    let p = nalgebra::DMatrix::from_fn(d, d, |i, j| pi[i][j].mid());
+    let n = nalgebra::DMatrix::from_fn(d, d, |i, j| at_c.at(i, j).v.mid());
+    let pn = &p * &n;
+    let q = &p * c - (pn.transpose() + &pn) - n.transpose() * &pn * t;
+    Congruence::of(
+        &(0..d).map(|i| (0..d).map(|j| 0.5 * (q[(i, j)] + q[(j, i)])).collect()).collect::<Vec<_>>(),
+    )
 }

@@ -120,13 +120,16 @@ impl SampledLoop {
 
     /// A candidate P for a margin's interval: LMIs at the interval's ends and
     /// midpoint, one feasibility solve at a fraction of the frozen rate (a margin needs
-    /// only ρ < 1); `None` when none is found.
+    /// only ρ < 1), in the basis of the best of the Stein solutions and `near` (the
+    /// previous interval's P); `None` when none is found.
     pub(super) fn margin_candidate(
         &self,
+        near: Option<&DMatrix<f64>>,
         cancel: Option<&Cancel>,
     ) -> Result<Option<(DMatrix<f64>, f64)>, String> {
         let Some(samples) = self.samples(2) else { return Ok(None) };
-        let cands = self.steins(&samples);
+        let mut cands = self.steins(&samples);
+        cands.extend(near.filter(|p| p.nrows() == self.dim()).cloned());
         let Some(start) =
             cands.iter().filter_map(|p| c_of(p, &samples).map(|c| (p, c))).min_by(|a, b| a.1.total_cmp(&b.1))
         else {
@@ -258,13 +261,14 @@ impl SampledLoop {
             Ok(sol.solved().then(|| DMatrix::from_fn(d, d, |i, j| sol.x[index(i, j)])))
         };
         let tolerance = self.plant.tuning().bisection_tolerance;
+        // Bisection on [lo, cap]. The midpoints visited depend only on which are
+        // feasible, so `lo` itself is solved only when no midpoint is.
         let bisect = |lo: f64,
                       cap: f64,
                       bp: &Option<Vec<Vec<f64>>>,
                       bl: &[Option<Vec<Vec<f64>>>]|
          -> Result<Option<(f64, DMatrix<f64>)>, String> {
-            let Some(p) = solve(lo, bp, bl)? else { return Ok(None) };
-            let mut best = (lo, p);
+            let mut best = None;
             let (mut a, mut b) = (lo, cap);
             for _ in 0..14 {
                 if b - a <= tolerance * b {
@@ -273,13 +277,16 @@ impl SampledLoop {
                 let m = 0.5 * (a + b);
                 match solve(m, bp, bl)? {
                     Some(p) => {
-                        best = (m, p);
+                        best = Some((m, p));
                         a = m;
                     }
                     None => b = m,
                 }
             }
-            Ok(Some(best))
+            match best {
+                Some(best) => Ok(Some(best)),
+                None => Ok(solve(lo, bp, bl)?.map(|p| (lo, p))),
+            }
         };
         // Pass 1: every block in the basis of p0 (scaled so that p0 ⪰ 2I).
         let lmin = p0.clone().symmetric_eigen().eigenvalues.min();
@@ -299,6 +306,8 @@ impl SampledLoop {
         let bl: Vec<Option<Vec<Vec<f64>>>> = (0..samples.len())
             .map(|s| basis_of(&lmi_value(&p1, s, c_of_alpha(0.5 * a1, samples[s].t))))
             .collect();
+        // (Its lower end is solved only when no midpoint is feasible, and is then below
+        // a1: the answer stays p1.)
         match bisect(0.5 * a1, cap, &basis_of(&pm), &bl)? {
             Some((a2, p2)) if a2 > a1 => Ok(Some(p2)),
             _ => Ok(Some(p1)),

@@ -231,3 +231,46 @@ fn an_unstable_frozen_loop_is_refuted_by_an_enclosed_eigenvalue() {
     assert_relative_eq!(nearest, 0.5 * (e.lambda.0 + e.lambda.1), max_relative = 1e-9);
     assert_eq!(unstable_eigenvalue(&at(ETSRO, 0.001), p), None);
 }
+
+/// A delay interval of the dynamic loop (the paper's K1 on EtsRo at 200 Hz) around
+/// the file's delay is proved with the P certified there, and what it proves holds: at
+/// random p of the box and D of the interval, the float one-step map satisfies
+/// `MᵀPM ⪯ ρ²P` (largest generalised eigenvalue, from the definition of M there).
+#[test]
+fn a_dynamic_delay_interval_is_proved_and_every_map_in_it_contracts() {
+    let (period, delay) = (0.005, 0.001);
+    // examples/etsro-sampled.formation's p-box and model ranges (its first robot).
+    let pr = PathRanges { v: (0.1, 0.101607), w: (-0.0108, 0.0108), vw: (-0.00108, 0.00108) };
+    let lin = Linearisation::new(0.04, 2.0, 1.0, 0.1, &pr, (0.75, 1.5));
+    let mut m = model(ETSRO, [25.0, 35.0], [0.0, 0.0], 1.5, 1.0);
+    (m.v_prime, m.w_prime, m.ramp) = ((-9.66e-5, 9.66e-5), (-6.28e-4, 6.28e-4), (0.5, 1.0));
+    let plant = Plant::Dynamic(m);
+    let file = SampledLoop::new(lin, period, delay).unwrap().with_plant(plant);
+    let rate = super::certify(&file, None).expect("proved at the file's delay");
+    let (lo, hi) = (delay - period / 64.0, delay + period / 64.0);
+    let sl = SampledLoop::over_delays(file.lin, plant, period, (lo, hi), 0);
+    let (p, _, rho) =
+        super::margins::prove_interval(&sl, Some(&(rate.p, rate.c)), None).unwrap().expect("proved");
+    assert!(rho < 1.0, "{rho}");
+    let li = p.clone().cholesky().unwrap().l().try_inverse().unwrap();
+    let mut rng = formation_core::random::Xoshiro256::seed_from(5);
+    let mut worst = 0.0f64;
+    for k in 0..60 {
+        // The ends of the interval first, then random delays.
+        let d = match k {
+            0 => lo,
+            1 => hi,
+            _ => lo + (hi - lo) * rng.uniform(),
+        };
+        let at = SampledLoop::over_delays(sl.lin, plant, period, (d, d), 0);
+        let q: [f64; 3] = std::array::from_fn(|j| {
+            let (a, b) = sl.lin.p[j];
+            a + (b - a) * rng.uniform()
+        });
+        let m = at.m_at(q).unwrap();
+        let g = &li * m.transpose() * &p * &m * li.transpose();
+        let g = (&g + g.transpose()) * 0.5;
+        worst = worst.max(g.symmetric_eigen().eigenvalues.max());
+    }
+    assert!(worst <= rho * rho * (1.0 + 1e-9), "{worst} > ρ² = {}", rho * rho);
+}
