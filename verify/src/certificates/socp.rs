@@ -67,6 +67,8 @@ pub(crate) struct Socp {
     /// Upper-triangular entries of P.
     p: Vec<(usize, usize, f64)>,
     blocks: Vec<(Cone, Vec<Affine>)>,
+    /// Clarabel's gap and feasibility tolerances when not its defaults (1e-8).
+    tolerance: Option<f64>,
 }
 
 /// Clarabel's answer.
@@ -119,6 +121,11 @@ impl Socp {
     /// A problem with `vars` variables and zero objective.
     pub fn new(vars: usize) -> Self {
         Socp { vars, q: vec![0.0; vars], ..Socp::default() }
+    }
+    /// Solves to the gap and feasibility tolerance `tol` instead of Clarabel's 1e-8
+    /// (for floating-point searches whose answers are proved afterwards).
+    pub fn set_tolerance(&mut self, tol: f64) {
+        self.tolerance = Some(tol);
     }
     /// Adds `n` variables; returns the index of the first.
     pub fn add_vars(&mut self, n: usize) -> usize {
@@ -178,10 +185,15 @@ impl Socp {
             (i, j, v)
         };
         let q = self.q.clone();
+        let tolerance = self.tolerance;
         let run = move || -> Result<Solution, SolveError> {
             let a = CscMatrix::new_from_triplets(m, n, ai, aj, av);
             let p = CscMatrix::new_from_triplets(n, n, pi, pj, pv);
-            let settings = DefaultSettings { verbose: false, max_iter: 200, ..DefaultSettings::default() };
+            let mut settings =
+                DefaultSettings { verbose: false, max_iter: 200, ..DefaultSettings::default() };
+            if let Some(tol) = tolerance {
+                (settings.tol_gap_abs, settings.tol_gap_rel, settings.tol_feas) = (tol, tol, tol);
+            }
             let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
                 .map_err(|e| SolveError::Setup { message: e.to_string() })?;
             solver.solve();

@@ -18,7 +18,7 @@ use serde_json::{json, Value};
 use thiserror::Error;
 
 use formation_core::interval::Interval;
-use formation_core::parallel::{parallel_map, thread_count};
+use formation_core::parallel::{parallel_map, thread_count, with_threads};
 use formation_core::Scenario;
 
 use super::gains::{GainAnswer, GainProblem, Objective, EPS_LO, K_BOX, MARGIN};
@@ -542,6 +542,27 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
             (round_down(k.0, k1_box.0), round_down(k.1, k2_box.0), round_down(k.2, eps_box.0))
         }
     };
+    // The file's distinct loops (robots that share one are certified once).
+    let mut file_lins: Vec<(Linearisation, Plant)> = Vec::new();
+    for ((r, pr), pl) in f.robots.iter().zip(&common.paths).zip(goal.plants()) {
+        let pr = pr.expect("checked");
+        let lin =
+            (Linearisation::new(r.gains.k1, r.gains.k2, r.gains.gamma, f.sync.eps_omega, &pr, varpi), pl);
+        if !file_lins.contains(&lin) {
+            file_lins.push(lin);
+        }
+    }
+    // On a sampled file the proof of the file's own gains (seconds, like every S
+    // proof) depends on nothing below: it starts now, beside the ranking, on a thread
+    // of its own when there are two.
+    let cancel = cx.cancel();
+    let threads = thread_count(3);
+    let early = (matches!(goal, Goal::Sampled { .. }) && threads >= 2).then(|| {
+        let (goal, lins, cancel) = (goal.clone(), file_lins.clone(), cancel.cloned());
+        Joined(Some(std::thread::spawn(move || {
+            with_threads(threads, || goal.certify(&lins, false, cancel.as_ref()))
+        })))
+    });
     // Rank the grid by the eigenvalue bound.
     steps.begin("ranking the gain grid")?;
     let mut grid_k: Vec<Gains> = Vec::new();
@@ -578,16 +599,6 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
     steps.skip(1 + MAX_CERTIFIED - n);
     let name = goal.name();
     steps.begin(format!("certifying candidate 1 of {n} ({name})"))?;
-    // The file's distinct loops (robots that share one are certified once).
-    let mut file_lins: Vec<(Linearisation, Plant)> = Vec::new();
-    for ((r, pr), pl) in f.robots.iter().zip(&common.paths).zip(goal.plants()) {
-        let pr = pr.expect("checked");
-        let lin =
-            (Linearisation::new(r.gains.k1, r.gains.k2, r.gains.gamma, f.sync.eps_omega, &pr, varpi), pl);
-        if !file_lins.contains(&lin) {
-            file_lins.push(lin);
-        }
-    }
     // The search below always proves the best, the nearest flat candidate and the
     // file's gains; each proof is independent of the others, so they run side by side
     // (the answers are the serial ones).
@@ -595,8 +606,7 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
     if let Some(k) = flat.first().filter(|k| **k != best_k && max_certified > 0) {
         ahead.push(*k);
     }
-    let cancel = cx.cancel();
-    let jobs = ahead.len() + 1;
+    let jobs = ahead.len() + usize::from(early.is_none());
     let mut answers = parallel_map(
         jobs,
         thread_count(jobs),
@@ -606,7 +616,10 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
             None => goal.certify(&file_lins, false, cancel),
         },
     );
-    let file_answer = answers.pop().expect("the file's gains were a job");
+    let file_answer = match early {
+        Some(mut h) => h.join(),
+        None => answers.pop().expect("the file's gains were a job"),
+    };
     for (k, answer) in ahead.iter().zip(answers) {
         match answer.map_err(|()| steps.stopped())? {
             Ok(c) => seen.borrow_mut().push((*k, c)),
@@ -683,6 +696,29 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
     }))
 }
 
+/// A proof running on a thread of its own, joined when it is taken or dropped (so
+/// an early return never leaves it running).
+struct Joined(Option<std::thread::JoinHandle<Result<Result<Certified, String>, ()>>>);
+
+impl Joined {
+    /// Its answer (a panic in it is resumed here).
+    fn join(&mut self) -> Result<Result<Certified, String>, ()> {
+        match self.0.take().map(|h| h.join()) {
+            Some(Ok(r)) => r,
+            Some(Err(panic)) => std::panic::resume_unwind(panic),
+            None => Err(()),
+        }
+    }
+}
+
+impl Drop for Joined {
+    fn drop(&mut self) {
+        if let Some(h) = self.0.take() {
+            let _ = h.join();
+        }
+    }
+}
+
 /// k1, k2, ε_ω.
 type Gains = (f64, f64, f64);
 
@@ -749,7 +785,7 @@ impl Goal {
             Goal::Continuous => lin.vertex_bound(),
             Goal::Sampled { period, delay, .. } => SampledLoop::new(*lin, *period, *delay)
                 .ok()
-                .and_then(|sl| sl.with_plant(plant).frozen_radius_on(3))
+                .and_then(|sl| sl.with_plant(plant).frozen_radius_on(plant.cap_grid()))
                 .filter(|(r, _)| r.is_finite())
                 .map_or(f64::NEG_INFINITY, |(r, _)| -r.ln() / period),
         }

@@ -139,8 +139,9 @@ pub(crate) fn certify(sl: &SampledLoop, cancel: Option<&Cancel>) -> Result<Sampl
     if frozen.0.is_nan() || frozen.0 >= 1.0 {
         return Err(SampledFailure::FrozenUnstable { radius: frozen.0, p: frozen.1 });
     }
-    let (p, c_float) =
-        sl.candidate(cancel).map_err(|reason| SampledFailure::NotProved { reason, failed: None })?;
+    let (p, c_float) = sl
+        .candidate(frozen.0, cancel)
+        .map_err(|reason| SampledFailure::NotProved { reason, failed: None })?;
     let candidate_alpha_s = -(1.0 + c_float * sl.period.0).ln() / (2.0 * sl.period.0);
     let mut last = None;
     for &f in sl.plant.tuning().ladder {

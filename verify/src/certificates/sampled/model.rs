@@ -50,6 +50,15 @@ pub(super) struct Tuning {
     pub rank_grid: usize,
     /// The relative tolerance of the SDD bisection on α_S.
     pub bisection_tolerance: f64,
+    /// Bisection steps of the SDD search's first pass (in the basis of a Stein
+    /// solution; the later passes take up to 14).
+    pub first_pass_steps: usize,
+    /// Passes of the SDD search beyond the second, each in the bases of the last
+    /// answer's LMIs.
+    pub refinements: usize,
+    /// Clarabel's tolerance for the solves of the search at the file's (T, D), when not
+    /// its default (a margin's one feasibility solve keeps the default).
+    pub solver_tolerance: Option<f64>,
 }
 
 impl Plant {
@@ -60,12 +69,33 @@ impl Plant {
     pub(super) fn tuning(&self) -> Tuning {
         const LADDER: &[f64] = &[0.995, 0.95, 0.8, 0.5, 0.2];
         match self {
-            Plant::Kinematic => {
-                Tuning { ladder: LADDER, lmi_grid: 3, rank_grid: 5, bisection_tolerance: 2e-3 }
-            }
-            Plant::Dynamic(_) => {
-                Tuning { ladder: LADDER, lmi_grid: 3, rank_grid: 3, bisection_tolerance: 5e-2 }
-            }
+            Plant::Kinematic => Tuning {
+                ladder: LADDER,
+                lmi_grid: 3,
+                rank_grid: 5,
+                bisection_tolerance: 2e-3,
+                first_pass_steps: 14,
+                refinements: 0,
+                solver_tolerance: None,
+            },
+            Plant::Dynamic(_) => Tuning {
+                ladder: LADDER,
+                lmi_grid: 3,
+                rank_grid: 3,
+                bisection_tolerance: 5e-2,
+                first_pass_steps: 1,
+                refinements: 2,
+                solver_tolerance: Some(1e-6),
+            },
+        }
+    }
+
+    /// Grid points per axis of the p-box for `tune`'s frozen caps, one cap per gain
+    /// candidate: the dynamic loop's 9 × 9 maps are ranked on the corners (and w̄ = 0).
+    pub(crate) fn cap_grid(&self) -> usize {
+        match self {
+            Plant::Kinematic => 3,
+            Plant::Dynamic(_) => 2,
         }
     }
 

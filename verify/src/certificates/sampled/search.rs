@@ -86,7 +86,12 @@ impl SampledLoop {
     /// A candidate P for the file's (T, D) and the `c` it shows at a fine grid: the
     /// best of the Stein solution at the box centre, the sum of the Stein solutions at
     /// the grid points, and the SDD bisection started from them.
-    pub(super) fn candidate(&self, cancel: Option<&Cancel>) -> Result<(DMatrix<f64>, f64), String> {
+    /// `frozen` is [`SampledLoop::frozen_radius`], which caps the search.
+    pub(super) fn candidate(
+        &self,
+        frozen: f64,
+        cancel: Option<&Cancel>,
+    ) -> Result<(DMatrix<f64>, f64), String> {
         let unsettled = "the series for e^{FT} did not settle";
         let tuning = self.plant.tuning();
         let samples = self.samples(tuning.lmi_grid).ok_or(unsettled)?;
@@ -105,7 +110,7 @@ impl SampledLoop {
         let start =
             rank(&cands).ok_or("no positive definite Stein solution (a frozen M(p) is not Schur stable)")?;
         let t = self.mid_period();
-        let cap = -self.frozen_radius().map_or(0.0, |(r, _)| r.ln()) / t;
+        let cap = -frozen.ln() / t;
         if cap > 0.0 {
             if let Some(p) = self.sdd_search(&start.0, &samples, Target::Best { cap }, cancel)? {
                 cands.push(p);
@@ -178,6 +183,7 @@ impl SampledLoop {
         cancel: Option<&Cancel>,
     ) -> Result<Option<DMatrix<f64>>, String> {
         let d = self.dim();
+        let tuning = self.plant.tuning();
         let c_of_alpha = |a: f64, t: f64| (-2.0 * a * t).exp_m1() / t;
         // P = Σ x_k unit(a, b) (P_ab = P_ba = x_k), a ≤ b.
         let pairs: Vec<(usize, usize)> = (0..d).flat_map(|a| (a..d).map(move |b| (a, b))).collect();
@@ -214,6 +220,9 @@ impl SampledLoop {
          -> Result<Option<DMatrix<f64>>, String> {
             check(cancel).map_err(|_| "cancelled".to_string())?;
             let mut sp = Socp::new(pairs.len());
+            if let (Some(tol), Target::Best { .. }) = (tuning.solver_tolerance, target) {
+                sp.set_tolerance(tol);
+            }
             // P − I.
             let pm: AffineMatrix = (0..d)
                 .map(|i| {
@@ -260,33 +269,36 @@ impl SampledLoop {
             let sol = sp.solve().map_err(|e| e.to_string())?;
             Ok(sol.solved().then(|| DMatrix::from_fn(d, d, |i, j| sol.x[index(i, j)])))
         };
-        let tolerance = self.plant.tuning().bisection_tolerance;
-        // Bisection on [lo, cap]. The midpoints visited depend only on which are
-        // feasible, so `lo` itself is solved only when no midpoint is.
+        let tolerance = tuning.bisection_tolerance;
+        // Bisection on [lo, cap] in at most `steps` solves: its feasible answers in
+        // order, the last the highest. The midpoints visited depend only on which are
+        // feasible, so `lo` itself is solved only when no midpoint is (and never when
+        // `lo_known`: an answer there is in hand).
         let bisect = |lo: f64,
                       cap: f64,
+                      (steps, lo_known): (usize, bool),
                       bp: &Option<Vec<Vec<f64>>>,
                       bl: &[Option<Vec<Vec<f64>>>]|
-         -> Result<Option<(f64, DMatrix<f64>)>, String> {
-            let mut best = None;
+         -> Result<Vec<(f64, DMatrix<f64>)>, String> {
+            let mut found = Vec::new();
             let (mut a, mut b) = (lo, cap);
-            for _ in 0..14 {
+            for _ in 0..steps {
                 if b - a <= tolerance * b {
                     break;
                 }
                 let m = 0.5 * (a + b);
                 match solve(m, bp, bl)? {
                     Some(p) => {
-                        best = Some((m, p));
+                        found.push((m, p));
                         a = m;
                     }
                     None => b = m,
                 }
             }
-            match best {
-                Some(best) => Ok(Some(best)),
-                None => Ok(solve(lo, bp, bl)?.map(|p| (lo, p))),
+            if found.is_empty() && !lo_known {
+                found.extend(solve(lo, bp, bl)?.map(|p| (lo, p)));
             }
+            Ok(found)
         };
         // Pass 1: every block in the basis of p0 (scaled so that p0 ⪰ 2I).
         let lmin = p0.clone().symmetric_eigen().eigenvalues.min();
@@ -297,21 +309,61 @@ impl SampledLoop {
             Target::At(alpha) => return solve(alpha, &b0, &same),
             Target::Best { cap } => cap,
         };
-        let Some((a1, p1)) = bisect(1e-6 * cap, cap, &b0, &same)? else { return Ok(None) };
-        // Pass 2: the bases of the first answer's LMIs at half its rate.
-        let mut pm = p1.clone();
-        for k in 0..d {
-            pm[(k, k)] -= 0.5;
+        let found = bisect(1e-6 * cap, cap, (tuning.first_pass_steps, false), &b0, &same)?;
+        let Some(last) = found.last() else { return Ok(None) };
+        // An `AlmostSolved` answer near the boundary may meet its LMIs only loosely:
+        // when the last answer's P shows less than half the rate it was solved for (at
+        // the samples), pass 2 starts from the answer whose P shows the most.
+        let shown = |p: &DMatrix<f64>| c_of(p, samples).unwrap_or(f64::INFINITY);
+        let asked = |a: f64| samples.iter().map(|s| c_of_alpha(a, s.t)).fold(f64::NEG_INFINITY, f64::max);
+        let (a1, p1) = if shown(&last.1) <= 0.5 * asked(last.0) {
+            last.clone()
+        } else {
+            found
+                .iter()
+                .min_by(|x, y| shown(&x.1).total_cmp(&shown(&y.1)))
+                .cloned()
+                .unwrap_or_else(|| last.clone())
+        };
+        // The bases of an answer's LMIs at half its rate (and of P − I/2).
+        let bases_of = |p: &DMatrix<f64>, a: f64| {
+            let mut pm = p.clone();
+            for k in 0..d {
+                pm[(k, k)] -= 0.5;
+            }
+            let bl: Vec<Option<Vec<Vec<f64>>>> = (0..samples.len())
+                .map(|s| basis_of(&lmi_value(p, s, c_of_alpha(0.5 * a, samples[s].t))))
+                .collect();
+            (basis_of(&pm), bl)
+        };
+        // Pass 2 in the bases of the first answer. Its lower end is solved only when no
+        // midpoint is feasible, and is then below a1. The second answer is kept when it
+        // was solved for more, or (p1 being a loose `AlmostSolved` one) when it shows
+        // more.
+        let (bp, bl) = bases_of(&p1, a1);
+        let (mut a, mut p) = match bisect(0.5 * a1, cap, (14, false), &bp, &bl)?.pop() {
+            Some((a2, p2)) if a2 > a1 || shown(&p2) < shown(&p1) => (a2, p2),
+            _ => (a1, p1),
+        };
+        // Further passes (`refinements`), each in the bases of the previous answer and
+        // above its rate, while each gains at least the bisection's tolerance.
+        for _ in 0..tuning.refinements {
+            if cap - a <= tolerance * cap {
+                break;
+            }
+            let (bp, bl) = bases_of(&p, a);
+            match bisect(a, cap, (14, true), &bp, &bl)?.pop() {
+                Some((m, q)) if m > a && shown(&q) < shown(&p) => {
+                    let gained = m >= a * (1.0 + tolerance);
+                    (a, p) = (m, q);
+                    if !gained {
+                        break;
+                    }
+                }
+                _ => break,
+            }
         }
-        let bl: Vec<Option<Vec<Vec<f64>>>> = (0..samples.len())
-            .map(|s| basis_of(&lmi_value(&p1, s, c_of_alpha(0.5 * a1, samples[s].t))))
-            .collect();
-        // (Its lower end is solved only when no midpoint is feasible, and is then below
-        // a1: the answer stays p1.)
-        match bisect(0.5 * a1, cap, &basis_of(&pm), &bl)? {
-            Some((a2, p2)) if a2 > a1 => Ok(Some(p2)),
-            _ => Ok(Some(p1)),
-        }
+        Ok(Some(p))
     }
 }
 
