@@ -30,6 +30,9 @@ const MAX_ATTEMPTS: usize = 16;
 const MARGIN_DELAY_PERIODS: usize = 2;
 /// Sub-boxes per interval's proof.
 const INTERVAL_BOXES: usize = 3_000;
+/// Sub-boxes for the previous interval's P on the next interval (a shortcut: a P that
+/// needs more is replaced by a fresh candidate).
+const SEED_BOXES: usize = 600;
 
 /// One proved interval of a margin.
 #[derive(Clone, Debug, PartialEq)]
@@ -81,10 +84,11 @@ pub(super) fn prove_interval(
     let t_lo = sl.period.0;
     let attempt = |p: &DMatrix<f64>,
                    c: f64,
-                   factors: &[f64]|
+                   factors: &[f64],
+                   boxes: usize|
      -> Result<Option<(DMatrix<f64>, f64, f64)>, SampledFailure> {
         for &f in factors {
-            match prove_within(sl, p, c * f, INTERVAL_BOXES, cancel) {
+            match prove_within(sl, p, c * f, boxes, cancel) {
                 BoxProof::Proved { .. } => return Ok(Some((p.clone(), c, rho_bound(c * f, t_lo)))),
                 BoxProof::Cancelled => return Err(SampledFailure::Cancelled),
                 BoxProof::Failed(_) => {}
@@ -93,12 +97,12 @@ pub(super) fn prove_interval(
         Ok(None)
     };
     if let Some((p, c)) = prev.filter(|(p, _)| p.nrows() == sl.dim()) {
-        if let Some(r) = attempt(p, *c, &[0.5])? {
+        if let Some(r) = attempt(p, *c, &[0.5], SEED_BOXES)? {
             return Ok(Some(r));
         }
     }
     match sl.margin_candidate(prev.map(|(p, _)| p), cancel) {
-        Ok(Some((p, c))) => attempt(&p, c, &[0.5, 0.1]),
+        Ok(Some((p, c))) => attempt(&p, c, &[0.5, 0.1], INTERVAL_BOXES),
         Ok(None) => Ok(None),
         Err(_) => Err(SampledFailure::Cancelled),
     }

@@ -239,12 +239,7 @@ fn an_unstable_frozen_loop_is_refuted_by_an_enclosed_eigenvalue() {
 #[test]
 fn a_dynamic_delay_interval_is_proved_and_every_map_in_it_contracts() {
     let (period, delay) = (0.005, 0.001);
-    // examples/etsro-sampled.formation's p-box and model ranges (its first robot).
-    let pr = PathRanges { v: (0.1, 0.101607), w: (-0.0108, 0.0108), vw: (-0.00108, 0.00108) };
-    let lin = Linearisation::new(0.04, 2.0, 1.0, 0.1, &pr, (0.75, 1.5));
-    let mut m = model(ETSRO, [25.0, 35.0], [0.0, 0.0], 1.5, 1.0);
-    (m.v_prime, m.w_prime, m.ramp) = ((-9.66e-5, 9.66e-5), (-6.28e-4, 6.28e-4), (0.5, 1.0));
-    let plant = Plant::Dynamic(m);
+    let (lin, plant) = etsro_sampled();
     let file = SampledLoop::new(lin, period, delay).unwrap().with_plant(plant);
     let rate = super::certify(&file, None).expect("proved at the file's delay");
     let (lo, hi) = (delay - period / 64.0, delay + period / 64.0);
@@ -273,4 +268,51 @@ fn a_dynamic_delay_interval_is_proved_and_every_map_in_it_contracts() {
         worst = worst.max(g.symmetric_eigen().eigenvalues.max());
     }
     assert!(worst <= rho * rho * (1.0 + 1e-9), "{worst} > ρ² = {}", rho * rho);
+}
+
+/// `examples/etsro-sampled.formation`'s loop (its first robot; the three share it):
+/// the p-box and the model's ranges as `cert.sampled` builds them from the file.
+fn etsro_sampled() -> (Linearisation, Plant) {
+    let pr = PathRanges {
+        v: (0.09999999999999994, 0.10160708636704438),
+        w: (-0.010800000000000032, 0.010800000000000032),
+        vw: (-0.0010800000000000028, 0.0010800000000000028),
+    };
+    let lin = Linearisation::new(0.04, 2.0, 1.0, 0.1, &pr, (0.75, 1.5));
+    let mut m = model(ETSRO, [25.0, 35.0], [0.0, 0.0], 1.5, 1.0);
+    m.theta[5] = (0.6250000000000001, 0.6250000000000001);
+    m.v_prime = (-9.65069590356657e-5, 9.650694674090387e-5);
+    m.w_prime = (-0.0006277211298998073, 0.000627720572921339);
+    m.ramp = (0.5, 1.0);
+    (lin, Plant::Dynamic(m))
+}
+
+/// The delay margin of EtsRo at 200 Hz, as `--margins` finds it (seeded with the P
+/// proved at the file's delay): its intervals cover [0, D*] contiguously with ρ < 1,
+/// and D* lies below the first delay at which a frozen map of the box is unstable
+/// (float M at the box's grid, D scanned upward) and below the simulated sweep's first
+/// failing delay, 3 ms (`examples/etsro-sampled.formation`'s header).
+#[test]
+fn etsro_delay_margin_lies_below_the_frozen_and_the_simulated_boundaries() {
+    let (period, delay) = (0.005, 0.001);
+    let (lin, plant) = etsro_sampled();
+    let file = SampledLoop::new(lin, period, delay).unwrap().with_plant(plant);
+    let rate = super::certify(&file, None).expect("proved at the file's delay");
+    let m = super::margins::max_delay(lin, plant, period, Some((rate.p, rate.c)), None).unwrap();
+    assert!(m.value > delay && m.value < 0.003, "{m:?}");
+    let mut at = 0.0;
+    for i in &m.intervals {
+        assert!(i.lo == at && i.hi > i.lo && i.rho < 1.0, "{m:?}");
+        at = i.hi;
+    }
+    assert_eq!(at, m.value);
+    // The first frozen-unstable delay, on a grid of D of step T/200.
+    let unstable = (1..=400)
+        .map(|k| k as f64 * period / 200.0)
+        .find(|&d| {
+            let sl = SampledLoop::over_delays(lin, plant, period, (d, d), (d / period).floor() as usize);
+            sl.frozen_radius_on(3).is_some_and(|(r, _)| r >= 1.0)
+        })
+        .expect("the loop goes unstable within 2 periods of delay");
+    assert!(m.value < unstable, "D* = {} ≥ the first frozen-unstable delay {unstable}", m.value);
 }
