@@ -36,6 +36,8 @@ mod search;
 mod tests;
 #[cfg(test)]
 mod tests_dynamic;
+#[cfg(test)]
+mod tests_series;
 pub(crate) mod ultimate;
 
 use nalgebra::DMatrix;
