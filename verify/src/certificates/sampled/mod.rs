@@ -37,6 +37,8 @@ mod tests;
 #[cfg(test)]
 mod tests_dynamic;
 #[cfg(test)]
+mod tests_linear;
+#[cfg(test)]
 mod tests_series;
 pub(crate) mod ultimate;
 
