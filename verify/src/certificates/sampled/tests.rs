@@ -415,3 +415,41 @@ fn an_oscillatory_instability_is_refuted_by_an_enclosed_complex_pair() {
     let below = SampledLoop::new(stiff, t, 0.5 * boundary).unwrap();
     assert_eq!(super::refute::unstable_eigenvalue(&below, p), None);
 }
+
+proptest::proptest! {
+    // 3 cases in `cargo test` (each proof takes seconds); `FORMATION_S_CASES=n` for a
+    // longer attack.
+    #![proptest_config(proptest::prelude::ProptestConfig {
+        cases: std::env::var("FORMATION_S_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(3),
+        ..Default::default()
+    })]
+
+    /// Whatever S proves on a random kinematic loop (gains, T, D with ℓ ≤ 1), the
+    /// definition confirms: at random p of the box, Van Loan's M satisfies
+    /// `MᵀPM ⪯ ρ²P` (largest generalised eigenvalue). An attack on the proof's
+    /// enclosures and on its basis-changed positive-definiteness test.
+    #[test]
+    fn what_s_proves_on_random_loops_holds_at_random_p(
+        k1 in 0.3..3.0f64, k2 in 0.3..3.0f64, eps in 0.05..0.6f64,
+        t in 0.01..0.2f64, r in 0.0..1.5f64, seed in 0u64..1000,
+    ) {
+        let d = if r < 0.2 { 0.0 } else { r * t };
+        let Ok(sl) = SampledLoop::new(scenario1(k1, k2, eps), t, d) else { return Ok(()) };
+        let Ok(rate) = certify(&sl, None) else { return Ok(()) };
+        if std::env::var_os("FORMATION_S_CASES").is_some() {
+            eprintln!("proved: k = ({k1:.3}, {k2:.3}, {eps:.3}), T = {t:.4}, D = {d:.4}, ρ = {}", rate.rho);
+        }
+        let li = rate.p.clone().cholesky().unwrap().l().try_inverse().unwrap();
+        let mut rng = formation_core::random::Xoshiro256::seed_from(seed);
+        for _ in 0..200 {
+            let p: [f64; 3] = std::array::from_fn(|k| {
+                let (lo, hi) = sl.lin.p[k];
+                lo + (hi - lo) * rng.uniform()
+            });
+            let m = van_loan_m(&sl, p);
+            let g = &li * m.transpose() * &rate.p * &m * li.transpose();
+            let worst = ((&g + g.transpose()) * 0.5).symmetric_eigen().eigenvalues.max();
+            proptest::prop_assert!(worst <= rate.rho * rate.rho * (1.0 + 1e-9), "at {p:?}: {worst} > ρ² = {}", rate.rho * rate.rho);
+        }
+    }
+}
