@@ -48,7 +48,8 @@ pub(crate) fn is_positive_definite(m: &[Vec<Interval>]) -> bool {
 }
 
 /// A congruence `X ↦ SᵀXS` by an upper-triangular S with a finite, nonzero diagonal
-/// (so S is invertible, whatever its rounding): `X ≻ 0` exactly when `SᵀXS ≻ 0`.
+/// (so S is invertible, whatever its rounding): `X ≻ 0` exactly when `SᵀXS ≻ 0`
+/// (docs/theory.md section 10, the proof's step 4).
 ///
 /// Why: [`is_positive_definite`] compares `λmin(mid)` with a norm of the radii, which
 /// is basis-dependent; on a badly scaled matrix (slow and fast modes side by side) the

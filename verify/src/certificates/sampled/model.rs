@@ -63,7 +63,7 @@ pub(super) struct Tuning {
 
 impl Plant {
     /// The dynamic loop's 9 × 9 SDD solves dominate its search (its proof, in the
-    /// basis of each sub-box's centre, takes 71 sub-boxes on EtsRo at 0.995), so its
+    /// basis of each sub-box's centre, takes 59 sub-boxes on EtsRo at 0.995), so its
     /// candidates are ranked on a coarser grid and the bisection stops sooner (2 LMI
     /// points per axis found no candidate on EtsRo).
     pub(super) fn tuning(&self) -> Tuning {

@@ -319,11 +319,9 @@ impl SampledLoop {
         let (a1, p1) = if shown(&last.1) <= 0.5 * asked(last.0) {
             last.clone()
         } else {
-            found
-                .iter()
-                .min_by(|x, y| shown(&x.1).total_cmp(&shown(&y.1)))
-                .cloned()
-                .unwrap_or_else(|| last.clone())
+            let scores: Vec<f64> = found.iter().map(|(_, p)| shown(p)).collect();
+            let best = (0..found.len()).min_by(|&x, &y| scores[x].total_cmp(&scores[y])).unwrap_or(0);
+            found[best].clone()
         };
         // The bases of an answer's LMIs at half its rate (and of P − I/2).
         let bases_of = |p: &DMatrix<f64>, a: f64| {

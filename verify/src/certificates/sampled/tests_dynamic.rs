@@ -18,14 +18,14 @@ use crate::cert_inputs::PathRanges;
 use crate::certificates::local_rate::Linearisation;
 
 /// EtsRo's Θ = (m_c a, M̄11, M̄22, D̄11, D̄12, D̄22) (docs/theory.md section 4).
-const ETSRO: [f64; 6] = [0.046, 9.86, 0.090_52, 62.5, 0.0, 0.625];
+pub(super) const ETSRO: [f64; 6] = [0.046, 9.86, 0.090_52, 62.5, 0.0, 0.625];
 
 fn lin(k1: f64, k2: f64) -> Linearisation {
     let pr = PathRanges { v: (0.1, 0.1), w: (-0.01, 0.01), vw: (-0.001, 0.001) };
     Linearisation::new(k1, k2, 1.0, 0.1, &pr, (0.75, 1.5))
 }
 
-fn model(theta: [f64; 6], k1: [f64; 2], primes: [f64; 2], omega0: f64, ramp: f64) -> DynamicModel {
+pub(super) fn model(theta: [f64; 6], k1: [f64; 2], primes: [f64; 2], omega0: f64, ramp: f64) -> DynamicModel {
     let pt = |x: f64| (x, x);
     DynamicModel {
         theta: theta.map(pt),
@@ -239,9 +239,8 @@ fn an_unstable_frozen_loop_is_refuted_by_an_enclosed_eigenvalue() {
 #[test]
 fn a_dynamic_delay_interval_is_proved_and_every_map_in_it_contracts() {
     let (period, delay) = (0.005, 0.001);
-    let (lin, plant) = etsro_sampled();
-    let file = SampledLoop::new(lin, period, delay).unwrap().with_plant(plant);
-    let rate = super::certify(&file, None).expect("proved at the file's delay");
+    let (file, rate) = etsro_sampled_rate(period, delay);
+    let plant = file.plant;
     let (lo, hi) = (delay - period / 64.0, delay + period / 64.0);
     let sl = SampledLoop::over_delays(file.lin, plant, period, (lo, hi), 0);
     let (p, _, rho) =
@@ -287,6 +286,14 @@ fn etsro_sampled() -> (Linearisation, Plant) {
     (lin, Plant::Dynamic(m))
 }
 
+/// That loop at (T, D) and its certificate S.
+fn etsro_sampled_rate(period: f64, delay: f64) -> (SampledLoop, super::SampledRate) {
+    let (lin, plant) = etsro_sampled();
+    let file = SampledLoop::new(lin, period, delay).unwrap().with_plant(plant);
+    let rate = super::certify(&file, None).expect("proved at the file's delay");
+    (file, rate)
+}
+
 /// The delay margin of EtsRo at 200 Hz, as `--margins` finds it (seeded with the P
 /// proved at the file's delay): its intervals cover [0, D*] contiguously with ρ < 1,
 /// and D* lies below the first delay at which a frozen map of the box is unstable
@@ -295,9 +302,8 @@ fn etsro_sampled() -> (Linearisation, Plant) {
 #[test]
 fn etsro_delay_margin_lies_below_the_frozen_and_the_simulated_boundaries() {
     let (period, delay) = (0.005, 0.001);
-    let (lin, plant) = etsro_sampled();
-    let file = SampledLoop::new(lin, period, delay).unwrap().with_plant(plant);
-    let rate = super::certify(&file, None).expect("proved at the file's delay");
+    let (file, rate) = etsro_sampled_rate(period, delay);
+    let (lin, plant) = (file.lin, file.plant);
     let m = super::margins::max_delay(lin, plant, period, Some((rate.p, rate.c)), None).unwrap();
     assert!(m.value > delay && m.value < 0.003, "{m:?}");
     let mut at = 0.0;

@@ -10,7 +10,7 @@ use nalgebra::{DMatrix, DVector};
 use formation_core::interval::Interval;
 
 use super::dual::Dual;
-use super::dynamic::DynamicModel;
+use super::tests_dynamic::ETSRO;
 use super::{Plant, SampledLoop};
 use crate::certificates::local_rate::scenario1;
 
@@ -97,17 +97,7 @@ fn the_kinematic_discretisation_matches_a_direct_simulation() {
 
 #[test]
 fn the_dynamic_discretisation_matches_a_direct_simulation() {
-    let pt = |x: f64| (x, x);
-    let model = DynamicModel {
-        theta: [0.046, 9.86, 0.090_52, 62.5, 0.0, 0.625].map(pt),
-        k1: [[25.0, 0.0], [0.0, 35.0]],
-        v_prime: pt(1e-4),
-        w_prime: pt(-6e-4),
-        omega0: pt(1.5),
-        omega0_prime: (0.0, 0.0),
-        ramp: pt(0.8),
-        kappa2: 1.0,
-    };
+    let model = super::tests_dynamic::model(ETSRO, [25.0, 35.0], [1e-4, -6e-4], 1.5, 0.8);
     for (t, d) in [(0.005, 0.0), (0.005, 0.001), (0.005, 0.0065)] {
         let sl = SampledLoop::new(scenario1(0.04, 2.0, 1.0), t, d).unwrap().with_plant(Plant::Dynamic(model));
         for p in sl.grid(2) {

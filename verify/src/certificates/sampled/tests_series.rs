@@ -9,7 +9,7 @@ use proptest::prelude::*;
 use formation_core::interval::Interval;
 
 use super::dual::{phi1, Dual, DualMatrix};
-use super::dynamic::DynamicModel;
+use super::tests_dynamic::ETSRO;
 use super::{Plant, SampledLoop};
 use crate::certificates::local_rate::scenario1;
 
@@ -155,18 +155,7 @@ proptest! {
 /// p-boxes, for r = T and r = T/3 (a delay's split of the period).
 #[test]
 fn the_loops_exponentials_enclose_the_double_double_series() {
-    let theta = [0.046, 9.86, 0.090_52, 62.5, 0.0, 0.625];
-    let pt = |x: f64| (x, x);
-    let model = DynamicModel {
-        theta: theta.map(pt),
-        k1: [[25.0, 0.0], [0.0, 35.0]],
-        v_prime: pt(1e-4),
-        w_prime: pt(-6e-4),
-        omega0: pt(1.5),
-        omega0_prime: (0.0, 0.0),
-        ramp: pt(0.8),
-        kappa2: 1.0,
-    };
+    let model = super::tests_dynamic::model(ETSRO, [25.0, 35.0], [1e-4, -6e-4], 1.5, 0.8);
     let kinematic = SampledLoop::new(scenario1(2.0, 1.0, 0.5), 0.05, 0.0).unwrap();
     let dynamic =
         SampledLoop::new(scenario1(0.04, 2.0, 1.0), 0.005, 0.0).unwrap().with_plant(Plant::Dynamic(model));
