@@ -123,6 +123,10 @@ pub enum Command {
         /// The claim whose counterexample `--from` replays, e.g. `eq22.s_rate`.
         #[arg(long, value_name = "ID", requires = "from")]
         claim: Option<String>,
+        /// Run without the file's `safety { ... }` filter (the law's own commands),
+        /// to compare with the filtered run on the same file.
+        #[arg(long)]
+        no_safety: bool,
         /// Run once per value of a setting, e.g. `delay=0:0.3:0.01` (a range) or
         /// `k1=1,2,5` (a list), and report which values converge (instead of
         /// writing a trajectory). Several `--sweep`s form a grid, the first varying
@@ -201,6 +205,9 @@ pub enum Command {
         /// Final time, overriding `simulate { t_end }`.
         #[arg(long, allow_negative_numbers = true)]
         t_end: Option<f64>,
+        /// Draw the run without the file's `safety { ... }` filter.
+        #[arg(long)]
+        no_safety: bool,
         /// Also write `DIR/STEM-animation.gif`: the robots moving along their
         /// trajectories, with trails, desired positions and the formation polygon.
         #[arg(long)]

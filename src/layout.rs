@@ -11,8 +11,12 @@ use serde::Serialize;
 pub struct Columns {
     /// `V2` and per robot torques and estimates (dynamic files).
     pub dynamic: bool,
-    /// Per robot the commanded inputs, when saturation is active.
+    /// Per robot the commanded inputs, when saturation is active (not with a
+    /// safety filter, whose nominal columns replace them).
     pub commanded: bool,
+    /// The safety filter's columns: per robot the nominal command, and the
+    /// `safety.*` columns.
+    pub safety: bool,
 }
 
 /// One column kind: its name (without the `NAME.` prefix), unit and meaning.
@@ -85,6 +89,28 @@ pub const COMMANDED_TORQUE_COLUMNS: [ColumnKind; 2] = [
     kind("tau_l_cmd", "N m", "τ_L as commanded, before saturation"),
 ];
 
+/// Per-robot nominal commands (safety filter active).
+pub const NOMINAL_COLUMNS: [ColumnKind; 2] = [
+    kind("v_nom", "m/s", "forward speed v⁰ of the law (12), before the safety filter"),
+    kind("omega_nom", "rad/s", "turn rate ω⁰ of the law (18), before the safety filter"),
+];
+
+/// The safety filter's global columns (docs/theory.md section 11).
+pub const SAFETY_COLUMNS: [ColumnKind; 4] = [
+    kind(
+        "safety.active",
+        "1",
+        "1 if the filter changed a command at this state (sampled: at the last instant)",
+    ),
+    kind(
+        "safety.h_min",
+        "mixed",
+        "smallest barrier value h considered: m² for pairs and circles, m for walls (inf: none)",
+    ),
+    kind("safety.d_min", "m", "smallest centre distance over the pairs the filter considers (inf: none)"),
+    kind("safety.fallback", "1", "1 if the fallback u = 0 was applied at this state"),
+];
+
 /// One column of the wide layout: a kind, and the robot it belongs to (`None`: global).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct WideColumn {
@@ -97,7 +123,9 @@ pub struct WideColumn {
 /// The wide columns of `n` robots, in the order of [`row_values`]: `t, s0, s0_dot, V`,
 /// then `x, y, theta, s, s_dot, xe, ye, thetae, v, omega` per robot; for dynamic
 /// files then `V2` and `tau_r, tau_l, theta_hat1…6` per robot; with saturation then
-/// `v_cmd, omega_cmd` (and `tau_r_cmd, tau_l_cmd`) per robot.
+/// `v_cmd, omega_cmd` (and `tau_r_cmd, tau_l_cmd`) per robot; with a safety filter
+/// instead `v_nom, omega_nom` per robot, then `safety.active, safety.h_min,
+/// safety.d_min, safety.fallback`.
 pub fn wide_columns(n: usize, columns: Columns) -> Vec<WideColumn> {
     let global = |kind| WideColumn { kind, robot: None };
     let mut out: Vec<WideColumn> = GLOBAL_COLUMNS.into_iter().map(global).collect();
@@ -111,12 +139,16 @@ pub fn wide_columns(n: usize, columns: Columns) -> Vec<WideColumn> {
         out.push(global(V2_COLUMN));
         per_robot(&mut out, &DYNAMIC_ROBOT_COLUMNS);
     }
-    if columns.commanded {
+    if columns.commanded && !columns.safety {
         let mut kinds = COMMANDED_COLUMNS.to_vec();
         if columns.dynamic {
             kinds.extend(COMMANDED_TORQUE_COLUMNS);
         }
         per_robot(&mut out, &kinds);
+    }
+    if columns.safety {
+        per_robot(&mut out, &NOMINAL_COLUMNS);
+        out.extend(SAFETY_COLUMNS.into_iter().map(global));
     }
     out
 }
@@ -134,13 +166,21 @@ pub fn row_values(out: &mut Vec<f64>, s: &Sample, columns: Columns) {
             out.extend(d.theta_hat);
         }
     }
-    if columns.commanded {
+    if columns.commanded && !columns.safety {
         for (i, r) in s.robots.iter().enumerate() {
             out.extend([r.v_cmd, r.omega_cmd]);
             if let Some(d) = s.dynamic.get(i).filter(|_| columns.dynamic) {
                 out.extend([d.tau_r_cmd, d.tau_l_cmd]);
             }
         }
+    }
+    if columns.safety {
+        // A filtered loop's v_cmd, omega_cmd hold the nominal command.
+        for r in &s.robots {
+            out.extend([r.v_cmd, r.omega_cmd]);
+        }
+        let f = s.safety.unwrap_or_default();
+        out.extend([f64::from(f.active), f.h_min, f.d_min, f64::from(f.fallback)]);
     }
 }
 
@@ -206,9 +246,12 @@ mod tests {
 
     #[test]
     fn header_and_rows_have_one_value_per_column() {
-        for dynamic in [false, true] {
-            for commanded in [false, true] {
-                let columns = Columns { dynamic, commanded };
+        for (dynamic, commanded, safety) in [false, true]
+            .into_iter()
+            .flat_map(|a| [(a, false, false), (a, true, false), (a, true, true), (a, false, true)])
+        {
+            {
+                let columns = Columns { dynamic, commanded, safety };
                 let n = 3;
                 let mut s = Sample { robots: vec![Default::default(); n], ..Sample::default() };
                 if dynamic {
@@ -236,8 +279,33 @@ mod tests {
         let h = header_names(&names(2), Columns::default(), false);
         assert_eq!(&h[..6], ["t", "s0", "s0_dot", "V", "r1.x", "r1.y"]);
         assert_eq!(&h[7..9], ["r1.s", "r1.s_dot"]);
-        let h = header_names(&names(2), Columns { dynamic: true, commanded: true }, true);
+        let h = header_names(&names(2), Columns { dynamic: true, commanded: true, safety: false }, true);
         assert_eq!(&h[..7], ["t", "s0", "s0_dot", "V", "V2", "robot", "x"]);
         assert_eq!(h.last().map(String::as_str), Some("tau_l_cmd"));
+    }
+
+    #[test]
+    fn a_filtered_trajectory_has_nominal_and_safety_columns_and_no_commanded_ones() {
+        let columns = Columns { dynamic: false, commanded: true, safety: true };
+        let h = header_names(&names(2), columns, false);
+        assert!(!h.iter().any(|c| c.ends_with("_cmd")), "{h:?}");
+        assert_eq!(&h[h.len() - 8..h.len() - 4], ["r1.v_nom", "r1.omega_nom", "r2.v_nom", "r2.omega_nom"]);
+        assert_eq!(&h[h.len() - 4..], ["safety.active", "safety.h_min", "safety.d_min", "safety.fallback"]);
+        let long = header_names(&names(2), columns, true);
+        assert_eq!(
+            &long[..9],
+            [
+                "t",
+                "s0",
+                "s0_dot",
+                "V",
+                "safety.active",
+                "safety.h_min",
+                "safety.d_min",
+                "safety.fallback",
+                "robot"
+            ]
+        );
+        assert_eq!(&long[long.len() - 2..], ["v_nom", "omega_nom"]);
     }
 }

@@ -97,5 +97,13 @@ pub fn json_columns(columns: Columns) -> Vec<MetaColumn> {
         let dynamic = layout::DYNAMIC_ROBOT_COLUMNS.iter().chain(&layout::COMMANDED_TORQUE_COLUMNS);
         out.extend(dynamic.map(|&k| column(k.name.into(), k, Some("dynamic"))));
     }
+    if columns.safety {
+        // The same quantities as the CSV's `safety.*` columns, under `safety`; a
+        // filtered run's `v_cmd`, `omega_cmd` are the nominal command.
+        for k in layout::SAFETY_COLUMNS {
+            let name = k.name.trim_start_matches("safety.");
+            out.push(column(name.into(), k, Some("safety")));
+        }
+    }
     out
 }

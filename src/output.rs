@@ -341,6 +341,64 @@ pub struct Distances {
     min: Vec<(f64, f64)>,
     /// Per pair: the first time the distance fell below the safety radius.
     first_violation: Vec<Option<f64>>,
+    /// The safety filter's columns over the run (filtered runs).
+    safety: SafetyTracker,
+}
+
+/// The safety filter's activity over a run, from the samples' `safety` columns:
+/// integrals by the trapezoidal rule on the output grid.
+#[derive(Default)]
+struct SafetyTracker {
+    seen: bool,
+    last: Option<(f64, f64, u8)>,
+    active_time: f64,
+    total_time: f64,
+    intervention: f64,
+    fallback_samples: u64,
+    min_h: f64,
+    min_d: (f64, f64),
+}
+
+impl SafetyTracker {
+    fn record(&mut self, s: &Sample) {
+        let Some(f) = s.safety else { return };
+        if !self.seen {
+            self.seen = true;
+            self.min_h = f64::INFINITY;
+            self.min_d = (f64::INFINITY, s.t);
+        }
+        if let Some((t, change, active)) = self.last {
+            let dt = s.t - t;
+            self.total_time += dt;
+            self.active_time += 0.5 * dt * f64::from(active + f.active);
+            self.intervention += 0.5 * dt * (change + f.change);
+        }
+        self.last = Some((s.t, f.change, f.active));
+        self.fallback_samples += u64::from(f.fallback);
+        self.min_h = self.min_h.min(f.h_min);
+        if f.d_min < self.min_d.0 {
+            self.min_d = (f.d_min, s.t);
+        }
+    }
+}
+
+/// What the safety filter did over a run.
+#[derive(Serialize)]
+pub struct SafetySummary {
+    /// Fraction of the run's time the filter changed a command (trapezoidal rule on
+    /// the samples' `safety.active`).
+    pub active_fraction: f64,
+    /// The intervention `∫ Σᵢ |uᵢ − uᵢ⁰|² dt` ((m/s)² s + (rad/s)² s), trapezoidal
+    /// rule on the output grid.
+    pub intervention: f64,
+    /// Samples at which the fallback u = 0 was applied.
+    pub fallback_samples: u64,
+    /// Smallest `safety.h_min` over the samples.
+    pub min_h: Option<f64>,
+    /// Smallest `safety.d_min` over the samples (m), and when.
+    pub min_d: Option<(f64, f64)>,
+    /// The filter's own counters over every evaluation.
+    pub filter: Option<formation_core::safety::FilterStats>,
 }
 
 /// One pair's closest approach.
@@ -362,7 +420,26 @@ impl Distances {
     /// A tracker for `n` robots (inactive past [`MAX_DISTANCE_ROBOTS`]).
     pub fn new(n: usize, radius: Option<f64>) -> Self {
         let pairs = if n <= MAX_DISTANCE_ROBOTS { n * n.saturating_sub(1) / 2 } else { 0 };
-        Distances { n, radius, min: vec![(f64::INFINITY, 0.0); pairs], first_violation: vec![None; pairs] }
+        Distances {
+            n,
+            radius,
+            min: vec![(f64::INFINITY, 0.0); pairs],
+            first_violation: vec![None; pairs],
+            safety: SafetyTracker::default(),
+        }
+    }
+
+    /// The safety filter's activity, for a filtered run.
+    fn safety_summary(&self, run: &formation_core::scenario::RunResult) -> Option<SafetySummary> {
+        let t = &self.safety;
+        (t.seen || run.safety.is_some()).then(|| SafetySummary {
+            active_fraction: if t.total_time > 0.0 { t.active_time / t.total_time } else { 0.0 },
+            intervention: t.intervention,
+            fallback_samples: t.fallback_samples,
+            min_h: t.min_h.is_finite().then_some(t.min_h),
+            min_d: t.min_d.0.is_finite().then_some(t.min_d),
+            filter: run.safety.clone(),
+        })
     }
 
     /// Is it tracking (few enough robots)?
@@ -372,6 +449,7 @@ impl Distances {
 
     /// Updates with one sample.
     pub fn record(&mut self, s: &Sample) {
+        self.safety.record(s);
         if !self.active() {
             return;
         }
@@ -448,6 +526,8 @@ struct JsonSample<'a> {
     robots: Vec<Named<'a, formation_core::simulate::RobotSample>>,
     #[serde(skip_serializing_if = "Vec::is_empty")]
     dynamic: Vec<Named<'a, formation_core::simulate::DynamicRobotSample>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    safety: Option<formation_core::safety::SafetySample>,
 }
 
 /// A per-robot record with its robot's name first.
@@ -492,6 +572,7 @@ impl JsonWriter {
                 .enumerate()
                 .map(|(k, record)| Named { robot: named(k), record })
                 .collect(),
+            safety: s.safety,
         };
         serde_json::to_writer(&mut *w, &sample).map_err(io::Error::from)
     }
@@ -533,6 +614,8 @@ pub struct Summary<'a> {
     pub min_distances: Option<Vec<PairDistance<'a>>>,
     /// `limits { safety_radius }`, if set.
     pub safety_radius: Option<f64>,
+    /// What the safety filter did, for a filtered run.
+    pub safety: Option<SafetySummary>,
 }
 
 /// One robot's count of saturated samples.
@@ -586,6 +669,7 @@ impl<'a> Summary<'a> {
             }),
             min_distances: (distances.active() && names.len() > 1).then(|| distances.pairs(names)),
             safety_radius: distances.radius,
+            safety: distances.safety_summary(run),
         }
     }
 
@@ -634,6 +718,25 @@ impl<'a> Summary<'a> {
                     p.violation_at.unwrap_or(0.0),
                     p.distance,
                     p.t
+                );
+            }
+        }
+        if let Some(f) = &self.safety {
+            let _ = write!(
+                s,
+                "safety filter: active {:.1} % of the time, intervention ∫Σ|u − u⁰|² dt = {:.4e}",
+                100.0 * f.active_fraction,
+                f.intervention
+            );
+            if let Some((d, t)) = f.min_d {
+                let _ = write!(s, ", closest centres it saw {d:.4} m at t = {t:.3}");
+            }
+            let _ = writeln!(s);
+            if let Some(st) = &f.filter {
+                let _ = writeln!(
+                    s,
+                    "safety filter: {} evaluations, {} active, {} QP solves, {} fallbacks to u = 0 on the safe set, {} evaluations outside it (u = 0; trial states of rejected steps), {} rank-deficient solves",
+                    st.evaluations, st.active, st.solves, st.fallbacks, st.outside_safe_set, st.rank_deficient
                 );
             }
         }

@@ -8,6 +8,7 @@
 
 use std::path::{Path, PathBuf};
 
+use formation_core::safety::{Obstacle, SafetySpec};
 use formation_core::simulate::Sample;
 use formation_core::Formation;
 use plotters::coord::types::RangedCoordf64;
@@ -78,6 +79,9 @@ pub struct Run<'a> {
     pub shape: Option<Vec<usize>>,
     /// Sizes of the figures and their text.
     pub style: Style,
+    /// The safety filter the run went through, if any: panel (a) draws its obstacles,
+    /// and the time panels shade where it acted.
+    pub safety: Option<SafetySpec>,
 }
 
 /// Sizes of the figures and their text, in pixels at 96 dpi.
@@ -562,7 +566,14 @@ fn paths_panel<DB: DrawingBackend>(
     let desired = desired_paths(run);
     let formations: Vec<Option<Vec<(f64, f64)>>> =
         instants.iter().map(|&idx| off_paths(run, idx).then(|| desired_formation(run, idx))).collect();
-    let extra: Vec<(f64, f64)> = formations.iter().flatten().flatten().copied().collect();
+    let mut extra: Vec<(f64, f64)> = formations.iter().flatten().flatten().copied().collect();
+    // The circles' inflated discs are in the view (walls run across it).
+    for o in run.safety.iter().flat_map(|f| f.obstacles.iter().map(move |o| (o, f.radius))) {
+        if let (Obstacle::Circle { centre, radius }, r) = o {
+            let k = radius + r / 2.0;
+            extra.extend([(centre.x - k, centre.y - k), (centre.x + k, centre.y + k)]);
+        }
+    }
     let (w, h) = area.dim_in_pixel();
     let View { x: (xa, xb), y: (ya, yb), stretch } =
         view(run, &desired, &extra, (w as f64 - 80.0, h as f64 - 80.0));
@@ -582,6 +593,10 @@ fn paths_panel<DB: DrawingBackend>(
         .build_cartesian_2d(xa..xb, ya..yb)
         .map_err(err)?;
     mesh(&mut chart, &run.style, "x (m)", "y (m)", (wx, wy))?;
+    let mut marks = Vec::new();
+    if let Some(spec) = &run.safety {
+        obstacles(&mut chart, spec, ((xa, xb), (ya, yb)), &mut marks)?;
+    }
     for (i, path) in desired.iter().enumerate() {
         let c = colour(i);
         chart.draw_series(LineSeries::new(path.iter().copied(), c.mix(0.45).stroke_width(1))).map_err(err)?;
@@ -596,7 +611,6 @@ fn paths_panel<DB: DrawingBackend>(
     let (pw, ph) = chart.plotting_area().dim_in_pixel();
     let (kx, ky) = (pw as f64 / wx, ph as f64 / wy);
     let order = shape_order(run);
-    let mut marks = Vec::new();
     for (k, &idx) in instants.iter().enumerate() {
         let grey = shade(k, instants.len());
         let t = run.samples[idx].t;
@@ -630,6 +644,92 @@ fn paths_panel<DB: DrawingBackend>(
         draw_robots(&mut chart, robots, (kx, ky))?;
     }
     Ok(marks)
+}
+
+/// Points of a line in the plane.
+type Polyline = Vec<(f64, f64)>;
+
+/// The grey of the obstacles.
+const OBSTACLE: RGBColor = RGBColor(90, 90, 90);
+/// The fill of the time intervals where the safety filter acted.
+pub(crate) const ACTIVE_FILL: RGBColor = RGBColor(232, 232, 232);
+
+/// The safety filter's obstacles in panel (a): each circle of radius ρ solid and the
+/// circle of radius ρ + r/2 that the robots' centres keep outside dashed; each wall
+/// as a solid line across the view and, dashed, the line r/2 into the free side.
+fn obstacles<DB: DrawingBackend>(
+    chart: &mut PlaneChart<'_, DB>,
+    spec: &SafetySpec,
+    ((xa, xb), (ya, yb)): ((f64, f64), (f64, f64)),
+    marks: &mut Vec<Mark>,
+) -> Result<(), String> {
+    for (k, o) in spec.obstacles.iter().enumerate() {
+        let (solid, inflated, kind): (Polyline, Polyline, &str) = match *o {
+            Obstacle::Circle { centre, radius } => {
+                let ring = |r: f64| -> Vec<(f64, f64)> {
+                    (0..=96)
+                        .map(|j| {
+                            let a = j as f64 * std::f64::consts::TAU / 96.0;
+                            (centre.x + r * a.cos(), centre.y + r * a.sin())
+                        })
+                        .collect()
+                };
+                (ring(radius), ring(radius + spec.radius / 2.0), "circle")
+            }
+            Obstacle::Wall { point, normal } => {
+                let (tx, ty) = (-normal.y, normal.x);
+                // Along the wall, as far as the view's corners reach.
+                let along = |px: f64, py: f64| {
+                    [(xa, ya), (xa, yb), (xb, ya), (xb, yb)]
+                        .iter()
+                        .map(|&(cx, cy)| (cx - px) * tx + (cy - py) * ty)
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
+                };
+                let line = |offset: f64| -> Vec<(f64, f64)> {
+                    let (px, py) = (point.x + offset * normal.x, point.y + offset * normal.y);
+                    let (lo, hi) = along(px, py);
+                    vec![(px + lo * tx, py + lo * ty), (px + hi * tx, py + hi * ty)]
+                };
+                (line(0.0), line(spec.radius / 2.0), "wall")
+            }
+        };
+        chart
+            .draw_series(std::iter::once(PathElement::new(solid.clone(), OBSTACLE.stroke_width(2))))
+            .map_err(err)?;
+        chart.draw_series(DashedLineSeries::new(inflated, 5, 4, OBSTACLE.stroke_width(1))).map_err(err)?;
+        marks.push(Mark {
+            points: solid.iter().fold(String::new(), |mut s, p| {
+                let (px, py) = chart.backend_coord(p);
+                s.push_str(&format!("{px},{py} "));
+                s
+            }),
+            attributes: format!("class=\"obstacle\" data-kind=\"{kind}\" data-index=\"{k}\""),
+        });
+    }
+    Ok(())
+}
+
+/// The maximal time intervals over which the samples have `safety.active = 1`.
+pub(crate) fn active_intervals(samples: &[Sample]) -> Vec<(f64, f64)> {
+    let mut out = Vec::new();
+    let mut start: Option<f64> = None;
+    let mut last = 0.0;
+    for s in samples {
+        let active = s.safety.is_some_and(|f| f.active == 1);
+        match (active, start) {
+            (true, None) => start = Some(s.t),
+            (false, Some(t0)) => {
+                out.push((t0, s.t));
+                start = None;
+            }
+            _ => {}
+        }
+        last = s.t;
+    }
+    if let Some(t0) = start {
+        out.push((t0, last));
+    }
+    out
 }
 
 /// Wraps each mark's polyline in `<g ATTRIBUTES>…</g>`, so that a reader (and the
@@ -705,6 +805,11 @@ fn series_panel<DB: DrawingBackend>(
         .build_cartesian_2d(t0..t1, y0..y1)
         .map_err(err)?;
     mesh(&mut chart, &run.style, "t (s)", y_desc, (t1 - t0, y1 - y0))?;
+    // Where the safety filter acted, shaded behind the lines.
+    let active = active_intervals(run.samples);
+    chart
+        .draw_series(active.iter().map(|&(a, b)| Rectangle::new([(a, y0), (b, y1)], ACTIVE_FILL.filled())))
+        .map_err(err)?;
     for l in series {
         let c = colour(l.robot);
         // Clamp to the drawn range so a clipped transient shows as a line at the edge.
@@ -852,6 +957,7 @@ pub fn write_figures(
         true_theta: run.true_theta.clone(),
         shape: run.shape.clone(),
         style: run.style,
+        safety: run.safety.clone(),
     };
     let dynamic = run.samples.first().is_some_and(|s| !s.dynamic.is_empty());
     let mut written = Vec::new();

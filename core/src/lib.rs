@@ -25,6 +25,8 @@
 //! - [`cancel`]: cancelling and watching a run ([`cancel::RunControl`]);
 //! - [`dynamics`], [`projection`], [`dynamic_loop`]: the dynamic model (29), the
 //!   projection operator (section 5) and the adaptive torque controller (30)–(35);
+//! - [`qp`]: an exact dense active-set solver (Goldfarb–Idnani) for the small
+//!   quadratic programs of a safety filter;
 //! - [`resolution`]: the scales double precision resolves, and the work caps;
 //! - [`interval`]: outward-rounded interval arithmetic (section 9);
 //! - [`smoothness`]: whether an expression is C^∞ on a box, primitive by primitive
@@ -65,11 +67,13 @@ pub mod paths;
 pub mod plant;
 pub mod prelude;
 pub mod projection;
+pub mod qp;
 pub mod quantities;
 pub mod random;
 pub mod reference;
 pub mod resolution;
 mod run_start;
+pub mod safety;
 pub mod scenario;
 pub mod simulate;
 pub mod smoothness;

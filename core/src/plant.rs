@@ -17,6 +17,10 @@ use crate::formation::{ActuatorLimits, Formation, SimulationSettings};
 use crate::integrator::{Dopri5, OdeSystem, StepStats, Tolerances};
 use crate::random::Xoshiro256;
 use crate::resolution::{MAX_CONTROL_UPDATES, MAX_DELAY_PERIODS};
+use crate::safety::arc::advance;
+use crate::safety::barrier::Timing;
+use crate::safety::filter::{Input, SafetyFilter};
+use crate::safety::{FilterStats, SafetySample, SafetySpec};
 use crate::simulate::{output_grid, validate_settings, RunStats, Sample, SimulatedLoop, SimulationError};
 
 /// Sampled-data control: the controller runs at `t_k = k T` on the state measured at
@@ -59,6 +63,8 @@ pub struct PlantStats {
     pub saturated_samples: Vec<u64>,
     /// Controller evaluations (sampling instants) in sampled mode.
     pub control_updates: u64,
+    /// What the sampled safety filter did, when there is one.
+    pub safety: Option<FilterStats>,
 }
 
 /// One robot's inputs: as the controller commands them.
@@ -384,6 +390,79 @@ pub fn simulate_plant_with(
     dynamics: Option<&[RobotDynamics]>,
     settings: &SimulationSettings,
     options: &PlantOptions,
+    control: RunControl<'_>,
+    sink: impl FnMut(&Sample) -> std::io::Result<()>,
+) -> Result<PlantStats, SimulationError> {
+    simulate_plant_impl(formation, dynamics, settings, options, None, control, sink)
+}
+
+/// [`simulate_plant_with`] of a kinematic sampled-data loop with the sampled safety
+/// filter (docs/theory.md section 11, fact 3): at each `t_k` the law's command is
+/// filtered at the state predicted from the (delayed) measurement with the inputs
+/// already held, and the held inputs move the robots on their exact arcs
+/// ([`crate::safety::arc`]), so the filter's guarantee holds for the simulated
+/// plant up to rounding. Samples carry the nominal command in `v_cmd`, `omega_cmd`
+/// and the safety columns of the last instant.
+pub fn simulate_sampled_filtered_with(
+    formation: &Formation,
+    settings: &SimulationSettings,
+    options: &PlantOptions,
+    safety: &SafetySpec,
+    control: RunControl<'_>,
+    sink: impl FnMut(&Sample) -> std::io::Result<()>,
+) -> Result<PlantStats, SimulationError> {
+    simulate_plant_impl(formation, None, settings, options, Some(safety), control, sink)
+}
+
+/// The kinematic plant under held inputs, exactly: the poses on their arcs, sᵢ and
+/// s₀ at their held rates.
+fn held_exactly(y: &[f64], inputs: &[Inputs], s0_dot: f64, tau: f64, out: &mut Vec<f64>) {
+    out.clear();
+    out.extend_from_slice(y);
+    for (i, u) in inputs.iter().enumerate() {
+        let b = ROBOT_STATES * i;
+        let p = advance(crate::formation::Pose { x: y[b], y: y[b + 1], theta: y[b + 2] }, u.v, u.omega, tau);
+        out[b] = p.x;
+        out[b + 1] = p.y;
+        out[b + 2] = p.theta;
+        out[b + 3] = y[b + 3] + u.s_dot * tau;
+    }
+    let last = out.len() - 1;
+    out[last] = y[last] + s0_dot * tau;
+}
+
+/// The poses at `t_k` predicted from the measurement `y_meas` taken at `t_m` with the
+/// inputs held since: `history` holds `(t_j, inputs_j)` of the earlier instants
+/// (inputs before t = 0 are zero: the robots rest at their start).
+fn predicted_poses(
+    y_meas: &[f64],
+    t_m: f64,
+    t_k: f64,
+    history: &std::collections::VecDeque<(f64, Vec<Input>)>,
+    period: f64,
+    poses: &mut [crate::formation::Pose],
+) {
+    for (i, p) in poses.iter_mut().enumerate() {
+        let b = ROBOT_STATES * i;
+        *p = crate::formation::Pose { x: y_meas[b], y: y_meas[b + 1], theta: y_meas[b + 2] };
+    }
+    let t_m = t_m.max(0.0);
+    for (t_j, inputs) in history {
+        let (lo, hi) = (t_j.max(t_m), (t_j + period).min(t_k));
+        if hi > lo {
+            for (p, u) in poses.iter_mut().zip(inputs) {
+                *p = advance(*p, u[0], u[1], hi - lo);
+            }
+        }
+    }
+}
+
+fn simulate_plant_impl(
+    formation: &Formation,
+    dynamics: Option<&[RobotDynamics]>,
+    settings: &SimulationSettings,
+    options: &PlantOptions,
+    safety: Option<&SafetySpec>,
     mut control: RunControl<'_>,
     mut sink: impl FnMut(&Sample) -> std::io::Result<()>,
 ) -> Result<PlantStats, SimulationError> {
@@ -403,6 +482,7 @@ pub fn simulate_plant_with(
     let y0 = law.initial_state();
     let mut steps = StepStats::default();
     let mut updates = 0;
+    let mut filter_stats = None;
     match options.sampled {
         None => {
             let mut sys = Saturated { law, limits: limits.clone(), inputs: vec![Inputs::default(); n] };
@@ -431,6 +511,20 @@ pub fn simulate_plant_with(
         Some(sc) => {
             validate_sampled(&sc)?;
             check_sampled_work(&sc, settings.t_end)?;
+            let mut filter = match safety {
+                Some(spec) if !dynamic => {
+                    let names: Vec<&str> = formation.robots.iter().map(|r| r.name.as_str()).collect();
+                    Some(SafetyFilter::new(spec, Timing::Sampled { period: sc.period }, &limits, &names)?)
+                }
+                _ => None,
+            };
+            let mut history: std::collections::VecDeque<(f64, Vec<Input>)> = Default::default();
+            let keep = (sc.delay / sc.period).ceil() as usize + 1;
+            let mut poses = vec![crate::formation::Pose { x: 0.0, y: 0.0, theta: 0.0 }; n];
+            let (mut nominal, mut applied) = (vec![[0.0; 2]; n], vec![[0.0; 2]; n]);
+            let mut nominal_held = vec![Inputs::default(); n];
+            let mut safety_sample = SafetySample::default();
+            let mut exact_state = Vec::with_capacity(y0.len());
             let mut law = law;
             let mut rng = Xoshiro256::seed_from(sc.seed);
             let stride = law.stride();
@@ -468,6 +562,22 @@ pub fn simulate_plant_with(
                 }
                 let s0_dot = law.control(t_k, &y_meas, &mut held)?;
                 updates += 1;
+                if let Some(f) = filter.as_mut() {
+                    let t_m = t_k - sc.delay;
+                    predicted_poses(&y_meas, t_m, t_k, &history, sc.period, &mut poses);
+                    for (u0, h) in nominal.iter_mut().zip(&held) {
+                        *u0 = [h.v, h.omega];
+                    }
+                    safety_sample = f.apply(&poses, &nominal, &mut applied);
+                    nominal_held.copy_from_slice(&held);
+                    for (h, u) in held.iter_mut().zip(&applied) {
+                        (h.v, h.omega) = (u[0], u[1]);
+                    }
+                    history.push_back((t_k, applied.clone()));
+                    while history.len() > keep {
+                        history.pop_front();
+                    }
+                }
                 // Outputs in (t_k, t_next] (and t = 0), and future measurement instants.
                 let mut times: Vec<(f64, Option<u64>)> = Vec::new();
                 while let Some(t) = grid.next_if(|&t| t <= t_next) {
@@ -484,26 +594,41 @@ pub fn simulate_plant_with(
                 let mut idx = 0;
                 let mut sys = Held { law: &law, limits: lim, inputs: &held, s0_dot };
                 let mut pending_samples: Vec<(f64, Vec<f64>)> = Vec::new();
-                let (y_end, st) = work.integrate_monitored(
-                    &mut sys,
-                    t_k,
-                    &y,
-                    t_next,
-                    &tol,
-                    times.iter().map(|p| p.0).collect::<Vec<_>>(),
-                    &mut control,
-                    |_: &mut Held<'_, '_>, t, yy| -> Result<(), SimulationError> {
-                        let (_, tag) = times[idx];
-                        idx += 1;
+                let (y_end, st) = if filter.is_some() {
+                    // The filter's guarantee is for the exact arcs: no integration error.
+                    for &(t, tag) in &times {
+                        held_exactly(&y, &held, s0_dot, t - t_k, &mut exact_state);
                         match tag {
                             Some(j) => {
-                                measured.insert(j, yy.to_vec());
+                                measured.insert(j, exact_state.clone());
                             }
-                            None => pending_samples.push((t, yy.to_vec())),
+                            None => pending_samples.push((t, exact_state.clone())),
                         }
-                        Ok(())
-                    },
-                )?;
+                    }
+                    held_exactly(&y, &held, s0_dot, t_next - t_k, &mut exact_state);
+                    (exact_state.clone(), StepStats::default())
+                } else {
+                    work.integrate_monitored(
+                        &mut sys,
+                        t_k,
+                        &y,
+                        t_next,
+                        &tol,
+                        times.iter().map(|p| p.0).collect::<Vec<_>>(),
+                        &mut control,
+                        |_: &mut Held<'_, '_>, t, yy| -> Result<(), SimulationError> {
+                            let (_, tag) = times[idx];
+                            idx += 1;
+                            match tag {
+                                Some(j) => {
+                                    measured.insert(j, yy.to_vec());
+                                }
+                                None => pending_samples.push((t, yy.to_vec())),
+                            }
+                            Ok(())
+                        },
+                    )?
+                };
                 add_steps(&mut steps, st);
                 // Samples: errors and V at the true state, the held inputs applied.
                 for (t, yy) in pending_samples {
@@ -511,6 +636,12 @@ pub fn simulate_plant_with(
                     apply_to_sample(&mut sample, &held, lim, dynamic, &mut saturated);
                     // The rates the loop applies: ṡ₀ held since t_k like the inputs and ṡᵢ.
                     sample.s0_dot = s0_dot;
+                    if filter.is_some() {
+                        for (r, u0) in sample.robots.iter_mut().zip(&nominal_held) {
+                            (r.v_cmd, r.omega_cmd) = (u0.v, u0.omega);
+                        }
+                        sample.safety = Some(safety_sample);
+                    }
                     tracker.record(&sample);
                     sink(&sample)?;
                 }
@@ -520,13 +651,14 @@ pub fn simulate_plant_with(
                     break;
                 }
             }
+            filter_stats = filter.map(|f| f.stats().clone());
         }
     }
     let mut run = tracker.stats;
     run.steps = steps;
     run.last = sample;
     run.method = crate::formation::Method::Explicit;
-    Ok(PlantStats { run, saturated_samples: saturated, control_updates: updates })
+    Ok(PlantStats { run, saturated_samples: saturated, control_updates: updates, safety: filter_stats })
 }
 
 #[cfg(test)]

@@ -30,6 +30,10 @@ impl<L: OdeSystem> OdeSystem for Shifted<L> {
     fn rhs(&mut self, tau: f64, y: &[f64], dy: &mut [f64]) -> Result<(), NumericalFailure> {
         self.inner.rhs(tau + self.t0, y, dy)
     }
+    #[inline]
+    fn step_limit(&mut self, tau0: f64, y0: &[f64], tau1: f64, y1: &[f64]) -> Option<f64> {
+        self.inner.step_limit(tau0 + self.t0, y0, tau1 + self.t0, y1)
+    }
 }
 
 impl<L: BlockRankTwoSystem> BlockRankTwoSystem for Shifted<L> {
@@ -76,6 +80,16 @@ impl SimulatedLoop for Shifted<ClosedLoop<'_>> {
 
 /// The dynamic loop has no structured Newton solver (it runs explicitly, as unshifted).
 impl SimulatedLoop for Shifted<DynamicLoop<'_>> {
+    fn initial_state(&self) -> Vec<f64> {
+        self.start()
+    }
+    fn sample(&mut self, tau: f64, y: &[f64], out: &mut Sample) -> Result<(), NumericalFailure> {
+        self.inner.sample(tau + self.t0, y, out)
+    }
+}
+
+/// The filtered loop runs explicitly (the filter couples the robots).
+impl SimulatedLoop for Shifted<&mut crate::safety::FilteredLoop<'_>> {
     fn initial_state(&self) -> Vec<f64> {
         self.start()
     }

@@ -78,6 +78,10 @@ pub struct Sample {
     /// The robots' torques and estimates, dynamic loops only (else empty).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub dynamic: Vec<DynamicRobotSample>,
+    /// The safety filter's columns, filtered loops only; the robots' `v_cmd`,
+    /// `omega_cmd` then hold the nominal command (v⁰, ω⁰).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub safety: Option<crate::safety::SafetySample>,
 }
 
 impl Sample {
@@ -506,6 +510,9 @@ pub enum SimulationError {
         /// The time reached.
         t: f64,
     },
+    /// The safety filter cannot be built for this loop.
+    #[error(transparent)]
+    Safety(#[from] crate::safety::filter::SafetyError),
 }
 
 impl From<Cancelled> for SimulationError {

@@ -106,7 +106,7 @@ pub enum ExprKind {
         /// The arguments.
         args: Vec<Expr>,
     },
-    /// A tuple `(a, b, ...)` of two or more elements.
+    /// A tuple `(a, b, ...)` of two or more elements, or `()`.
     Tuple(Vec<Expr>),
 }
 

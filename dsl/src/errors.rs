@@ -208,6 +208,28 @@ pub enum ErrorKind {
         help: Option<String>,
     },
 
+    /// A start outside the safety filter's safe set: too close to another robot's
+    /// start or to an obstacle (the barrier h and the distances in the message).
+    #[error("{message}")]
+    #[diagnostic(code(formation::safety))]
+    Unsafe {
+        /// E.g. "the start of `r1` lies outside the safety filter's safe set: ...".
+        message: String,
+        /// The robot's `start` value.
+        #[label(primary, "{label}")]
+        span: SourceSpan,
+        /// Label text.
+        label: String,
+        /// The other robot's start, or the obstacle.
+        #[label("{other_label}")]
+        other: SourceSpan,
+        /// The second label's text.
+        other_label: &'static str,
+        /// How to fix it.
+        #[help]
+        help: Option<String>,
+    },
+
     /// A language feature that is parsed but not implemented yet.
     #[error("{message}")]
     #[diagnostic(code(formation::unsupported))]

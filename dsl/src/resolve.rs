@@ -5,9 +5,10 @@
 //! `values` (constant numbers, tuples, ranges and block entries with their range
 //! checks), `items` (the first pass over the file), `robots` (robot paths and
 //! settings, per-robot gains), `blocks` (`sync`, `limits`, `simulate`, `verify`,
-//! `tune`), `dynamic` (`controller dynamic`), `limits` (the resolution limits of the
-//! settings), `derive` (symbolic derivatives, `ω₀ > 0`, (21)) and `assemble` (the
-//! [`Compiled`] value), run in that order.
+//! `tune`), `safety` (`safety { ... }` and its checks), `dynamic` (`controller
+//! dynamic`), `limits` (the resolution limits of the settings), `derive` (symbolic
+//! derivatives, `ω₀ > 0`, (21)) and `assemble` (the [`Compiled`] value), run in that
+//! order.
 
 use std::collections::HashMap;
 
@@ -26,6 +27,7 @@ mod items;
 mod limits;
 mod names;
 mod robots;
+mod safety;
 mod values;
 
 pub use names::edit_distance;
@@ -119,6 +121,7 @@ impl Resolver {
         let gains = self.robot_gains(&items.robots, controller, items.formation_span());
         let dynamics = self.dynamics(controller, &items.robots);
         let plot = self.plot(items.plot, &items.robots);
+        let safety_warnings = self.safety_checks(&items);
         self.missing_formation(&items);
         self.stop_on_errors()?;
 
@@ -130,6 +133,8 @@ impl Resolver {
         let (bounds, omega0_warning) = self.omega0_positive(&omega0_code, t_end, &sync, &source);
         let mut warnings: Vec<_> = omega0_warning.into_iter().collect();
         warnings.extend(self.gain_condition_21(&sync, bounds.inf.upper, &source));
+        warnings
+            .extend(safety_warnings.into_iter().map(|w| crate::errors::Diagnostic::new(w, source.clone())));
 
         let starts: Vec<f64> = items.robots.iter().map(|d| d.s.unwrap_or(sync.s_start)).collect();
         self.s_range_contains_starts(&items.robots, &starts, items.verify.s_range, items.s_range_span);

@@ -498,3 +498,113 @@ fn plot_shape_orders_the_robots_and_may_close() {
     assert_eq!(c.plot.shape, Some(vec![1, 0, 1]));
     assert_eq!(common::ok(&minimal("")).plot.shape, None);
 }
+
+// ---- `safety { ... }`: the collision-avoidance filter ----
+
+/// Two robots on parallel lines 1 m apart, `extra` appended.
+fn two_robots(r2_start: &str, extra: &str) -> String {
+    format!(
+        "formation \"t\"\npath p(s) = (s, 0)\nrobot r1 {{ path = p; start = (0, 0, 0) }}\n\
+         robot r2 {{ path = p + world(0, 1); start = {r2_start} }}\n\
+         controller kinematic {{ k1 = 1; k2 = 1 }}\n\
+         sync {{ eps_omega = 0.1; omega0(t) = 1 }}\n{extra}"
+    )
+}
+
+#[test]
+fn safety_without_radius() {
+    check("safety_missing_radius", &minimal("safety { lookahead = 0.1 }\n"));
+}
+
+#[test]
+fn safety_unknown_key_and_duplicate() {
+    check("safety_unknown_key", &minimal("safety { radius = 0.5; lookahed = 0.1; radius = 0.6 }\n"));
+}
+
+#[test]
+fn safety_values_out_of_range() {
+    check(
+        "safety_ranges",
+        &minimal("safety { radius = 0; lookahead = -1; gain = 1e-101; omega_weight = 0; sensing = 1e101 }\n"),
+    );
+}
+
+#[test]
+fn safety_bad_obstacles() {
+    check(
+        "safety_obstacles",
+        &minimal(
+            "safety {\n  radius = 0.5\n  obstacles = (circel(1, 2, 3), circle(1, 2), circle(1, 2, 0),\n    \
+             wall((0, 0), (0, 0)), wall((0, 0), (1e-101, 0)), wall(1, (0, 1)), (1, 2), square(1))\n}\n",
+        ),
+    );
+}
+
+#[test]
+fn safety_on_a_dynamic_file() {
+    check("safety_dynamic", &format!("{}safety {{ radius = 0.5 }}\n", etsro(&etsro_adapt(&[]), "")));
+}
+
+#[test]
+fn safety_sampled_without_limits() {
+    check(
+        "safety_sampled_limits",
+        &two_robots(
+            "(0, 1, 0)",
+            "limits { v_max = 1 }\nsimulate { sample_period = 0.1 }\nsafety { radius = 0.5 }\n",
+        ),
+    );
+}
+
+#[test]
+fn safety_start_too_close_to_another_robot() {
+    check("safety_start_pair", &two_robots("(0.6, 0, pi)", "safety { radius = 0.5 }\n"));
+}
+
+#[test]
+fn safety_start_near_and_inside_a_circle() {
+    let near = minimal("safety { radius = 0.5; obstacles = circle(0.7, 0, 0.3) }\n");
+    check("safety_start_circle", &near);
+    let inside = minimal("safety { radius = 0.5; obstacles = (circle(5, 5, 1), circle(0.1, 0, 0.3)) }\n");
+    check("safety_start_inside_circle", &inside);
+}
+
+#[test]
+fn safety_start_near_and_behind_a_wall() {
+    let near = minimal("safety { radius = 0.5; obstacles = wall((0, -0.2), (0, 2)) }\n");
+    check("safety_start_wall", &near);
+    let behind = minimal("safety { radius = 0.5; obstacles = wall((0.5, 0), (-1, 0)) }\n")
+        .replace("start = (0, 0, 0)", "start = (1, 0, pi)");
+    check("safety_start_behind_wall", &behind);
+}
+
+#[test]
+fn safety_warnings() {
+    // A safety_radius above the filter's radius.
+    snapshot(
+        "safety_warning_radius",
+        &warnings(&minimal("limits { safety_radius = 0.8 }\nsafety { radius = 0.5 }\n")),
+    );
+    // gain · sample_period > 1: capped at 1/T, at the gain; at sample_period when the
+    // gain is the default.
+    let limits = "limits { v_max = 1; omega_max = 2 }\n";
+    snapshot(
+        "safety_warning_gain",
+        &warnings(&minimal(&format!(
+            "{limits}simulate {{ sample_period = 0.1 }}\nsafety {{ radius = 0.5; gain = 20 }}\n"
+        ))),
+    );
+    snapshot(
+        "safety_warning_gain_default",
+        &warnings(&minimal(&format!(
+            "{limits}simulate {{ sample_period = 2; t_end = 10 }}\nsafety {{ radius = 0.5 }}\n"
+        ))),
+    );
+    // With noise the filter runs, but nothing is proved.
+    snapshot(
+        "safety_warning_noise",
+        &warnings(&minimal(&format!(
+            "{limits}simulate {{ sample_period = 0.1; noise = (0.01, 0.01) }}\nsafety {{ radius = 0.5 }}\n"
+        ))),
+    );
+}

@@ -286,6 +286,7 @@ impl Formation {
         let columns = formation_cli::layout::Columns {
             dynamic: scenario.dynamics().is_some(),
             commanded: plant.saturate,
+            safety: scenario.safety().is_some(),
         };
         let radius = scenario.formation().safety_radius;
         let outcome = detach::run(py, |cancel| {

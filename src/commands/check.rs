@@ -194,6 +194,24 @@ fn summary(file: &Path, c: &Compiled, show_derivatives: bool) -> String {
             );
         }
     }
+    match scenario.safety() {
+        None => {
+            let _ = writeln!(s, "safety filter: off");
+        }
+        Some(sf) => {
+            let _ = writeln!(
+                s,
+                "safety filter: radius r = {} m (R = r + 2λ = {} m between look-ahead points), lookahead λ = {} m, gain g = {} 1/s, omega_weight = {} m², {} obstacles{}",
+                sf.radius,
+                sf.outer_radius(),
+                sf.lookahead,
+                sf.gain,
+                sf.omega_weight,
+                sf.obstacles.len(),
+                sf.sensing.map_or(String::new(), |d| format!(", sensing = {d} m"))
+            );
+        }
+    }
     s
 }
 
@@ -239,6 +257,7 @@ fn summary_json(file: &Path, c: &Compiled) -> serde_json::Value {
             "safety_radius": f.safety_radius,
         },
         "simulate": scenario.simulation(),
+        "safety": scenario.safety(),
         "sampled": {
             "sample_period": sd.map(|s| s.period),
             "delay": sd.filter(|_| info.delay.is_some()).map(|s| s.delay),

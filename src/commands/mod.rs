@@ -35,6 +35,7 @@ pub fn run(cli: Cli) -> u8 {
             meta,
             from,
             claim,
+            no_safety,
             sweep,
             converged_below,
         } => {
@@ -53,6 +54,7 @@ pub fn run(cli: Cli) -> u8 {
                     meta: meta.as_deref(),
                     overrides,
                     replay,
+                    no_safety,
                 };
                 return simulate::run(&req);
             }
@@ -68,12 +70,26 @@ pub fn run(cli: Cli) -> u8 {
             }
             sweep::run(&file, out.as_deref(), format, overrides, &sweep, converged_below)
         }
-        Command::Plot { file, out, format, t_end, animate, fps, duration, size, dpi, font_size } => {
+        Command::Plot {
+            file,
+            out,
+            format,
+            t_end,
+            no_safety,
+            animate,
+            fps,
+            duration,
+            size,
+            dpi,
+            font_size,
+        } => {
             let overrides = SimulationOverrides { t_end, ..SimulationOverrides::default() };
             let options = animation_timing(animate, fps, duration)
                 .and_then(|a| Ok((a, plot_style(size.as_deref(), dpi, font_size)?)));
             match options {
-                Ok((animation, style)) => plot::run(&file, &out, &format, overrides, animation, style),
+                Ok((animation, style)) => {
+                    plot::run(&file, &out, &format, overrides, animation, style, no_safety)
+                }
                 Err(message) => {
                     diagnostics::error(message);
                     exit::INPUT

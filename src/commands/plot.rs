@@ -1,5 +1,5 @@
 //! `formation plot FILE --out DIR [--format svg,png] [--t-end T] [--size WxH] [--dpi D]
-//! [--font-size PX] [--animate [--fps N] [--duration SECONDS]]`.
+//! [--font-size PX] [--no-safety] [--animate [--fps N] [--duration SECONDS]]`.
 
 use std::path::Path;
 
@@ -23,6 +23,7 @@ pub fn run(
     overrides: SimulationOverrides,
     animation: Option<Timing>,
     style: Style,
+    no_safety: bool,
 ) -> u8 {
     let config::Loaded { compiled, .. } = match config::load(file) {
         Ok(c) => c,
@@ -42,7 +43,8 @@ pub fn run(
     let names: Vec<String> = formation.robots.iter().map(|r| r.name.clone()).collect();
     let mut distances = Distances::new(names.len(), formation.safety_radius);
     let mut samples = Vec::new();
-    let result = scenario.simulate_with(&RunOptions::default(), crate::interrupt::control(), |s| {
+    let options = if no_safety { RunOptions::default().unfiltered() } else { RunOptions::default() };
+    let result = scenario.simulate_with(&options, crate::interrupt::control(), |s| {
         distances.record(s);
         samples.push(s.clone());
         Ok(())
@@ -70,7 +72,9 @@ pub fn run(
         })
         .collect();
     let true_theta = scenario.dynamics().map(|d| d.iter().map(|r| r.plant.theta().into()).collect());
-    let run = Run { formation, samples: &samples, true_theta, shape: compiled.plot.shape.clone(), style };
+    let safety = scenario.safety().filter(|_| !no_safety).cloned();
+    let run =
+        Run { formation, samples: &samples, true_theta, shape: compiled.plot.shape.clone(), style, safety };
     let written = write_figures(out, &stem, &run, &formats).and_then(|mut files| {
         if let Some(timing) = animation {
             let (gif, plan) = write_animation(out, &stem, &run, timing)?;

@@ -35,6 +35,8 @@ pub struct Request<'a> {
     pub overrides: SimulationOverrides,
     /// `--from REPORT --claim ID`.
     pub replay: Option<(&'a Path, &'a str)>,
+    /// `--no-safety`: run without the file's safety filter.
+    pub no_safety: bool,
 }
 
 /// Runs one `simulate` and returns its exit status.
@@ -80,7 +82,12 @@ pub fn run(req: &Request<'_>) -> u8 {
     // Counted, never walked: the grid is bounded by validate_settings, but counting it
     // by iteration would still cost as much as the run's bookkeeping.
     let progress = Progress::new("simulate", output_count(settings.t_end, settings.output_step) as u64);
-    let columns = output::Columns { dynamic: scenario.dynamics().is_some(), commanded: options.saturate };
+    let filtered = scenario.safety().is_some() && !req.no_safety && replay.is_none();
+    let columns = output::Columns {
+        dynamic: scenario.dynamics().is_some(),
+        commanded: options.saturate,
+        safety: filtered,
+    };
     let shape = match req.layout {
         Layout::Wide => Shape::Wide,
         Layout::Long => Shape::long(&names, columns),
@@ -97,7 +104,10 @@ pub fn run(req: &Request<'_>) -> u8 {
     };
     let run_any = |sink: &mut dyn FnMut(&Sample) -> std::io::Result<()>| match &replay {
         Some(r) => crate::replay::run_from(&scenario, &r.spec, t0, interrupt::control(), sink),
-        None => scenario.simulate_with(&RunOptions::default(), interrupt::control(), sink),
+        None => {
+            let run = if filtered { RunOptions::default() } else { RunOptions::default().unfiltered() };
+            scenario.simulate_with(&run, interrupt::control(), sink)
+        }
     };
     let mut hashing = Hashing::new(dest.writer(), req.meta.is_some());
     let result = match format {

@@ -149,6 +149,8 @@ pub struct Problem {
     pub(crate) start_boxes: Vec<Option<[(f64, f64); 3]>>,
     /// The `tune { ... }` search boxes, as given (certificate G and `tune`).
     pub(crate) tune: TuneSettings,
+    /// The safety filter, if the file has one (docs/theory.md section 11).
+    pub(crate) safety: Option<formation_core::safety::SafetySpec>,
 }
 
 impl Problem {
@@ -179,6 +181,7 @@ impl Problem {
             projection: Arc::new(ImplementedProjection),
             start_boxes: scenario.start_boxes(),
             tune: *scenario.tune_settings(),
+            safety: scenario.safety().cloned(),
         }
     }
 
@@ -218,6 +221,16 @@ impl Problem {
     /// The robots' dynamics, `None` for a kinematic controller.
     pub fn dynamics(&self) -> Option<&[RobotDynamics]> {
         self.dynamics.as_deref()
+    }
+
+    /// The safety filter, if the file has one.
+    pub fn safety(&self) -> Option<&formation_core::safety::SafetySpec> {
+        self.safety.as_ref()
+    }
+
+    /// The sampled-data settings, if any.
+    pub fn sampled(&self) -> Option<formation_core::plant::SampledControl> {
+        self.sampled
     }
 
     /// The start boxes, per robot.

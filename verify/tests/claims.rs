@@ -34,10 +34,11 @@ fn claim<'a>(r: &'a Report, id: &str) -> &'a formation_verify::ClaimResult {
 fn assert_all_pass(r: &Report) {
     for c in &r.claims {
         // cert.gains is not applicable without `limits { v_max, omega_max }`, cert.sampled
-        // without `sample_period`.
+        // without `sample_period`, the safety claims without `safety { ... }`.
         let dynamic_only = formation_verify::CLAIMS.iter().any(|i| i.id == c.id && i.dynamic_only)
             || c.id == "cert.gains"
-            || c.id == "cert.sampled";
+            || c.id == "cert.sampled"
+            || c.id.starts_with("safety.");
         assert!(
             matches!(c.status, Status::Proved | Status::Held)
                 || (dynamic_only && c.status == Status::NotApplicable),

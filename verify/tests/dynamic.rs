@@ -60,8 +60,12 @@ fn etsro_toolkit_claims_pass_and_the_intended_eq37_is_refuted() {
     assert_eq!(r.claims.len(), CLAIMS.len());
     for c in &r.claims {
         // cert.gains: the dynamic LP over diag(K1) is not implemented (not applicable);
-        // cert.sampled: the loop is not sampled.
-        if c.origin == Origin::Toolkit && c.id != "cert.gains" && c.id != "cert.sampled" {
+        // cert.sampled: the loop is not sampled; the safety claims: no filter.
+        if c.origin == Origin::Toolkit
+            && c.id != "cert.gains"
+            && c.id != "cert.sampled"
+            && !c.id.starts_with("safety.")
+        {
             assert!(matches!(c.status, Status::Proved | Status::Held), "{}: {}", c.id, r.render_human());
         }
     }

@@ -28,10 +28,11 @@ fn the_paper_examples_pass() {
         assert_eq!(r.claims.len(), formation_verify::CLAIMS.len());
         for c in &r.claims {
             // cert.gains is not applicable without `limits { v_max, omega_max }`,
-            // cert.sampled without `sample_period`.
+            // cert.sampled without `sample_period`, the safety claims without a filter.
             let dynamic_only = formation_verify::CLAIMS.iter().any(|i| i.id == c.id && i.dynamic_only)
                 || c.id == "cert.gains"
-                || c.id == "cert.sampled";
+                || c.id == "cert.sampled"
+                || c.id.starts_with("safety.");
             let na = dynamic_only && c.status == Status::NotApplicable;
             assert!(matches!(c.status, Status::Proved | Status::Held) || na, "{f}: {}", r.render_human());
         }

@@ -341,6 +341,15 @@ impl Dopri5 {
             c.last_rejected = true;
             return Ok(Attempt::Rejected);
         }
+        if err <= 1.0 {
+            if let Some(factor) = sys.step_limit(c.t, &self.y, c.t + h, &self.y_new) {
+                // The system refuses the step (it would leave its set): retry shorter.
+                c.stats.rejected += 1;
+                c.h *= factor.clamp(FAC_MIN, 0.9);
+                c.last_rejected = true;
+                return Ok(Attempt::Rejected);
+            }
+        }
         let fac11 = err.powf(0.2 - BETA * 0.75);
         if err <= 1.0 {
             c.stats.accepted += 1;

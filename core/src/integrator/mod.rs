@@ -46,6 +46,15 @@ pub use stiffness::{StiffnessProbe, StiffnessWatch, STIFF_H_LAMBDA, STIFF_STEPS}
 pub trait OdeSystem {
     /// Writes `f(t, y)` into `dy`.
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> Result<(), NumericalFailure>;
+
+    /// Whether the step from `(t0, y0)` to `(t1, y1)` may be accepted: `None` if so,
+    /// else the factor in (0, 1) to shrink it by; Dormand–Prince rejects such a step
+    /// whatever its error estimate. A system whose exact solutions stay in a set says
+    /// so here, so that a long step cannot jump across the set's complement between
+    /// its stages (the safety filter's safe set). Default: every step.
+    fn step_limit(&mut self, _t0: f64, _y0: &[f64], _t1: f64, _y1: &[f64]) -> Option<f64> {
+        None
+    }
 }
 
 /// Is step `h` at time `t` too small to go on, over an integration of length `span`?

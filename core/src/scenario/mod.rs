@@ -43,11 +43,12 @@ mod validate;
 pub use omega0::Omega0Bounds;
 pub use run::{RunOptions, RunResult};
 pub use settings::{StartBox, TuneSettings, VerifySettings};
-pub use validate::ValidationError;
+pub use validate::{ValidationError, MAX_SAFETY_SAMPLES};
 
 use crate::dynamic_loop::RobotDynamics;
 use crate::formation::{Formation, Robot, SimulationSettings, SyncLaw};
 use crate::plant::{PlantOptions, SampledControl};
+use crate::safety::SafetySpec;
 
 /// The controller of every robot.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -79,6 +80,8 @@ pub struct ScenarioSpec {
     /// Per robot (robot order), a box of initial poses for the certificates; empty
     /// for none.
     pub start_boxes: Vec<Option<StartBox>>,
+    /// The collision-avoidance filter (kinematic controller only), if any.
+    pub safety: Option<SafetySpec>,
 }
 
 /// A validated scenario. Build one with [`Scenario::new`] or [`Scenario::builder`];
@@ -149,6 +152,11 @@ impl Scenario {
     /// The settings of `verify`.
     pub fn verify_settings(&self) -> &VerifySettings {
         &self.spec.verify
+    }
+
+    /// The safety filter, if any.
+    pub fn safety(&self) -> Option<&SafetySpec> {
+        self.spec.safety.as_ref()
     }
 
     /// The settings of `tune`.
@@ -259,6 +267,12 @@ impl ScenarioBuilder {
     /// Makes the controller dynamic, one [`RobotDynamics`] per robot (robot order).
     pub fn dynamic(mut self, dynamics: Vec<RobotDynamics>) -> Self {
         self.spec.controller = Controller::Dynamic(dynamics);
+        self
+    }
+
+    /// The collision-avoidance filter.
+    pub fn safety(mut self, safety: SafetySpec) -> Self {
+        self.spec.safety = Some(safety);
         self
     }
 

@@ -72,6 +72,12 @@ pub const RANGES: &[(&str, Range)] = &[
     ("omega_max", Range::Positive),
     ("tau_max", Range::Positive),
     ("safety_radius", Range::Positive),
+    // The safety filter (`safety { ... }`; its `gain` and `radius` share the keys of
+    // the adaptive gain and the projection radius, and the radius is checked positive
+    // on its own).
+    ("lookahead", Range::Positive),
+    ("omega_weight", Range::Positive),
+    ("sensing", Range::Positive),
     // Simulation and the sampled plant.
     ("t_end", Range::Positive),
     ("output_step", Range::Positive),

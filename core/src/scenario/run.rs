@@ -6,8 +6,9 @@ use crate::cancel::RunControl;
 use crate::closed_loop::ClosedLoop;
 use crate::dynamic_loop::DynamicLoop;
 use crate::errors::CoreError;
-use crate::plant::{simulate_plant_with, PlantOptions};
+use crate::plant::{simulate_plant_with, simulate_sampled_filtered_with, PlantOptions};
 use crate::run_start::simulate_loop_from;
+use crate::safety::{FilterStats, FilteredLoop};
 use crate::simulate::{RunStats, Sample, SimulationError};
 
 /// How to run a scenario.
@@ -27,6 +28,9 @@ pub struct RunOptions {
     /// `(x, y, θ, s, v, ω, Θ̂₁…Θ̂₆)` per robot then s₀, [`crate::dynamic_loop`]);
     /// default `None`: the formation's own initial state.
     pub y0: Option<Vec<f64>>,
+    /// Run without the scenario's safety filter (`--no-safety`); default `false`.
+    /// The ideal loop is always unfiltered.
+    pub unfiltered: bool,
 }
 
 impl RunOptions {
@@ -41,6 +45,12 @@ impl RunOptions {
     pub fn starting_at(mut self, t0: f64, y0: Option<Vec<f64>>) -> Self {
         self.t0 = t0;
         self.y0 = y0;
+        self
+    }
+
+    /// These options without the safety filter.
+    pub fn unfiltered(mut self) -> Self {
+        self.unfiltered = true;
         self
     }
 
@@ -65,6 +75,8 @@ pub struct RunResult {
     pub control_updates: Option<u64>,
     /// The plant that was simulated.
     pub plant: PlantOptions,
+    /// What the safety filter did, for a filtered run.
+    pub safety: Option<FilterStats>,
 }
 
 impl Scenario {
@@ -92,6 +104,33 @@ impl Scenario {
     ) -> Result<RunResult, SimulationError> {
         let plant = if options.ideal { PlantOptions::default() } else { self.plant() };
         let (f, settings) = (self.formation(), self.simulation());
+        let filter = self.safety().filter(|_| !options.ideal && !options.unfiltered);
+        if let (Some(spec), Controller::Kinematic) = (filter, self.controller()) {
+            return match plant.sampled {
+                None => {
+                    // The limits are constraints of the filter's QP: no clipping after it.
+                    let plant = PlantOptions::default();
+                    let mut lp = FilteredLoop::new(f, spec)?;
+                    let (t0, y0) = (options.t0, options.y0.as_deref());
+                    let stats = simulate_loop_from(&mut lp, settings, t0, y0, control, sink)?;
+                    let safety = Some(lp.filter_stats().clone());
+                    Ok(RunResult { stats, saturated: None, control_updates: None, plant, safety })
+                }
+                Some(_) => {
+                    if options.has_start() {
+                        return Err(CoreError::Unsupported { what: PLANT_START }.into());
+                    }
+                    let p = simulate_sampled_filtered_with(f, settings, &plant, spec, control, sink)?;
+                    Ok(RunResult {
+                        stats: p.run,
+                        saturated: plant.saturate.then_some(p.saturated_samples),
+                        control_updates: Some(p.control_updates),
+                        plant,
+                        safety: p.safety,
+                    })
+                }
+            };
+        }
         if !plant.is_ideal() {
             if options.has_start() {
                 return Err(CoreError::Unsupported { what: PLANT_START }.into());
@@ -102,6 +141,7 @@ impl Scenario {
                 saturated: plant.saturate.then_some(p.saturated_samples),
                 control_updates: plant.sampled.is_some().then_some(p.control_updates),
                 plant,
+                safety: None,
             });
         }
         let (t0, y0) = (options.t0, options.y0.as_deref());
@@ -111,7 +151,7 @@ impl Scenario {
             }
             Controller::Kinematic => simulate_loop_from(ClosedLoop::new(f), settings, t0, y0, control, sink),
         }?;
-        Ok(RunResult { stats, saturated: None, control_updates: None, plant })
+        Ok(RunResult { stats, saturated: None, control_updates: None, plant, safety: None })
     }
 
     /// [`Scenario::simulate`] collecting the samples.

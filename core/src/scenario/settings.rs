@@ -15,11 +15,19 @@ pub struct VerifySettings {
     pub s_range: Option<(f64, f64)>,
     /// Named tolerances (positive), every other `name = value` of the block.
     pub tolerances: BTreeMap<String, f64>,
+    /// Random starts of `safety.convergence` (default 16).
+    pub safety_samples: u64,
 }
 
 impl Default for VerifySettings {
     fn default() -> Self {
-        VerifySettings { samples: 10_000, seed: 0, s_range: None, tolerances: BTreeMap::new() }
+        VerifySettings {
+            samples: 10_000,
+            seed: 0,
+            s_range: None,
+            tolerances: BTreeMap::new(),
+            safety_samples: 16,
+        }
     }
 }
 

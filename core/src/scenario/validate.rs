@@ -10,6 +10,9 @@ use crate::errors::CoreError;
 use crate::formation::{Formation, Robot};
 use crate::plant::{check_sampled_work, validate_sampled};
 use crate::resolution::MAX_VERIFY_SAMPLES;
+
+/// The most random starts `safety.convergence` runs (`verify { safety_samples }`).
+pub const MAX_SAFETY_SAMPLES: u64 = 1000;
 use crate::simulate::validate_settings;
 
 /// Why a [`ScenarioSpec`] is not a valid scenario.
@@ -77,6 +80,30 @@ pub enum ValidationError {
         /// Upper end.
         hi: f64,
     },
+    /// A safety filter on the dynamic controller.
+    #[error("the safety filter is for the kinematic controller: on the dynamic model the torques have relative degree two, so a barrier on the look-ahead points does not constrain them directly")]
+    SafetyOnDynamic,
+    /// A start outside the safety filter's safe set.
+    #[error("{what}: the start lies outside the safety filter's safe set (h = {h:e} < {floor:e}); the filter's QP need not be feasible there")]
+    StartOutsideSafeSet {
+        /// The barrier, in words.
+        what: String,
+        /// Its value at the start.
+        h: f64,
+        /// The smallest allowed value ε/g of fact 4.
+        floor: f64,
+    },
+    /// A wall whose normal is not a unit vector.
+    #[error("obstacle {index}: a wall's normal must be a unit vector, its length is {length}")]
+    WallNormal {
+        /// The obstacle's index.
+        index: usize,
+        /// |n|.
+        length: f64,
+    },
+    /// A safety filter that cannot be built.
+    #[error(transparent)]
+    Safety(#[from] crate::safety::filter::SafetyError),
     /// A start pose outside the robot's start box.
     #[error("robot `{robot}`: the start is outside its start_box")]
     StartOutsideBox {
@@ -99,6 +126,16 @@ pub enum ValidationError {
     #[error("samples = {samples} is above the cap of {cap} cases per sampled claim")]
     TooManySamples {
         /// The cases asked for.
+        samples: u64,
+        /// The cap.
+        cap: u64,
+    },
+    /// More random starts for `safety.convergence` than [`MAX_SAFETY_SAMPLES`].
+    #[error(
+        "safety_samples = {samples} is above the cap of {cap} random starts (each is a whole filtered run)"
+    )]
+    TooManySafetySamples {
+        /// The starts asked for.
         samples: u64,
         /// The cap.
         cap: u64,
@@ -270,6 +307,12 @@ fn analysis(spec: &ScenarioSpec) -> Result<(), ValidationError> {
     if v.samples > MAX_VERIFY_SAMPLES {
         return Err(ValidationError::TooManySamples { samples: v.samples, cap: MAX_VERIFY_SAMPLES });
     }
+    if v.safety_samples > MAX_SAFETY_SAMPLES {
+        return Err(ValidationError::TooManySafetySamples {
+            samples: v.safety_samples,
+            cap: MAX_SAFETY_SAMPLES,
+        });
+    }
     for (name, &t) in &v.tolerances {
         check("tolerance", name, t)
             .map_err(|violation| ValidationError::OutOfRange { robot: None, violation })?;
@@ -320,6 +363,88 @@ fn analysis(spec: &ScenarioSpec) -> Result<(), ValidationError> {
     Ok(())
 }
 
+/// The safety filter: kinematic only, ranges, obstacles, limits for the sampled
+/// filter, and the starts inside its safe set.
+fn safety(spec: &ScenarioSpec) -> Result<(), ValidationError> {
+    use crate::safety::barrier::{violations, BarrierKind, Timing};
+    use crate::safety::filter::SafetyFilter;
+    use crate::safety::{Obstacle, TOLERANCE};
+    let Some(s) = &spec.safety else { return Ok(()) };
+    if let Controller::Dynamic(_) = spec.controller {
+        return Err(ValidationError::SafetyOnDynamic);
+    }
+    if !(s.radius.is_finite() && s.radius > 0.0) {
+        return Err(ValidationError::OutOfRange {
+            robot: None,
+            violation: RangeViolation {
+                key: "the safety radius".into(),
+                value: s.radius,
+                range: Range::Positive,
+            },
+        });
+    }
+    ranged(None, "lookahead", "lookahead", s.lookahead)?;
+    ranged(None, "gain", "the safety gain", s.gain)?;
+    ranged(None, "omega_weight", "omega_weight", s.omega_weight)?;
+    if let Some(d) = s.sensing {
+        ranged(None, "sensing", "sensing", d)?;
+    }
+    for (index, o) in s.obstacles.iter().enumerate() {
+        match *o {
+            Obstacle::Circle { centre, radius } => {
+                if !(centre.x.is_finite() && centre.y.is_finite()) {
+                    return Err(ValidationError::NotFinite {
+                        robot: None,
+                        field: "obstacle centre",
+                        value: centre.norm(),
+                    });
+                }
+                if !(radius.is_finite() && radius > 0.0) {
+                    return Err(ValidationError::OutOfRange {
+                        robot: None,
+                        violation: RangeViolation {
+                            key: "an obstacle's radius".into(),
+                            value: radius,
+                            range: Range::Positive,
+                        },
+                    });
+                }
+            }
+            Obstacle::Wall { point, normal } => {
+                if !(point.x.is_finite() && point.y.is_finite()) {
+                    return Err(ValidationError::NotFinite {
+                        robot: None,
+                        field: "wall point",
+                        value: point.norm(),
+                    });
+                }
+                let length = normal.norm();
+                if (length - 1.0).abs().partial_cmp(&1e-12).is_none_or(|o| o.is_gt()) {
+                    return Err(ValidationError::WallNormal { index, length });
+                }
+            }
+        }
+    }
+    let robots = &spec.formation.robots;
+    let timing = match spec.sampled {
+        Some(sc) => Timing::Sampled { period: sc.period },
+        None => Timing::Continuous,
+    };
+    let limits: Vec<_> = robots.iter().map(|r| r.limits).collect();
+    let names: Vec<&str> = robots.iter().map(|r| r.name.as_str()).collect();
+    SafetyFilter::new(s, timing, &limits, &names)?;
+    let poses: Vec<_> = robots.iter().map(|r| r.start).collect();
+    if let Some(&(kind, h)) = violations(s, timing, &poses).first() {
+        let what = match kind {
+            BarrierKind::Pair(i, j) => format!("robots `{}` and `{}`", names[i], names[j]),
+            BarrierKind::Obstacle(i, o) => format!("robot `{}` and obstacle {o}", names[i]),
+        };
+        let floor = TOLERANCE / timing.effective_gain(s.gain);
+        return Err(ValidationError::StartOutsideSafeSet { what, h, floor });
+    }
+    Ok(())
+}
+
 /// Every check of [`super::Scenario::new`], in order; returns the ω₀ bracket.
 pub(super) fn validate(spec: &ScenarioSpec) -> Result<Omega0Bounds, ValidationError> {
     robots(&spec.formation, &spec.controller)?;
@@ -331,6 +456,7 @@ pub(super) fn validate(spec: &ScenarioSpec) -> Result<Omega0Bounds, ValidationEr
         check_sampled_work(s, spec.simulation.t_end)?;
     }
     analysis(spec)?;
+    safety(spec)?;
     let bounds = Omega0Bounds::of(spec.formation.sync.omega0.as_ref(), spec.simulation.t_end);
     if let Some(t) = bounds.non_finite {
         return Err(ValidationError::Omega0NotFinite { t });

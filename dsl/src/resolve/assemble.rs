@@ -109,7 +109,11 @@ impl Resolver {
                 weights: sync.weights.unwrap_or(Weights::IDENTITY),
                 s0_start: sync.s_start,
             },
-            safety_radius: items.safety_radius,
+            // With a filter, the reported radius defaults to the filter's.
+            safety_radius: items
+                .safety_radius
+                .map(|(r, _)| r)
+                .or_else(|| items.safety.as_ref().and_then(|s| s.radius())),
         };
         let spec = ScenarioSpec {
             formation,
@@ -119,6 +123,7 @@ impl Resolver {
             verify: items.verify,
             tune: items.tune,
             start_boxes,
+            safety: items.safety.and_then(|s| s.spec),
         };
         Ok(Compiled {
             scenario: crate::scenario::validated(spec, formation_span)?,

@@ -27,6 +27,10 @@ pub(super) struct SimulateBlock {
     pub(super) delay: Option<Span>,
     /// `seed`'s value, if given.
     pub(super) seed: Option<Span>,
+    /// `sample_period`'s value, if given.
+    pub(super) sample_period: Option<Span>,
+    /// `noise`'s value, if given.
+    pub(super) noise: Option<Span>,
 }
 
 #[derive(Default)]
@@ -132,8 +136,8 @@ impl Resolver {
         }
     }
 
-    /// The global actuator limits and the safety radius.
-    pub(super) fn limits(&mut self, block: &Block) -> (Limits, Option<f64>) {
+    /// The global actuator limits and the safety radius with its value's span.
+    pub(super) fn limits(&mut self, block: &Block) -> (Limits, Option<(f64, Span)>) {
         let mut l = Limits::default();
         let mut safety_radius = None;
         for entry in
@@ -146,7 +150,7 @@ impl Resolver {
                 "v_max" => l.v_max = v,
                 "omega_max" => l.omega_max = v,
                 "tau_max" => l.tau_max = v,
-                _ => safety_radius = v,
+                _ => safety_radius = v.map(|v| (v, e.span)),
             }
         }
         (l, safety_radius)
@@ -158,6 +162,7 @@ impl Resolver {
         let mut s = SimulationSettings::default();
         let (mut period, mut delay, mut noise, mut seed) = (None, None, None, None);
         let (mut delay_span, mut delay_value, mut seed_value) = (None, None, None);
+        let (mut period_value, mut noise_value) = (None, None);
         let mut spans = limits::SimulateSpans::default();
         for entry in self.entries(&block.entries, "simulate", &KEYS) {
             let Some(e) = self.setting(entry) else { continue };
@@ -194,13 +199,17 @@ impl Resolver {
                         ),
                     }
                 }
-                "sample_period" => period = self.ranged(key, e),
+                "sample_period" => {
+                    period_value = Some(e.span);
+                    period = self.ranged(key, e);
+                }
                 "delay" => {
                     delay_span = Some(entry.key.span);
                     delay_value = Some(e.span);
                     delay = self.ranged(key, e);
                 }
                 "noise" => {
+                    noise_value = Some(e.span);
                     if let Some(v) = self.numbers("noise", e, 2, "(sigma_xy, sigma_theta)") {
                         let a = self.check("noise", v[0], e.span, v[0] >= 0.0, "non-negative");
                         let b = self.check("noise", v[1], e.span, v[1] >= 0.0, "non-negative");
@@ -232,13 +241,20 @@ impl Resolver {
                 );
             }
         }
-        SimulateBlock { settings: s, sampled, delay: delay_value, seed: seed_value }
+        SimulateBlock {
+            settings: s,
+            sampled,
+            delay: delay_value,
+            seed: seed_value,
+            sample_period: period_value,
+            noise: noise_value,
+        }
     }
 
     pub(super) fn verify(&mut self, block: &Block) -> (VerifySettings, Option<Span>) {
         let mut v = VerifySettings::default();
         let mut span = None;
-        let known = ["samples", "seed", "s_range"];
+        let known = ["samples", "seed", "s_range", "safety_samples"];
         let mut seen: HashMap<&str, Span> = HashMap::new();
         for entry in &block.entries {
             let key = entry.key.name.as_str();
@@ -272,6 +288,12 @@ impl Resolver {
                         self.integer(key, e, 1).and_then(|n| self.samples_cap(n, e.span)).unwrap_or(v.samples)
                 }
                 "seed" => v.seed = self.integer(key, e, 0).unwrap_or(v.seed),
+                "safety_samples" => {
+                    v.safety_samples = self
+                        .integer(key, e, 0)
+                        .and_then(|n| self.safety_samples_cap(n, e.span))
+                        .unwrap_or(v.safety_samples)
+                }
                 "s_range" => {
                     v.s_range = self.range(key, e, false).and_then(|r| self.range_resolution(key, r, e.span));
                     span = Some(e.span);

@@ -13,6 +13,7 @@ use super::blocks::{SimulateBlock, SyncDraft};
 use super::dynamic::{self, DynamicDraft};
 use super::names::{suggest, Binding, FnDef, Scope};
 use super::robots::RobotDraft;
+use super::safety::SafetyDraft;
 use super::values::list;
 use super::{Gains, Resolver};
 
@@ -33,8 +34,10 @@ pub(super) struct Items<'a> {
     pub(super) sync: Option<SyncDraft>,
     /// `limits { ... }`.
     pub(super) limits: Limits,
-    /// `limits { safety_radius }`.
-    pub(super) safety_radius: Option<f64>,
+    /// `limits { safety_radius }` with its value's span.
+    pub(super) safety_radius: Option<(f64, Span)>,
+    /// `safety { ... }`.
+    pub(super) safety: Option<SafetyDraft>,
     /// `simulate { ... }` with defaults.
     pub(super) simulate: SimulateBlock,
     /// `verify { ... }` with defaults.
@@ -259,7 +262,7 @@ impl Resolver {
 
     /// A settings block: unknown and repeated blocks are errors.
     fn block_item<'a>(&mut self, items: &mut Items<'a>, name: &Ident, block: &'a Block) {
-        const BLOCKS: [&str; 6] = ["sync", "limits", "plot", "simulate", "verify", "tune"];
+        const BLOCKS: [&str; 7] = ["sync", "limits", "plot", "simulate", "verify", "tune", "safety"];
         let n = name.name.as_str();
         if !BLOCKS.contains(&n) {
             self.error(ErrorKind::Unknown {
@@ -287,6 +290,7 @@ impl Resolver {
             "simulate" => items.simulate = self.simulate(block),
             "verify" => (items.verify, items.s_range_span) = self.verify(block),
             "plot" => items.plot = Some(block),
+            "safety" => items.safety = Some(self.safety(name.span, block)),
             _ => items.tune = self.tune(block),
         }
     }

@@ -9,6 +9,7 @@ use formation_core::resolution::{
     MAX_EXACT_INTEGER, MAX_MAGNITUDE, MAX_OUTPUT_SAMPLES, MAX_VERIFY_SAMPLES, MIN_RELATIVE_TOLERANCE,
     MIN_SCALE, RESOLUTION,
 };
+use formation_core::scenario::MAX_SAFETY_SAMPLES;
 use formation_core::simulate::output_count;
 use formation_core::{CoreError, SimulationSettings, Weights};
 use nalgebra::Matrix6;
@@ -177,6 +178,21 @@ impl Resolver {
             format!(
                 "samples = {n} is above the cap of {MAX_VERIFY_SAMPLES} cases per sampled claim \
                  (at about a microsecond a case, more would run for hours)"
+            ),
+        );
+        None
+    }
+
+    /// `verify { safety_samples }` at most [`MAX_SAFETY_SAMPLES`]: each is a whole
+    /// filtered run.
+    pub(super) fn safety_samples_cap(&mut self, n: u64, span: Span) -> Option<u64> {
+        if n <= MAX_SAFETY_SAMPLES {
+            return Some(n);
+        }
+        self.out_of_range(
+            span,
+            format!(
+                "safety_samples = {n} is above the cap of {MAX_SAFETY_SAMPLES} random starts (each is a whole filtered simulation)"
             ),
         );
         None

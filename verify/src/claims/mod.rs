@@ -28,6 +28,7 @@ mod model;
 pub mod projection;
 mod regular;
 mod s_rate;
+mod safety;
 mod sampled;
 mod sanity;
 mod simulation;
@@ -75,11 +76,20 @@ pub enum ClaimId {
     LocalRate,
     /// `cert.sampled`: Section 10 S: the sampled-data loop's certified contraction.
     Sampled,
+    /// `safety.formation_safe`: Section 11: the desired formation's look-ahead points
+    /// keep every barrier positive.
+    SafetyFormation,
+    /// `safety.feasible`: Section 11 fact 1: the filter's QP is feasible on the safe set.
+    SafetyFeasible,
+    /// `safety.invariance`: Section 11 facts 2–3: the safe set is forward invariant.
+    SafetyInvariance,
+    /// `safety.convergence`: Section 11: the filtered runs reach the formation.
+    SafetyConvergence,
 }
 
 impl ClaimId {
     /// Every claim, in the fixed (report) order of [`CLAIMS`].
-    pub const ALL: [ClaimId; 19] = [
+    pub const ALL: [ClaimId; 23] = [
         ClaimId::Regular,
         ClaimId::GainCondition,
         ClaimId::Lyapunov,
@@ -99,6 +109,10 @@ impl ClaimId {
         ClaimId::Gains,
         ClaimId::LocalRate,
         ClaimId::Sampled,
+        ClaimId::SafetyFormation,
+        ClaimId::SafetyFeasible,
+        ClaimId::SafetyInvariance,
+        ClaimId::SafetyConvergence,
     ];
 
     /// The fixed id string.
@@ -123,6 +137,10 @@ impl ClaimId {
             ClaimId::Gains => "cert.gains",
             ClaimId::LocalRate => "cert.local_rate",
             ClaimId::Sampled => "cert.sampled",
+            ClaimId::SafetyFormation => "safety.formation_safe",
+            ClaimId::SafetyFeasible => "safety.feasible",
+            ClaimId::SafetyInvariance => "safety.invariance",
+            ClaimId::SafetyConvergence => "safety.convergence",
         }
     }
 
@@ -239,7 +257,7 @@ pub fn premises_of(claim: ClaimId, dynamic: bool) -> Vec<ClaimId> {
 /// The claims, in report order: the kinematic ones of issue 3, then the dynamic
 /// ones of issue 4 (model, projection, Lyapunov decrease, the paper's (37)), then the
 /// certificates of issue 8 (docs/theory.md section 8).
-pub const CLAIMS: [ClaimInfo; 19] = [
+pub const CLAIMS: [ClaimInfo; 23] = [
     toolkit(
         ClaimId::Regular,
         "Assumption 1 (4): every path is regular, |ξᵢ'(s)|² ≥ ε₁ > 0 on s_range",
@@ -333,6 +351,34 @@ pub const CLAIMS: [ClaimInfo; 19] = [
         ClaimId::Sampled,
         "S (local, linearisation, sampled): with the file's sample period T and delay D, inputs computed from the state measured at t_k − D and held (v, ω and ṡᵢ), one P contracts the linearised sampled loop by ρ < 1 per sample for every transition the p-box allows (p held within a sample), so it is exponentially stable at rate α_S = −ln ρ / T; dynamic files: torques and ṡᵢ held, ν_e in the state, estimates held at Θ̂ = Θ, stated for the file's `model` (the `true_within` box is the evidence block `robust`)",
         "section 10 (S)", FORWARD),
+    toolkit(
+        ClaimId::SafetyFormation,
+        "Safety: the desired formation's look-ahead points ξ̃ᵢ = ξᵢ + λξᵢ'/|ξᵢ'| keep every barrier positive on s_range: |ξ̃ᵢ − ξ̃ⱼ| > R = r + 2λ for every pair at equal s, and the margins of every circle and wall",
+        "section 11", REGULAR),
+    toolkit(
+        ClaimId::SafetyFeasible,
+        "Safety, fact 1: on the safe set (every h ≥ ε/g) the filter's QP is feasible at every state, since u = 0 meets every barrier condition and every limit (sampled: without measurement noise)",
+        "section 11 (fact 1)", &[]),
+    toolkit(
+        ClaimId::SafetyInvariance,
+        "Safety, facts 2–3: for the exact filter the safe set is forward invariant from this file's starts (starts checked in interval arithmetic; sampled: h ≥ 0 at all times under the held inputs, with limits and no noise); the run's re-checks, fallbacks and distances are evidence",
+        "section 11 (facts 2, 3)", &[ClaimId::SafetyFeasible]),
+    toolkit(
+        ClaimId::SafetyConvergence,
+        "Safety (simulation): the filtered runs from the file's start and from random starts in the start boxes (those outside the safe set rejected) reach |x_e|, |y_e|, |θ_e|, |sᵢ − s₀| ≤ converged by t_end, without deadlock",
+        "section 11", &[ClaimId::Regular, ClaimId::GainCondition, ClaimId::SafetyFormation]),
+];
+
+/// The claims that describe the unfiltered law (docs/theory.md section 11, fact 6):
+/// on a filtered file each says so.
+const UNFILTERED_LAW: [ClaimId; 7] = [
+    ClaimId::Lyapunov,
+    ClaimId::SRate,
+    ClaimId::Bounds,
+    ClaimId::InputBounds,
+    ClaimId::Gains,
+    ClaimId::LocalRate,
+    ClaimId::Sampled,
 ];
 
 // The table, ALL and the discriminants agree, and every premise precedes its claim
@@ -380,6 +426,15 @@ fn outcome(cx: &Context<'_>, claim: ClaimId, data: Option<&DynData<'_>>) -> Outc
             None => lyapunov::run(cx, id),
         },
         ClaimId::SRate => s_rate::run(cx, id),
+        ClaimId::Simulation if cx.problem.safety.is_some() => {
+            let mut out = Outcome::new(Status::NotApplicable, serde_json::json!({}));
+            out.summary = "the loop is filtered".into();
+            out.reason = Some(
+                "the file's loop runs through the safety filter, under which V may increase while a barrier is active (docs/theory.md section 11, fact 6); see safety.convergence"
+                    .into(),
+            );
+            out
+        }
         ClaimId::Simulation => simulation::run(cx),
         ClaimId::Sanity => sanity::run(cx),
         ClaimId::ModelStructure => dynamic_only(data, |d| model::run(cx, d)),
@@ -395,6 +450,10 @@ fn outcome(cx: &Context<'_>, claim: ClaimId, data: Option<&DynData<'_>>) -> Outc
         ClaimId::Gains => gains::run(cx, cx.common()),
         ClaimId::LocalRate => local_rate::run(cx, cx.common()),
         ClaimId::Sampled => sampled::run(cx, cx.common()),
+        ClaimId::SafetyFormation => safety::formation_safe(cx),
+        ClaimId::SafetyFeasible => safety::feasible(cx),
+        ClaimId::SafetyInvariance => safety::invariance(cx),
+        ClaimId::SafetyConvergence => safety::convergence(cx),
     }
 }
 
@@ -407,6 +466,15 @@ pub(crate) fn run_claim(cx: &Context<'_>, info: &ClaimInfo) -> ClaimResult {
     // then reports nothing at all: `VerifyError::Cancelled`).
     if cx.cancelled() {
         out = Outcome::stopped();
+    }
+    if cx.problem.safety.is_some()
+        && UNFILTERED_LAW.contains(&info.claim)
+        && out.status != Status::NotApplicable
+    {
+        out.warnings.push(
+            "describes the unfiltered law: the file's safety filter changes the commands while a barrier is active (docs/theory.md section 11, fact 6)"
+                .into(),
+        );
     }
     let mut evidence = out.evidence;
     if !evidence.is_object() {

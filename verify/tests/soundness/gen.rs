@@ -421,6 +421,48 @@ pub fn draft(seed: u64, index: u64) -> Draft {
     } else {
         String::new()
     };
+    // The safety filter (kinematic files): random radii against the lanes, random
+    // obstacle fields near the paths, tight or loose gains and look-aheads; sampled
+    // files need limits, so without them the language refuses the file (counted).
+    if !dynamic && robots >= 1 && r.chance(0.4) {
+        features.push("safety");
+        // Mostly below the lane spacing (so the starts near the paths lie in the safe
+        // set); sometimes above it, so the desired formation itself is unsafe.
+        let radius = if r.chance(0.8) { r.log_u(0.03, 0.6 * lane) } else { r.log_u(0.6 * lane, 1.5 * lane) };
+        let mut keys = vec![format!("radius = {}", q(radius))];
+        if r.chance(0.3) {
+            keys.push(format!("lookahead = {}", q(radius * r.u(0.05, 1.0))));
+        }
+        if r.chance(0.4) {
+            keys.push(format!("gain = {}", q(r.log_u(0.1, 100.0))));
+        }
+        if r.chance(0.2) {
+            keys.push(format!("omega_weight = {}", q(r.log_u(0.01, 2.0))));
+        }
+        if r.chance(0.15) {
+            features.push("safety-sensing");
+            keys.push(format!("sensing = {}", q(r.log_u(0.1, 5.0))));
+        }
+        let mut obstacles = Vec::new();
+        for _ in 0..r.int(0, 3) {
+            // Near the centre path's start region, where the robots begin.
+            let (cx, cy) = (r.u(-3.0, 6.0), r.u(-3.0, 3.0));
+            if r.chance(0.6) {
+                obstacles.push(format!("circle({}, {}, {})", n(cx), n(cy), q(r.log_u(0.05, 1.0))));
+            } else {
+                // A wall `dist` behind (cx, cy), its normal pointing at that point.
+                let (a, dist) = (r.u(0.0, std::f64::consts::TAU), r.u(0.5, 5.0));
+                let (nx, ny) = (a.cos(), a.sin());
+                let (qx, qy) = (cx - dist * nx, cy - dist * ny);
+                obstacles.push(format!("wall(({}, {}), ({}, {}))", n(qx), n(qy), n(nx), n(ny)));
+            }
+        }
+        if !obstacles.is_empty() {
+            features.push("safety-obstacles");
+            keys.push(format!("obstacles = ({})", obstacles.join(", ")));
+        }
+        text += &format!("safety {{ {} }}\n\n", keys.join("; "));
+    }
     text += &format!("simulate {{ t_end = {}; output_step = {}{sampled} }}\n", q(t_end), q(t_end / 100.0));
     text += &format!("verify {{ samples = 100; seed = {index} }}\n");
     features.sort_unstable();

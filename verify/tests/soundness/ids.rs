@@ -14,13 +14,28 @@ pub const INPUT_BOUNDS: &str = "cert.input_bounds";
 pub const GAINS: &str = "cert.gains";
 pub const LOCAL_RATE: &str = "cert.local_rate";
 pub const SAMPLED: &str = "cert.sampled";
+pub const SAFE_FORMATION: &str = "safety.formation_safe";
+pub const SAFE_FEASIBLE: &str = "safety.feasible";
+pub const SAFE_INVARIANCE: &str = "safety.invariance";
 
 /// The claims the oracles attack, and their premises, that the verifier knows (so a
 /// claim not on this branch yet is skipped); `cert.local_rate` (a bisection of
 /// solves, the slowest claim) only when `rate`; `cert.sampled` is not applicable (and
 /// instant) unless the file is sampled.
 pub fn attacked(rate: bool) -> Vec<String> {
-    let wanted = [REGULAR, GAIN21, SANITY, BOUNDS, INPUT_BOUNDS, GAINS, LOCAL_RATE, SAMPLED];
+    let wanted = [
+        REGULAR,
+        GAIN21,
+        SANITY,
+        BOUNDS,
+        INPUT_BOUNDS,
+        GAINS,
+        LOCAL_RATE,
+        SAMPLED,
+        SAFE_FORMATION,
+        SAFE_FEASIBLE,
+        SAFE_INVARIANCE,
+    ];
     formation_verify::CLAIMS
         .iter()
         .map(|c| c.id)

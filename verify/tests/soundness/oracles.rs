@@ -6,11 +6,15 @@
 use formation_core::closed_loop::{ClosedLoop, ROBOT_STATES};
 use formation_core::dynamic_loop::{DynamicLoop, DYNAMIC_ROBOT_STATES};
 use formation_core::path::Path;
+use formation_core::safety::filter::SafetyFilter;
+use formation_core::safety::{FilteredLoop, Obstacle, SafetySpec};
+use formation_core::{Pose, SimulationSettings};
 use formation_verify::{Problem, Report};
 use nalgebra::{DMatrix, Matrix4, Vector2};
 
 use super::gen::Rng;
 use super::ids;
+use super::ode;
 
 /// A proved claim (or a certified number) shown false.
 #[derive(Clone, Debug)]
@@ -828,5 +832,189 @@ pub fn all(
     trajectories(p, r, t_hints, e, seed, &mut out);
     local_rate(p, r, e, &mut out);
     sampled(p, r, e, &mut out);
+    safety(p, r, s_hints, e, seed, &mut out);
     out
+}
+
+/// The look-ahead barrier h of every pair and robot–obstacle at `poses`, computed
+/// here from the definitions (docs/theory.md section 11.1).
+fn barrier_values(spec: &SafetySpec, poses: &[(f64, f64, f64)]) -> Vec<(String, f64)> {
+    let lambda = spec.lookahead;
+    let big_r = spec.radius + 2.0 * lambda;
+    let la: Vec<(f64, f64)> =
+        poses.iter().map(|&(x, y, th)| (x + lambda * th.cos(), y + lambda * th.sin())).collect();
+    let mut out = Vec::new();
+    for i in 0..la.len() {
+        for j in i + 1..la.len() {
+            let d2 = (la[i].0 - la[j].0).powi(2) + (la[i].1 - la[j].1).powi(2);
+            out.push((format!("pair {i}–{j}"), d2 - big_r * big_r));
+        }
+        for (o, obstacle) in spec.obstacles.iter().enumerate() {
+            let h = match *obstacle {
+                Obstacle::Circle { centre, radius } => {
+                    let keep = radius + spec.radius / 2.0 + lambda;
+                    (la[i].0 - centre.x).powi(2) + (la[i].1 - centre.y).powi(2) - keep * keep
+                }
+                Obstacle::Wall { point, normal } => {
+                    normal.x * (la[i].0 - point.x) + normal.y * (la[i].1 - point.y)
+                        - spec.radius / 2.0
+                        - lambda
+                }
+            };
+            out.push((format!("robot {i} – obstacle {o}"), h));
+        }
+    }
+    out
+}
+
+/// The safety claims proved:
+/// - `safety.formation_safe`: the desired look-ahead points, sampled densely over
+///   s_range with local refinement, keep every barrier positive;
+/// - `safety.invariance`: the filtered run (continuous: integrated by the harness's
+///   own Dormand–Prince at tight tolerance; sampled: the plant's exact arcs, output at
+///   a tenth of the period) keeps every h ≥ 0, up to the integration error;
+/// - `safety.feasible`: at random states in the safe set near the desired formation
+///   (perturbed, so that barriers bind), the filter never falls back.
+pub fn safety(p: &Problem, r: &Report, hints: &[f64], e: Effort, seed: u64, out: &mut Vec<Falsified>) {
+    let Some(spec) = p.safety() else { return };
+    let f = p.formation();
+    let n = f.robots.len();
+    if ids::proved(r, ids::SAFE_FORMATION).is_some() {
+        let range = (r.s_range[0], r.s_range[1]);
+        let at = |i: usize, s: f64| {
+            let d = derivs(f.robots[i].path.as_ref(), s);
+            let th = d[1].y.atan2(d[1].x);
+            (d[0].x, d[0].y, th)
+        };
+        for k in 0..barrier_values(spec, &vec![(0.0, 0.0, 0.0); n]).len() {
+            let h = |s: f64| {
+                let poses: Vec<_> = (0..n).map(|i| at(i, s)).collect();
+                barrier_values(spec, &poses)[k].1
+            };
+            let (s, m) = dense_min(&h, range, e.s_samples / 4, hints);
+            if m < -1e-9 {
+                out.push(Falsified {
+                    claim: ids::SAFE_FORMATION,
+                    what: format!(
+                        "desired look-ahead barrier {}",
+                        barrier_values(spec, &vec![(0.0, 0.0, 0.0); n])[k].0
+                    ),
+                    bound: 0.0,
+                    value: m,
+                    at: format!("s = {s:.17}"),
+                });
+            }
+        }
+    }
+    if ids::proved(r, ids::SAFE_INVARIANCE).is_some() {
+        let settings = *p.simulation();
+        let mut worst: Option<(f64, f64, String)> = None;
+        let mut note = |t: f64, poses: &[(f64, f64, f64)], slack: f64| {
+            for (what, h) in barrier_values(spec, poses) {
+                if h < -slack && worst.as_ref().is_none_or(|w| h < w.0) {
+                    worst = Some((h, t, what));
+                }
+            }
+        };
+        match p.sampled() {
+            Some(sc) => {
+                let fine = SimulationSettings { output_step: sc.period / 10.0, ..settings };
+                let options = formation_core::plant::PlantOptions { saturate: true, sampled: Some(sc) };
+                let _ = formation_core::plant::simulate_sampled_filtered_with(
+                    f,
+                    &fine,
+                    &options,
+                    spec,
+                    formation_core::RunControl::default(),
+                    |s| {
+                        let poses: Vec<_> = s.robots.iter().map(|q| (q.x, q.y, q.theta)).collect();
+                        note(s.t, &poses, 1e-9);
+                        Ok(())
+                    },
+                );
+            }
+            None => {
+                if let Ok(mut lp) = FilteredLoop::new(f, spec) {
+                    use formation_core::integrator::OdeSystem;
+                    let y0: Vec<f64> = f
+                        .robots
+                        .iter()
+                        .flat_map(|q| [q.start.x, q.start.y, q.start.theta, q.s_start])
+                        .chain([f.sync.s0_start])
+                        .collect();
+                    let mut field = |t: f64, y: &[f64], dy: &mut [f64]| lp.rhs(t, y, dy).is_ok();
+                    let ode = ode::Settings {
+                        tol: (e.rtol, e.atol),
+                        h_max: (settings.t_end / 2000.0).min(0.05),
+                        max_steps: e.max_steps,
+                        stops: &[],
+                    };
+                    let _ = ode::integrate(&mut field, &y0, settings.t_end, &ode, &mut |step| {
+                        let poses: Vec<_> = (0..n)
+                            .map(|i| {
+                                (
+                                    step.y[ROBOT_STATES * i],
+                                    step.y[ROBOT_STATES * i + 1],
+                                    step.y[ROBOT_STATES * i + 2],
+                                )
+                            })
+                            .collect();
+                        // The integration error moves each point by at most err.
+                        note(step.t, &poses, 1e-9 + 10.0 * step.err * (1.0 + spec.radius));
+                        true
+                    });
+                }
+            }
+        }
+        if let Some((h, t, what)) = worst {
+            out.push(Falsified {
+                claim: ids::SAFE_INVARIANCE,
+                what: format!("barrier {what} along the filtered run"),
+                bound: 0.0,
+                value: h,
+                at: format!("t = {t:.17}"),
+            });
+        }
+    }
+    if ids::proved(r, ids::SAFE_FEASIBLE).is_some() {
+        let mut rng = Rng::new(seed ^ 0xFEA5);
+        let timing = match p.sampled() {
+            Some(sc) => formation_core::safety::barrier::Timing::Sampled { period: sc.period },
+            None => formation_core::safety::barrier::Timing::Continuous,
+        };
+        let limits: Vec<_> = f.robots.iter().map(|q| q.limits).collect();
+        let names: Vec<&str> = f.robots.iter().map(|q| q.name.as_str()).collect();
+        if let Ok(mut filter) = SafetyFilter::new(spec, timing, &limits, &names) {
+            let floor = formation_core::safety::TOLERANCE / timing.effective_gain(spec.gain);
+            for _ in 0..400 {
+                let poses: Vec<Pose> = f
+                    .robots
+                    .iter()
+                    .map(|q| Pose {
+                        x: q.start.x + rng.u(-1.0, 1.0) * spec.radius,
+                        y: q.start.y + rng.u(-1.0, 1.0) * spec.radius,
+                        theta: q.start.theta + rng.u(-1.5, 1.5),
+                    })
+                    .collect();
+                let tuples: Vec<_> = poses.iter().map(|q| (q.x, q.y, q.theta)).collect();
+                if barrier_values(spec, &tuples).iter().any(|(_, h)| *h < 2.0 * floor) {
+                    continue;
+                }
+                let nominal: Vec<[f64; 2]> = (0..n).map(|_| [rng.u(-3.0, 3.0), rng.u(-5.0, 5.0)]).collect();
+                let mut u = vec![[0.0; 2]; n];
+                let before = filter.stats().fallbacks;
+                filter.apply(&poses, &nominal, &mut u);
+                if filter.stats().fallbacks > before {
+                    out.push(Falsified {
+                        claim: ids::SAFE_FEASIBLE,
+                        what: "the filter fell back to u = 0 on the safe set".into(),
+                        bound: 0.0,
+                        value: 1.0,
+                        at: format!("poses {poses:?}, nominal {nominal:?}"),
+                    });
+                    break;
+                }
+            }
+        }
+    }
 }
