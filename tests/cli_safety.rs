@@ -208,3 +208,14 @@ fn every_example_with_a_filter_keeps_its_radius() {
     }
     assert!(seen >= 3, "only {seen} examples have a filter");
 }
+
+#[test]
+fn a_local_filter_is_held_at_best() {
+    let doc = claims("tests/safety/local.formation");
+    let c = claim(&doc, "safety.invariance");
+    assert_eq!(c["status"], "held", "{c}");
+    assert!(c["warnings"][0].as_str().unwrap().starts_with("sensing = 1 is below the proved distance"));
+    assert_eq!(c["evidence"]["exact_filter"], false);
+    let d = c["evidence"]["sensing_distance"].as_f64().unwrap();
+    assert_eq!(d, 1.0);
+}

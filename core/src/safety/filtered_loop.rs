@@ -82,14 +82,16 @@ impl OdeSystem for FilteredLoop<'_> {
         Ok(())
     }
 
-    /// A step may end only in the safe set (every considered h ≥ 0), and must not
-    /// jump across a barrier between its stages ([`super::step`]).
+    /// A step may end only in the safe set (every considered h ≥ 0; the exact filter
+    /// only), and must not jump across a barrier between its stages ([`super::step`]).
     fn step_limit(&mut self, _t0: f64, y0: &[f64], _t1: f64, y1: &[f64]) -> Option<f64> {
         for i in 0..self.poses.len() {
             self.start[i] = pose(y0, i);
             self.poses[i] = pose(y1, i);
         }
-        if !self.filter.in_safe_set(&self.poses) {
+        // The exact filter's solutions never leave the safe set, so an end outside it
+        // is the integrator's error; a local filter's may, and must be let through.
+        if self.filter.is_exact() && !self.filter.in_safe_set(&self.poses) {
             return Some(0.5);
         }
         super::step::limit(self.filter.spec(), &self.start, &self.poses)

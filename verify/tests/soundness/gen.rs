@@ -293,7 +293,7 @@ pub fn draft(seed: u64, index: u64) -> Draft {
     };
     text += &format!("path center(s) = {centre}\n\n");
     // Robots.
-    let robots = r.int(1, 3) as usize;
+    let mut robots = r.int(1, 3) as usize;
     let mut starts = Vec::new();
     let lane = r.u(0.3, 1.5);
     for i in 0..robots {
@@ -462,6 +462,25 @@ pub fn draft(seed: u64, index: u64) -> Draft {
             keys.push(format!("obstacles = ({})", obstacles.join(", ")));
         }
         text += &format!("safety {{ {} }}\n\n", keys.join("; "));
+        // A robot driving head-on against the formation, along a straight line that
+        // crosses the centre path near the start: crossing paths and head-on pairs.
+        if r.chance(0.35) {
+            features.push("safety-head-on");
+            let (x0, y0) = (speed * s_start + r.u(1.0, 4.0), lane * r.u(-1.0, 1.0));
+            let plan =
+                StartPlan { dxy: (r.u(-0.1, 0.1), r.u(-0.1, 0.1)), dtheta: r.u(-0.2, 0.2), start_box: None };
+            let line = format!(
+                "robot r{} {{ path = ({} - {}*s, {}); start = @START{}@ }}\n",
+                robots + 1,
+                n(x0),
+                q(speed),
+                n(y0),
+                robots
+            );
+            text = text.replacen("\ncontroller ", &format!("{line}\ncontroller "), 1);
+            starts.push(plan);
+            robots += 1;
+        }
     }
     text += &format!("simulate {{ t_end = {}; output_step = {}{sampled} }}\n", q(t_end), q(t_end / 100.0));
     text += &format!("verify {{ samples = 100; seed = {index} }}\n");
