@@ -471,3 +471,29 @@ impl SafetyFilter {
         self
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The re-check is on the applied input and is the exact condition: an input that
+    /// breaks a barrier's condition (or a limit) fails it, u = 0 on the safe set passes.
+    #[test]
+    fn the_recheck_refuses_an_input_that_breaks_a_barrier() {
+        let spec = SafetySpec::new(0.5);
+        let limits = [ActuatorLimits { v_max: Some(1.0), omega_max: Some(2.0), tau_max: None }; 2];
+        let mut f = SafetyFilter::new(&spec, Timing::Continuous, &limits, &["a", "b"]).unwrap();
+        // Head-on, 1 m apart: look-ahead points 0.75 m + 1e-3 apart, just in S.
+        let poses =
+            [Pose { x: 0.0, y: 0.0, theta: 0.0 }, Pose { x: 1.001, y: 0.0, theta: std::f64::consts::PI }];
+        f.consider(&poses);
+        assert!(f.recheck(&[[0.0; 2]; 2]));
+        assert!(!f.recheck(&[[1.0, 0.0], [1.0, 0.0]]), "driving into each other must fail");
+        assert!(!f.recheck(&[[0.0, 3.0], [0.0, 0.0]]), "a limit must fail");
+        // The filter's own answer passes it, and differs from the nominal command.
+        let mut u = [[0.0; 2]; 2];
+        let s = f.apply(&poses, &[[1.0, 0.0], [1.0, 0.0]], &mut u);
+        assert_eq!((s.active, s.fallback), (1, 0));
+        assert!(f.recheck(&u) && u[0][0] < 1.0);
+    }
+}
