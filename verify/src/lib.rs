@@ -37,7 +37,7 @@
 //! | `cert.bounds` | section 8 B: error bounds along the run from `c = max V(t₀)` over the declared starts | interval arithmetic |
 //! | `cert.input_bounds` | section 8 B: bounds on v, ω for t ≤ T* (needs (21) and the path bounds) | interval arithmetic; the |ω| bound an SOCP (Clarabel) re-checked by weak duality |
 //! | `cert.gains` | section 8 G: gains meeting `limits` and (21) (`not_applicable` without limits); dynamic: K1 with \|τ\| ≤ tau_max | SOCP (dynamic: LP over diag(K1)) with Clarabel, re-checked; infeasibility explained from the dual ray |
-//! | `cert.local_rate` | section 8 U: local rate α and ultimate bound (linearisation) | polytopic LMI with SDD blocks (Clarabel), interval-Cholesky re-check, sampled decay |
+//! | `cert.local_rate` | section 8 U: local rate α and ultimate bound (linearisation) | polytopic LMI with exact PSD blocks (barrier method; SDD blocks with Clarabel as a fallback), interval-Cholesky re-check, sampled decay |
 //!
 //! [`verify_with`] and [`tune_with`] take a [`Control`]: a progress callback and a
 //! [`formation_core::Cancel`] flag, checked at every sampled case, branch-and-bound

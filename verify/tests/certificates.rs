@@ -50,10 +50,14 @@ fn with_limits(omega0: f64, limits: &str) -> String {
 fn fig4_bounds_and_rates_match_the_spec() {
     // The exact references of spec section 8 U (closed form at w̄ = 0, v̄ϖ = 0.25).
     let exact = [0.000892868531629, 0.0669872981];
-    for ((file, want), exact) in
+    // What the SDD inner approximation certified before U solved its LMIs exactly: no
+    // certified rate may fall below it.
+    let sdd = [0.0008926821048512449, 0.06686372087723791];
+    for (((file, want), exact), sdd) in
         [("examples/fig4.formation", 0.00089), ("examples/fig4-tuned.formation", 0.0669)]
             .into_iter()
             .zip(exact)
+            .zip(sdd)
     {
         let r = only(&read(file), &CERTS);
         let b = claim(&r, "cert.bounds");
@@ -68,10 +72,11 @@ fn fig4_bounds_and_rates_match_the_spec() {
         let u = claim(&r, "cert.local_rate");
         assert_eq!(u.status, Status::Proved, "{}", r.render_human());
         let alpha = u.evidence["alpha"].as_f64().unwrap();
-        // SDD a little less than the exact SDP (docs/theory.md's values are rounded, and its
-        // box uses v̄ ≤ 0.112 where ours is the certified 0.1118), and never above the
-        // eigenvalue bound, which caps the exact value.
+        // The exact SDP's value to the certificate's margin (docs/theory.md's values are
+        // rounded, and its box uses v̄ ≤ 0.112 where ours is the certified 0.1118), never
+        // above the eigenvalue bound, which caps the exact value.
         assert!(alpha <= want * 1.01 && alpha > want * 0.9, "{file}: α = {alpha}");
+        assert!(alpha >= sdd, "{file}: α = {alpha} below the SDD value {sdd}");
         // No certified number above the exact value; the cap is the p-box minimum.
         assert!(alpha <= exact * (1.0 + 1e-12), "{file}: certified α = {alpha} above the exact {exact}");
         for rb in u.evidence["robots"].as_array().unwrap() {

@@ -10,8 +10,9 @@
 //! a failure that prints the file, the claim, the bound and the falsifying value.
 //!
 //! The fast slice (`cargo test -p formation-verify --test soundness`) runs a fixed seed
-//! and [`FAST_CASES`] cases, only the attacked claims and their premises (the slow
-//! `cert.local_rate` on every [`RATE_EVERY`]-th file), with reduced samples; timing in
+//! and [`FAST_CASES`] cases, only the attacked claims and their premises
+//! (`cert.local_rate` on every [`RATE_EVERY`]-th file: every file, since U solves its
+//! LMIs exactly in milliseconds), with reduced samples; timing in
 //! the doc comment of [`random_formations_never_prove_a_falsehood`]. The long run:
 //!
 //! ```sh
@@ -46,7 +47,7 @@ const FAST_CASES: u64 = 30;
 /// Seed of the fast slice.
 const FAST_SEED: u64 = 12;
 /// The fast slice runs cert.local_rate on every this-many-th file.
-const RATE_EVERY: u64 = 10;
+const RATE_EVERY: u64 = 1;
 /// Samples per sampled claim (the harness attacks the rigorous claims; the sampled ones
 /// only need to run).
 const SAMPLES: u64 = 64;
@@ -209,9 +210,8 @@ fn case(seed: u64, index: u64) -> Result<Case, String> {
 /// the files compile (the generator must exercise the verifier, not the parser).
 ///
 /// Time (test profile, `cargo test -p formation-verify --test soundness`, the whole
-/// target: this test, the replay and the planted-claims test): 79 s wall, 22 s CPU, on the
-/// shared 2-core machine at load average ≈ 12 (six agents building); this test alone 65 s
-/// wall (not measured on an idle machine; the 22 s of CPU suggest well under 60 s there).
+/// target: this test, the replay and the planted-claims test): 11 s wall on an idle
+/// 2-core machine, `cert.local_rate` on every file included.
 #[test]
 fn random_formations_never_prove_a_falsehood() {
     let start = Instant::now();

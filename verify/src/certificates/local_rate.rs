@@ -1,12 +1,13 @@
 //! Certificate U (docs/theory.md section 8): the local exponential rate α and the ultimate
 //! bound of the linearised per-robot error dynamics `ż = A(p) z + E d`,
 //! `z = (x_e, y_e, θ_e, σ)`, by the polytopic Lyapunov LMI
-//! `AⱼᵀP + PAⱼ + 2αP ⪯ 0` at every vertex of the q-box, `P ⪰ I`. PSD constraints are
-//! SDD inner approximations (sums of 2×2 SOC blocks) in a basis taken from a first
-//! solve; α by bisection, never above the vertex eigenvalue bound. Every answer is
-//! re-checked: P and each `−(AⱼᵀP + PAⱼ + 2αP)` enclosed in interval arithmetic and
-//! shown positive definite by the interval Cholesky test. U is local: it says nothing
-//! about large errors.
+//! `AⱼᵀP + PAⱼ + 2αP ⪯ 0` at every vertex of the q-box, never above the eigenvalue cap.
+//! The LMIs are solved exactly (true 4×4 PSD blocks) by the barrier method of
+//! [`super::exact_rate`]; where its P fails the re-check, PSD constraints become SDD
+//! inner approximations (sums of 2×2 SOC blocks, Clarabel) in a basis taken from a
+//! first solve, with α by bisection. Every answer is re-checked: P and each
+//! `−(AⱼᵀP + PAⱼ + 2αP)` enclosed in interval arithmetic and shown positive definite
+//! by the interval Cholesky test. U is local: it says nothing about large errors.
 
 use nalgebra::{Matrix4, SymmetricEigen};
 
@@ -74,6 +75,11 @@ impl Linearisation {
             }
         }
         out
+    }
+
+    /// A at every distinct vertex of the q-box.
+    pub(crate) fn vertex_matrices(&self) -> Vec<Matrix4<f64>> {
+        self.vertices().iter().map(|q| self.a(q)).collect()
     }
 
     /// A(q) of section 8, in floating point (for the tests of other certificates).
@@ -163,7 +169,7 @@ impl Linearisation {
 }
 
 /// Index of `P[i][j]` among the 10 variables of a symmetric 4×4 P.
-fn pidx(i: usize, j: usize) -> usize {
+pub(crate) fn pidx(i: usize, j: usize) -> usize {
     let (i, j) = (i.min(j), i.max(j));
     // Rows of the upper triangle: 0..4, 4..7, 7..9, 9.
     [0, 4, 7, 9][i] + (j - i)
@@ -194,7 +200,7 @@ fn p_from(x: &[f64]) -> Matrix4<f64> {
 }
 
 /// `−(AᵀP + PA + 2αP)` in floating point.
-fn lmi_value(a: &Matrix4<f64>, p: &Matrix4<f64>, alpha: f64) -> Matrix4<f64> {
+pub(crate) fn lmi_value(a: &Matrix4<f64>, p: &Matrix4<f64>, alpha: f64) -> Matrix4<f64> {
     -(a.transpose() * p + p * a + p * (2.0 * alpha))
 }
 
@@ -296,12 +302,16 @@ fn bisect(
 }
 
 /// The largest α that P certifies at every vertex (generalised eigenvalues), in floats.
-fn alpha_of(p: &Matrix4<f64>, verts: &[Matrix4<f64>]) -> f64 {
-    let Some(ch) = p.symmetric_part().cholesky() else {
-        return f64::NEG_INFINITY;
-    };
-    let Some(li) = ch.l().try_inverse() else {
-        return f64::NEG_INFINITY;
+pub(crate) fn alpha_of(p: &Matrix4<f64>, verts: &[Matrix4<f64>]) -> f64 {
+    vertex_rates(p, verts).into_iter().fold(f64::INFINITY, f64::min)
+}
+
+/// Per vertex, the largest α that P certifies there: `λmin(L⁻¹(−AⱼᵀP − PAⱼ)L⁻ᵀ)/2`
+/// with `P = LLᵀ`; `−∞` everywhere when P is not positive definite in floats.
+pub(crate) fn vertex_rates(p: &Matrix4<f64>, verts: &[Matrix4<f64>]) -> Vec<f64> {
+    let li = p.symmetric_part().cholesky().and_then(|ch| ch.l().try_inverse());
+    let Some(li) = li else {
+        return vec![f64::NEG_INFINITY; verts.len()];
     };
     verts
         .iter()
@@ -310,7 +320,7 @@ fn alpha_of(p: &Matrix4<f64>, verts: &[Matrix4<f64>]) -> f64 {
             let m = li * s * li.transpose();
             SymmetricEigen::new(m.symmetric_part()).eigenvalues.min() / 2.0
         })
-        .fold(f64::INFINITY, f64::min)
+        .collect()
 }
 
 /// The rigorous re-check: P ≻ 0 and `−(AⱼᵀP + PAⱼ + 2αP) ≻ 0` at every vertex, all
@@ -341,17 +351,37 @@ pub(crate) fn recheck(lin: &Linearisation, p: &Matrix4<f64>, alpha: f64) -> bool
     })
 }
 
+/// Which solver found a certified rate's P.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Solver {
+    /// The exact LMIs by the barrier method ([`super::exact_rate`]).
+    Exact,
+    /// The SDD inner approximation with Clarabel, bisection on α (the fallback).
+    Sdd,
+}
+
+impl Solver {
+    /// The name in the evidence.
+    pub(crate) fn name(self) -> &'static str {
+        match self {
+            Solver::Exact => "exact LMI (barrier method)",
+            Solver::Sdd => "SDD inner approximation (Clarabel)",
+        }
+    }
+}
+
 /// A certified rate.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct Rate {
     /// Certified α (re-checked).
     pub alpha: f64,
-    /// P certifying α (normalised to P ⪰ I).
+    /// P certifying α.
     pub p: Matrix4<f64>,
-    /// A candidate, not certified: α of the first (identity-basis) pass, before re-check.
-    pub alpha_plain: f64,
-    /// A candidate, not certified: α after the basis change, before re-check.
-    pub alpha_basis: f64,
+    /// A candidate, not certified: the α the solver's P shows in floating point,
+    /// before the re-check.
+    pub candidate: f64,
+    /// The solver that found P.
+    pub solver: Solver,
     /// The eigenvalue cap over the p-box ([`Linearisation::eigenvalue_cap`]).
     pub eigenvalue_cap: f64,
     /// The looser cap over the q-box's vertices only.
@@ -388,18 +418,69 @@ impl std::fmt::Display for RateFailure {
 
 /// Certificate U for one robot's linearisation; `cancel` stops its bisections
 /// ([`RateFailure::Cancelled`]).
+///
+/// First the exact LMIs by the barrier method ([`super::exact_rate`]); if that finds
+/// no P that re-checks, the SDD inner approximation with Clarabel, as before the exact
+/// path existed. Either way α is certified slightly below what P shows in floating
+/// point, and only after the interval re-check.
 pub(crate) fn certify(
     lin: &Linearisation,
     with_ultimate: bool,
     cancel: Option<&Cancel>,
 ) -> Result<Rate, RateFailure> {
-    let verts: Vec<Matrix4<f64>> = lin.vertices().iter().map(|q| lin.a(q)).collect();
+    let verts = lin.vertex_matrices();
     let eig = lin.eigenvalue_cap();
     if eig.is_nan() || eig <= 0.0 || !eig.is_finite() {
         return Err(RateFailure::NoRate(format!("the eigenvalue cap is {eig}: no α > 0 exists")));
     }
+    check(cancel).map_err(|_| RateFailure::Cancelled)?;
+    if let Some((shown, p)) = super::exact_rate::largest_rate(&verts, eig) {
+        if let Some(alpha) = certified_below(lin, &p, &verts, eig) {
+            let mut r = rate_of(lin, &verts, p, alpha, shown, Solver::Exact);
+            if with_ultimate {
+                check(cancel).map_err(|_| RateFailure::Cancelled)?;
+                r.ultimate = exact_ultimate(lin, &verts, &p, 0.9 * alpha)
+                    .or_else(|| ultimate_bound(lin, &verts, &p, 0.9 * alpha));
+            }
+            return Ok(r);
+        }
+    }
+    certify_sdd(lin, &verts, eig, with_ultimate, cancel)
+}
+
+/// A [`Rate`] without its ultimate bound.
+fn rate_of(
+    lin: &Linearisation,
+    verts: &[Matrix4<f64>],
+    p: Matrix4<f64>,
+    alpha: f64,
+    candidate: f64,
+    solver: Solver,
+) -> Rate {
+    Rate {
+        alpha,
+        p,
+        candidate,
+        solver,
+        eigenvalue_cap: lin.eigenvalue_cap(),
+        vertex_bound: lin.vertex_bound(),
+        vertices: verts.len(),
+        ultimate: None,
+    }
+}
+
+/// Certificate U by the SDD inner approximation alone (Clarabel, bisection on α with a
+/// basis change from the first solution): the fallback of [`certify`].
+/// `verts` are the vertex matrices and `eig` the eigenvalue cap (positive).
+fn certify_sdd(
+    lin: &Linearisation,
+    verts: &[Matrix4<f64>],
+    eig: f64,
+    with_ultimate: bool,
+    cancel: Option<&Cancel>,
+) -> Result<Rate, RateFailure> {
     let lo = 1e-6 * eig;
-    let Some((a1, p1)) = bisect(lin, &verts, lo, eig, &Bases::default(), cancel)? else {
+    let Some((a1, p1)) = bisect(lin, verts, lo, eig, &Bases::default(), cancel)? else {
         return Err(RateFailure::NoRate(format!("no P found even at α = {lo:.3e}")));
     };
     // Basis change from the first solution at α₁/2, where it is strictly feasible.
@@ -410,33 +491,30 @@ pub(crate) fn certify(
     }
     let bases =
         Bases { p: basis(&pm), lmis: verts.iter().map(|a| basis(&lmi_value(a, &p1, half))).collect() };
-    let (a2, p2) = match bisect(lin, &verts, half, eig, &bases, cancel)? {
+    let (a2, p2) = match bisect(lin, verts, half, eig, &bases, cancel)? {
         Some((a2, p2)) if a2 > a1 => (a2, p2),
         _ => (a1, p1),
     };
-    // Certify slightly below what P shows in floats, then re-check rigorously.
-    let mut alpha = alpha_of(&p2, &verts).min(eig) * (1.0 - 1e-4);
-    let mut ok = alpha > 0.0 && recheck(lin, &p2, alpha);
-    if !ok && alpha > 0.0 {
-        alpha *= 0.99;
-        ok = recheck(lin, &p2, alpha);
-    }
-    if !ok {
+    let Some(alpha) = certified_below(lin, &p2, verts, eig) else {
         return Err(RateFailure::Recheck(format!(
             "the solver's P for α = {a2:.6e} failed the interval Cholesky re-check"
         )));
+    };
+    let mut r = rate_of(lin, verts, p2, alpha, a2, Solver::Sdd);
+    if with_ultimate {
+        r.ultimate = ultimate_bound(lin, verts, &p2, 0.9 * alpha);
     }
-    let ultimate = if with_ultimate { ultimate_bound(lin, &verts, &p2, 0.9 * alpha) } else { None };
-    Ok(Rate {
-        alpha,
-        p: p2,
-        alpha_plain: a1,
-        alpha_basis: a2,
-        eigenvalue_cap: eig,
-        vertex_bound: lin.vertex_bound(),
-        vertices: verts.len(),
-        ultimate,
-    })
+    Ok(r)
+}
+
+/// The rate certified with P: slightly below what P shows in floats (and never above
+/// the cap), if the rigorous re-check passes there or at 1 % less.
+fn certified_below(lin: &Linearisation, p: &Matrix4<f64>, verts: &[Matrix4<f64>], cap: f64) -> Option<f64> {
+    let alpha = alpha_of(p, verts).min(cap) * (1.0 - 1e-4);
+    if alpha.is_nan() || alpha <= 0.0 {
+        return None;
+    }
+    [alpha, 0.99 * alpha].into_iter().find(|a| recheck(lin, p, *a))
 }
 
 /// `‖P^{1/2}E‖ / α · sqrt((P⁻¹)_kk)` with P re-optimised at `alpha` to minimise
@@ -454,7 +532,30 @@ fn ultimate_bound(
     let bases =
         Bases { p: basis(&pm), lmis: verts.iter().map(|a| basis(&lmi_value(a, p0, alpha))).collect() };
     let p = solve_at(lin, verts, alpha, &bases, Goal::InputGain).ok().flatten()?;
-    if !recheck(lin, &p, alpha) {
+    ultimate_of(lin, &p, alpha)
+}
+
+/// The ultimate bound with the exact LMIs: component k from the P that minimises it
+/// ([`super::exact_rate::input_gain_p`]), each P re-checked at α; `None` if one fails.
+fn exact_ultimate(
+    lin: &Linearisation,
+    verts: &[Matrix4<f64>],
+    p0: &Matrix4<f64>,
+    alpha: f64,
+) -> Option<[f64; 4]> {
+    let mut out = [0.0; 4];
+    for (k, o) in out.iter_mut().enumerate() {
+        let u = super::exact_rate::input_gain_p(verts, alpha, p0, k)
+            .iter()
+            .find_map(|p| ultimate_of(lin, p, alpha))?;
+        *o = u[k];
+    }
+    Some(out)
+}
+
+/// `‖P^{1/2}E‖ / α · sqrt((P⁻¹)_kk)` for P, if P re-checks at α.
+fn ultimate_of(lin: &Linearisation, p: &Matrix4<f64>, alpha: f64) -> Option<[f64; 4]> {
+    if !recheck(lin, p, alpha) {
         return None;
     }
     let (a, b, c) = (p[(0, 0)], p[(2, 2)], 0.5 * (p[(0, 2)] + p[(2, 0)]));
@@ -552,7 +653,8 @@ mod tests {
 
     #[test]
     fn scenario1_rates_match_the_spec() {
-        // Spec section 8: exact SDP 0.0669 (fig4-tuned) and 0.00089 (printed); SDD a little less.
+        // Spec section 8: exact SDP 0.0669 (fig4-tuned, 0.06689 here, below its cap
+        // 0.06699) and 0.00089 (printed, at its cap 0.000892868531629).
         // A flag set beforehand stops the bisection before its first solve.
         let cancel = Cancel::new();
         cancel.cancel();
@@ -561,10 +663,48 @@ mod tests {
             Err(RateFailure::Cancelled)
         ));
         let r = certify(&scenario1(2.0, 1.0, 0.5), false, Some(&Cancel::new())).unwrap();
-        assert!(r.alpha <= 0.0669 * 1.001 && r.alpha > 0.0669 * 0.9, "{r:?}");
-        assert!(r.alpha <= r.eigenvalue_cap);
+        assert_eq!(r.solver, Solver::Exact);
+        assert!(r.alpha <= r.eigenvalue_cap && r.alpha > 0.06688, "{r:?}");
         let r = certify(&scenario1(150.0, 70.0, 0.12), false, None).unwrap();
-        assert!(r.alpha <= 0.00089 * 1.01 && r.alpha > 0.00089 * 0.9, "{r:?}");
+        assert!(r.alpha <= 0.000892868531629 && r.alpha > 0.000892868531629 * (1.0 - 2e-4), "{r:?}");
+    }
+
+    /// The fallback alone: SDD is an inner approximation, so it certifies no more than
+    /// the exact LMIs (up to their common margin), and within 1 % on scenario 1.
+    #[test]
+    fn the_sdd_fallback_certifies_no_more_than_the_exact_lmis() {
+        for (k1, k2, eps) in [(2.0, 1.0, 0.5), (150.0, 70.0, 0.12)] {
+            let lin = scenario1(k1, k2, eps);
+            let exact = certify(&lin, true, None).unwrap();
+            let sdd = certify_sdd(&lin, &lin.vertex_matrices(), lin.eigenvalue_cap(), true, None).unwrap();
+            assert_eq!(sdd.solver, Solver::Sdd);
+            assert!(
+                sdd.alpha <= exact.alpha * (1.0 + 1e-5) && sdd.alpha > 0.99 * exact.alpha,
+                "{sdd:?} vs {exact:?}"
+            );
+            assert!(recheck(&lin, &sdd.p, sdd.alpha));
+            let (e, s) = (exact.ultimate.unwrap(), sdd.ultimate.unwrap());
+            // Each exact component is minimised on its own: no worse than SDD's.
+            assert!(e.iter().zip(&s).all(|(e, s)| *e <= s * (1.0 + 1e-6)), "{e:?} vs {s:?}");
+        }
+    }
+
+    /// A q-box that is one point: the exact LMI's rate is the spectral abscissa
+    /// `−max Re λ(A)` (closed form for one matrix), approached to the certificate's
+    /// margin.
+    #[test]
+    fn one_vertex_gives_the_spectral_abscissa() {
+        for (k1, k2, eps, v, w, varpi) in
+            [(2.0, 1.0, 0.5, 0.1, 0.02, 3.0), (1.0, 4.0, 0.2, 1.0, -0.5, 1.0), (0.3, 0.8, 1.5, 0.5, 0.3, 0.7)]
+        {
+            let pr = PathRanges { v: (v, v), w: (w, w), vw: (v * w, v * w) };
+            let lin = Linearisation::new(k1, k2, 1.0, eps, &pr, (varpi, varpi));
+            let a = lin.vertex_matrices()[0];
+            let abscissa = -a.complex_eigenvalues().iter().map(|c| c.re).fold(f64::NEG_INFINITY, f64::max);
+            let r = certify(&lin, false, None).unwrap();
+            assert_eq!(r.solver, Solver::Exact);
+            assert!(r.alpha <= abscissa && r.alpha >= abscissa * (1.0 - 1e-3), "{} vs {abscissa}", r.alpha);
+        }
     }
 
     /// The closed form of section 8 U at w̄ = 0 with the smallest v̄ϖ = 0.25:

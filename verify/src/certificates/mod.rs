@@ -12,7 +12,9 @@
 
 pub(crate) mod bounds;
 pub(crate) mod cholesky;
+pub(crate) mod exact_rate;
 pub(crate) mod gains;
+pub(crate) mod lmi;
 pub(crate) mod local_rate;
 pub(crate) mod sampled;
 pub(crate) mod socp;

@@ -1,8 +1,8 @@
 //! Claim `cert.local_rate` (docs/theory.md section 8 U): the per-robot error dynamics
 //! near the formation decay at a certified rate α > 0, with an ultimate bound per unit
-//! actuation error — the polytopic LMI with SDD blocks of
-//! [`crate::certificates::local_rate`] (Clarabel), re-checked by interval Cholesky,
-//! and a sampled decay of the nonlinear loop.
+//! actuation error — the polytopic LMI of [`crate::certificates::local_rate`] (exact
+//! blocks by the barrier method, SDD blocks with Clarabel as the fallback), re-checked
+//! by interval Cholesky, and a sampled decay of the nonlinear loop.
 
 use nalgebra::Matrix4;
 use serde_json::{json, Value};
@@ -69,8 +69,8 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
                 robots.push(json!({
                     "robot": robot.name,
                     "alpha": rate.alpha,
-                    "candidate_alpha_sdd": rate.alpha_plain,
-                    "candidate_alpha_sdd_basis": rate.alpha_basis,
+                    "candidate_alpha": rate.candidate,
+                    "solver": rate.solver.name(),
                     "eigenvalue_cap": rate.eigenvalue_cap,
                     "eigenvalue_cap_q_vertices": rate.vertex_bound,
                     "vertices": rate.vertices,
@@ -133,12 +133,12 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
     }
     let evidence = json!({
         "section": "8 (U)",
-        "method": "SDD inner approximation (2×2 SOC blocks), basis change from the first solution; bisection on α",
+        "method": "exact LMIs by the barrier method, α by a safeguarded Newton iteration on the largest slack; where that P fails the re-check, the SDD inner approximation (2×2 SOC blocks, Clarabel) with a basis change and bisection on α",
         "recheck": "interval Cholesky of P and of −(AⱼᵀP + PAⱼ + 2αP) at every vertex",
         "varpi": [varpi.0, varpi.1],
         "labels": {
             "certified": ["alpha", "p", "q_box", "ultimate_bound_per_unit_d"],
-            "candidate": ["candidate_alpha_sdd", "candidate_alpha_sdd_basis"],
+            "candidate": ["candidate_alpha"],
             "cap": ["eigenvalue_cap", "eigenvalue_cap_q_vertices"],
             "meaning": "certified: re-checked in interval arithmetic; candidate: the solver's value before the re-check, not certified; cap: an upper bound no P can beat (p-box grid and q-box vertices, floating point)",
         },
