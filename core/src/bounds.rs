@@ -187,6 +187,48 @@ pub fn centred(s: Interval, f_df: impl Fn(Interval) -> (Interval, Interval, Smoo
     }
 }
 
+/// Taylor forms of orders 1 to `N − 1` intersected with the natural enclosure: for f
+/// of class C^k on S, `f(S) ⊆ Σ_{i<k} f⁽ⁱ⁾(m)(S − m)ⁱ/i! + f⁽ᵏ⁾(S)(S − m)ᵏ/k!` for every
+/// k < N (the Lagrange remainder; k = 1 is the centred form of [`centred`]). The
+/// overestimate of order k shrinks like the width of S to the power k + 1, which is
+/// what a nearly constant f needs (the distance within a rigid formation, the speed
+/// along a circle), where the centred form needs far narrower boxes.
+/// `f_d(S)` returns the natural enclosures `[f, f', …, f⁽ᴺ⁻¹⁾]` (of f and of the
+/// formulas of its derivatives) over S, and whether f is smooth on S; where it is not,
+/// only the natural enclosure is used.
+pub fn taylor<const N: usize>(
+    s: Interval,
+    f_d: impl Fn(Interval) -> ([Interval; N], Smoothness),
+) -> Interval {
+    let (over, smooth) = f_d(s);
+    let natural = over[0];
+    if N < 2 || s.lo() == s.hi() || !smooth.is_smooth() {
+        return natural;
+    }
+    let m = s.mid();
+    let (at, _) = f_d(Interval::point(m));
+    let h = s - m;
+    let mut out = natural;
+    // Σ_{i<k} f⁽ⁱ⁾(m) hⁱ/i!, built up order by order; hᵏ through h² so that an even
+    // power is [0, rᵏ], not [−rᵏ, rᵏ].
+    let mut poly = at[0];
+    let mut factorial = 1.0;
+    for k in 1..N {
+        factorial *= k as f64;
+        let half = h.sqr().powi((k / 2) as i32);
+        let hk = if k % 2 == 0 { half } else { half * h } / Interval::point(factorial);
+        let form = poly + over[k] * hk;
+        match out.intersect(form) {
+            Some(x) if !x.is_nai() => out = x,
+            // Disjoint only by a rounding slip; NaI where one form failed: keep the other.
+            _ if out.is_nai() => out = form,
+            _ => {}
+        }
+        poly += at[k] * hk;
+    }
+    out
+}
+
 /// Whether a function is positive on a range, decided by branch and bound.
 #[derive(Clone, Copy, Debug, PartialEq)]
 // Exhaustive on purpose: proved, refuted or undecided is the whole trichotomy, and
@@ -273,6 +315,68 @@ mod tests {
         assert!(f_df(s).0.width() > 10.0);
         let c = centred(s, f_df);
         assert!(c.contains(1.0) && c.width() < 1e-12, "{c}");
+    }
+
+    /// `sin²s + cos²s ≡ 1` with its derivative formulas (all exact zeros only in exact
+    /// arithmetic): the forms' overestimate falls like the width to the power N.
+    fn pythagoras<const N: usize>(s: Interval) -> ([Interval; N], Smoothness) {
+        let (sn, cs) = (s.sin(), s.cos());
+        // g = sn² + cs²; g' = 2 sn cs − 2 cs sn; g'' = 2(cs² − sn²) − 2(cs² − sn²); …
+        let d1 = sn * cs * 2.0 - cs * sn * 2.0;
+        let d2 = (cs.sqr() - sn.sqr()) * 2.0 - (cs.sqr() - sn.sqr()) * 2.0;
+        let d3 = sn * cs * -8.0 + cs * sn * 8.0;
+        let all = [sn.sqr() + cs.sqr(), d1, d2, d3];
+        (std::array::from_fn(|k| all[k]), Smoothness::Smooth)
+    }
+
+    #[test]
+    fn taylor_forms_gain_an_order_each() {
+        let width = |n: usize, w: f64| {
+            let s = Interval::new(0.3, 0.3 + w);
+            let e = match n {
+                1 => taylor::<1>(s, pythagoras::<1>),
+                2 => taylor::<2>(s, pythagoras::<2>),
+                _ => taylor::<4>(s, pythagoras::<4>),
+            };
+            assert!(e.contains(1.0), "{e}");
+            e.width()
+        };
+        // Natural only (N = 1): the width falls like w; the centred form like w²; the
+        // third-order form like w⁴ (until the rounding floor).
+        assert!(width(1, 0.2) / width(1, 0.1) > 1.8);
+        assert!(width(2, 0.2) / width(2, 0.1) > 3.5);
+        assert!(width(4, 0.2) / width(4, 0.1) > 12.0);
+        assert!(width(4, 0.1) < 1e-2 * width(2, 0.1), "{} vs {}", width(4, 0.1), width(2, 0.1));
+        // A box that is not smooth gets the natural enclosure only.
+        let rough = |s: Interval| {
+            let (v, _) = pythagoras::<4>(s);
+            (v, Smoothness::NotSmooth(Singularity::Sqrt))
+        };
+        let s = Interval::new(0.3, 0.5);
+        assert_eq!(taylor(s, rough), pythagoras::<4>(s).0[0]);
+    }
+
+    proptest::proptest! {
+        /// Every point value of `e^{s/2} sin 3s` on a random box lies in the Taylor
+        /// enclosure of order 3 (the derivatives by the product rule).
+        #[test]
+        fn taylor_encloses_every_point(lo in -5.0f64..5.0, w in 1e-6f64..2.0, t in 0.0f64..=1.0) {
+            let f = |s: Interval| {
+                let (e, sn, cs) = ((s * 0.5).exp(), (s * 3.0).sin(), (s * 3.0).cos());
+                let d = [
+                    e * sn,
+                    e * (sn * 0.5 + cs * 3.0),
+                    e * (sn * -8.75 + cs * 3.0),
+                    e * (sn * -13.375 - cs * 24.75),
+                ];
+                (d, Smoothness::Smooth)
+            };
+            let s = Interval::new(lo, lo + w);
+            let x = lo + t * w;
+            let v = (0.5 * x).exp() * (3.0 * x).sin();
+            let e = taylor(s, f);
+            proptest::prop_assert!(e.lo() <= v + 1e-12 * v.abs().max(1.0) && v - 1e-12 * v.abs().max(1.0) <= e.hi(), "{e} misses {v}");
+        }
     }
 
     #[test]

@@ -137,7 +137,8 @@ fn a_flag_set_inside_a_branch_and_bound_stops_it_there() {
     let r = verify_problem(&problem(&full), &only("formation.sanity", 100)).expect("a report");
     assert_eq!(r.claims[0].status, formation_verify::Status::Proved);
     let all = full.calls();
-    assert!(all > 20_000, "{all}");
+    // The Taylor forms make it short; still well beyond the 1000th enclosure below.
+    assert!(all > 2_000, "{all}");
     // Tripped on the 1000th enclosure: the search stops before its next box, and
     // the other pairs' searches do not start.
     let trip = Trip::new(1000);

@@ -20,7 +20,7 @@ use serde_json::json;
 use formation_core::interval::Interval;
 use formation_core::smoothness::Smoothness;
 
-use crate::bounds::{centred, maximise_until, minimise_until, Budget, Minimum};
+use crate::bounds::{maximise_until, minimise_until, taylor, Budget, Minimum};
 use crate::cases::readable_candidates;
 use crate::context::{Context, Outcome};
 use crate::problem::IntervalPath;
@@ -31,25 +31,32 @@ use formation_core::Cancel;
 /// Boxes per robot and bound (min and max of |ξ'|²).
 const MAX_BOXES: u64 = 20_000;
 
-/// The natural enclosure of `|ξ'|²` over `s`, of `(|ξ'|²)' = 2 (x' x'' + y' y'')`,
-/// and the path's smoothness on `s` (both ENTIRE where it is not smooth).
-fn speed2_parts(path: &dyn IntervalPath, s: Interval) -> (Interval, Interval, Smoothness) {
+/// The natural enclosures of `g = |ξ'|²` over `s`, of `g' = 2 ξ'·ξ''` and of
+/// `g'' = 2 (|ξ''|² + ξ'·ξ''')`, and the path's smoothness on `s` to order 2 (the
+/// derivatives ENTIRE where it is not smooth; `g''` ENTIRE where the path is smooth
+/// to order 2 but not to order 3).
+fn speed2_parts(path: &dyn IntervalPath, s: Interval) -> ([Interval; 3], Smoothness) {
+    let dot = |x: [Interval; 2], y: [Interval; 2]| x[0] * y[0] + x[1] * y[1];
+    let two = Interval::point(2.0);
+    let mut d = [[Interval::ZERO; 2]; 4];
+    if path.eval_interval(s, &mut d).is_smooth() {
+        let g2 = (dot(d[2], d[2]) + dot(d[1], d[3])) * two;
+        return ([dot(d[1], d[1]), dot(d[1], d[2]) * two, g2], Smoothness::Smooth);
+    }
     let mut d = [[Interval::ZERO; 2]; 3];
     let flag = derivatives(path, s, &mut d);
-    let f = d[1][0].sqr() + d[1][1].sqr();
-    let df = (d[1][0] * d[2][0] + d[1][1] * d[2][1]) * 2.0;
-    (f, df, flag)
+    ([dot(d[1], d[1]), dot(d[1], d[2]) * two, Interval::ENTIRE], flag)
 }
 
-/// An enclosure of `|ξ'(s)|²` over `s`: natural ∩ centred where the path is smooth
-/// on `s`, ENTIRE where it is not (recorded in `rough`).
+/// An enclosure of `|ξ'(s)|²` over `s`: natural ∩ its Taylor forms of orders 1 and 2
+/// where the path is smooth on `s`, ENTIRE where it is not (recorded in `rough`).
 fn speed2(path: &dyn IntervalPath, s: Interval, rough: &Rough) -> Interval {
-    let (_, _, flag) = speed2_parts(path, s);
+    let (_, flag) = speed2_parts(path, s);
     rough.note(s, flag);
     if !flag.is_smooth() {
         return Interval::ENTIRE;
     }
-    centred(s, |s| speed2_parts(path, s))
+    taylor(s, |s| speed2_parts(path, s))
 }
 
 /// The re-check of a witness, independent of the branch and bound: an upper bound
@@ -89,7 +96,7 @@ fn check_robot(
     let rough = Rough::default();
     let f = |s: Interval| speed2(path, s, &rough);
     let max = maximise_until(lo, hi, f, Budget { rel: 1e-3, abs: 0.0, max_boxes: MAX_BOXES }, cancel);
-    let budget = Budget { rel: 1e-3, abs: 1e-3 * floor, max_boxes: MAX_BOXES };
+    let budget = Budget { rel: 1e-5, abs: 1e-3 * floor, max_boxes: MAX_BOXES };
     let min = minimise_until(lo, hi, f, budget, cancel);
     let rough = rough.describe();
     // A witness: the shortest decimal near the minimiser that re-checks below the floor.

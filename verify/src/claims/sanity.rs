@@ -9,7 +9,7 @@ use formation_core::interval::Interval;
 
 use formation_core::smoothness::Smoothness;
 
-use crate::bounds::{centred, minimise_above, Budget, Minimum};
+use crate::bounds::{minimise_above, taylor, Budget, Minimum};
 use crate::context::{Context, Outcome};
 use crate::problem::IntervalPath;
 use crate::report::Status;
@@ -18,26 +18,37 @@ use crate::smooth::{derivatives, Rough};
 /// Grid points per pair when a path has no enclosure.
 const GRID: usize = 10_000;
 
-/// Natural enclosures of `|ξᵢ(s) − ξⱼ(s)|²` and of `(|d|²)' = 2 d·d'` over `s`, and
-/// whether both paths are smooth there (the second ENTIRE where they are not).
-fn gap2_parts(a: &dyn IntervalPath, b: &dyn IntervalPath, s: Interval) -> (Interval, Interval, Smoothness) {
-    let (mut pa, mut pb) = ([[Interval::ZERO; 2]; 2], [[Interval::ZERO; 2]; 2]);
+/// Natural enclosures of `g = |d|²`, `d = ξᵢ(s) − ξⱼ(s)`, and of its derivatives
+/// `g' = 2 d·d'`, `g'' = 2 (d'·d' + d·d'')`, `g''' = 2 (3 d'·d'' + d·d''')` over `s`,
+/// and whether both paths are smooth there (the derivatives ENTIRE where they are not).
+fn gap2_parts(a: &dyn IntervalPath, b: &dyn IntervalPath, s: Interval) -> ([Interval; 4], Smoothness) {
+    let (mut pa, mut pb) = ([[Interval::ZERO; 2]; 4], [[Interval::ZERO; 2]; 4]);
     let flag = derivatives(a, s, &mut pa).and(derivatives(b, s, &mut pb));
-    let d = [pa[0][0] - pb[0][0], pa[0][1] - pb[0][1]];
-    let dd = [pa[1][0] - pb[1][0], pa[1][1] - pb[1][1]];
-    (d[0].sqr() + d[1].sqr(), (d[0] * dd[0] + d[1] * dd[1]) * 2.0, flag)
+    let d: [[Interval; 2]; 4] = std::array::from_fn(|k| [pa[k][0] - pb[k][0], pa[k][1] - pb[k][1]]);
+    let dot = |x: [Interval; 2], y: [Interval; 2]| x[0] * y[0] + x[1] * y[1];
+    let sq = |x: [Interval; 2]| x[0].sqr() + x[1].sqr();
+    let two = Interval::point(2.0);
+    (
+        [
+            sq(d[0]),
+            dot(d[0], d[1]) * two,
+            (sq(d[1]) + dot(d[0], d[2])) * two,
+            (dot(d[1], d[2]) * Interval::point(3.0) + dot(d[0], d[3])) * two,
+        ],
+        flag,
+    )
 }
 
-/// `|ξᵢ(s) − ξⱼ(s)|²`, enclosed: natural ∩ centred where both paths are smooth on
-/// `s`, the natural form alone where not (recorded in `rough`: the distance itself
-/// needs no derivative, so such a box is still bounded).
+/// `|ξᵢ(s) − ξⱼ(s)|²`, enclosed: natural ∩ the Taylor forms of orders 1 to 3 where
+/// both paths are smooth on `s`, the natural form alone where not (recorded in
+/// `rough`: the distance itself needs no derivative, so such a box is still bounded).
 fn gap2(a: &dyn IntervalPath, b: &dyn IntervalPath, s: Interval, rough: &Rough) -> Interval {
-    let (natural, _, flag) = gap2_parts(a, b, s);
+    let ([natural, ..], flag) = gap2_parts(a, b, s);
     rough.note(s, flag);
     if !flag.is_smooth() {
         return natural;
     }
-    centred(s, |s| gap2_parts(a, b, s))
+    taylor(s, |s| gap2_parts(a, b, s))
 }
 
 /// The re-check of a refutation, independent of the branch and bound: an upper
@@ -61,7 +72,7 @@ fn closest(cx: &Context<'_>, i: usize, j: usize, cutoff: f64) -> (Minimum, bool)
     let p = cx.problem;
     let (lo, hi) = cx.s_range;
     if let (Some(a), Some(b)) = (&p.interval_paths[i], &p.interval_paths[j]) {
-        let budget = Budget { rel: 1e-4, abs: 1e-18, max_boxes: 50_000 };
+        let budget = Budget { rel: 5e-5, abs: 1e-18, max_boxes: 50_000 };
         let rough = Rough::default();
         let gap = |s| gap2(a.as_ref(), b.as_ref(), s, &rough);
         let mut m = minimise_above(lo, hi, gap, budget, cutoff, cx.cancel());
