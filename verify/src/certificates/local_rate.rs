@@ -66,13 +66,14 @@ impl Linearisation {
 
     /// The distinct vertices of the q-box.
     fn vertices(&self) -> Vec<[f64; 7]> {
+        // A coordinate whose interval is a point contributes one value, not two: the
+        // masks over the others give the distinct vertices, in the order of the masks.
         let mut out: Vec<[f64; 7]> = Vec::new();
         for mask in 0..128u32 {
-            let q: [f64; 7] =
-                std::array::from_fn(|k| if mask >> k & 1 == 1 { self.q[k].1 } else { self.q[k].0 });
-            if !out.contains(&q) {
-                out.push(q);
+            if (0..7).any(|k| mask >> k & 1 == 1 && self.q[k].0 == self.q[k].1) {
+                continue;
             }
+            out.push(std::array::from_fn(|k| if mask >> k & 1 == 1 { self.q[k].1 } else { self.q[k].0 }));
         }
         out
     }
