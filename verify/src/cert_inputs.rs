@@ -3,6 +3,9 @@
 //! W̲, W̄ and the horizons T*, computed once per run ([`Common`], cached in the
 //! claims' context) with interval arithmetic (section 9).
 
+use std::cell::RefCell;
+use std::collections::HashMap;
+
 use formation_core::interval::Interval;
 
 use crate::bounds::{maximise_until, minimise_until, Budget};
@@ -36,12 +39,34 @@ impl PathRanges {
     }
 }
 
-/// Path derivatives 1 and 2 over `s`: ENTIRE where the path is not smooth on `s`
-/// (there they would be derivative formulas, not derivatives), recorded in `rough`.
-fn derivs(p: &dyn IntervalPath, s: Interval, rough: &Rough) -> ([Interval; 2], [Interval; 2]) {
-    let mut d = [[Interval::ZERO; 2]; 3];
-    rough.note(s, derivatives(p, s, &mut d));
-    (d[1], d[2])
+/// ξ', ξ'' and the smoothness over one box.
+type BoxDerivatives = ([Interval; 2], [Interval; 2], Smoothness);
+
+/// Path derivatives 1 and 2 over a box, ENTIRE where the path is not smooth on it
+/// (there they would be derivative formulas, not derivatives), recorded in `rough`, and
+/// remembered by box: the six searches of [`path_ranges`] (v̄, ω̄, v̄ω̄, each
+/// minimised and maximised) bisect the same range the same way, so they meet the same
+/// boxes; each box's enclosure is computed once. The same enclosures as without the
+/// memo, bit for bit, and every lookup still notes its smoothness in `rough`.
+struct Memo<'a> {
+    path: &'a dyn IntervalPath,
+    rough: &'a Rough,
+    seen: RefCell<HashMap<(u64, u64), BoxDerivatives>>,
+}
+
+impl Memo<'_> {
+    fn derivs(&self, s: Interval) -> ([Interval; 2], [Interval; 2]) {
+        let key = (s.lo().to_bits(), s.hi().to_bits());
+        if let Some(&(d1, d2, flag)) = self.seen.borrow().get(&key) {
+            self.rough.note(s, flag);
+            return (d1, d2);
+        }
+        let mut d = [[Interval::ZERO; 2]; 3];
+        let flag = derivatives(self.path, s, &mut d);
+        self.rough.note(s, flag);
+        self.seen.borrow_mut().insert(key, (d[1], d[2], flag));
+        (d[1], d[2])
+    }
 }
 
 /// Certified ranges of v̄, ω̄, v̄ω̄ over `s_range` by branch and bound; `Err` with
@@ -54,16 +79,17 @@ pub(crate) fn path_ranges(
     cancel: Option<&Cancel>,
 ) -> Result<PathRanges, String> {
     let rough = Rough::default();
+    let memo = Memo { path: p, rough: &rough, seen: RefCell::default() };
     let v = |s: Interval| {
-        let (d1, _) = derivs(p, s, &rough);
+        let (d1, _) = memo.derivs(s);
         (d1[0].sqr() + d1[1].sqr()).sqrt()
     };
     let cross = |s: Interval| {
-        let (d1, d2) = derivs(p, s, &rough);
+        let (d1, d2) = memo.derivs(s);
         d1[0] * d2[1] - d2[0] * d1[1]
     };
     let w = |s: Interval| {
-        let (d1, _) = derivs(p, s, &rough);
+        let (d1, _) = memo.derivs(s);
         cross(s) / (d1[0].sqr() + d1[1].sqr())
     };
     let vw = |s: Interval| cross(s) / v(s);

@@ -20,6 +20,9 @@ use serde_json::json;
 use formation_core::interval::Interval;
 use formation_core::smoothness::Smoothness;
 
+use std::cell::{Cell, RefCell};
+use std::collections::HashMap;
+
 use crate::bounds::{maximise_until, minimise_until, taylor, Budget, Minimum};
 use crate::cases::readable_candidates;
 use crate::context::{Context, Outcome};
@@ -49,14 +52,20 @@ fn speed2_parts(path: &dyn IntervalPath, s: Interval) -> ([Interval; 3], Smoothn
 }
 
 /// An enclosure of `|ξ'(s)|²` over `s`: natural ∩ its Taylor forms of orders 1 and 2
-/// where the path is smooth on `s`, ENTIRE where it is not (recorded in `rough`).
-fn speed2(path: &dyn IntervalPath, s: Interval, rough: &Rough) -> Interval {
-    let (_, flag) = speed2_parts(path, s);
-    rough.note(s, flag);
-    if !flag.is_smooth() {
-        return Interval::ENTIRE;
-    }
-    taylor(s, |s| speed2_parts(path, s))
+/// where the path is smooth on `s`, ENTIRE where it is not; and the box's smoothness
+/// (the caller notes it in its `Rough`).
+fn speed2(path: &dyn IntervalPath, s: Interval) -> (Interval, Smoothness) {
+    // The forms' first evaluation is over s itself: its flag is the box's.
+    let flag = Cell::new(None);
+    let e = taylor(s, |x| {
+        let parts = speed2_parts(path, x);
+        if flag.get().is_none() {
+            flag.set(Some(parts.1));
+        }
+        parts
+    });
+    let flag = flag.get().unwrap_or(Smoothness::Smooth);
+    (if flag.is_smooth() { e } else { Interval::ENTIRE }, flag)
 }
 
 /// The re-check of a witness, independent of the branch and bound: an upper bound
@@ -94,7 +103,19 @@ fn check_robot(
     cancel: Option<&Cancel>,
 ) -> RobotRegularity {
     let rough = Rough::default();
-    let f = |s: Interval| speed2(path, s, &rough);
+    // The two searches bisect the same range the same way: each box's enclosure is
+    // computed once (the same enclosures bit for bit; roughness noted at every lookup).
+    let seen: RefCell<HashMap<(u64, u64), (Interval, Smoothness)>> = RefCell::default();
+    let f = |s: Interval| {
+        let key = (s.lo().to_bits(), s.hi().to_bits());
+        let known = seen.borrow().get(&key).copied();
+        let (e, flag) = known.unwrap_or_else(|| speed2(path, s));
+        if known.is_none() {
+            seen.borrow_mut().insert(key, (e, flag));
+        }
+        rough.note(s, flag);
+        e
+    };
     let max = maximise_until(lo, hi, f, Budget { rel: 1e-3, abs: 0.0, max_boxes: MAX_BOXES }, cancel);
     let budget = Budget { rel: 1e-5, abs: 1e-3 * floor, max_boxes: MAX_BOXES };
     let min = minimise_until(lo, hi, f, budget, cancel);

@@ -3,6 +3,8 @@
 //! it. The closest approach of desired positions at equal s is evidence either way
 //! (paths may cross at different s, which is fine).
 
+use std::cell::Cell;
+
 use serde_json::json;
 
 use formation_core::interval::Interval;
@@ -43,12 +45,18 @@ fn gap2_parts(a: &dyn IntervalPath, b: &dyn IntervalPath, s: Interval) -> ([Inte
 /// both paths are smooth on `s`, the natural form alone where not (recorded in
 /// `rough`: the distance itself needs no derivative, so such a box is still bounded).
 fn gap2(a: &dyn IntervalPath, b: &dyn IntervalPath, s: Interval, rough: &Rough) -> Interval {
-    let ([natural, ..], flag) = gap2_parts(a, b, s);
-    rough.note(s, flag);
-    if !flag.is_smooth() {
-        return natural;
-    }
-    taylor(s, |s| gap2_parts(a, b, s))
+    // The forms' first evaluation is over s itself: its flag is the box's (where it is
+    // not smooth, `taylor` returns the natural enclosure).
+    let flag = Cell::new(None);
+    let e = taylor(s, |x| {
+        let parts = gap2_parts(a, b, x);
+        if flag.get().is_none() {
+            flag.set(Some(parts.1));
+        }
+        parts
+    });
+    rough.note(s, flag.get().unwrap_or(Smoothness::Smooth));
+    e
 }
 
 /// The re-check of a refutation, independent of the branch and bound: an upper
