@@ -1,15 +1,18 @@
 //! U's polytopic Lyapunov LMIs (docs/theory.md section 8) solved exactly — every
 //! 4×4 block a true PSD constraint — by the barrier method of [`super::lmi`]:
 //!
-//! - the *slack* at α: `t*(α) = max t` subject to `P ⪰ 0`, `tr P ≤ 1` and
+//! - the *slack* at α: `t*(α) = max t` subject to `P ⪰ 0`, `tr P = 1` and
 //!   `−(AⱼᵀP + PAⱼ + 2αP) ⪰ t I` at every vertex j. An α is feasible exactly when
 //!   `t*(α) > 0`; t* decreases in α, and by the envelope theorem its slope is
 //!   `−2 Σⱼ ⟨Zⱼ, P⟩` with the vertex blocks' dual matrices Zⱼ;
 //! - the largest α: a safeguarded Newton iteration on `t*(α) = 0` inside
 //!   `[lo, cap]`, where every feasible P raises lo to what it shows exactly (its
 //!   generalised eigenvalues, [`super::local_rate::alpha_of`]);
-//! - the ultimate bound's P: minimise `λmax(EᵀPE)` subject to `P ⪰ I` and the vertex
-//!   LMIs at the given α.
+//! - constraint generation: the LMIs of a few vertices first (a relaxation), then the
+//!   vertices P does worst at join, until P shows at every vertex what the subset
+//!   allowed;
+//! - the ultimate bound's P, per component k: minimise `λmax(EᵀPE)` subject to
+//!   `(P⁻¹)_kk ≤ 1` and the vertex LMIs at the given α.
 //!
 //! The answers are candidates: the caller re-checks P in interval arithmetic.
 

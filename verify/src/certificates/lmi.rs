@@ -4,9 +4,11 @@
 //! the polytopic Lyapunov LMIs of U (docs/theory.md section 8).
 //!
 //! The method is the log-barrier path-following method: for growing s, Newton's method
-//! on the self-concordant `f_s(x) = s·cᵀx − Σ_j log det G_j(x)`, damped to
-//! `x + Δ/(1 + λ)` while the Newton decrement λ is large (which never leaves the domain
-//! in exact arithmetic and is re-checked by a Cholesky factorisation of every block).
+//! on the self-concordant `f_s(x) = s·cᵀx − Σ_j log det G_j(x)`. While the Newton
+//! decrement λ is large, a backtracking line search from the full step (Armijo); where
+//! the rounding of f_s hides its decrease, the damped step `x + Δ/(1 + λ)`, which never
+//! leaves the domain in exact arithmetic. Every point is re-checked by a Cholesky
+//! factorisation of every block.
 //! At a centred point the duality gap is at most `ν/s`, `ν = Σ_j n_j`, and
 //! `Z_j = G_j(x)⁻¹/s` are approximate dual matrices.
 //!
