@@ -172,22 +172,14 @@ pub fn minimise_above(
 /// where `f_df` reports [`Smoothness::NotSmooth`] (e.g. `atan2` across its branch
 /// cut, where the formula of f' misses a jump) only the natural enclosure is used.
 pub fn centred(s: Interval, f_df: impl Fn(Interval) -> (Interval, Interval, Smoothness)) -> Interval {
-    let (natural, df, smooth) = f_df(s);
-    if s.lo() == s.hi() || !smooth.is_smooth() {
-        return natural;
-    }
-    let m = s.mid();
-    let (fm, _, _) = f_df(Interval::point(m));
-    let mv = fm + df * (s - m);
-    match natural.intersect(mv) {
-        Some(x) if !x.is_nai() => x,
-        // Disjoint only by a rounding slip; NaI where one form failed: keep the other.
-        _ if natural.is_nai() => mv,
-        _ => natural,
-    }
+    taylor(s, |x| {
+        let (f, df, smooth) = f_df(x);
+        ([f, df], smooth)
+    })
 }
 
-/// Taylor forms of orders 1 to `N − 1` intersected with the natural enclosure: for f
+/// Taylor forms of orders 1 to `N − 1` intersected with the natural enclosure (the
+/// branch and bound's arithmetic, docs/soundness.md section "Arithmetic"): for f
 /// of class C^k on S, `f(S) ⊆ Σ_{i<k} f⁽ⁱ⁾(m)(S − m)ⁱ/i! + f⁽ᵏ⁾(S)(S − m)ᵏ/k!` for every
 /// k < N (the Lagrange remainder; k = 1 is the centred form of [`centred`]). The
 /// overestimate of order k shrinks like the width of S to the power k + 1, which is
@@ -200,10 +192,19 @@ pub fn taylor<const N: usize>(
     s: Interval,
     f_d: impl Fn(Interval) -> ([Interval; N], Smoothness),
 ) -> Interval {
+    taylor_flagged(s, f_d).0
+}
+
+/// [`taylor`], and whether f is smooth on S (the flag of `f_d(S)`), for a caller that
+/// records where it was not.
+pub fn taylor_flagged<const N: usize>(
+    s: Interval,
+    f_d: impl Fn(Interval) -> ([Interval; N], Smoothness),
+) -> (Interval, Smoothness) {
     let (over, smooth) = f_d(s);
     let natural = over[0];
     if N < 2 || s.lo() == s.hi() || !smooth.is_smooth() {
-        return natural;
+        return (natural, smooth);
     }
     let m = s.mid();
     let (at, _) = f_d(Interval::point(m));
@@ -226,7 +227,7 @@ pub fn taylor<const N: usize>(
         }
         poly += at[k] * hk;
     }
-    out
+    (out, smooth)
 }
 
 /// Whether a function is positive on a range, decided by branch and bound.

@@ -19,7 +19,7 @@
 use nalgebra::{Matrix4, SymmetricEigen};
 
 use super::lmi::{Centred, Lmi};
-use super::local_rate::{alpha_of, lmi_value, pidx, vertex_rates};
+use super::local_rate::{alpha_of, input_gain, lmi_value, pidx, vertex_rates};
 
 /// Newton iterations on `t*(α) = 0` at most.
 const MAX_ROOT_STEPS: usize = 40;
@@ -103,20 +103,31 @@ fn smallest_lmi_eigenvalue(verts: &[Matrix4<f64>], p: &Matrix4<f64>, alpha: f64)
         .fold(f64::INFINITY, f64::min)
 }
 
+/// Adds `−(AⱼᵀP + PAⱼ + 2αP) + c·T ⪰ 0` for every vertex, with
+/// `P = P₀ + Σ_k x_k D_k` over the directions `dirs` and one last variable c whose
+/// matrix is `T` (−I for the slack t, 0 for a variable that does not enter).
+fn add_vertex_blocks(
+    lmi: &mut Lmi,
+    verts: &[Matrix4<f64>],
+    alpha: f64,
+    p0: &Matrix4<f64>,
+    dirs: &[Matrix4<f64>],
+    last: Matrix4<f64>,
+) {
+    for a in verts {
+        lmi.add_block(4, row_major(&lmi_value(a, p0, alpha)), |k| match dirs.get(k) {
+            Some(d) => row_major(&lmi_value(a, d, alpha)),
+            None => row_major(&last),
+        });
+    }
+}
+
 /// The slack problem at α (variables: P's nine free entries and t).
 fn slack_problem(verts: &[Matrix4<f64>], alpha: f64, tr: &TraceOne) -> Lmi {
     let mut lmi = Lmi::new(10);
     let last = unit(pidx(3, 3));
     lmi.add_block(4, row_major(&last), |k| if k < 9 { row_major(&tr.dirs[k]) } else { vec![0.0; 16] });
-    for a in verts {
-        lmi.add_block(4, row_major(&lmi_value(a, &last, alpha)), |k| {
-            if k < 9 {
-                row_major(&lmi_value(a, &tr.dirs[k], alpha))
-            } else {
-                row_major(&-Matrix4::identity())
-            }
-        });
-    }
+    add_vertex_blocks(&mut lmi, verts, alpha, &last, &tr.dirs, -Matrix4::identity());
     lmi
 }
 
@@ -168,11 +179,9 @@ pub(crate) fn largest_rate(verts: &[Matrix4<f64>], cap: f64) -> Option<(f64, Mat
     let mut start = Matrix4::identity();
     let mut best: Option<(f64, Matrix4<f64>)> = None;
     let mut hi = cap;
-    let mut active: Vec<usize> = Vec::new();
-    add_worst(&mut active, &vertex_rates(&start, verts), f64::INFINITY);
-    for _ in 0..MAX_ROUNDS {
-        let subset: Vec<Matrix4<f64>> = active.iter().map(|&j| verts[j]).collect();
-        let Some((relaxed, p)) = largest_rate_of(&subset, hi, &start) else { break };
+    let first = start;
+    generate(verts, &first, |subset| {
+        let (relaxed, p) = largest_rate_of(subset, hi, &start)?;
         // More vertices can only lower the relaxation's rate.
         hi = hi.min(relaxed * (1.0 + ROOT_REL));
         let rates = vertex_rates(&p, verts);
@@ -180,13 +189,39 @@ pub(crate) fn largest_rate(verts: &[Matrix4<f64>], cap: f64) -> Option<(f64, Mat
         if best.as_ref().is_none_or(|(a, _)| shown > *a) {
             best = Some((shown, p));
         }
-        if shown >= relaxed * (1.0 - ROOT_REL) || !add_worst(&mut active, &rates, relaxed * (1.0 - ROOT_REL))
-        {
-            break;
-        }
         start = p;
-    }
+        // Agreed, or the vertices below the relaxation's rate join.
+        Some((shown < relaxed * (1.0 - ROOT_REL)).then_some((rates, relaxed * (1.0 - ROOT_REL))))
+    });
     best.filter(|(a, _)| *a > 0.0)
+}
+
+/// Constraint generation: `solve` gets the active vertices, the worst of `start` first;
+/// it returns `None` to stop, `Some(None)` when its answer holds at every vertex, or
+/// `Some(Some((rates, below)))`, the answer's rate at every vertex, whose worst below
+/// `below` among the inactive ones then join. Whether the last answer held: true when
+/// it agreed or no inactive vertex is below, false when `solve` stopped or after
+/// [`MAX_ROUNDS`].
+fn generate(
+    verts: &[Matrix4<f64>],
+    start: &Matrix4<f64>,
+    mut solve: impl FnMut(&[Matrix4<f64>]) -> Option<Option<(Vec<f64>, f64)>>,
+) -> bool {
+    let mut active: Vec<usize> = Vec::new();
+    add_worst(&mut active, &vertex_rates(start, verts), f64::INFINITY);
+    for _ in 0..MAX_ROUNDS {
+        let subset: Vec<Matrix4<f64>> = active.iter().map(|&j| verts[j]).collect();
+        match solve(&subset) {
+            None => return false,
+            Some(None) => return true,
+            Some(Some((rates, below))) => {
+                if !add_worst(&mut active, &rates, below) {
+                    return true;
+                }
+            }
+        }
+    }
+    false
 }
 
 /// Adds to `active` up to [`ADD_PER_ROUND`] vertices, the worst first, whose rate is
@@ -275,19 +310,18 @@ pub(crate) fn input_gain_p(
     p0: &Matrix4<f64>,
     k: usize,
 ) -> Vec<Matrix4<f64>> {
-    let mut active: Vec<usize> = Vec::new();
-    add_worst(&mut active, &vertex_rates(p0, verts), f64::INFINITY);
-    for _ in 0..MAX_ROUNDS {
-        let subset: Vec<Matrix4<f64>> = active.iter().map(|&j| verts[j]).collect();
-        let points = input_gain_p_of(&subset, alpha, p0, k);
-        let Some(first) = points.first() else { return Vec::new() };
-        let rates = vertex_rates(first, verts);
+    let mut points = Vec::new();
+    let held = generate(verts, p0, |subset| {
+        points = input_gain_p_of(subset, alpha, p0, k);
+        let rates = vertex_rates(points.first()?, verts);
         // Strictly above α at every vertex, or the worst vertices join the set.
-        if !add_worst(&mut active, &rates, alpha * (1.0 + 1e-6)) {
-            return points;
-        }
+        Some(Some((rates, alpha * (1.0 + 1e-6))))
+    });
+    if held {
+        points
+    } else {
+        Vec::new()
     }
-    Vec::new()
 }
 
 /// [`input_gain_p`] on the given vertices only.
@@ -298,10 +332,6 @@ fn input_gain_p_of(verts: &[Matrix4<f64>], alpha: f64, p0: &Matrix4<f64>, k: usi
     }
     // Scaled so that (P⁻¹)_kk = 1/2: strictly inside the Schur block.
     let p = p0.symmetric_part() * (2.0 * inv[(k, k)]);
-    let ep = |p: &Matrix4<f64>| {
-        let (a, b, c) = (p[(0, 0)], p[(2, 2)], p[(0, 2)]);
-        0.5 * (a + b) + (0.25 * (a - b) * (a - b) + c * c).sqrt()
-    };
     let units: Vec<Matrix4<f64>> = (0..10).map(unit).collect();
     let mut lmi = Lmi::new(11);
     // [[P, e_k], [e_kᵀ, 1]] ⪰ 0, 5×5 row-major.
@@ -329,20 +359,12 @@ fn input_gain_p_of(verts: &[Matrix4<f64>], alpha: f64, p0: &Matrix4<f64>, k: usi
             vec![-u[(0, 0)], -u[(0, 2)], -u[(2, 0)], -u[(2, 2)]]
         }
     });
-    for a in verts {
-        lmi.add_block(4, vec![0.0; 16], |v| {
-            if v < 10 {
-                row_major(&lmi_value(a, &units[v], alpha))
-            } else {
-                vec![0.0; 16]
-            }
-        });
-    }
-    let tau0 = 2.0 * ep(&p) + 1.0;
+    add_vertex_blocks(&mut lmi, verts, alpha, &Matrix4::zeros(), &units, Matrix4::zeros());
+    let tau0 = 2.0 * input_gain(&p) + 1.0;
     let mut c = vec![0.0; 11];
     c[10] = 1.0;
     let mut points: Vec<Matrix4<f64>> = Vec::new();
-    let gap = 1e-5 * ep(&p);
+    let gap = 1e-5 * input_gain(&p);
     let res = lmi.minimise(&c, x_of(&p, tau0), None, gap, |pt| {
         points.push(p_of(&pt.x));
         false

@@ -559,11 +559,16 @@ fn ultimate_of(lin: &Linearisation, p: &Matrix4<f64>, alpha: f64) -> Option<[f64
     if !recheck(lin, p, alpha) {
         return None;
     }
-    let (a, b, c) = (p[(0, 0)], p[(2, 2)], 0.5 * (p[(0, 2)] + p[(2, 0)]));
-    let lmax = 0.5 * (a + b) + (0.25 * (a - b) * (a - b) + c * c).sqrt();
     let inv = p.symmetric_part().try_inverse()?;
-    let g = lmax.sqrt() / alpha * (1.0 + 1e-9);
+    let g = input_gain(p).sqrt() / alpha * (1.0 + 1e-9);
     Some(std::array::from_fn(|k| g * inv[(k, k)].max(0.0).sqrt()))
+}
+
+/// `λmax(EᵀPE)`, `EᵀPE = [[P₀₀, P₀₂], [P₀₂, P₂₂]]` (E selects x_e and θ_e): the square
+/// of `‖P^{1/2}E‖` in the ultimate bound of section 8 U, in closed form for 2×2.
+pub(crate) fn input_gain(p: &Matrix4<f64>) -> f64 {
+    let (a, b, c) = (p[(0, 0)], p[(2, 2)], 0.5 * (p[(0, 2)] + p[(2, 0)]));
+    0.5 * (a + b) + (0.25 * (a - b) * (a - b) + c * c).sqrt()
 }
 
 /// The sampled check of the nonlinear loop near the formation: each robot starts at

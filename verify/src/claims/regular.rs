@@ -20,10 +20,10 @@ use serde_json::json;
 use formation_core::interval::Interval;
 use formation_core::smoothness::Smoothness;
 
-use std::cell::{Cell, RefCell};
+use std::cell::RefCell;
 use std::collections::HashMap;
 
-use crate::bounds::{maximise_until, minimise_until, taylor, Budget, Minimum};
+use crate::bounds::{maximise_until, minimise_until, taylor_flagged, Budget, Minimum};
 use crate::cases::readable_candidates;
 use crate::context::{Context, Outcome};
 use crate::problem::IntervalPath;
@@ -55,16 +55,7 @@ fn speed2_parts(path: &dyn IntervalPath, s: Interval) -> ([Interval; 3], Smoothn
 /// where the path is smooth on `s`, ENTIRE where it is not; and the box's smoothness
 /// (the caller notes it in its `Rough`).
 fn speed2(path: &dyn IntervalPath, s: Interval) -> (Interval, Smoothness) {
-    // The forms' first evaluation is over s itself: its flag is the box's.
-    let flag = Cell::new(None);
-    let e = taylor(s, |x| {
-        let parts = speed2_parts(path, x);
-        if flag.get().is_none() {
-            flag.set(Some(parts.1));
-        }
-        parts
-    });
-    let flag = flag.get().unwrap_or(Smoothness::Smooth);
+    let (e, flag) = taylor_flagged(s, |x| speed2_parts(path, x));
     (if flag.is_smooth() { e } else { Interval::ENTIRE }, flag)
 }
 

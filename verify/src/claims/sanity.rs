@@ -3,15 +3,13 @@
 //! it. The closest approach of desired positions at equal s is evidence either way
 //! (paths may cross at different s, which is fine).
 
-use std::cell::Cell;
-
 use serde_json::json;
 
 use formation_core::interval::Interval;
 
 use formation_core::smoothness::Smoothness;
 
-use crate::bounds::{minimise_above, taylor, Budget, Minimum};
+use crate::bounds::{minimise_above, taylor_flagged, Budget, Minimum};
 use crate::context::{Context, Outcome};
 use crate::problem::IntervalPath;
 use crate::report::Status;
@@ -45,17 +43,8 @@ fn gap2_parts(a: &dyn IntervalPath, b: &dyn IntervalPath, s: Interval) -> ([Inte
 /// both paths are smooth on `s`, the natural form alone where not (recorded in
 /// `rough`: the distance itself needs no derivative, so such a box is still bounded).
 fn gap2(a: &dyn IntervalPath, b: &dyn IntervalPath, s: Interval, rough: &Rough) -> Interval {
-    // The forms' first evaluation is over s itself: its flag is the box's (where it is
-    // not smooth, `taylor` returns the natural enclosure).
-    let flag = Cell::new(None);
-    let e = taylor(s, |x| {
-        let parts = gap2_parts(a, b, x);
-        if flag.get().is_none() {
-            flag.set(Some(parts.1));
-        }
-        parts
-    });
-    rough.note(s, flag.get().unwrap_or(Smoothness::Smooth));
+    let (e, flag) = taylor_flagged(s, |x| gap2_parts(a, b, x));
+    rough.note(s, flag);
     e
 }
 
