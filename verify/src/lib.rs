@@ -100,6 +100,7 @@ mod premises;
 pub mod problem;
 pub mod render;
 pub mod report;
+mod rounding;
 mod sampled;
 pub mod sampling;
 pub mod schema;

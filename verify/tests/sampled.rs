@@ -31,6 +31,25 @@ fn claim<'r>(r: &'r Report, id: &str) -> &'r formation_verify::ClaimResult {
     r.claims.iter().find(|c| c.id == id).unwrap()
 }
 
+/// Every robot's ultimate bound is no looser than `before` (the bounds of the SDD
+/// search's P, rounded up), and every component proved with a P of its own names that
+/// P's ρ below 1 and its bound.
+fn ultimate_no_looser(e: &serde_json::Value, before: &[f64]) {
+    const NAMES: [&str; 6] = ["xe", "ye", "thetae", "s_minus_s0", "ve", "omegae"];
+    for robot in e["robots"].as_array().unwrap() {
+        let u = &robot["ultimate_bound_per_unit_d"];
+        for (name, b) in NAMES.iter().zip(before) {
+            let v = u[*name].as_f64().unwrap();
+            assert!(v <= *b, "{name}: {v} > {b}");
+        }
+        for own in u["own_p"].as_array().unwrap() {
+            let name = own["component"].as_str().unwrap();
+            assert_eq!(own["bound"], u[name], "{own}");
+            assert!(own["rho"].as_f64().unwrap() < 1.0, "{own}");
+        }
+    }
+}
+
 #[test]
 fn the_kinematic_sampled_example_is_proved_and_the_others_say_why_not() {
     let r = run_sampled("examples/fig4-tuned-sampled.formation");
@@ -46,7 +65,8 @@ fn the_kinematic_sampled_example_is_proved_and_the_others_say_why_not() {
         assert_eq!(robot["rechecked"], true);
     }
     assert!(rho < 1.0 && rho > 0.9966, "{rho}");
-    assert!(alpha > 0.06 && alpha <= 0.0669872981, "{alpha}");
+    assert!((0.066515..=0.0669872981).contains(&alpha), "{alpha}");
+    ultimate_no_looser(e, &[15.88, 17.93, 22.92, 18.10]);
     assert_eq!((e["T"].as_f64(), e["D"].as_f64(), e["ell"].as_u64()), (Some(0.05), Some(0.01), Some(0)));
     assert!(e["max_delay"].is_null() && e["max_sample_period"].is_null());
     let json = serde_json::to_value(&r).unwrap();
@@ -70,8 +90,10 @@ fn the_kinematic_sampled_example_is_proved_and_the_others_say_why_not() {
         assert!(robot["rho"].as_f64().unwrap() >= frozen && frozen > 0.99998, "{robot}");
     }
     // The cap is −ln(0.9999861)/T ≈ 2.78e-3; the proof, in the basis of each sub-box's
-    // centre, holds at 0.995 of the candidate (2.672e-3).
-    assert!(alpha > 2.5e-3 && alpha < 2.78e-3, "{alpha}");
+    // centre, holds at 0.995 of the candidate (2.777e-3). The SDD search's 2.638e-3 is a
+    // lower bound for the exact one.
+    assert!((2.638e-3..2.78e-3).contains(&alpha), "{alpha}");
+    ultimate_no_looser(e, &[9625.0, 9446.0, 12729.0, 12472.0, 2556.0, 4281.0]);
     let robust = &c.evidence["robust"][0];
     assert_eq!(robust["model"], "true_within");
     assert_eq!(robust["verdict"], "refuted", "{robust}");
@@ -309,7 +331,8 @@ fn tune_on_a_sampled_file_maximises_alpha_s_and_verify_proves_it() {
     );
     assert_eq!(g.sampled, Some((0.05, 0.01)), "{g:?}");
     let file = g.alpha_file.expect("the file's gains are proved");
-    assert!((file - 0.066515).abs() < 1e-5, "{g:?}");
+    // The SDD search's 0.066515 is a lower bound for the exact one; the cap is U's.
+    assert!((0.066515..=0.0669872981).contains(&file), "{g:?}");
     assert!(g.alpha > file && g.alpha <= g.alpha_best, "{g:?}");
     let json = TuneOutcome::Found(g.clone()).to_json();
     assert_eq!((json["rate"].as_str(), json["sample_period"].as_f64()), (Some("S"), Some(0.05)));

@@ -238,35 +238,51 @@ fn add_worst(active: &mut Vec<usize>, rates: &[f64], below: f64) -> bool {
 
 /// [`largest_rate`] on the given vertices only, all of them in every LMI.
 fn largest_rate_of(verts: &[Matrix4<f64>], cap: f64, start: &Matrix4<f64>) -> Option<(f64, Matrix4<f64>)> {
+    largest_root(cap, ROOT_REL, *start, |p| alpha_of(p, verts).min(cap), |alpha, p| slack(verts, alpha, p))
+}
+
+/// The largest α in `(0, cap]` with `t*(α) > 0`, by a safeguarded Newton iteration on
+/// `t*(α) = 0` inside a bracket `[lo, hi]`, to the relative precision `rel`:
+/// `slack(α, start)` gives `(t*(α), P, dt*/dα)`
+/// from the start P (`None` when its solver failed), and `shown(P)` the α a P shows
+/// exactly, at most `cap`. Every feasible P raises lo to what it shows; the answer is
+/// the best P found and what it shows (`None` when no α > 0 was found).
+pub(crate) fn largest_root<P: Clone>(
+    cap: f64,
+    rel: f64,
+    start: P,
+    shown: impl Fn(&P) -> f64,
+    mut slack: impl FnMut(f64, &P) -> Option<(f64, P, f64)>,
+) -> Option<(f64, P)> {
     let (mut lo, mut hi) = (0.0f64, cap);
-    let mut start = *start;
-    let mut best: Option<(f64, Matrix4<f64>)> = None;
-    let a0 = alpha_of(&start, verts).min(cap);
+    let mut best: Option<(f64, P)> = None;
+    let a0 = shown(&start);
     if a0 > 0.0 {
         lo = a0;
-        best = Some((a0, start));
+        best = Some((a0, start.clone()));
     }
+    let mut start = start;
     // The slack at the ends of the bracket, once known, for the secant.
     let (mut t_lo, mut t_hi): (Option<f64>, Option<f64>) = (None, None);
     let mut alpha = if lo > 0.0 { 0.5 * (lo + hi) } else { 0.5 * hi };
     for _ in 0..MAX_ROOT_STEPS {
-        let Some((t, p, slope)) = slack(verts, alpha, &start) else {
+        let Some((t, p, slope)) = slack(alpha, &start) else {
             // No answer at α: look lower (only ever costs rate).
             hi = alpha;
             t_hi = None;
             alpha = 0.5 * (lo + hi);
-            if hi - lo <= ROOT_REL * hi {
+            if hi - lo <= rel * hi {
                 break;
             }
             continue;
         };
         if t > 0.0 {
-            let shown = alpha_of(&p, verts).min(cap);
-            if best.as_ref().is_none_or(|(a, _)| shown > *a) {
-                best = Some((shown, p));
+            let a = shown(&p);
+            if best.as_ref().is_none_or(|(b, _)| a > *b) {
+                best = Some((a, p.clone()));
             }
-            if shown > alpha {
-                (lo, t_lo) = (shown, None);
+            if a > alpha {
+                (lo, t_lo) = (a, None);
             } else if alpha > lo {
                 (lo, t_lo) = (alpha, Some(t));
             }
@@ -275,8 +291,8 @@ fn largest_rate_of(verts: &[Matrix4<f64>], cap: f64, start: &Matrix4<f64>) -> Op
             (hi, t_hi) = (alpha, Some(t));
         }
         let newton = alpha - t / slope;
-        let step_small = (newton - alpha).abs() <= ROOT_REL * alpha.abs();
-        if hi - lo <= ROOT_REL * hi || (t > 0.0 && step_small) {
+        let step_small = (newton - alpha).abs() <= rel * alpha.abs();
+        if hi - lo <= rel * hi || (t > 0.0 && step_small) {
             break;
         }
         alpha = if newton.is_finite() && newton > lo && newton < hi {

@@ -148,6 +148,10 @@ impl Lmi {
                 2 => accumulate::<2>(b, x, &mut grad, &mut hess, &mut packed)?,
                 4 => accumulate::<4>(b, x, &mut grad, &mut hess, &mut packed)?,
                 5 => accumulate::<5>(b, x, &mut grad, &mut hess, &mut packed)?,
+                // The sampled LMIs of S: 4 + 3 and 6 + 3 states, and 4 + 6 (ℓ = 1).
+                7 => accumulate::<7>(b, x, &mut grad, &mut hess, &mut packed)?,
+                9 => accumulate::<9>(b, x, &mut grad, &mut hess, &mut packed)?,
+                10 => accumulate::<10>(b, x, &mut grad, &mut hess, &mut packed)?,
                 n => accumulate_any(b, n, x, &mut grad, &mut hess, &mut packed)?,
             }
         }

@@ -816,12 +816,23 @@ impl Goal {
                         Ok(sl) => sl.with_plant(*plant),
                         Err(e) => return Ok(Err(e.to_string())),
                     };
-                    match sampled::certify(&sl, cancel) {
+                    // The ultimate bound with a P per component, as `verify` reports it
+                    // (tune reports none for the dynamic loop).
+                    let kinematic = matches!(plant, Plant::Kinematic);
+                    let certified = sampled::certify(&sl, cancel).and_then(|mut r| {
+                        if ultimate && kinematic {
+                            sampled::refine_ultimate(&sl, &mut r, cancel)?;
+                        }
+                        Ok(r)
+                    });
+                    match certified {
                         Ok(r) => {
+                            // Only the refined bound is reported (a cached answer without
+                            // it is certified again when the bound is asked for).
                             let u = r
                                 .ultimate
                                 .as_ref()
-                                .filter(|u| u.len() >= 4)
+                                .filter(|u| (ultimate || !kinematic) && u.len() >= 4)
                                 .map(|u| [u[0], u[1], u[2], u[3]]);
                             join(r.alpha_s, u)
                         }

@@ -14,6 +14,7 @@ use crate::cert_inputs::Common;
 use crate::certificates::bounds::{level_evidence, level_failure, nu_e_bounds};
 use crate::context::{finite, Context, Outcome};
 use crate::report::Status;
+use crate::rounding;
 
 /// The error bounds of one robot from the level c: `(|x_e|, |y_e|, |θ_e|, |sᵢ − s₀|)`.
 fn error_bounds(c: f64, r: f64, gamma: f64) -> (f64, f64, f64, f64) {
@@ -84,8 +85,9 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
     }
     let level = if p.dynamics.is_some() { "V₂(t₀) ≤ c₂" } else { "V(t₀) ≤ c" };
     out.summary = format!(
-        "{level} = {c:.4}: |x_e|, |y_e| ≤ {r:.4}, |θ_e| ≤ {:.4} for t ≤ {:.1}",
-        r.min(Interval::PI.hi()),
+        "{level} = {c:.4}: |x_e|, |y_e| ≤ {}, |θ_e| ≤ {} for t ≤ {:.1}",
+        rounding::up(r, 4),
+        rounding::up(r.min(Interval::PI.hi()), 4),
         horizon
     );
     if horizon < t_end * (1.0 - 1e-12) {

@@ -10,6 +10,7 @@ use formation_core::Formation;
 use crate::context::{finite, Context, Outcome};
 use crate::gain::factor;
 use crate::report::Status;
+use crate::rounding;
 
 /// Parameters outside the ranges of section 3: `(name, value, allowed)`.
 fn range_violations(f: &Formation) -> Vec<(&'static str, f64, &'static str)> {
@@ -62,7 +63,12 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
         return out;
     }
     if b.certified && m.eps2 > 0.0 {
-        out.summary = format!("ε₂ ≥ {:.6} (ε_ω = {} < {:.6})", m.eps2, s.eps_omega, limit_lower);
+        out.summary = format!(
+            "ε₂ ≥ {} (ε_ω = {} < {})",
+            rounding::down(m.eps2, 6),
+            s.eps_omega,
+            rounding::up(limit_lower, 6)
+        );
         return out;
     }
     // At the minimiser of ω₀: refuted when even the upper end of the limit is ≤ ε_ω.

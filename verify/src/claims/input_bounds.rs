@@ -12,6 +12,7 @@ use crate::cert_inputs::Common;
 use crate::certificates::bounds::{level_evidence, level_failure, linear_max_over_ball_box, nu_e_bounds};
 use crate::context::{finite, Context, Outcome};
 use crate::report::Status;
+use crate::rounding;
 
 /// Runs `cert.input_bounds`: the bounds on vᵢ, ωᵢ from (12), (18) with the path bounds
 /// over s_range and W̄ = sup ω₀, valid for t ≤ T* (while every sᵢ stays in s_range).
@@ -107,9 +108,9 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
             .fold(0.0_f64, f64::max)
     };
     out.summary = format!(
-        "|v| ≤ {:.4}, |ω| ≤ {:.4} for t ≤ T* = {:.1}",
-        worst("v_bound"),
-        worst("omega_bound"),
+        "|v| ≤ {}, |ω| ≤ {} for t ≤ T* = {:.1}",
+        rounding::up(worst("v_bound"), 4),
+        rounding::up(worst("omega_bound"), 4),
         common.t_star
     );
     if !covers {

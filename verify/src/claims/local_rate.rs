@@ -14,6 +14,7 @@ use crate::cert_inputs::Common;
 use crate::certificates::local_rate::{certify, sampled_decay, Linearisation, Rate, RateFailure};
 use crate::context::{finite, Context, Outcome};
 use crate::report::Status;
+use crate::rounding;
 
 /// Runs the claim.
 pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
@@ -157,7 +158,7 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         out.summary = "no certified rate".into();
         out.reason = Some(m);
     } else {
-        out.summary = format!("local rate α ≥ {min_alpha:.6} (linearisation, re-checked)");
+        out.summary = format!("local rate α ≥ {} (linearisation, re-checked)", rounding::down(min_alpha, 6));
     }
     out
 }

@@ -28,6 +28,7 @@ use crate::cases::readable_candidates;
 use crate::context::{Context, Outcome};
 use crate::problem::IntervalPath;
 use crate::report::Status;
+use crate::rounding;
 use crate::smooth::{derivatives, Rough};
 use formation_core::Cancel;
 
@@ -189,14 +190,15 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
     if let Some((i, s, v, rough)) = refuted {
         let floor = cx.tol.regularity;
         out.status = Status::Refuted;
-        out.summary = format!("|ξ'(s)|² ≤ {v:.3e} at s = {s} ({})", names(i));
+        out.summary = format!("|ξ'(s)|² ≤ {} at s = {s} ({})", rounding::up_e(v, 3), names(i));
         let rough =
             rough.map_or(String::new(), |r| format!("; nearby the path is not known to be smooth ({r})"));
         out.reason = Some(format!(
-            "robot `{}`: the path is smooth at s = {s} and its interval enclosure there gives |ξ'(s)|² ≤ {v:.3e}, \
+            "robot `{}`: the path is smooth at s = {s} and its interval enclosure there gives |ξ'(s)|² ≤ {}, \
              at most the floor {floor:e} (tolerance `regularity`): no ε₁ above the floor exists \
              (a stationary point, a cusp or a near-stop of the parametrisation){rough}",
-            names(i)
+            names(i),
+            rounding::up_e(v, 3)
         ));
         out.counterexample = Some(json!({ "robot": names(i), "s": s, "speed2_upper": v, "floor": floor }));
     } else if !inconclusive.is_empty() || !missing.is_empty() {
@@ -207,11 +209,13 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
         }
         out.reason = Some(why.join("; "));
         out.summary = match eps1.filter(|e| *e > 0.0) {
-            Some(e) => format!("ε₁ ≥ {e:.4e}, not above the floor {:e}", cx.tol.regularity),
+            Some(e) => {
+                format!("ε₁ ≥ {}, not above the floor {:e}", rounding::down_e(e, 4), cx.tol.regularity)
+            }
             None => "no certified ε₁ > 0".into(),
         };
     } else if let Some((w, i)) = worst {
-        out.summary = format!("ε₁ ≥ {w:.4e} ({})", names(i));
+        out.summary = format!("ε₁ ≥ {} ({})", rounding::down_e(w, 4), names(i));
     } else {
         out.status = Status::NotApplicable;
         out.reason = Some("the formation has no robots".into());
@@ -224,10 +228,10 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
 /// straddle the floor (with the max/min ratio of |ξ'|²).
 fn why_inconclusive(name: &str, r: &RobotRegularity, floor: f64) -> String {
     let bounds = format!(
-        "min |ξ'|² ∈ [{:.4e}, {:.4e}], max |ξ'|² ≤ {:.4e} (ratio {:.3e})",
-        r.min.lower,
-        r.min.upper,
-        r.max.upper,
+        "min |ξ'|² ∈ [{}, {}], max |ξ'|² ≤ {} (ratio {:.3e})",
+        rounding::down_e(r.min.lower, 4),
+        rounding::up_e(r.min.upper, 4),
+        rounding::up_e(r.max.upper, 4),
         r.ratio()
     );
     // A rough box blocks the proof only while it is a leaf (lower bound −∞).

@@ -25,6 +25,7 @@ use formation_core::{Formation, Pose};
 use crate::context::{Context, Outcome};
 use crate::problem::IntervalPath;
 use crate::report::Status;
+use crate::rounding;
 use crate::smooth::derivatives;
 
 /// The outcome of a claim on a file without a filter.
@@ -173,8 +174,10 @@ pub(crate) fn formation_safe(cx: &Context<'_>) -> Outcome {
             .as_ref()
             .map(|(m, k)| (m.lower, barrier_name(f, spec, *k)))
             .unwrap_or((f64::INFINITY, "none".into()));
-        out.summary =
-            format!("every barrier of the desired formation positive on s_range (closest {k}, h ≥ {m:.4e})");
+        out.summary = format!(
+            "every barrier of the desired formation positive on s_range (closest {k}, h ≥ {})",
+            rounding::down_e(m, 4)
+        );
     } else {
         out.status = Status::Inconclusive;
         out.summary = "some barrier not bracketed above 0".into();
@@ -441,7 +444,7 @@ pub(crate) fn invariance(cx: &Context<'_>) -> Outcome {
     match run {
         Ok(r) if r.min_h.0 >= 0.0 => {
             out.status = Status::Held;
-            out.summary = format!("the local filter's run kept every h ≥ {:.4e}", r.min_h.0);
+            out.summary = format!("the local filter's run kept every h ≥ {}", rounding::down_e(r.min_h.0, 4));
         }
         Ok(r) => {
             out.status = Status::Refuted;

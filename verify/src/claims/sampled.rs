@@ -14,9 +14,12 @@ use crate::certificates::local_rate::Linearisation;
 use crate::certificates::sampled::inputs::{omega0_ranges, plant_of, unsaturated};
 use crate::certificates::sampled::margins::{max_delay, max_sample_period, Margin};
 use crate::certificates::sampled::refute::{unstable_eigenvalue, Eigenvalue};
-use crate::certificates::sampled::{certify, Plant, SampledFailure, SampledLoop, SampledRate};
+use crate::certificates::sampled::{
+    certify, margin_seed, refine_ultimate, OwnBound, Plant, SampledFailure, SampledLoop, SampledRate,
+};
 use crate::context::{finite, Context, Outcome};
 use crate::report::Status;
+use crate::rounding;
 
 /// Runs the claim.
 pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
@@ -62,7 +65,10 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
                 let built = SampledLoop::new(lin, period, delay).map_err(SampledFailure::Setup);
                 let r = built.clone().and_then(|sl| {
                     ell = Some(sl.ell);
-                    certify(&sl.with_plant(plant), cx.cancel())
+                    let sl = sl.with_plant(plant);
+                    let mut r = certify(&sl, cx.cancel())?;
+                    refine_ultimate(&sl, &mut r, cx.cancel())?;
+                    Ok(r)
                 });
                 if let (Ok(sl), Some(bp)) = (&built, box_plant) {
                     let verdict = robust_block(&sl.with_plant(bp), &robot.name, cx.cancel());
@@ -94,7 +100,7 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
                     "sub_boxes": r.sub_boxes,
                     "depth": r.depth,
                     "rechecked": true,
-                    "ultimate_bound_per_unit_d": r.ultimate.as_ref().map(|u| ultimate_json(u)),
+                    "ultimate_bound_per_unit_d": r.ultimate.as_ref().map(|u| ultimate_json(u, &r.own_ultimate)),
                 }));
             }
             Err(e) => {
@@ -121,7 +127,10 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
     let mut margins: [Option<(Margin, String)>; 2] = [None, None];
     if cx.margins && failure.is_none() && common.missing.is_none() {
         for (lin, plant, rate, robot) in &cache {
-            let seed = rate.as_ref().ok().map(|r| (r.p.clone(), r.c));
+            let seed = match (rate, SampledLoop::new(*lin, period, delay)) {
+                (Ok(_), Ok(sl)) => margin_seed(&sl.with_plant(*plant), cx.cancel()),
+                _ => None,
+            };
             // The two searches are independent: side by side (the answers are the serial ones).
             let cancel = cx.cancel();
             let found = parallel_map(
@@ -163,7 +172,7 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
     let evidence = json!({
         "section": "10 (S)",
         "method": "ζ_{k+1} = M(p) ζ_k with p frozen within a sample and free in the p-box between samples; \
-                   P from SDD LMIs at sample points (Stein start); proof by branch and bound over sub-boxes: \
+                   P from the exact LMIs at sample points (barrier method, Stein start; SDD fallback); proof by branch and bound over sub-boxes: \
                    centred form of N = (M − I)/T (interval forward-mode derivatives), the vertices of its affine part \
                    (Q is matrix-concave in N), interval Cholesky of cP − (NᵀP + PN) − T NᵀPN",
         "model": "file",
@@ -227,7 +236,9 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         out.reason = Some(m);
     } else {
         out.summary = format!(
-            "sampled loop (T = {period} s, D = {delay} s) contracts by ρ ≤ {max_rho:.6} per sample, α_S ≥ {min_alpha:.6} (linearisation, proved)"
+            "sampled loop (T = {period} s, D = {delay} s) contracts by ρ ≤ {} per sample, α_S ≥ {} (linearisation, proved)",
+            rounding::up(max_rho, 6),
+            rounding::down(min_alpha, 6)
         );
     }
     out
@@ -235,12 +246,24 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
 
 /// The ultimate bound per unit disturbance as JSON: per coordinate of z, and what it
 /// bounds.
-fn ultimate_json(u: &[f64]) -> Value {
+fn ultimate_json(u: &[f64], own: &[Option<OwnBound>]) -> Value {
     const NAMES: [&str; 6] = ["xe", "ye", "thetae", "s_minus_s0", "ve", "omegae"];
     let mut m = serde_json::Map::new();
     for (name, v) in NAMES.iter().zip(u) {
         m.insert((*name).into(), json!(v));
     }
+    // The components proved with a P of their own: that P and its ρ (the others use
+    // the robot's p and rho).
+    let proofs: Vec<Value> = NAMES
+        .iter()
+        .zip(own)
+        .filter_map(|(name, o)| {
+            let o = o.as_ref()?;
+            let pm: Vec<Vec<f64>> = (0..o.p.nrows()).map(|a| (0..o.p.ncols()).map(|b| o.p[(a, b)]).collect()).collect();
+            Some(json!({ "component": name, "bound": o.bound, "rho": o.rho, "p": pm, "sub_boxes": o.sub_boxes }))
+        })
+        .collect();
+    m.insert("own_p".into(), json!(proofs));
     m.insert(
         "disturbance".into(),
         json!(if u.len() > 4 {

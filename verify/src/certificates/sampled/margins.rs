@@ -96,6 +96,12 @@ pub(super) fn prove_interval(
         }
         Ok(None)
     };
+    // A frozen M that is not Schur stable at an end or the middle of the interval (on
+    // a coarse grid, floating point) is beyond every P: no proof is tried.
+    let unstable = |pl: &SampledLoop| pl.frozen_radius_on(3).is_none_or(|(r, _)| r.is_nan() || r >= 1.0);
+    if sl.point_loops().iter().any(unstable) {
+        return Ok(None);
+    }
     if let Some((p, c)) = prev.filter(|(p, _)| p.nrows() == sl.dim()) {
         if let Some(r) = attempt(p, *c, &[0.5], SEED_BOXES)? {
             return Ok(Some(r));

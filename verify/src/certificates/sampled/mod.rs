@@ -26,6 +26,7 @@
 
 mod dual;
 pub(crate) mod dynamic;
+mod exact;
 pub(crate) mod inputs;
 pub(crate) mod margins;
 pub(crate) mod model;
@@ -37,6 +38,8 @@ mod tests;
 #[cfg(test)]
 mod tests_dynamic;
 #[cfg(test)]
+mod tests_exact;
+#[cfg(test)]
 mod tests_linear;
 #[cfg(test)]
 mod tests_series;
@@ -45,6 +48,7 @@ pub(crate) mod ultimate;
 use nalgebra::DMatrix;
 
 use formation_core::interval::Interval;
+use formation_core::parallel::{parallel_map, thread_count};
 use formation_core::Cancel;
 
 pub(crate) use model::{Plant, SampledLoop, SetupError};
@@ -72,6 +76,9 @@ pub(crate) struct SampledRate {
     pub frozen_radius: (f64, [f64; 3]),
     /// A candidate, not certified: `α_S` P shows at the grid points in floats.
     pub candidate_alpha_s: f64,
+    /// Per coordinate of z, the P of its own that proves `ultimate` there
+    /// ([`refine_ultimate`]); empty until refined, `None` where P's bound stands.
+    pub own_ultimate: Vec<Option<OwnBound>>,
 }
 
 /// Why S gave no rate for a robot.
@@ -134,6 +141,91 @@ fn rate_of(c: f64, period: f64) -> (f64, f64) {
     let alpha = (-(r2.ln()) / (Interval::point(2.0) * Interval::point(period))).lo();
     (rho_bound(c, period), alpha)
 }
+/// One component of the ultimate bound proved with a Lyapunov matrix of its own.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct OwnBound {
+    /// The bound per unit |d| on the component.
+    pub bound: f64,
+    /// The P that proves it (λmin(P) = 1 in floating point).
+    pub p: DMatrix<f64>,
+    /// Its certified contraction per sample.
+    pub rho: f64,
+    /// Sub-boxes of its proof.
+    pub sub_boxes: usize,
+}
+
+/// Fractions of the rate's candidate α_S at which [`refine_ultimate`] solves for a
+/// component's own P (the bound trades shape against `1/(1 − ρ)`).
+const ULTIMATE_RATES: [f64; 3] = [0.9, 0.97, 0.995];
+/// Sub-boxes one component's proof may examine.
+const ULTIMATE_BOXES: usize = 2_000;
+
+/// The ultimate bound per coordinate k of z with a Lyapunov matrix per component
+/// (docs/theory.md section 10): for each k, the P of [`SampledLoop::ultimate_candidates`]
+/// that minimises component k's bound at a fraction of the rate, proved by
+/// [`proof::prove_within`] at its own ρ, replaces the rate's bound where its
+/// certified bound is lower (in `rate.ultimate`, the P in `rate.own_ultimate`).
+/// Nothing changes where the rate's bound is not certified.
+pub(crate) fn refine_ultimate(
+    sl: &SampledLoop,
+    rate: &mut SampledRate,
+    cancel: Option<&Cancel>,
+) -> Result<(), SampledFailure> {
+    let Some(base) = rate.ultimate.clone() else { return Ok(()) };
+    let n = base.len().min(sl.plant.states());
+    let Some(search) = sl.ultimate_search() else { return Ok(()) };
+    let Some(lmis) = search.lmis() else { return Ok(()) };
+    // The components are independent: side by side.
+    let found = parallel_map(
+        n,
+        thread_count(n),
+        || (),
+        |_, k| {
+            let ladder = sl.plant.tuning().ultimate_ladder;
+            let rates = (&ULTIMATE_RATES[..], ladder[0]);
+            let (p, c_float) =
+                search.candidate(&lmis, &rate.p, (rate.candidate_alpha_s, rate.rho), rates, k)?;
+            for &f in ladder {
+                let c = c_float * f;
+                match proof::prove_within(sl, &p, c, ULTIMATE_BOXES, cancel) {
+                    BoxProof::Proved { sub_boxes, .. } => {
+                        let rho = rho_bound(c, sl.period.0);
+                        let bound = ultimate::per_unit_disturbance(sl, &p, rho)?.get(k).copied()?;
+                        return (bound < base[k]).then_some(OwnBound { bound, p, rho, sub_boxes });
+                    }
+                    BoxProof::Failed(_) => {}
+                    BoxProof::Cancelled => return None,
+                }
+            }
+            None
+        },
+    );
+    if cancel.is_some_and(Cancel::is_cancelled) {
+        return Err(SampledFailure::Cancelled);
+    }
+    let mut ultimate = base;
+    for (u, own) in ultimate.iter_mut().zip(&found) {
+        if let Some(o) = own {
+            *u = o.bound;
+        }
+    }
+    rate.ultimate = Some(ultimate);
+    rate.own_ultimate = found;
+    Ok(())
+}
+
+/// The start of the margins' walks ([`margins`]): the SDD search's P and the `c` at
+/// the first step of the ladder. The exact search's P sits on the boundary of the
+/// samples' LMIs, where it proves the file's own (T, D) best but its neighbours
+/// badly (on etsro-sampled its walk spent its budget on proofs that ran out of
+/// sub-boxes); the SDD inner approximation keeps P inside. `None` when no candidate
+/// is found (the walk then starts from fresh candidates).
+pub(crate) fn margin_seed(sl: &SampledLoop, cancel: Option<&Cancel>) -> Option<(DMatrix<f64>, f64)> {
+    let (frozen, _) = sl.frozen_radius().filter(|(r, _)| *r < 1.0)?;
+    let (p, c) = sl.candidate(frozen, false, cancel).ok()?;
+    Some((p, c * sl.plant.tuning().ladder[0]))
+}
+
 /// Certificate S for one robot's sampled loop.
 pub(crate) fn certify(sl: &SampledLoop, cancel: Option<&Cancel>) -> Result<SampledRate, SampledFailure> {
     let frozen = sl.frozen_radius().ok_or_else(|| SampledFailure::NotProved {
@@ -144,7 +236,7 @@ pub(crate) fn certify(sl: &SampledLoop, cancel: Option<&Cancel>) -> Result<Sampl
         return Err(SampledFailure::FrozenUnstable { radius: frozen.0, p: frozen.1 });
     }
     let (p, c_float) = sl
-        .candidate(frozen.0, cancel)
+        .candidate(frozen.0, true, cancel)
         .map_err(|reason| SampledFailure::NotProved { reason, failed: None })?;
     let candidate_alpha_s = -(1.0 + c_float * sl.period.0).ln() / (2.0 * sl.period.0);
     let mut last = None;
@@ -168,6 +260,7 @@ pub(crate) fn certify(sl: &SampledLoop, cancel: Option<&Cancel>) -> Result<Sampl
                     depth,
                     frozen_radius: frozen,
                     candidate_alpha_s,
+                    own_ultimate: Vec::new(),
                 });
             }
             BoxProof::Failed(b) => last = Some(b),

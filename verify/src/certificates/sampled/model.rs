@@ -59,6 +59,9 @@ pub(super) struct Tuning {
     /// Clarabel's tolerance for the solves of the search at the file's (T, D), when not
     /// its default (a margin's one feasibility solve keeps the default).
     pub solver_tolerance: Option<f64>,
+    /// Fractions of its own candidate's rate at which a component of the ultimate
+    /// bound is proved with its own P, in order (`super::refine_ultimate`).
+    pub ultimate_ladder: &'static [f64],
 }
 
 impl Plant {
@@ -77,6 +80,7 @@ impl Plant {
                 first_pass_steps: 14,
                 refinements: 0,
                 solver_tolerance: None,
+                ultimate_ladder: &[0.995, 0.98, 0.9],
             },
             Plant::Dynamic(_) => Tuning {
                 ladder: LADDER,
@@ -86,6 +90,8 @@ impl Plant {
                 first_pass_steps: 1,
                 refinements: 2,
                 solver_tolerance: Some(1e-6),
+                // A sub-box of the dynamic loop costs ten of the kinematic one's.
+                ultimate_ladder: &[0.98, 0.9],
             },
         }
     }
@@ -410,6 +416,21 @@ impl SampledLoop {
     pub fn m_at(&self, p: [f64; 3]) -> Option<DMatrix<f64>> {
         let n = self.n_at(p)?;
         Some(DMatrix::identity(n.nrows(), n.nrows()) + n * self.mid_period())
+    }
+
+    /// The disturbance's input maps `e^{Fr}E` at p for r = 0 and r = T (E = G[:, 0..2],
+    /// [`super::ultimate`]), in floating point, at the midpoint of the fourth
+    /// coordinate and of (v̄′, ω̄′).
+    pub fn disturbance_maps_at(&self, p: [f64; 3]) -> Option<[DMatrix<f64>; 2]> {
+        let c = |x: f64| Dual::<0>::constant(Interval::point(x));
+        let b = self.whole_box();
+        let (f, g, _) = self.fgk_in(p.map(c), Some([c(b[4].mid()), c(b[5].mid())]));
+        let n = self.plant.states();
+        let e = g.block(0, 0, n, 2);
+        let x = f.scale(Interval::point(self.mid_period()));
+        let exp = DualMatrix::identity(n).add(&x.mul(&phi1(&x)?));
+        let mid = |m: &DualMatrix<0>| DMatrix::from_fn(m.rows, m.cols, |i, j| m.at(i, j).v.mid());
+        Some([mid(&e), mid(&exp.mul(&e))])
     }
 
     /// The whole box `(v̄, w̄, ϖ, s, v̄′, ω̄′)` (v̄′ = ω̄′ = 0 for the kinematic loop,

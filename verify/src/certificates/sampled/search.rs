@@ -8,19 +8,22 @@ use nalgebra::DMatrix;
 
 use formation_core::Cancel;
 
+use super::exact::SampleLmis;
 use super::model::{SampledLoop, Sweep};
 use crate::certificates::socp::{constrain_sdd, Affine, AffineMatrix, Socp};
 use crate::control::check;
 
 /// One sample point of a box: N there and its period.
-struct Sample {
-    n: DMatrix<f64>,
-    t: f64,
+pub(super) struct Sample {
+    /// `N = (M − I)/T` at the point.
+    pub n: DMatrix<f64>,
+    /// The sample period there.
+    pub t: f64,
 }
 
 /// What the SDD search looks for.
 #[derive(Clone, Copy)]
-enum Target {
+pub(super) enum Target {
     /// The largest α_S up to the cap, by bisection.
     Best { cap: f64 },
     /// Any P at this α_S.
@@ -30,15 +33,23 @@ enum Target {
 /// `c = (ρ² − 1)/T` that P shows at the samples, in floating point: the largest
 /// generalised eigenvalue of `H = NᵀP + PN + T NᵀPN` against P.
 fn c_of(p: &DMatrix<f64>, samples: &[Sample]) -> Option<f64> {
+    sample_cs(p, samples).map(|cs| cs.into_iter().fold(f64::NEG_INFINITY, f64::max))
+}
+
+/// [`c_of`] at each sample; `None` when P is not positive definite.
+pub(super) fn sample_cs(p: &DMatrix<f64>, samples: &[Sample]) -> Option<Vec<f64>> {
     let li = p.clone().cholesky()?.l().try_inverse()?;
-    let mut c = f64::NEG_INFINITY;
-    for s in samples {
-        let h = s.n.transpose() * p + p * &s.n + s.n.transpose() * p * &s.n * s.t;
-        let m = &li * h * li.transpose();
-        let m = (&m + m.transpose()) * 0.5;
-        c = c.max(m.symmetric_eigen().eigenvalues.max());
-    }
-    Some(c)
+    Some(
+        samples
+            .iter()
+            .map(|s| {
+                let h = s.n.transpose() * p + p * &s.n + s.n.transpose() * p * &s.n * s.t;
+                let m = &li * h * li.transpose();
+                let m = (&m + m.transpose()) * 0.5;
+                m.symmetric_eigen().eigenvalues.max()
+            })
+            .collect(),
+    )
 }
 
 /// The Stein solution `NᵀP + PN + T NᵀPN = −I` (that is `MᵀPM − P = −T I`).
@@ -64,18 +75,25 @@ fn basis_of(m: &DMatrix<f64>) -> Option<Vec<Vec<f64>>> {
 }
 
 impl SampledLoop {
-    /// The samples: `k` per axis of the p-box, at the ends and the midpoint of the
-    /// fourth coordinate (just its midpoint when it is a point).
-    fn samples(&self, k: usize) -> Option<Vec<Sample>> {
+    /// The loop at the ends and the midpoint of the fourth coordinate (just its
+    /// midpoint when it is a point).
+    pub(super) fn point_loops(&self) -> Vec<SampledLoop> {
         let s = self.sampling_range();
         let at: Vec<f64> = if s.width() > 0.0 { vec![s.lo(), s.mid(), s.hi()] } else { vec![s.mid()] };
-        let mut out = Vec::new();
-        for x in at {
-            let point = match self.sweep {
+        at.into_iter()
+            .map(|x| match self.sweep {
                 Sweep::Periods => SampledLoop { period: (x, x), ..*self },
                 Sweep::Delays => SampledLoop { delay: (x, x), ..*self },
                 Sweep::Rates => SampledLoop { period: (1.0 / x, 1.0 / x), sweep: Sweep::Periods, ..*self },
-            };
+            })
+            .collect()
+    }
+
+    /// The samples: `k` per axis of the p-box, at the ends and the midpoint of the
+    /// fourth coordinate (just its midpoint when it is a point).
+    pub(super) fn samples(&self, k: usize) -> Option<Vec<Sample>> {
+        let mut out = Vec::new();
+        for point in self.point_loops() {
             for p in self.grid(k) {
                 out.push(Sample { n: point.n_at(p)?, t: point.mid_period() });
             }
@@ -85,11 +103,13 @@ impl SampledLoop {
 
     /// A candidate P for the file's (T, D) and the `c` it shows at a fine grid: the
     /// best of the Stein solution at the box centre, the sum of the Stein solutions at
-    /// the grid points, and the SDD bisection started from them.
+    /// the grid points, and the largest rate of the exact LMIs from them (with `exact`;
+    /// the SDD bisection without, or where the barrier method fails).
     /// `frozen` is [`SampledLoop::frozen_radius`], which caps the search.
     pub(super) fn candidate(
         &self,
         frozen: f64,
+        exact: bool,
         cancel: Option<&Cancel>,
     ) -> Result<(DMatrix<f64>, f64), String> {
         let unsettled = "the series for e^{FT} did not settle";
@@ -112,8 +132,12 @@ impl SampledLoop {
         let t = self.mid_period();
         let cap = -frozen.ln() / t;
         if cap > 0.0 {
-            if let Some(p) = self.sdd_search(&start.0, &samples, Target::Best { cap }, cancel)? {
-                cands.push(p);
+            check(cancel).map_err(|_| "cancelled".to_string())?;
+            // The exact LMIs first (unless `exact` is false); the SDD inner
+            // approximation where they fail.
+            match SampleLmis::new(&samples).filter(|_| exact).and_then(|l| l.largest_rate(cap, &start.0)) {
+                Some((_, p)) => cands.push(p),
+                None => cands.extend(self.sdd_search(&start.0, &samples, Target::Best { cap }, cancel)?),
             }
         }
         let (p, c) = rank(&cands).ok_or("no candidate P")?;
@@ -157,8 +181,34 @@ impl SampledLoop {
         Ok(None)
     }
 
+    /// What [`UltimateSearch::candidate`] needs, built once for every component:
+    /// `None` when a series does not settle.
+    pub(super) fn ultimate_search(&self) -> Option<UltimateSearch> {
+        let tuning = self.plant.tuning();
+        // The maps at r = 0 over the LMI grid and at r = T at the centre, without
+        // repeats (E is constant on the kinematic loop).
+        let centre = self.grid(1)[0];
+        let mut ws: Vec<DMatrix<f64>> = Vec::new();
+        let maps = self
+            .grid(tuning.lmi_grid)
+            .into_iter()
+            .filter_map(|q| Some(self.disturbance_maps_at(q)?[0].clone()));
+        for w in maps.chain(self.disturbance_maps_at(centre).map(|[_, w]| w)) {
+            if !ws.iter().any(|v| (v - &w).amax() <= 1e-12 * w.amax()) {
+                ws.push(w);
+            }
+        }
+        Some(UltimateSearch {
+            samples: self.samples(ULTIMATE_GRID)?,
+            fine: self.samples(tuning.rank_grid)?,
+            ws,
+            period: self.mid_period(),
+            states: self.plant.states(),
+        })
+    }
+
     /// Stein solutions: at the box centre (the middle sample), and their sum.
-    fn steins(&self, samples: &[Sample]) -> Vec<DMatrix<f64>> {
+    pub(super) fn steins(&self, samples: &[Sample]) -> Vec<DMatrix<f64>> {
         let mut cands = Vec::new();
         if let Some(p) = samples.get(samples.len() / 2).and_then(stein) {
             cands.push(p);
@@ -175,7 +225,7 @@ impl SampledLoop {
     /// at every sample}`, `c_s = (e^{−2αT_s} − 1)/T_s`, in the basis of `p0` (its
     /// Cholesky factor) and, for [`Target::Best`], once more in the bases of the first
     /// answer's LMIs; its P. Floating point: a candidate only.
-    fn sdd_search(
+    pub(super) fn sdd_search(
         &self,
         p0: &DMatrix<f64>,
         samples: &[Sample],
@@ -362,6 +412,73 @@ impl SampledLoop {
             }
         }
         Ok(Some(p))
+    }
+}
+
+/// Grid points per axis for the LMIs of the ultimate bound's P: the corners (and
+/// w̄ = 0) give the bounds the full LMI grid gives, in half the time.
+const ULTIMATE_GRID: usize = 2;
+
+/// The per-component search of the ultimate bound ([`super::refine_ultimate`]): the
+/// LMI and ranking samples and the disturbance maps `W` at the LMI grid.
+pub(super) struct UltimateSearch {
+    samples: Vec<Sample>,
+    fine: Vec<Sample>,
+    ws: Vec<DMatrix<f64>>,
+    period: f64,
+    states: usize,
+}
+
+impl UltimateSearch {
+    /// The samples' LMIs.
+    pub(super) fn lmis(&self) -> Option<SampleLmis<'_>> {
+        SampleLmis::new(&self.samples)
+    }
+
+    /// `sqrt(max_w λmax(WᵀP_zz W) (P⁻¹)_kk)/(1 − ρ)`: component k's bound of
+    /// [`super::ultimate`] but for T and the enclosures, which every P shares.
+    fn estimate(&self, q: &DMatrix<f64>, k: usize, rho: f64) -> f64 {
+        let n = self.states;
+        let inv = q.clone().try_inverse().map_or(f64::NAN, |m| m[(k, k)]);
+        let beta2 = self
+            .ws
+            .iter()
+            .map(|w| {
+                (w.transpose() * q.view((0, 0), (n, n)) * w).symmetric_part().symmetric_eigenvalues().max()
+            })
+            .fold(0.0, f64::max);
+        let e = (beta2 * inv).sqrt() / (1.0 - rho);
+        if e.is_nan() || rho >= 1.0 {
+            f64::INFINITY
+        } else {
+            e
+        }
+    }
+
+    /// The candidate for coordinate k of z: the P of [`SampleLmis::ultimate_p`] at each
+    /// fraction `rates` of `alpha` (the α_S the rate's `p` shows at the fine grid), from
+    /// `p`, with the `c` it shows at the fine grid; the one whose bound, estimated at
+    /// the contraction `first · c`, is lowest, and only when that beats the estimate
+    /// of `p` at `rho` by a percent.
+    pub(super) fn candidate(
+        &self,
+        lmis: &SampleLmis<'_>,
+        p: &DMatrix<f64>,
+        (alpha, rho): (f64, f64),
+        (rates, first): (&[f64], f64),
+        k: usize,
+    ) -> Option<(DMatrix<f64>, f64)> {
+        let mut best: Option<(DMatrix<f64>, f64, f64)> = None;
+        for frac in rates {
+            let Some(q) = lmis.ultimate_p(frac * alpha, p, k, &self.ws) else { continue };
+            let Some(c) = c_of(&q, &self.fine).filter(|c| *c < 0.0) else { continue };
+            let e = self.estimate(&q, k, (1.0 + first * c * self.period).sqrt());
+            if best.as_ref().is_none_or(|b| e < b.2) {
+                best = Some((q, c, e));
+            }
+        }
+        let (q, c, e) = best?;
+        (e < 0.99 * self.estimate(p, k, rho)).then(|| (normalised(q), c))
     }
 }
 

@@ -83,12 +83,12 @@ fn the_discretisation_matches_van_loan() {
 
 /// Fig. 4 with the tuned gains (2, 1, 0.5) at T = 50 ms, D = 10 ms (issue 17's
 /// kinematic sampled example: frozen spectral radius about 0.9967, α_S ≈ 0.067).
-fn fig4_tuned_sampled() -> SampledLoop {
+pub(super) fn fig4_tuned_sampled() -> SampledLoop {
     SampledLoop::new(scenario1(2.0, 1.0, 0.5), 0.05, 0.01).unwrap()
 }
 
 /// Its certificate, computed once for the tests that use it.
-fn fig4_tuned_sampled_rate() -> &'static SampledRate {
+pub(super) fn fig4_tuned_sampled_rate() -> &'static SampledRate {
     static RATE: std::sync::OnceLock<SampledRate> = std::sync::OnceLock::new();
     RATE.get_or_init(|| certify(&fig4_tuned_sampled(), None).unwrap())
 }
@@ -340,7 +340,19 @@ fn the_ultimate_bound_holds_against_the_worst_held_disturbance() {
     let r = fig4_tuned_sampled_rate();
     let bound = r.ultimate.clone().expect("the enclosures settle on fig4-tuned-sampled");
     assert_eq!(bound.len(), 4);
-    let mut rng = formation_core::random::Xoshiro256::seed_from(29);
+    let seen = adversary_peaks(&sl, &r.p, 29);
+    for j in 0..4 {
+        assert!(seen[j] <= bound[j], "z_{j}: {} > {}", seen[j], bound[j]);
+    }
+    let gap = 1.0 - r.rho;
+    assert!((0..4).any(|j| seen[j] > gap * bound[j]), "{seen:?} vs {bound:?} (1 − ρ = {gap:e})");
+}
+
+/// The largest |z_j| after a transient of the adversary that jumps p at random in the
+/// box and at every sample adds the unit actuation error pushing ζ outward in the
+/// P-norm most (Van Loan's discretisation, independent of the enclosures).
+pub(super) fn adversary_peaks(sl: &SampledLoop, p_norm: &DMatrix<f64>, seed: u64) -> [f64; 4] {
+    let mut rng = formation_core::random::Xoshiro256::seed_from(seed);
     let d = sl.dim();
     let mut zeta = nalgebra::DVector::<f64>::zeros(d);
     let mut seen = [0.0f64; 4];
@@ -349,10 +361,10 @@ fn the_ultimate_bound_holds_against_the_worst_held_disturbance() {
             let (lo, hi) = sl.lin.p[k];
             lo + (hi - lo) * rng.uniform()
         });
-        let next = van_loan_m(&sl, p) * &zeta;
-        let gd = van_loan_disturbance(&sl, p);
+        let next = van_loan_m(sl, p) * &zeta;
+        let gd = van_loan_disturbance(sl, p);
         // d maximising ‖Mζ + (Γ_d d, 0)‖_P over |d| = 1, to first order: along Γ_dᵀ P_z· Mζ.
-        let push = gd.transpose() * (r.p.view((0, 0), (4, d)) * &next);
+        let push = gd.transpose() * (p_norm.view((0, 0), (4, d)) * &next);
         let dir = if push.norm() > 0.0 {
             push.normalize()
         } else {
@@ -370,11 +382,7 @@ fn the_ultimate_bound_holds_against_the_worst_held_disturbance() {
             }
         }
     }
-    for j in 0..4 {
-        assert!(seen[j] <= bound[j], "z_{j}: {} > {}", seen[j], bound[j]);
-    }
-    let gap = 1.0 - r.rho;
-    assert!((0..4).any(|j| seen[j] > gap * bound[j]), "{seen:?} vs {bound:?} (1 − ρ = {gap:e})");
+    seen
 }
 
 /// Refutation by a complex pair: the stiff line loop just beyond its first

@@ -22,6 +22,10 @@ use super::dual::{phi1, Dual, DualMatrix};
 use super::model::SampledLoop;
 use crate::certificates::cholesky::is_positive_definite;
 
+/// The relative slack on `(P⁻¹)_jj` the Schur test tries, in order.
+const SCHUR_SLACK: [f64; 15] =
+    [0.0, 1e-6, 1e-4, 1e-3, 3e-3, 1e-2, 2e-2, 3e-2, 5e-2, 7e-2, 0.1, 0.2, 0.5, 1.0, 3.0];
+
 /// The bound per unit |d| on each coordinate of z, in the order of z, or `None` when
 /// an enclosure or the Schur test fails (or ρ is not below 1).
 pub(crate) fn per_unit_disturbance(sl: &SampledLoop, p: &DMatrix<f64>, rho: f64) -> Option<Vec<f64>> {
@@ -63,14 +67,16 @@ pub(crate) fn per_unit_disturbance(sl: &SampledLoop, p: &DMatrix<f64>, rho: f64)
     let pi: Vec<Vec<Interval>> = (0..d).map(|a| (0..d).map(|bb| sym(a, bb)).collect()).collect();
     (0..n)
         .map(|j| {
-            let mut bound = inverse[(j, j)] * (1.0 + 1e-9) + f64::MIN_POSITIVE;
-            for _ in 0..8 {
+            // The floating-point (P⁻¹)_jj and ever looser slack: a P conditioned badly
+            // enough needs more than a percent.
+            let first = inverse[(j, j)] * (1.0 + 1e-9) + f64::MIN_POSITIVE;
+            for slack in SCHUR_SLACK {
+                let bound = first * (1.0 + slack);
                 let mut m = pi.clone();
                 m[j][j] -= Interval::ONE / Interval::point(bound);
                 if bound > 0.0 && is_positive_definite(&m) {
                     return Some((ultimate * Interval::point(bound).sqrt()).hi());
                 }
-                bound *= 1.01;
             }
             None
         })
