@@ -30,6 +30,7 @@ use crate::context::Context;
 use crate::control::Control;
 use crate::options::{VerifyError, VerifyOptions};
 use crate::problem::Problem;
+use crate::rounding;
 
 /// Grid points per gain axis of the search.
 const GRID: usize = 14;
@@ -193,29 +194,34 @@ impl TuneOutcome {
                 let mut s = String::new();
                 s += &match g.sampled {
                     None => format!(
-                        "// formation tune: certified local rate α = {:.6} (U, docs/theory.md section 8; local, linearisation)\n",
-                        g.alpha
+                        "// formation tune: certified local rate α = {} (U, docs/theory.md section 8; local, linearisation)\n",
+                        rounding::down(g.alpha, 6)
                     ),
                     Some((t, d)) => format!(
-                        "// formation tune: certified sampled rate α_S = {:.6} at T = {t} s, D = {d} s (S, docs/theory.md section 10; local, linearisation)\n",
-                        g.alpha
+                        "// formation tune: certified sampled rate α_S = {} at T = {t} s, D = {d} s (S, docs/theory.md section 10; local, linearisation)\n",
+                        rounding::down(g.alpha, 6)
                     ),
                 };
                 if let Some(a) = g.alpha_file {
-                    s += &format!("// with the file's gains α = {a:.6}\n");
+                    s += &format!("// with the file's gains α = {}\n", rounding::down(a, 6));
                 }
                 s += &format!(
                     "// best α found {:.6}; these gains are within 5 % of it and nearest the file's\n",
                     g.alpha_best
                 );
                 s += &format!(
-                    "// bounds (B): V(t₀) ≤ c = {:.6}, so |x_e|, |y_e| ≤ {:.4}, for t ≤ T* = {:.2}\n",
-                    g.c, g.radius, g.t_star
+                    "// bounds (B): V(t₀) ≤ c = {:.6}, so |x_e|, |y_e| ≤ {}, for t ≤ T* = {:.2}\n",
+                    g.c,
+                    rounding::up(g.radius, 4),
+                    g.t_star
                 );
                 if let Some(u) = g.ultimate {
                     s += &format!(
-                        "// ultimate bound per unit actuation error: |x_e| ≤ {:.4}, |y_e| ≤ {:.4}, |θ_e| ≤ {:.4}, |s − s₀| ≤ {:.4}\n",
-                        u[0], u[1], u[2], u[3]
+                        "// ultimate bound per unit actuation error: |x_e| ≤ {}, |y_e| ≤ {}, |θ_e| ≤ {}, |s − s₀| ≤ {}\n",
+                        rounding::up(u[0], 4),
+                        rounding::up(u[1], 4),
+                        rounding::up(u[2], 4),
+                        rounding::up(u[3], 4)
                     );
                 }
                 for l in &g.limits {
@@ -235,23 +241,25 @@ impl TuneOutcome {
                     Some(t) => {
                         s += &match t.sampled {
                             None => format!(
-                                "// k1, k2, ε_ω: certified local rate α = {:.6} of U on the kinematic part (local, linearisation, ν_e = 0)\n",
-                                t.alpha
+                                "// k1, k2, ε_ω: certified local rate α = {} of U on the kinematic part (local, linearisation, ν_e = 0)\n",
+                                rounding::down(t.alpha, 6)
                             ),
                             Some((period, delay)) => format!(
-                                "// k1, k2, ε_ω: certified sampled rate α_S = {:.6} of S at T = {period} s, D = {delay} s (the dynamic loop with the file's model and K1, estimates held; local, linearisation)\n",
-                                t.alpha
+                                "// k1, k2, ε_ω: certified sampled rate α_S = {} of S at T = {period} s, D = {delay} s (the dynamic loop with the file's model and K1, estimates held; local, linearisation)\n",
+                                rounding::down(t.alpha, 6)
                             ),
                         };
                         if let Some(a) = t.alpha_file {
-                            s += &format!("// with the file's gains α = {a:.6}\n");
+                            s += &format!("// with the file's gains α = {}\n", rounding::down(a, 6));
                         }
                     }
                     None => s += "// k1, k2, ε_ω are the file's\n",
                 }
                 s += &format!(
-                    "// bounds (B): V₂(t₀) ≤ c₂ = {:.6}, so |x_e|, |y_e| ≤ {:.4}, for t ≤ T* = {:.2}\n",
-                    g.c2, g.radius, g.t_star
+                    "// bounds (B): V₂(t₀) ≤ c₂ = {:.6}, so |x_e|, |y_e| ≤ {}, for t ≤ T* = {:.2}\n",
+                    g.c2,
+                    rounding::up(g.radius, 4),
+                    g.t_star
                 );
                 for l in &g.limits {
                     s += &format!("// {l}\n");
