@@ -444,3 +444,45 @@ fn the_oracles_falsify_planted_false_claims() {
         assert!(f.iter().any(|f| f.claim == id), "a planted false {id} was not falsified: {f:?}");
     }
 }
+
+/// The sampled oracle attacks every P of cert.sampled's evidence: the true report of
+/// fig4-tuned-sampled passes, and an ultimate-bound component's own P claimed at a ρ a
+/// percent below the one it was proved at is falsified (below the frozen radius), as is
+/// the rate's.
+#[test]
+fn the_sampled_oracle_attacks_every_lyapunov_matrix() {
+    let text = std::fs::read_to_string(root().join("examples/fig4-tuned-sampled.formation")).unwrap();
+    let compiled = formation_dsl::compile("fig4-tuned-sampled", &text).unwrap();
+    let p = Problem::from_scenario(compiled.scenario());
+    let o = VerifyOptions {
+        file: "fig4-tuned-sampled".into(),
+        samples: Some(SAMPLES),
+        seed: Some(1),
+        only: Some(vec![soundness::ids::SAMPLED.to_string()]),
+        margins: false,
+    };
+    let report = verify_problem(&p, &o).unwrap();
+    let honest = oracles::all(&p, &report, &[], &[], Effort::FAST, 1);
+    assert!(honest.is_empty(), "the true report is falsified: {honest:?}");
+    let tweak = |edit: &dyn Fn(&mut serde_json::Value)| {
+        let mut r = report.clone();
+        let c = r.claims.iter_mut().find(|c| c.id == soundness::ids::SAMPLED).unwrap();
+        assert_eq!(c.status, formation_verify::Status::Proved, "{}", report.render_human());
+        edit(&mut c.evidence);
+        r
+    };
+    let lower = |v: &mut serde_json::Value| *v = (v.as_f64().unwrap() * 0.99).into();
+    let own = tweak(&|e| {
+        let owns = e["robots"][0]["ultimate_bound_per_unit_d"]["own_p"].as_array_mut().unwrap();
+        assert!(!owns.is_empty(), "no component has a P of its own");
+        lower(&mut owns[0]["rho"]);
+    });
+    let rate = tweak(&|e| lower(&mut e["robots"][0]["rho"]));
+    for (what, r) in [("an own P", own), ("the rate's P", rate)] {
+        let f = oracles::all(&p, &r, &[], &[], Effort::FAST, 1);
+        assert!(
+            f.iter().any(|f| f.claim == soundness::ids::SAMPLED),
+            "{what}'s planted ρ was not falsified: {f:?}"
+        );
+    }
+}

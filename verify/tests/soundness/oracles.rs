@@ -724,7 +724,8 @@ fn sampled_map(fgk: &(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>), t: f64, d: f64,
 /// cert.sampled proved ρ with P (kinematic files): at p = (v̄, w̄, ϖ) sampled from the
 /// paths over s_range and from ω₀ (as for cert.local_rate: the box the claim covers must
 /// contain them), the frozen one-step map M(p) built here has spectral radius ≤ ρ, and
-/// P contracts it: `ρ²P − MᵀPM ⪰ 0` up to rounding.
+/// P contracts it: `ρ²P − MᵀPM ⪰ 0` up to rounding; so does every ultimate-bound
+/// component's own P at its own ρ (`own_p`).
 pub fn sampled(p: &Problem, r: &Report, e: Effort, out: &mut Vec<Falsified>) {
     let Some(c) = ids::proved(r, ids::SAMPLED) else { return };
     if p.dynamics().is_some() {
@@ -769,49 +770,67 @@ pub fn sampled(p: &Problem, r: &Report, e: Effort, out: &mut Vec<Falsified>) {
             });
             continue;
         }
-        let scale = pmat.abs().max();
-        let g = robot.gains;
-        let mut worst = (f64::NEG_INFINITY, f64::INFINITY, String::new());
-        for k in 0..=n_s {
-            let sv = range.0 + (range.1 - range.0) * k as f64 / n_s as f64;
-            let dd = derivs(robot.path.as_ref(), sv);
-            let sp = dd[1].norm_squared();
-            let (v, w) = (sp.sqrt(), (dd[1].x * dd[2].y - dd[2].x * dd[1].y) / sp);
-            if !(v.is_finite() && w.is_finite() && v > 0.0) {
+        // The rate's P, and each ultimate-bound component's own P at its own ρ.
+        let mut lyapunov = vec![(String::new(), rho, pmat)];
+        let owns = row["ultimate_bound_per_unit_d"]["own_p"].as_array().cloned().unwrap_or_default();
+        for own in &owns {
+            let (Some(rho_k), Some(pk)) =
+                (ids::num(own, "rho"), own.get("p").and_then(serde_json::Value::as_array))
+            else {
                 continue;
-            }
-            for &pw in &varpis {
-                let m =
-                    sampled_map(&sampled_fgk(g.k1, g.k2, g.gamma, s.eps_omega, v, w, pw), t, d, ell as usize);
-                let radius = m.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max);
-                let q = &pmat * (rho * rho) - m.transpose() * &pmat * &m;
-                let lmin = ((&q + q.transpose()) * 0.5).symmetric_eigen().eigenvalues.min();
-                let at = format!("s = {sv:.6e}: v̄ = {v:.6e}, w̄ = {w:.6e}, ϖ = {pw:.6e}");
-                if radius > worst.0 {
-                    worst.0 = radius;
-                    worst.2 = at.clone();
-                }
-                if lmin < -1e-10 * scale {
-                    out.push(Falsified {
-                        claim: ids::SAMPLED,
-                        what: format!("{} λmin(ρ²P − MᵀPM) ≥ 0", robot.name),
-                        bound: 0.0,
-                        value: lmin,
-                        at,
-                    });
-                    return;
-                }
-                worst.1 = worst.1.min(lmin);
-            }
+            };
+            let pk = DMatrix::from_fn(n, n, |i, j| pk.get(i).and_then(|r| r[j].as_f64()).unwrap_or(f64::NAN));
+            lyapunov.push((format!(" (own P of {})", own["component"].as_str().unwrap_or("?")), rho_k, pk));
         }
-        if worst.0 > rho * (1.0 + 1e-12) {
-            out.push(Falsified {
-                claim: ids::SAMPLED,
-                what: format!("{} ρ ≥ spectral radius of M(p)", robot.name),
-                bound: rho,
-                value: worst.0,
-                at: worst.2,
-            });
+        let g = robot.gains;
+        for (label, rho, pmat) in &lyapunov {
+            let (rho, scale) = (*rho, pmat.abs().max());
+            let mut worst = (f64::NEG_INFINITY, f64::INFINITY, String::new());
+            for k in 0..=n_s {
+                let sv = range.0 + (range.1 - range.0) * k as f64 / n_s as f64;
+                let dd = derivs(robot.path.as_ref(), sv);
+                let sp = dd[1].norm_squared();
+                let (v, w) = (sp.sqrt(), (dd[1].x * dd[2].y - dd[2].x * dd[1].y) / sp);
+                if !(v.is_finite() && w.is_finite() && v > 0.0) {
+                    continue;
+                }
+                for &pw in &varpis {
+                    let m = sampled_map(
+                        &sampled_fgk(g.k1, g.k2, g.gamma, s.eps_omega, v, w, pw),
+                        t,
+                        d,
+                        ell as usize,
+                    );
+                    let radius = m.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max);
+                    let q = pmat * (rho * rho) - m.transpose() * pmat * &m;
+                    let lmin = ((&q + q.transpose()) * 0.5).symmetric_eigen().eigenvalues.min();
+                    let at = format!("s = {sv:.6e}: v̄ = {v:.6e}, w̄ = {w:.6e}, ϖ = {pw:.6e}");
+                    if radius > worst.0 {
+                        worst.0 = radius;
+                        worst.2 = at.clone();
+                    }
+                    if lmin.is_nan() || lmin < -1e-10 * scale {
+                        out.push(Falsified {
+                            claim: ids::SAMPLED,
+                            what: format!("{} λmin(ρ²P − MᵀPM) ≥ 0{label}", robot.name),
+                            bound: 0.0,
+                            value: lmin,
+                            at,
+                        });
+                        return;
+                    }
+                    worst.1 = worst.1.min(lmin);
+                }
+            }
+            if worst.0 > rho * (1.0 + 1e-12) {
+                out.push(Falsified {
+                    claim: ids::SAMPLED,
+                    what: format!("{} ρ ≥ spectral radius of M(p){label}", robot.name),
+                    bound: rho,
+                    value: worst.0,
+                    at: worst.2,
+                });
+            }
         }
     }
 }
