@@ -14,6 +14,8 @@
 //! file S uses the file's model and K1 (S does not describe a loop with `tau_max`, so
 //! there U's α is used, and the limits say so).
 
+use std::sync::{Arc, Mutex};
+
 use serde_json::{json, Value};
 use thiserror::Error;
 
@@ -23,7 +25,7 @@ use formation_core::Scenario;
 
 use super::gains::{GainAnswer, GainProblem, Objective, EPS_LO, K_BOX, MARGIN};
 use super::local_rate::{certify, Linearisation, RateFailure};
-use super::sampled::{self, Plant, SampledFailure, SampledLoop};
+use super::sampled::{self, Plant, SampledFailure, SampledLoop, SampledRate};
 use super::torque::{self, TorqueAnswer};
 use super::Common;
 use crate::context::Context;
@@ -753,6 +755,9 @@ enum Goal {
         delay: f64,
         /// Per robot, its sampled plant (dynamic: the file's model and K1).
         plants: Vec<Plant>,
+        /// S's answers by loop, shared by the threads: the chosen gains' ultimate bound
+        /// refines the rate already proved instead of proving it again.
+        proved: Arc<Mutex<Vec<(SampledLoop, SampledRate)>>>,
     },
 }
 
@@ -819,15 +824,27 @@ impl Goal {
                     Err(RateFailure::Cancelled) => return Err(()),
                     Err(e) => return Ok(Err(e.to_string())),
                 },
-                Goal::Sampled { period, delay, .. } => {
+                Goal::Sampled { period, delay, proved, .. } => {
                     let sl = match SampledLoop::new(*lin, *period, *delay) {
                         Ok(sl) => sl.with_plant(*plant),
                         Err(e) => return Ok(Err(e.to_string())),
                     };
+                    let known = proved
+                        .lock()
+                        .ok()
+                        .and_then(|v| v.iter().find(|(l, _)| *l == sl).map(|(_, r)| r.clone()));
+                    let rate = match known {
+                        Some(r) => Ok(r),
+                        None => sampled::certify(&sl, cancel).inspect(|r| {
+                            if let Ok(mut v) = proved.lock() {
+                                v.push((sl, r.clone()));
+                            }
+                        }),
+                    };
                     // The ultimate bound with a P per component, as `verify` reports it
                     // (tune reports none for the dynamic loop).
                     let kinematic = matches!(plant, Plant::Kinematic);
-                    let certified = sampled::certify(&sl, cancel).and_then(|mut r| {
+                    let certified = rate.and_then(|mut r| {
                         if ultimate && kinematic {
                             sampled::refine_ultimate(&sl, &mut r, cancel)?;
                         }
@@ -882,7 +899,7 @@ fn goal_of(cx: &Context<'_>, common: &Common, limits: &mut Vec<String>) -> Goal 
         "sampled file: the gains maximise S's certified α_S at T = {period} s, D = {delay} s (docs/theory.md section 10; linearised, p held within a sample{})",
         if p.dynamics.is_some() { ", estimates held at Θ̂ = Θ, the file's model and K1" } else { "" }
     ));
-    Goal::Sampled { period, delay, plants }
+    Goal::Sampled { period, delay, plants, proved: Default::default() }
 }
 
 /// K1 for a dynamic file with its k1, k2, ε_ω as they are in `cx` (the dynamic G of
