@@ -48,6 +48,14 @@ pub(super) struct SampleLmis<'a> {
     h_dirs: Vec<Vec<DMatrix<f64>>>,
 }
 
+/// The symmetric unit matrix of entry (i, j): 1 at `(i, j)` and `(j, i)`.
+fn unit(d: usize, i: usize, j: usize) -> DMatrix<f64> {
+    let mut e = DMatrix::zeros(d, d);
+    e[(i, j)] = 1.0;
+    e[(j, i)] = 1.0;
+    e
+}
+
 /// `H(P) = NᵀP + PN + T NᵀPN`.
 fn h_of(s: &Sample, p: &DMatrix<f64>) -> DMatrix<f64> {
     let np = s.n.transpose() * p;
@@ -72,9 +80,7 @@ impl<'a> SampleLmis<'a> {
         let dirs: Vec<DMatrix<f64>> = entries
             .iter()
             .map(|&(i, j)| {
-                let mut e = DMatrix::zeros(d, d);
-                e[(i, j)] = 1.0;
-                e[(j, i)] = 1.0;
+                let mut e = unit(d, i, j);
                 if i == j {
                     e[(d - 1, d - 1)] = -1.0;
                 }
@@ -146,15 +152,13 @@ impl<'a> SampleLmis<'a> {
         let m = self.dirs.len();
         let lmi = self.problem(alpha);
         let p = p.symmetric_part() / p.trace();
-        let values: Vec<DMatrix<f64>> = self
-            .samples
-            .iter()
-            .zip(&self.h_last)
-            .map(|(s, _)| &p * c_of_alpha(alpha, s.t).0 - h_of(s, &p))
-            .collect();
-        let lowest = values.iter().map(|v| v.symmetric_eigenvalues().min()).fold(f64::INFINITY, f64::min);
-        let scale =
-            self.samples.iter().map(|s| h_of(s, &p).abs().max()).fold(0.0, f64::max).max(f64::MIN_POSITIVE);
+        // The start's blocks at t = 0, and the scale of their H part.
+        let (mut lowest, mut scale) = (f64::INFINITY, f64::MIN_POSITIVE);
+        for s in self.samples {
+            let h = h_of(s, &p);
+            scale = scale.max(h.abs().max());
+            lowest = lowest.min((&p * c_of_alpha(alpha, s.t).0 - h).symmetric_eigenvalues().min());
+        }
         let t0 = lowest - 0.1 * (lowest.abs() + scale);
         let mut c = vec![0.0; m + 1];
         c[m] = -1.0;
@@ -210,15 +214,7 @@ impl SampleLmis<'_> {
         let d = self.d;
         let all: Vec<(usize, usize)> = (0..d).flat_map(|i| (i..d).map(move |j| (i, j))).collect();
         let m = all.len();
-        let units: Vec<DMatrix<f64>> = all
-            .iter()
-            .map(|&(i, j)| {
-                let mut e = DMatrix::zeros(d, d);
-                e[(i, j)] = 1.0;
-                e[(j, i)] = 1.0;
-                e
-            })
-            .collect();
+        let units: Vec<DMatrix<f64>> = all.iter().map(|&(i, j)| unit(d, i, j)).collect();
         let flat = |a: &DMatrix<f64>| a.as_slice().to_vec();
         let mut lmi = Lmi::new(m + 1);
         // [[P, e_k], [e_kᵀ, 1]] ⪰ 0.
@@ -271,9 +267,7 @@ impl SampleLmis<'_> {
         x0.push(2.0 * tau + f64::MIN_POSITIVE.sqrt());
         let mut cost = vec![0.0; m + 1];
         cost[m] = 1.0;
-        let p_of = |x: &[f64]| {
-            DMatrix::from_fn(d, d, |i, j| x[all.iter().position(|&q| q == (i.min(j), i.max(j))).unwrap_or(0)])
-        };
+        let p_of = |x: &[f64]| units.iter().zip(x).fold(DMatrix::zeros(d, d), |p, (u, xk)| p + u * *xk);
         // To a tenth of a percent of the objective, or until the central path's P is too
         // close to singular for the interval Cholesky of the proof (the last point
         // before is kept).
