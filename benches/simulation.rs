@@ -2,7 +2,9 @@
 //! `method = auto`); generated formations of N = 10 … 10,000 robots (world-frame
 //! offsets on the Fig. 4 centre path, 10 s, output step = t_end) reporting
 //! robot-steps per second and right-hand-side evaluations; and both methods on the
-//! printed Fig. 4 gains and on fig4-tuned at N = 3 and N = 1,000.
+//! printed Fig. 4 gains and on fig4-tuned at N = 3 and N = 1,000; and the dynamic
+//! loop of EtsRo experiment 1 (its stiff torque loop) under every method, with each
+//! run's error against Dormand–Prince at rtol 1e-12 (`dynamic ...` lines).
 //!
 //! N = 10,000 runs once per method outside criterion (a run takes seconds); its
 //! numbers are printed with the others as `scaling ...` lines.
@@ -11,11 +13,13 @@ use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use formation_core::simulate::{simulate, RunStats};
+use formation_core::dynamic_loop::DynamicLoop;
+use formation_core::simulate::{simulate, simulate_loop, RunStats};
 use formation_core::{Formation, Method, SimulationSettings};
 
 const FIG4: &str = include_str!("../examples/fig4.formation");
 const FIG4_TUNED: &str = include_str!("../examples/fig4-tuned.formation");
+const ETSRO1: &str = include_str!("../examples/etsro-experiment1.formation");
 
 /// Gains of the printed Fig. 4 (k1, k2, ε_ω) and of fig4-tuned.
 const PRINTED: (f64, f64, f64) = (150.0, 70.0, 0.12);
@@ -185,5 +189,76 @@ fn bench_scaling(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_fig4, bench_methods, bench_scaling);
+/// The dynamic loop of EtsRo experiment 1 (40 s, 2001 samples): explicit, implicit
+/// and auto at the file's tolerances, implicit at rtol 1e-12 (the accuracy of the
+/// explicit run), each with its largest state error (`Sample::loop_state`) over the output grid against
+/// Dormand–Prince at rtol 1e-12, atol 1e-14.
+fn bench_dynamic(c: &mut Criterion) {
+    let comp = compile("etsro-experiment1.formation", ETSRO1);
+    let sc = comp.scenario();
+    let (f, d) = (sc.formation(), sc.dynamics().expect("a dynamic file"));
+    let states = |s: &SimulationSettings| {
+        let mut out = Vec::new();
+        let st = simulate_loop(DynamicLoop::new(f, d), s, |x| {
+            out.push(x.loop_state());
+            Ok(())
+        })
+        .expect("experiment 1 simulates");
+        (out, st)
+    };
+    let base = *sc.simulation();
+    let reference =
+        states(&SimulationSettings { method: Method::Explicit, rtol: 1e-12, atol: 1e-14, ..base }).0;
+    let cases = [
+        ("explicit", SimulationSettings { method: Method::Explicit, ..base }),
+        ("implicit", SimulationSettings { method: Method::Implicit, ..base }),
+        ("auto", SimulationSettings { method: Method::Auto, ..base }),
+        (
+            "implicit-rtol1e-12",
+            SimulationSettings { method: Method::Implicit, rtol: 1e-12, atol: 1e-14, ..base },
+        ),
+    ];
+    let mut g = c.benchmark_group("dynamic_etsro1");
+    g.sample_size(10).measurement_time(Duration::from_secs(3)).warm_up_time(Duration::from_secs(1));
+    for (name, s) in &cases {
+        if !wanted(&format!("dynamic_etsro1/{name}")) {
+            continue;
+        }
+        let (out, _) = states(s);
+        let error = out
+            .iter()
+            .zip(&reference)
+            .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+            .fold(0.0, f64::max);
+        let mut times = Vec::new();
+        let mut st = None;
+        for _ in 0..5 {
+            let t0 = Instant::now();
+            st = Some(simulate_loop(DynamicLoop::new(f, d), s, |x| {
+                black_box(x);
+                Ok(())
+            }));
+            times.push(t0.elapsed().as_secs_f64());
+        }
+        times.sort_by(f64::total_cmp);
+        let st = st.unwrap().expect("simulates");
+        describe(
+            &format!("dynamic etsro-experiment1 {name} (max state error {error:.2e})"),
+            3,
+            &st,
+            times[2],
+        );
+        g.bench_function(*name, |b| {
+            b.iter(|| {
+                simulate_loop(DynamicLoop::new(f, d), s, |x| {
+                    black_box(x);
+                    Ok(())
+                })
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_fig4, bench_methods, bench_scaling, bench_dynamic);
 criterion_main!(benches);

@@ -606,6 +606,9 @@ pub struct Summary<'a> {
     pub switched_at: Option<f64>,
     /// Integrator counters (both methods, when `auto` switched) and sample count.
     pub steps: formation_core::integrator::StepStats,
+    /// Radau IIA's Newton counters (Jacobians, factorisation pairs, iterations) when it
+    /// ran; the Jacobians' right-hand sides are in `steps`.
+    pub newton: Option<formation_core::integrator::ImplicitStats>,
     /// Samples written.
     pub samples: u64,
     /// Per robot, samples with a saturated input (saturation active only).
@@ -663,6 +666,7 @@ impl<'a> Summary<'a> {
             method: stats.method,
             switched_at: stats.switched_at,
             steps: stats.steps,
+            newton: (stats.method == formation_core::Method::Implicit).then_some(stats.implicit),
             samples: stats.samples,
             saturated_samples: run.saturated.as_ref().map(|c| {
                 names.iter().zip(c).map(|(n, &samples)| SaturatedCount { robot: n, samples }).collect()
@@ -754,6 +758,13 @@ impl<'a> Summary<'a> {
         );
         if let Some(t) = self.switched_at {
             let _ = write!(s, " from t = {t:.4} (Dormand–Prince before it, until stiffness was detected)");
+        }
+        if let Some(n) = &self.newton {
+            let _ = write!(
+                s,
+                "; Newton: {} Jacobians (their right-hand sides counted above), {} factorisation pairs, {} iterations",
+                n.jacobians, n.factorisations, n.newton_iterations
+            );
         }
         s
     }

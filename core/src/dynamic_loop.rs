@@ -131,7 +131,14 @@ pub struct DynamicLoop<'a> {
     gain_inverse: Vec<Matrix6<f64>>,
     robots: Vec<DynamicRobotEval>,
     shared: DynamicShared,
+    /// Each robot's parts of the shared values `(·, qᵢ, q̇ᵢ)` of the last evaluation
+    /// ([`crate::dynamic_loop_jacobian`]).
+    parts: Vec<[f64; SHARED]>,
 }
+
+/// The shared values through which the robots of the dynamic loop see one another:
+/// `(s₀, Q, Q̇)` ([`crate::dynamic_loop_jacobian`]).
+pub const SHARED: usize = 3;
 
 /// The pose of robot `i` in a dynamic state.
 #[inline]
@@ -153,6 +160,7 @@ impl<'a> DynamicLoop<'a> {
                 .collect(),
             robots: vec![DynamicRobotEval::default(); dynamics.len()],
             shared: DynamicShared::default(),
+            parts: vec![[0.0; SHARED]; dynamics.len()],
         }
     }
 
@@ -195,19 +203,35 @@ impl<'a> DynamicLoop<'a> {
     /// Evaluates the whole loop at `(t, y)`, in three O(N) passes: path and errors
     /// (and Q); α, φ, ṡᵢ and the error rates (and Q̇); then s̈₀, α̇, Φ, τ, ν̇, dΘ̂/dt.
     pub fn evaluate(&mut self, t: f64, y: &[f64]) -> Result<(), NumericalFailure> {
+        self.evaluate_with(t, y, None)
+    }
+
+    /// [`DynamicLoop::evaluate`] with the shared values `(s₀, Q, Q̇)` held at `frozen`
+    /// where given: every robot then sees only its own state (the Jacobian's blocks).
+    /// Each robot's parts `qᵢ`, `q̇ᵢ` are computed from its own state and the shared
+    /// values used, and kept for [`crate::dynamic_loop_jacobian`].
+    pub(crate) fn evaluate_with(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        frozen: Option<&[f64; SHARED]>,
+    ) -> Result<(), NumericalFailure> {
         let f = self.formation;
         let sync = &f.sync;
         let w = sync.weights;
-        let s0 = y[y.len() - 1];
+        let s0 = frozen.map_or(y[y.len() - 1], |v| v[0]);
         let mut d = [Vector2::zeros(); 4];
         let mut q_form = 0.0;
-        for (i, (robot, ev)) in f.robots.iter().zip(self.robots.iter_mut()).enumerate() {
+        for (i, ((robot, ev), part)) in
+            f.robots.iter().zip(self.robots.iter_mut()).zip(self.parts.iter_mut()).enumerate()
+        {
             let b = DYNAMIC_ROBOT_STATES * i;
             let s = y[b + 3];
             robot.path.eval_into(s, &mut d);
             let q = PathQuantities::from_derivatives(&d);
             let e = TrackingError::new(&dynamic_pose(y, i), q.position, q.theta_d);
-            q_form += w.gx * e.xe * e.xe + w.gy * e.ye * e.ye + w.gtheta * e.thetae * e.thetae;
+            part[1] = w.gx * e.xe * e.xe + w.gy * e.ye * e.ye + w.gtheta * e.thetae * e.thetae;
+            q_form += part[1];
             ev.kinematic.quantities = q;
             ev.kinematic.error = e;
             ev.kinematic.sigma = s - s0;
@@ -215,13 +239,14 @@ impl<'a> DynamicLoop<'a> {
             ev.nu = Vector2::new(y[b + 4], y[b + 5]);
             ev.estimate = Vector6::from_column_slice(&y[b + 6..b + 12]);
         }
+        let q_form = frozen.map_or(q_form, |v| v[1]);
         let mut om = [0.0; 2];
         sync.omega0.eval_into(t, &mut om);
         let ramp = sync.ramp(t);
         let tanh_q = q_form.tanh();
         let s0_dot = sync.centre_rate(t, om[0], q_form); // (20)
         let mut q_dot = 0.0;
-        for (robot, ev) in f.robots.iter().zip(self.robots.iter_mut()) {
+        for ((robot, ev), part) in f.robots.iter().zip(self.robots.iter_mut()).zip(self.parts.iter_mut()) {
             let g = &robot.gains;
             let k = &mut ev.kinematic;
             k.command = kinematic_command(&k.error, &k.quantities, g, s0_dot); // α (30)
@@ -234,8 +259,10 @@ impl<'a> DynamicLoop<'a> {
             let ye_dot = q.v_bar * k.s_dot * sn - e.xe * ev.nu.y;
             let th_dot = ev.nu.y - q.omega_bar * k.s_dot;
             ev.error_rates = [xe_dot, ye_dot, th_dot];
-            q_dot += 2.0 * (w.gx * e.xe * xe_dot + w.gy * e.ye * ye_dot + w.gtheta * e.thetae * th_dot);
+            part[2] = 2.0 * (w.gx * e.xe * xe_dot + w.gy * e.ye * ye_dot + w.gtheta * e.thetae * th_dot);
+            q_dot += part[2];
         }
+        let q_dot = frozen.map_or(q_dot, |v| v[2]);
         // d/dt of (20): ω₀' R T + ω₀ R' T − ω₀ R κ3 sech²(Q) Q̇, R = 1 − κ1 e^{−κ2 t}, T = 1 − κ3 tanh Q.
         let ramp_dot = sync.kappa1 * sync.kappa2 * (-sync.kappa2 * t).exp();
         let tq = 1.0 - sync.kappa3 * tanh_q;
@@ -323,6 +350,18 @@ impl<'a> DynamicLoop<'a> {
     /// The vector field of the dynamic loop.
     pub fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> Result<(), NumericalFailure> {
         self.evaluate(t, y)?;
+        self.write_rates(y, dy);
+        Ok(())
+    }
+
+    /// Each robot's parts `(·, qᵢ, q̇ᵢ)` of the shared values at the last evaluation.
+    pub(crate) fn parts(&self) -> &[[f64; SHARED]] {
+        &self.parts
+    }
+
+    /// Writes the rates of the last evaluation (at `y`) into `dy`: (1), (22), (29),
+    /// (35) per robot, (20) last.
+    pub(crate) fn write_rates(&self, y: &[f64], dy: &mut [f64]) {
         for (i, ev) in self.robots.iter().enumerate() {
             let b = DYNAMIC_ROBOT_STATES * i;
             let (sn, cs) = y[b + 2].sin_cos();
@@ -336,7 +375,6 @@ impl<'a> DynamicLoop<'a> {
         }
         let last = dy.len() - 1;
         dy[last] = self.shared.s0_dot; // (20)
-        Ok(())
     }
 
     /// V (14) at the last evaluated state.

@@ -53,6 +53,7 @@ pub mod closed_loop;
 pub mod closed_loop_jacobian;
 pub mod controller;
 pub mod dynamic_loop;
+pub mod dynamic_loop_jacobian;
 pub mod dynamics;
 pub mod enclosure;
 pub mod errors;

@@ -457,6 +457,11 @@ fn predicted_poses(
     }
 }
 
+/// Why `method = implicit` is refused for a realistic plant.
+const PLANT_IMPLICIT: &str = "method = implicit with actuator limits or sampled-data control (the plant \
+is integrated by Dormand–Prince between the instants where saturation or a held input switches its vector \
+field; use auto or explicit)";
+
 fn simulate_plant_impl(
     formation: &Formation,
     dynamics: Option<&[RobotDynamics]>,
@@ -467,6 +472,9 @@ fn simulate_plant_impl(
     mut sink: impl FnMut(&Sample) -> std::io::Result<()>,
 ) -> Result<PlantStats, SimulationError> {
     validate_settings(settings)?;
+    if settings.method == crate::formation::Method::Implicit {
+        return Err(CoreError::Unsupported { what: PLANT_IMPLICIT }.into());
+    }
     let law = match dynamics {
         Some(d) => Law::Dynamic(DynamicLoop::new(formation, d)),
         None => Law::Kinematic(ClosedLoop::new(formation)),

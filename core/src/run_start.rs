@@ -11,10 +11,11 @@
 use crate::cancel::RunControl;
 use crate::closed_loop::ClosedLoop;
 use crate::dynamic_loop::DynamicLoop;
+use crate::dynamic_loop_jacobian::DynamicNewton;
 use crate::errors::{CoreError, NumericalFailure};
 use crate::formation::SimulationSettings;
 use crate::integrator::newton::{BlockRankTwoJacobian, BlockRankTwoSystem};
-use crate::integrator::{BlockRankTwoNewton, NewtonSolver, OdeSystem};
+use crate::integrator::{BlockAggregateSystem, BlockRankTwoNewton, NewtonSolver, OdeSystem};
 use crate::simulate::{simulate_loop_with, RunStats, Sample, SimulatedLoop, SimulationError};
 
 /// `lp` started at time `t0` from `y0` (its own initial state if `None`): the
@@ -33,6 +34,21 @@ impl<L: OdeSystem> OdeSystem for Shifted<L> {
     #[inline]
     fn step_limit(&mut self, tau0: f64, y0: &[f64], tau1: f64, y1: &[f64]) -> Option<f64> {
         self.inner.step_limit(tau0 + self.t0, y0, tau1 + self.t0, y1)
+    }
+}
+
+impl<L: BlockAggregateSystem<B, K>, const B: usize, const K: usize> BlockAggregateSystem<B, K>
+    for Shifted<L>
+{
+    fn rhs_with_shared(
+        &mut self,
+        tau: f64,
+        y: &[f64],
+        frozen: Option<&[f64; K]>,
+        dy: &mut [f64],
+        parts: &mut [[f64; K]],
+    ) -> Result<[f64; K], NumericalFailure> {
+        self.inner.rhs_with_shared(tau + self.t0, y, frozen, dy, parts)
     }
 }
 
@@ -78,13 +94,15 @@ impl SimulatedLoop for Shifted<ClosedLoop<'_>> {
     }
 }
 
-/// The dynamic loop has no structured Newton solver (it runs explicitly, as unshifted).
 impl SimulatedLoop for Shifted<DynamicLoop<'_>> {
     fn initial_state(&self) -> Vec<f64> {
         self.start()
     }
     fn sample(&mut self, tau: f64, y: &[f64], out: &mut Sample) -> Result<(), NumericalFailure> {
         self.inner.sample(tau + self.t0, y, out)
+    }
+    fn newton_solver(&self) -> Option<Box<dyn NewtonSolver<Self>>> {
+        Some(Box::new(DynamicNewton::new(self.inner.robots().len())))
     }
 }
 

@@ -6,6 +6,7 @@ use serde::Serialize;
 use crate::cancel::{Cancelled, RunControl};
 use crate::closed_loop::{pose, s0_param, s_param, ClosedLoop};
 use crate::dynamic_loop::{dynamic_pose, DynamicLoop, DYNAMIC_ROBOT_STATES};
+use crate::dynamic_loop_jacobian::DynamicNewton;
 use crate::errors::{CoreError, NumericalFailure};
 use crate::formation::{Formation, Method, SimulationSettings};
 use crate::integrator::{
@@ -88,6 +89,22 @@ impl Sample {
     /// `sqrt(Σ (sᵢ − s₀)²)`, the path-parameter error.
     pub fn sync_error(&self) -> f64 {
         self.robots.iter().map(|r| (r.s - self.s0).powi(2)).sum::<f64>().sqrt()
+    }
+
+    /// The loop's state at this sample, in the loop's own layout: per robot
+    /// `(x, y, θ, s)`, for the dynamic loop then `ν = (v, ω)` and `Θ̂₁ … Θ̂₆`; then s₀
+    /// (a run can start from it: [`crate::scenario::RunOptions::starting_at`]).
+    pub fn loop_state(&self) -> Vec<f64> {
+        let mut y = Vec::new();
+        for (i, r) in self.robots.iter().enumerate() {
+            y.extend([r.x, r.y, r.theta, r.s]);
+            if let Some(d) = self.dynamic.get(i) {
+                y.extend([r.v, r.omega]);
+                y.extend(d.theta_hat);
+            }
+        }
+        y.push(self.s0);
+        y
     }
 }
 
@@ -175,6 +192,9 @@ impl SimulatedLoop for ClosedLoop<'_> {
 impl SimulatedLoop for DynamicLoop<'_> {
     fn initial_state(&self) -> Vec<f64> {
         DynamicLoop::initial_state(self)
+    }
+    fn newton_solver(&self) -> Option<Box<dyn NewtonSolver<Self>>> {
+        Some(Box::new(DynamicNewton::new(self.robots().len())))
     }
     fn sample(&mut self, t: f64, y: &[f64], out: &mut Sample) -> Result<(), NumericalFailure> {
         self.evaluate(t, y)?;
@@ -271,7 +291,7 @@ pub fn validate_settings(s: &SimulationSettings) -> Result<(), CoreError> {
 }
 
 /// Why `method = implicit` is refused for a loop without a Newton solver.
-const NO_NEWTON_SOLVER: &str = "method = implicit for this loop (the dynamic loop has no structured Newton solver yet; use auto or explicit)";
+const NO_NEWTON_SOLVER: &str = "method = implicit with the safety filter (its QP couples every robot to every other, so the loop has no structured Newton solver; use auto or explicit)";
 
 /// Probe length of `auto`: at most this many Dormand–Prince steps decide stiffness.
 pub const STIFFNESS_PROBE_STEPS: u64 = 150;
@@ -299,7 +319,9 @@ pub struct MethodChoice {
 /// ([`Dopri5::detect_stiffness`]) over at most that many steps decides: stiff if the
 /// accepted steps sit near the stability boundary ten times in a row. The
 /// probe measures what a static estimate cannot: whether accuracy or stability
-/// limits the explicit step at the requested tolerance.
+/// limits the explicit step at the requested tolerance. (A run under `auto` keeps
+/// the test going after those steps, so it can still hand over later:
+/// [`simulate_loop_with`].)
 pub fn choose_method<L: SimulatedLoop, N: NewtonSolver<L> + ?Sized>(
     lp: &mut L,
     newton: Option<&mut N>,
@@ -400,7 +422,9 @@ pub fn simulate_loop_with<L: SimulatedLoop>(
     let mut newton = lp.newton_solver();
     // `auto` with a Newton solver and a loop stiff enough to matter: Dormand–Prince
     // runs with stiffness detection (stage 2 of `choose_method`) and hands over to
-    // Radau IIA where it fires, so the probe's steps are part of the run.
+    // Radau IIA where it fires, so the probe's steps are part of the run. The test
+    // watches the whole run, as DOPRI5's does: a transient can keep the first steps
+    // accuracy-limited (EtsRo experiment 2 becomes stability-limited after ~600).
     let mut handover = None;
     let choice = match (settings.method, newton.as_deref_mut()) {
         (Method::Auto, Some(nw)) => {
@@ -435,8 +459,7 @@ pub fn simulate_loop_with<L: SimulatedLoop>(
     let mut steps = StepStats::default();
     if method != Method::Implicit {
         let mut work = Dopri5::new(y.len());
-        let watch = (method == Method::Auto)
-            .then_some(StiffnessWatch { steps: STIFFNESS_PROBE_STEPS, stop_after: false });
+        let watch = (method == Method::Auto).then_some(StiffnessWatch { steps: u64::MAX, stop_after: false });
         let run = work.integrate_watching(
             &mut lp,
             t0,

@@ -135,7 +135,11 @@ fn adaptive_formation_converges_and_v2_never_increases() {
     // Estimates 30 % low; Γ = 50 I adapts within tens of seconds (Γ = 0.5 leaves x_e ≈ 0.05 m at t = 80).
     let dynm = etsro_dynamics(&f, 0.7, 50.0);
     let settings = SimulationSettings { t_end: 40.0, output_step: 0.05, ..SimulationSettings::default() };
-    let (samples, _) = simulate_loop_to_vec(DynamicLoop::new(&f, &dynm), &settings).unwrap();
+    let (samples, stats) = simulate_loop_to_vec(DynamicLoop::new(&f, &dynm), &settings).unwrap();
+    // The torque loop is stiff (K1 = 35 on M̄22 ≈ 0.09): auto hands over to Radau IIA,
+    // whose local tolerance is 0.1 rtol^(2/3) (Hairer's transformation, radau.rs).
+    assert_eq!(stats.method, formation_core::Method::Implicit);
+    let local_tolerance = 0.1 * settings.rtol.powf(2.0 / 3.0);
     let v2: Vec<f64> = samples.iter().map(|s| s.lyapunov2.unwrap()).collect();
     let worst = v2.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
     assert!(worst < 1e-6 * (1.0 + v2[0]), "V₂ increased by {worst}");
@@ -144,14 +148,15 @@ fn adaptive_formation_converges_and_v2_never_increases() {
         assert!(r.xe.abs() < 2e-3 && r.ye.abs() < 2e-3 && r.thetae.abs() < 2e-3, "{r:?}");
     }
     // Estimates stay inside the projection set (property (a)), up to the integration
-    // error: the projection stops outward motion exactly on the boundary, where Θ̂ sits.
+    // error: the projection stops outward motion exactly on the boundary, where Θ̂
+    // sits (measured: 1.1e-7 past it, a quarter of the local tolerance).
     for s in &samples {
         for (d, b) in s.dynamic.iter().zip(&dynm) {
             for (j, bj) in b.bounds.iter().enumerate() {
                 let excess = (d.theta_hat[j] - bj.centre).abs() - (bj.radius + bj.layer);
                 assert!(
-                    excess < 1e-7 * bj.centre.abs().max(1.0),
-                    "Θ̂{} = {} left its set",
+                    excess < local_tolerance * bj.centre.abs().max(1.0),
+                    "Θ̂{} = {} left its set by {excess}",
                     j + 1,
                     d.theta_hat[j]
                 );

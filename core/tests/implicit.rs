@@ -8,6 +8,7 @@ use std::sync::Arc;
 use approx::assert_relative_eq;
 use common::fig4;
 use formation_core::closed_loop::ClosedLoop;
+use formation_core::dynamic_loop::DynamicLoop;
 use formation_core::path::Path;
 use formation_core::reference::fig4_paths;
 use formation_core::simulate::{choose_method, simulate_to_vec, SimulatedLoop, SimulationError};
@@ -140,4 +141,64 @@ fn implicit_failure_names_robot_time_and_quantity() {
         }
         other => panic!("{other:?}"),
     }
+}
+
+/// The largest difference between two runs on the same grid.
+fn max_difference(a: &[formation_core::simulate::Sample], b: &[formation_core::simulate::Sample]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    let mut worst: f64 = 0.0;
+    for (x, y) in a.iter().zip(b) {
+        assert_eq!(x.t, y.t);
+        for (p, q) in x.loop_state().iter().zip(y.loop_state()) {
+            worst = worst.max((p - q).abs());
+        }
+    }
+    worst
+}
+
+/// The dynamic loop (EtsRo torque loop, K1 = 35 on M̄22 ≈ 0.09) under Radau IIA with
+/// its structured Newton solver, against Dormand–Prince at rtol 1e-12: as accurate
+/// as Dormand–Prince at the default tolerances once asked for the same accuracy, at a
+/// fraction of the work (right-hand sides, the Jacobians' included).
+#[test]
+fn implicit_runs_the_dynamic_loop_at_a_fraction_of_the_explicit_cost() {
+    let s = formation_core::reference::etsro();
+    let d = s.dynamics().expect("dynamic").to_vec();
+    let f = s.formation();
+    let run = |method, rtol: f64, atol: f64| {
+        let settings = SimulationSettings { method, rtol, atol, ..*s.simulation() };
+        formation_core::simulate::simulate_loop_to_vec(DynamicLoop::new(f, &d), &settings).unwrap()
+    };
+    let (reference, _) = run(Method::Explicit, 1e-12, 1e-14);
+    let (explicit, es) = run(Method::Explicit, 1e-8, 1e-10);
+    let (implicit, is) = run(Method::Implicit, 1e-8, 1e-10);
+    let (tight, ts) = run(Method::Implicit, 1e-11, 1e-13);
+    assert_eq!(is.method, Method::Implicit);
+    assert!(is.implicit.jacobians > 0 && is.implicit.factorisations >= is.implicit.jacobians);
+    let (e_exp, e_imp, e_tight) = (
+        max_difference(&explicit, &reference),
+        max_difference(&implicit, &reference),
+        max_difference(&tight, &reference),
+    );
+    println!(
+        "explicit {:?} error {e_exp:.3e}\nimplicit {:?} {:?} error {e_imp:.3e}\ntight {:?} {:?} error {e_tight:.3e}",
+        es.steps, is.steps, is.implicit, ts.steps, ts.implicit
+    );
+    // Each method within a few hundred of its tolerance along the whole run.
+    assert!(e_imp < 1e-5 && e_exp < 1e-5, "{e_imp} {e_exp}");
+    // At equal or better accuracy, at most a third of the explicit work.
+    assert!(e_tight <= e_exp, "implicit at rtol 1e-11: {e_tight} vs explicit {e_exp}");
+    assert!(3 * ts.steps.rhs_evaluations <= es.steps.rhs_evaluations, "{:?} vs {:?}", ts.steps, es.steps);
+    assert!(5 * is.steps.rhs_evaluations <= es.steps.rhs_evaluations, "{:?} vs {:?}", is.steps, es.steps);
+    // Same Lyapunov behaviour: V₂ (33) non-increasing between samples up to rounding.
+    assert!(is.max_v_increase < 1e-6, "V₂ increased by {}", is.max_v_increase);
+    // auto sees the stiff torque loop and hands over, continuing the same grid.
+    let (auto, au) = run(Method::Auto, 1e-8, 1e-10);
+    assert_eq!(au.method, Method::Implicit, "{:?}", au.probe);
+    // (Measured: at t = 10.7, once the transient's accuracy-limited steps have grown
+    // onto Dormand–Prince's stability boundary.)
+    assert!(au.switched_at.is_some_and(|t| t > 0.0 && t < 20.0), "{:?}", au.switched_at);
+    assert!(max_difference(&auto, &reference) < 1e-5);
+    println!("auto {:?} {:?} from t = {:?}", au.steps, au.implicit, au.switched_at);
+    assert!(au.steps.rhs_evaluations < es.steps.rhs_evaluations, "{:?} vs {:?}", au.steps, es.steps);
 }

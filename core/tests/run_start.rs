@@ -15,19 +15,9 @@ fn run(s: &Scenario, options: &RunOptions) -> Vec<Sample> {
     s.simulate_to_vec(options).expect("runs").0
 }
 
-/// The loop's state at a sample: per robot (x, y, θ, s), for the dynamic loop then
-/// ν = (v, ω) and Θ̂₁…Θ̂₆; then s₀ (the layouts of closed_loop and dynamic_loop).
+/// The loop's state at a sample.
 fn state(s: &Sample) -> Vec<f64> {
-    let mut y = Vec::new();
-    for (i, r) in s.robots.iter().enumerate() {
-        y.extend([r.x, r.y, r.theta, r.s]);
-        if let Some(d) = s.dynamic.get(i) {
-            y.extend([r.v, r.omega]);
-            y.extend(d.theta_hat);
-        }
-    }
-    y.push(s.s0);
-    y
+    s.loop_state()
 }
 
 fn with(s: &Scenario, method: Method, t_end: f64) -> Scenario {
@@ -51,13 +41,14 @@ fn assert_close(a: &Sample, b: &Sample, k: f64, rtol: f64, atol: f64, what: &str
 
 #[test]
 fn a_run_from_a_state_of_a_full_run_follows_its_tail() {
-    // Fig. 4's printed gains are stiff (auto hands over to Radau IIA); the dynamic
-    // loop has no Newton solver and runs explicitly (auto included).
+    // Fig. 4's printed gains are stiff, and so is EtsRo's torque loop: auto hands
+    // over to Radau IIA on both.
     let cases = [
         (fig4(), Method::Explicit),
         (fig4(), Method::Implicit),
         (fig4(), Method::Auto),
         (etsro(), Method::Explicit),
+        (etsro(), Method::Implicit),
         (etsro(), Method::Auto),
     ];
     for (base, method) in cases {
@@ -84,8 +75,8 @@ fn a_run_from_a_state_of_a_full_run_follows_its_tail() {
             // to its method's tolerance per step: Dormand–Prince's rtol, Radau IIA's
             // 0.1 rtol^(2/3) (Hairer's transformation of rtol and atol, radau.rs;
             // auto hands over to it on these gains). Within 20 of those (measured: ≤ 5 and ≤ 10.2).
-            let scale = match (method, base.dynamics().is_some()) {
-                (Method::Explicit, _) | (Method::Auto, true) => 1.0,
+            let scale = match method {
+                Method::Explicit => 1.0,
                 _ => 0.1 * settings.rtol.powf(2.0 / 3.0) / settings.rtol,
             };
             assert_close(a, b, 20.0, scale * settings.rtol, scale * settings.atol, &what);
@@ -98,7 +89,13 @@ fn a_run_from_a_state_of_a_full_run_follows_its_tail() {
 fn a_run_from_the_formations_own_start_is_the_plain_run_bit_for_bit() {
     // Through the shifted loop (a start is given), so the shift and its Newton
     // solver are pinned to the unshifted run's.
-    for (base, method) in [(fig4(), Method::Implicit), (fig4(), Method::Auto), (etsro(), Method::Auto)] {
+    let cases = [
+        (fig4(), Method::Implicit),
+        (fig4(), Method::Auto),
+        (etsro(), Method::Implicit),
+        (etsro(), Method::Auto),
+    ];
+    for (base, method) in cases {
         let s = with(&base, method, 3.0);
         let (plain, plain_run) = s.simulate_to_vec(&RunOptions::ideal()).expect("runs");
         let own = state(&plain[0]);

@@ -254,10 +254,11 @@ impl Dopri5 {
     /// one by `h ‖k₇ − k₆‖ / ‖y₇ − y₆‖` (the last two stages share t + h). The loop is
     /// stiff when that exceeds [`super::STIFF_H_LAMBDA`] on [`super::STIFF_STEPS`] accepted steps
     /// without 6 non-stiff ones in between. DOPRI5 uses 3.25 and 15, the boundary on
-    /// the negative real axis; the formation's fast modes are complex, and there the
-    /// PI controller holds the step at h|λ| ≈ 2.9 (Fig. 4, k1 = 150), so we test
-    /// against 2 — an accuracy-limited step resolves its fastest active mode with
-    /// h|λ| well below 1.
+    /// the negative real axis; the formation's fast modes are not all real, and the PI
+    /// controller holds the step at h|λ| ≈ 2.9 on Fig. 4 (k1 = 150), ≈ 1.75 on Fig. 5
+    /// and ≈ 1.76 on the EtsRo torque loop (K1 = 35 on M̄22 ≈ 0.09), so we test against
+    /// 1.5 — an accuracy-limited step resolves its fastest active mode with h|λ| well
+    /// below 1 (0.2–0.9 on etsro-limits, whose steps accuracy limits throughout).
     pub fn detect_stiffness<S: OdeSystem>(
         &mut self,
         sys: &mut S,

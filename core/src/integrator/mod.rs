@@ -7,7 +7,9 @@
 //!   Dormand–Prince steps;
 //! - [`newton`]: the linear algebra of Radau IIA's Newton iteration ([`NewtonSolver`]):
 //!   a dense reference and the O(N) block-diagonal-plus-rank-two solver of the
-//!   formation's Jacobian;
+//!   kinematic loop's Jacobian;
+//! - [`aggregate`]: the O(N) solver of blocks coupled through a few shared values
+//!   (the dynamic loop's Jacobian);
 //! - [`test_models`]: ODEs with closed-form solutions, which the tests run over both
 //!   integrators.
 //!
@@ -27,9 +29,11 @@ use std::iter::Peekable;
 use crate::cancel::{Cancelled, RunControl};
 use crate::errors::NumericalFailure;
 
+pub mod aggregate;
 pub mod dopri;
 pub mod newton;
 pub mod radau;
+mod small_lu;
 pub mod stiffness;
 pub mod tableau;
 pub mod test_models;
@@ -37,6 +41,7 @@ pub mod test_models;
 #[cfg(test)]
 mod tests;
 
+pub use aggregate::{BlockAggregateJacobian, BlockAggregateNewton, BlockAggregateSystem};
 pub use dopri::{Dopri5, WatchedRun};
 pub use newton::{BlockRankTwoJacobian, BlockRankTwoNewton, BlockRankTwoSystem, DenseNewton, NewtonSolver};
 pub use radau::{ImplicitStats, Radau5};

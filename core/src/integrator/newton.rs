@@ -26,10 +26,9 @@
 // Index loops mirror the published algorithms (radau5.f, LU by rows) entry by entry.
 #![allow(clippy::needless_range_loop)]
 
-use std::ops::{Add, Div, Mul, Neg, Sub};
-
 use nalgebra::{Complex, DMatrix, DVector, Matrix4};
 
+use super::small_lu::{Entry, InPlace, Real, SmallLu, Split};
 use super::OdeSystem;
 use crate::errors::NumericalFailure;
 
@@ -182,91 +181,11 @@ pub trait BlockRankTwoSystem: OdeSystem {
     ) -> Result<(), NumericalFailure>;
 }
 
-/// A field entry of the small factorisations: `f64` or `Complex<f64>`.
-trait Entry:
-    Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self> + Neg<Output = Self>
-{
-    fn real(x: f64) -> Self;
-    fn modulus(self) -> f64;
-}
-
-impl Entry for f64 {
-    #[inline]
-    fn real(x: f64) -> Self {
-        x
-    }
-    #[inline]
-    fn modulus(self) -> f64 {
-        self.abs()
-    }
-}
-
-impl Entry for Complex<f64> {
-    #[inline]
-    fn real(x: f64) -> Self {
-        Complex::new(x, 0.0)
-    }
-    #[inline]
-    fn modulus(self) -> f64 {
-        self.norm()
-    }
-}
-
-/// LU with partial pivoting of a 4×4 matrix, in place.
-#[derive(Clone, Copy, Debug)]
-struct Lu4<T> {
-    a: [[T; 4]; 4],
-    piv: [usize; 4],
-}
-
-impl<T: Entry> Lu4<T> {
-    /// `None` if a pivot is zero or not finite.
-    #[inline]
-    fn factor(mut a: [[T; 4]; 4]) -> Option<Self> {
-        let mut piv = [0, 1, 2, 3];
-        for k in 0..4 {
-            let p = (k..4).max_by(|&i, &j| a[i][k].modulus().total_cmp(&a[j][k].modulus())).unwrap_or(k);
-            let m = a[p][k].modulus();
-            if !(m > 0.0 && m.is_finite()) {
-                return None;
-            }
-            a.swap(k, p);
-            piv.swap(k, p);
-            for i in k + 1..4 {
-                let l = a[i][k] / a[k][k];
-                a[i][k] = l;
-                for j in k + 1..4 {
-                    a[i][j] = a[i][j] - l * a[k][j];
-                }
-            }
-        }
-        Some(Lu4 { a, piv })
-    }
-
-    #[inline]
-    fn solve(&self, b: [T; 4]) -> [T; 4] {
-        let a = &self.a;
-        let mut x = [b[self.piv[0]], b[self.piv[1]], b[self.piv[2]], b[self.piv[3]]];
-        for i in 1..4 {
-            for j in 0..i {
-                x[i] = x[i] - a[i][j] * x[j];
-            }
-        }
-        for i in (0..4).rev() {
-            for j in i + 1..4 {
-                x[i] = x[i] - a[i][j] * x[j];
-            }
-            x[i] = x[i] / a[i][i];
-        }
-        x
-    }
-}
-
 /// One factorisation of `μI − J`: the blocks' LUs, `Z = (μI − D)⁻¹ [u c]` and the
 /// inverse of the capacitance matrix `K = I − [w e_{s₀}]ᵀ Z`.
 #[derive(Clone, Debug)]
 struct Factor<T> {
-    lu: Vec<Lu4<T>>,
+    lu: Vec<SmallLu<T, 4>>,
     zu: Vec<[T; 4]>,
     zc: Vec<[T; 4]>,
     /// (μI − D)⁻¹ u and c at the s₀ entry: `1/μ` and 0.
@@ -300,7 +219,7 @@ impl<T: Entry> Factor<T> {
             let m: [[T; 4]; 4] = std::array::from_fn(|r| {
                 std::array::from_fn(|k| if r == k { mu - T::real(d[r][k]) } else { T::real(-d[r][k]) })
             });
-            let Some(lu) = Lu4::factor(m) else {
+            let Some(lu) = SmallLu::factor(m) else {
                 return false;
             };
             let u = jac.u[i].map(T::real);
@@ -333,29 +252,29 @@ impl<T: Entry> Factor<T> {
 
     /// Solves `(μI − J) x = b`: `y = (μI − D)⁻¹ b`, `α = K⁻¹ Vᵀ y`, `x = y + Z α`.
     #[inline]
-    fn solve(&self, jac: &BlockRankTwoJacobian, get: impl Fn(usize) -> T, mut set: impl FnMut(usize, T)) {
+    fn solve(&self, jac: &BlockRankTwoJacobian, x: &mut impl InPlace<T>) {
         let n = self.lu.len();
         let last = BLOCK * n;
         let zero = T::real(0.0);
         let mut wy = zero;
         for (i, lu) in self.lu.iter().enumerate() {
             let b = BLOCK * i;
-            let y = lu.solve([get(b), get(b + 1), get(b + 2), get(b + 3)]);
+            let y = lu.solve([x.get(b), x.get(b + 1), x.get(b + 2), x.get(b + 3)]);
             for (k, &yk) in y.iter().enumerate() {
                 wy = wy + T::real(jac.w[i][k]) * yk;
-                set(b + k, yk);
+                x.set(b + k, yk);
             }
         }
-        let y_last = get(last) / self.mu;
+        let y_last = x.get(last) / self.mu;
         let a0 = self.k_inv[0][0] * wy + self.k_inv[0][1] * y_last;
         let a1 = self.k_inv[1][0] * wy + self.k_inv[1][1] * y_last;
         for i in 0..n {
             let b = BLOCK * i;
             for k in 0..4 {
-                set(b + k, get(b + k) + self.zu[i][k] * a0 + self.zc[i][k] * a1);
+                x.set(b + k, x.get(b + k) + self.zu[i][k] * a0 + self.zc[i][k] * a1);
             }
         }
-        set(last, y_last + self.zu_last * a0);
+        x.set(last, y_last + self.zu_last * a0);
     }
 }
 
@@ -501,21 +420,11 @@ impl<S: BlockRankTwoSystem + ?Sized> NewtonSolver<S> for BlockRankTwoNewton {
     }
 
     fn solve_real(&mut self, b: &mut [f64]) {
-        let cell = std::cell::Cell::from_mut(b).as_slice_of_cells();
-        self.real.solve(&self.jac, |i| cell[i].get(), |i, v| cell[i].set(v));
+        self.real.solve(&self.jac, &mut Real(b));
     }
 
     fn solve_complex(&mut self, re: &mut [f64], im: &mut [f64]) {
-        let re = std::cell::Cell::from_mut(re).as_slice_of_cells();
-        let im = std::cell::Cell::from_mut(im).as_slice_of_cells();
-        self.complex.solve(
-            &self.jac,
-            |i| Complex::new(re[i].get(), im[i].get()),
-            |i, v: Complex<f64>| {
-                re[i].set(v.re);
-                im[i].set(v.im);
-            },
-        );
+        self.complex.solve(&self.jac, &mut Split(re, im));
     }
 
     fn spectral_radius(&self) -> f64 {

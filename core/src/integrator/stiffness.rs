@@ -4,7 +4,7 @@
 use super::StepStats;
 
 /// The `h|λ|` above which [`super::Dopri5::detect_stiffness`] counts a step as stability-limited.
-pub const STIFF_H_LAMBDA: f64 = 2.0;
+pub const STIFF_H_LAMBDA: f64 = 1.5;
 /// Stability-limited steps in a row that make [`super::Dopri5::detect_stiffness`] report stiffness.
 pub const STIFF_STEPS: u32 = 10;
 
