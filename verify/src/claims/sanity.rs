@@ -62,6 +62,56 @@ fn gap2_at(a: &dyn IntervalPath, b: &dyn IntervalPath, s: f64) -> f64 {
     }
 }
 
+/// s-boxes of the coarse test that clears most pairs before any branch and bound
+/// (ring-100: 200 of 4,950 pairs left, against 300 with 64 boxes; 256 boxes leave
+/// 100, but their enclosures cost what the pairs saved).
+const COARSE_BOXES: usize = 128;
+/// Robots from which the coarse test runs: below, the branch and bound of the few
+/// pairs costs less than the robots' coarse enclosures (diamond-circle, 4 robots:
+/// 77 ms with the test, 75 without).
+const COARSE_ROBOTS: usize = 10;
+
+/// Each robot's desired position enclosed (natural form, order 0: a position needs
+/// no smoothness) over [`COARSE_BOXES`] equal boxes covering the s-range exactly;
+/// `None` for a path without an enclosure.
+fn coarse_positions(cx: &Context<'_>) -> Vec<Option<Vec<[Interval; 2]>>> {
+    let (lo, hi) = cx.s_range;
+    let edge =
+        |k: usize| if k == COARSE_BOXES { hi } else { lo + (hi - lo) * k as f64 / COARSE_BOXES as f64 };
+    cx.problem
+        .interval_paths
+        .iter()
+        .map(|p| {
+            let p = p.as_ref()?;
+            Some(
+                (0..COARSE_BOXES)
+                    .map(|k| {
+                        let mut out = [[Interval::ZERO; 2]; 1];
+                        let _ = p.eval_interval(Interval::new(edge(k), edge(k + 1)), &mut out);
+                        out[0]
+                    })
+                    .collect(),
+            )
+        })
+        .collect()
+}
+
+/// A lower bound on `min_s |ξᵢ(s) − ξⱼ(s)|²` from the coarse boxes (−∞ where a box's
+/// enclosure is NaI).
+fn coarse_gap2_lower(a: &[[Interval; 2]], b: &[[Interval; 2]]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| {
+            let d = (p[0] - q[0]).sqr() + (p[1] - q[1]).sqr();
+            if d.is_nai() {
+                f64::NEG_INFINITY
+            } else {
+                d.lo()
+            }
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// Closest approach of one pair: squared distance bracketed, and where. The branch and
 /// bound stops once the pair is proved no closer than `cutoff` (the closest pair so
 /// far): its bracket then only says so, which is all the claim needs of it.
@@ -118,6 +168,7 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
     let mut all_certified = true;
     let mut all_enclosed = true;
     let mut min_lower = f64::INFINITY;
+    let coarse = if n >= COARSE_ROBOTS { coarse_positions(cx) } else { vec![None; n] };
     for i in 0..n {
         for j in i + 1..n {
             // A pair proved no closer than the closest so far changes neither the
@@ -126,6 +177,15 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
                 Some((c, true, ..)) if all_enclosed => c.upper,
                 _ => f64::INFINITY,
             };
+            // The coarse boxes prove most pairs of a large formation so, without a
+            // branch and bound: what `closest` would conclude, certified and converged.
+            if let (Some(a), Some(b)) = (&coarse[i], &coarse[j]) {
+                let lower = coarse_gap2_lower(a, b);
+                if lower > cutoff {
+                    min_lower = min_lower.min(lower);
+                    continue;
+                }
+            }
             let (m, certified) = closest(cx, i, j, cutoff);
             if cx.cancelled() {
                 return Outcome::stopped();
