@@ -1,5 +1,5 @@
 //! Diagnostics on standard error: miette's graphical report (in colour as
-//! [`crate::ui`] decides), or with `--message-format json` one JSON object per line
+//! `crate::ui` decides), or with `--message-format json` one JSON object per line
 //! (schema: verify/schema/diagnostic.schema.json).
 
 use miette::{GraphicalReportHandler, GraphicalTheme};
@@ -197,7 +197,7 @@ impl miette::Diagnostic for Windowed<'_> {
     }
 }
 
-/// The source, read through a window when a line is longer than [`MAX_LINE`].
+/// The source, read through a window when a line is longer than `MAX_LINE`.
 pub struct WindowedSource<'a>(&'a dyn miette::SourceCode);
 
 /// The byte window `[lo, hi)` of at most [`MAX_LINE`] bytes around `offset` within its

@@ -14,7 +14,7 @@
 //! and ṡᵢ (22), and Q̇ through s̈₀ in α̇, hence in Φ, τ (34) and dΘ̂/dt (35). qⱼ depends
 //! on robot j alone; q̇ⱼ on robot j, s₀ (through ṡⱼ) and Q (through ϖ); ṡ₀ on Q alone.
 //! That is the structure [`BlockAggregateSystem`] states: the solver differences
-//! [`DynamicLoop::evaluate_with`] with `(s₀, Q, Q̇)` frozen.
+//! `DynamicLoop::evaluate_with` with `(s₀, Q, Q̇)` frozen.
 
 use crate::dynamic_loop::{DynamicLoop, DYNAMIC_ROBOT_STATES, SHARED};
 use crate::errors::NumericalFailure;

@@ -219,3 +219,26 @@ def test_verify_margins_must_be_a_bool():
     report = f.verify(only="cert.sampled", margins=True)
     margin = report.data["claims"][0]["evidence"]["max_delay"]
     assert margin["proved_on"][0] == 0.0 and margin["value"] > 0.0
+
+
+@pytest.mark.parametrize(
+    "path, words",
+    [
+        ("examples/fig4-tuned-safe.formation", ["method = implicit with the safety filter", "use auto or explicit"]),
+        ("examples/etsro-limits.formation", ["method = implicit with actuator limits or sampled-data control"]),
+    ],
+)
+def test_implicit_is_refused_where_the_loop_has_no_newton_solver(path, words):
+    with pytest.raises(ValueError) as raised:
+        formation.load(ROOT / path).simulate(t_end=1.0, method="implicit")
+    for w in words:
+        assert w in str(raised.value)
+
+
+def test_implicit_runs_a_dynamic_file_and_reports_its_newton_work():
+    df = formation.load(ROOT / "examples/etsro-experiment1.formation").simulate(t_end=5.0, method="implicit")
+    summary = df.attrs["summary"]
+    assert summary["method"] == "implicit"
+    assert summary["newton"]["jacobians"] > 0
+    assert summary["newton"]["factorisations"] >= summary["newton"]["jacobians"]
+    assert "Newton: " in df.attrs["summary_text"]

@@ -8,7 +8,7 @@
 //! (c₂ and the Φ bound recomputed); the file's k1, k2, ε_ω if they leave no K1.
 //!
 //! On a sampled file that S can describe (docs/theory.md section 10) the rate is S's
-//! α_S at the file's T and D instead ([`Goal`]): the grid is ranked by the frozen cap
+//! α_S at the file's T and D instead (`Goal`): the grid is ranked by the frozen cap
 //! `−ln ρ(M(p))/T` on a coarse p-grid, the candidates are rounded as they will be
 //! written and proved by S, so the chosen gains are proved as printed. On a dynamic
 //! file S uses the file's model and K1 (S does not describe a loop with `tau_max`, so
