@@ -6,8 +6,8 @@
 //! (`python/formation/`) turns the results into DataFrames and runs campaigns on Dask.
 //!
 //! Long work runs on a worker thread with the GIL released, while the calling thread
-//! waits in slices of at most [`detach::SLICE`] and checks for signals: a Ctrl-C sets
-//! the work's cancellation flag ([`detach::run`]).
+//! waits in slices of at most `detach::SLICE` and checks for signals: a Ctrl-C sets
+//! the work's cancellation flag (`detach::run`).
 
 #![warn(missing_docs)]
 
