@@ -38,7 +38,7 @@
 
 use nalgebra::{Complex, DMatrix};
 
-use super::newton::{fd_increment, NewtonSolver};
+use super::newton::{exact_increment, NewtonSolver};
 use super::small_lu::{Entry, InPlace, Real, SmallLu, Split};
 use super::OdeSystem;
 use crate::errors::NumericalFailure;
@@ -150,8 +150,8 @@ impl<T: Entry, const B: usize, const K: usize> Factor<T, B, K> {
         self.lu.clear();
         self.z.clear();
         self.capacitance = None;
-        let m = mu.modulus();
-        if !(m > 0.0 && m.is_finite()) {
+        let size = mu.modulus();
+        if !(size > 0.0 && size.is_finite()) {
             return false;
         }
         let zero = T::real(0.0);
@@ -159,10 +159,10 @@ impl<T: Entry, const B: usize, const K: usize> Factor<T, B, K> {
         let mut vz = [[zero; K]; K];
         for i in 0..jac.blocks.len() {
             let d = &jac.blocks[i];
-            let m: [[T; B]; B] = std::array::from_fn(|r| {
+            let shifted: [[T; B]; B] = std::array::from_fn(|r| {
                 std::array::from_fn(|k| if r == k { mu - T::real(d[r][k]) } else { T::real(-d[r][k]) })
             });
-            let Some(lu) = SmallLu::factor(m) else {
+            let Some(lu) = SmallLu::factor(shifted) else {
                 return false;
             };
             let z: [[T; B]; K] = std::array::from_fn(|a| lu.solve(jac.u[i][a].map(T::real)));
@@ -269,12 +269,6 @@ impl<const B: usize, const K: usize> BlockAggregateNewton<B, K> {
     }
 }
 
-/// An exactly representable forward-difference increment at `x`: `(x + d) − x = d`.
-#[inline]
-fn increment(x: f64) -> f64 {
-    (x + fd_increment(x)) - x
-}
-
 impl<S: BlockAggregateSystem<B, K> + ?Sized, const B: usize, const K: usize> NewtonSolver<S>
     for BlockAggregateNewton<B, K>
 {
@@ -290,7 +284,7 @@ impl<S: BlockAggregateSystem<B, K> + ?Sized, const B: usize, const K: usize> New
             self.y_pert.copy_from_slice(y);
             for i in 0..n {
                 let j = B * i + k;
-                self.delta[i] = increment(y[j]);
+                self.delta[i] = exact_increment(y[j]);
                 self.y_pert[j] = y[j] + self.delta[i];
             }
             sys.rhs_with_shared(t, &self.y_pert, Some(&shared), &mut self.f_pert, &mut self.parts_pert)?;
@@ -308,7 +302,7 @@ impl<S: BlockAggregateSystem<B, K> + ?Sized, const B: usize, const K: usize> New
         let mut dp_dsigma = [[0.0; K]; K];
         for b in 0..K {
             let mut moved = shared;
-            let d = increment(shared[b]);
+            let d = exact_increment(shared[b]);
             moved[b] += d;
             sys.rhs_with_shared(t, y, Some(&moved), &mut self.f_pert, &mut self.parts_pert)?;
             for i in 0..n {

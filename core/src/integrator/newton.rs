@@ -91,6 +91,13 @@ pub(crate) fn fd_increment(y: f64) -> f64 {
     (f64::EPSILON * y.abs().max(1e-5)).sqrt()
 }
 
+/// [`fd_increment`] made exactly representable at `y`: `(y + d) − y = d`, so that a
+/// difference quotient divides by the step actually taken.
+#[inline]
+pub(crate) fn exact_increment(y: f64) -> f64 {
+    (y + fd_increment(y)) - y
+}
+
 impl<S: OdeSystem + ?Sized> NewtonSolver<S> for DenseNewton {
     fn jacobian(&mut self, sys: &mut S, t: f64, y: &[f64], fy: &[f64]) -> Result<u64, NumericalFailure> {
         let n = y.len();
@@ -394,9 +401,7 @@ impl<S: BlockRankTwoSystem + ?Sized> NewtonSolver<S> for BlockRankTwoNewton {
             self.y_pert.copy_from_slice(y);
             for i in 0..n {
                 let j = BLOCK * i + k;
-                let d = fd_increment(y[j]);
-                // An exactly representable increment: (y + d) − y = d.
-                let d = (y[j] + d) - y[j];
+                let d = exact_increment(y[j]);
                 self.delta[i] = d;
                 self.y_pert[j] = y[j] + d;
             }
