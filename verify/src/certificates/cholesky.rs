@@ -86,30 +86,52 @@ impl Congruence {
         (invertible && s.iter().flatten().all(|x| x.is_finite())).then_some(Congruence { s })
     }
 
-    /// `SᵀXS`, enclosed (S is exact: its entries are the floats stored).
-    pub(crate) fn apply(&self, x: &[Vec<Interval>]) -> Vec<Vec<Interval>> {
+    /// `XS`, enclosed (S is exact: its entries are the floats stored; `S[k][j] = 0` for
+    /// k > j).
+    fn times_s(&self, x: &[Vec<Interval>]) -> Vec<Vec<Interval>> {
         let n = self.s.len();
         let s = &self.s;
-        // Y = XS (S[k][j] = 0 for k > j), then SᵀY (S[k][i] = 0 for k > i).
-        let y: Vec<Vec<Interval>> = (0..n)
+        (0..n)
             .map(|i| {
                 (0..n)
                     .map(|j| (0..=j).fold(Interval::ZERO, |a, k| a + x[i][k] * Interval::point(s[k][j])))
                     .collect()
             })
-            .collect();
-        (0..n)
-            .map(|i| {
-                (0..n)
-                    .map(|j| (0..=i).fold(Interval::ZERO, |a, k| a + Interval::point(s[k][i]) * y[k][j]))
-                    .collect()
-            })
             .collect()
+    }
+
+    /// `(SᵀY)ᵢⱼ` for `Y = XS`, enclosed (`S[k][i] = 0` for k > i).
+    fn entry(&self, y: &[Vec<Interval>], i: usize, j: usize) -> Interval {
+        (0..=i).fold(Interval::ZERO, |a, k| a + Interval::point(self.s[k][i]) * y[k][j])
+    }
+
+    /// `SᵀXS`, enclosed: the oracle of [`Self::apply_symmetric`].
+    #[cfg(test)]
+    fn apply(&self, x: &[Vec<Interval>]) -> Vec<Vec<Interval>> {
+        let n = self.s.len();
+        let y = self.times_s(x);
+        (0..n).map(|i| (0..n).map(|j| self.entry(&y, i, j)).collect()).collect()
+    }
+
+    /// `SᵀXS` for the symmetric matrices X of `x`, enclosed: its upper triangle,
+    /// mirrored (for symmetric X, `(SᵀXS)ⱼᵢ = (SᵀXS)ᵢⱼ`, and the upper entry is
+    /// enclosed for every X of `x`), in about two thirds of the full product's work.
+    pub(crate) fn apply_symmetric(&self, x: &[Vec<Interval>]) -> Vec<Vec<Interval>> {
+        let n = self.s.len();
+        let y = self.times_s(x);
+        let mut out = vec![vec![Interval::ZERO; n]; n];
+        for i in 0..n {
+            for j in i..n {
+                out[i][j] = self.entry(&y, i, j);
+                out[j][i] = out[i][j];
+            }
+        }
+        out
     }
 
     /// Whether every symmetric matrix of `x` is positive definite, tested in the basis S.
     pub(crate) fn is_positive_definite(&self, x: &[Vec<Interval>]) -> bool {
-        x.len() == self.s.len() && is_positive_definite(&self.apply(x))
+        x.len() == self.s.len() && is_positive_definite(&self.apply_symmetric(x))
     }
 }
 
@@ -185,6 +207,75 @@ mod tests {
         assert!(!s.is_positive_definite(&bad));
         assert!(Congruence::of(&[vec![1.0, 2.0], vec![2.0, 1.0]]).is_none(), "not definite");
         assert!(!s.is_positive_definite(&points(&[vec![1.0]])), "dimension");
+    }
+
+    /// The symmetric congruence computes the upper triangle as the full one does and
+    /// mirrors it; every symmetric member's `SᵀXS` lies in both of its (i, j) and
+    /// (j, i) entries.
+    #[test]
+    fn the_symmetric_congruence_encloses_every_symmetric_member() {
+        use proptest::prelude::*;
+        use proptest::test_runner::{Config, TestRunner};
+        let strategy = (
+            1usize..8,
+            proptest::collection::vec(-2.0f64..2.0, 64),
+            proptest::collection::vec(0.0f64..0.1, 64),
+            proptest::collection::vec(-1.0f64..1.0, 64),
+        );
+        let mut runner = TestRunner::new(Config { cases: 200, ..Config::default() });
+        runner
+            .run(&strategy, |(n, a, r, t)| {
+                // A symmetric box, an upper-triangular S, a symmetric member at t ∈ [−1, 1].
+                let sym = |v: &[f64], i: usize, j: usize| v[i.min(j) * 8 + i.max(j)];
+                let x: Vec<Vec<Interval>> = (0..n)
+                    .map(|i| {
+                        (0..n)
+                            .map(|j| {
+                                Interval::new(sym(&a, i, j) - sym(&r, i, j), sym(&a, i, j) + sym(&r, i, j))
+                            })
+                            .collect()
+                    })
+                    .collect();
+                let s = Congruence {
+                    s: (0..n)
+                        .map(|i| {
+                            (0..n)
+                                .map(|j| {
+                                    if j > i {
+                                        a[(j * 8 + i) % 64]
+                                    } else if j == i {
+                                        1.0 + r[i]
+                                    } else {
+                                        0.0
+                                    }
+                                })
+                                .collect()
+                        })
+                        .collect(),
+                };
+                let full = s.apply(&x);
+                let half = s.apply_symmetric(&x);
+                let member: Vec<Vec<Interval>> = (0..n)
+                    .map(|i| {
+                        (0..n)
+                            .map(|j| Interval::point(sym(&a, i, j) + sym(&t, i, j) * sym(&r, i, j)))
+                            .collect()
+                    })
+                    .collect();
+                let exact = s.apply(&member);
+                for i in 0..n {
+                    for j in 0..n {
+                        if j >= i {
+                            prop_assert_eq!(half[i][j], full[i][j]);
+                        }
+                        prop_assert_eq!(half[i][j], half[j][i]);
+                        let (e, h) = (exact[i][j], half[i][j]);
+                        prop_assert!(e.lo() <= h.hi() && h.lo() <= e.hi(), "({i}, {j}): {e} outside {h}");
+                    }
+                }
+                Ok(())
+            })
+            .unwrap();
     }
 
     /// Random well- and ill-scaled symmetric A = D(QΛQᵀ)D with entry radii r: whatever

@@ -373,20 +373,38 @@ fn accumulate<const N: usize>(
         }
         grad[k] -= trace;
     }
-    for k in 0..m {
-        if zero[k] {
-            continue;
-        }
+    hessian_products(m, len, &packed[..], &zero, hess);
+    Some(())
+}
+
+/// `hess[k·m + q] += ⟨W_k, W_q⟩` for `q ≥ k` over the nonzero rows of `packed` (m rows
+/// of `len`). Four q at a time: each product is summed in its own order, as a plain
+/// dot product would (the same floats), but the four sums do not wait for each other.
+fn hessian_products(m: usize, len: usize, packed: &[f64], zero: &[bool], hess: &mut [f64]) {
+    let live: Vec<usize> = (0..m).filter(|&k| !zero[k]).collect();
+    for (a, &k) in live.iter().enumerate() {
         let wk = &packed[k * len..(k + 1) * len];
-        for q in k..m {
-            if zero[q] {
-                continue;
+        let mut rest = live[a..].chunks_exact(4);
+        for qs in &mut rest {
+            let row = |q: usize| &packed[q * len..(q + 1) * len];
+            let mut acc = [-0.0f64; 4];
+            for ((((x, a), b), c), d) in
+                wk.iter().zip(row(qs[0])).zip(row(qs[1])).zip(row(qs[2])).zip(row(qs[3]))
+            {
+                acc[0] += x * a;
+                acc[1] += x * b;
+                acc[2] += x * c;
+                acc[3] += x * d;
             }
+            for (q, v) in qs.iter().zip(acc) {
+                hess[k * m + q] += v;
+            }
+        }
+        for &q in rest.remainder() {
             let wq = &packed[q * len..(q + 1) * len];
             hess[k * m + q] += wk.iter().zip(wq).map(|(a, b)| a * b).sum::<f64>();
         }
     }
-    Some(())
 }
 
 /// [`accumulate`] for a block of any size.

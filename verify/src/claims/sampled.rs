@@ -63,17 +63,38 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
             Some((_, _, r, _)) => r.clone(),
             None => {
                 let built = SampledLoop::new(lin, period, delay).map_err(SampledFailure::Setup);
-                let r = built.clone().and_then(|sl| {
+                if let Ok(sl) = &built {
                     ell = Some(sl.ell);
-                    let sl = sl.with_plant(plant);
-                    let mut r = certify(&sl, cx.cancel())?;
-                    refine_ultimate(&sl, &mut r, cx.cancel())?;
-                    Ok(r)
-                });
-                if let (Ok(sl), Some(bp)) = (&built, box_plant) {
-                    let verdict = robust_block(&sl.with_plant(bp), &robot.name, cx.cancel());
-                    robust.push(verdict);
                 }
+                // The rate and the `true_within` block are independent: side by side
+                // (the answers are the serial ones).
+                let cancel = cx.cancel();
+                let (mut rate, mut verdict) = (None, None);
+                for (r, v) in parallel_map(
+                    2,
+                    thread_count(2),
+                    || (),
+                    |_, job| match (job, &built) {
+                        (0, _) => (
+                            Some(built.clone().and_then(|sl| {
+                                let sl = sl.with_plant(plant);
+                                let mut r = certify(&sl, cancel)?;
+                                refine_ultimate(&sl, &mut r, cancel)?;
+                                Ok(r)
+                            })),
+                            None,
+                        ),
+                        (_, Ok(sl)) => {
+                            (None, box_plant.map(|bp| robust_block(&sl.with_plant(bp), &robot.name, cancel)))
+                        }
+                        (_, Err(_)) => (None, None),
+                    },
+                ) {
+                    rate = rate.or(r);
+                    verdict = verdict.or(v);
+                }
+                robust.extend(verdict);
+                let Some(r) = rate else { return Outcome::stopped() };
                 if cx.cancelled() {
                     return Outcome::stopped();
                 }

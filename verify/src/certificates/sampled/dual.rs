@@ -8,6 +8,8 @@ use formation_core::interval::Interval;
 
 /// Coordinates of a sub-box: v̄, w̄, ϖ, the sampling coordinate, v̄′ and ω̄′.
 pub(super) const VARS: usize = 6;
+/// The tail of φ₁'s series allowed in an enclosure with partials ([`phi1`]).
+const PARTIALS_TAIL: f64 = 1e-12;
 /// Largest series order of φ₁.
 const MAX_ORDER: i32 = 80;
 
@@ -196,6 +198,11 @@ pub(super) fn phi1<const N: usize>(x: &DualMatrix<N>) -> Option<DualMatrix<N>> {
         return None;
     }
     let dmax = dxn.iter().fold(0.0f64, |a, b| a.max(*b));
+    // The tail each entry's enclosure may carry: values alone feed the floating-point
+    // searches and a box's centre, so they are summed to well below rounding; with
+    // partials the series serves a centred form, whose remainder (the partials'
+    // spread over the box) is far wider than this.
+    let tolerance = if N == 0 { 1e-18 } else { PARTIALS_TAIL };
     let xi = Interval::point(xn);
     let mut sum = DualMatrix::identity(n);
     let mut term = DualMatrix::identity(n);
@@ -215,7 +222,7 @@ pub(super) fn phi1<const N: usize>(x: &DualMatrix<N>) -> Option<DualMatrix<N>> {
         // (J+1) x^J/(J+2)! = c (J+1)/(J+2).
         let q = Interval::point(jf + 2.0) * xi / (Interval::point(jf + 1.0) * Interval::point(jf + 3.0));
         let d_tail = c * Interval::point(jf + 1.0) / Interval::point(jf + 2.0) / (Interval::ONE - q);
-        let small = value_tail.hi() <= 1e-18 && d_tail.hi() * dmax <= 1e-18;
+        let small = value_tail.hi() <= tolerance && d_tail.hi() * dmax <= tolerance;
         if small || j == MAX_ORDER {
             if !(value_tail.hi().is_finite() && d_tail.hi().is_finite()) || q.hi() >= 1.0 {
                 return None;

@@ -247,8 +247,9 @@ impl SampledLoop {
         }
     }
 
-    /// T, 1/T and D' = D − ℓT as functions of the fourth coordinate over `s`.
-    fn scalars<const N: usize>(&self, s: Interval) -> (Dual<N>, Dual<N>, Dual<N>) {
+    /// T, 1/T and D' = D − ℓT as functions of the fourth coordinate `s` (with the
+    /// partials it carries).
+    fn scalars<const N: usize>(&self, s: Dual<N>) -> (Dual<N>, Dual<N>, Dual<N>) {
         let ell = Interval::point(self.ell as f64);
         let frac_at = |t: Dual<N>| {
             if self.delay.1 == 0.0 {
@@ -258,19 +259,15 @@ impl SampledLoop {
             }
         };
         match self.sweep {
-            Sweep::Periods => {
-                let t = Dual::var(s, 3);
-                (t, t.recip(), frac_at(t))
-            }
+            Sweep::Periods => (s, s.recip(), frac_at(s)),
             Sweep::Rates => {
-                let h = Dual::var(s, 3);
-                let t = h.recip();
-                (t, h, frac_at(t))
+                let t = s.recip();
+                (t, s, frac_at(t))
             }
             Sweep::Delays => {
                 let t = Interval::point(self.period.0);
                 let td = Dual::constant(t);
-                (td, td.recip(), Dual::var(s, 3).sub(Dual::constant(t * ell)))
+                (td, td.recip(), s.sub(Dual::constant(t * ell)))
             }
         }
     }
@@ -335,41 +332,48 @@ impl SampledLoop {
 
     /// `N = (M − I)/T` enclosed with its partials over the sub-box `(p, s)`.
     pub(super) fn n_matrix<const N: usize>(&self, p: [Dual<N>; 3], s: Interval) -> Option<DualMatrix<N>> {
-        self.n_matrix_in(p, None, s)
+        self.n_matrix_in(p, None, Dual::var(s, 3))
     }
 
-    /// [`Self::n_matrix`] over a whole sub-box `(v̄, w̄, ϖ, s, v̄′, ω̄′)`, with `b` given
-    /// as duals (the sampling coordinate as its interval `s`).
-    pub(super) fn n_matrix_of<const N: usize>(
-        &self,
-        b: [Dual<N>; VARS],
-        s: Interval,
-    ) -> Option<DualMatrix<N>> {
+    /// [`Self::n_matrix`] over a whole sub-box `(v̄, w̄, ϖ, s, v̄′, ω̄′)` given as duals
+    /// (each carrying the partials the caller tracks).
+    pub(super) fn n_matrix_of<const N: usize>(&self, b: [Dual<N>; VARS]) -> Option<DualMatrix<N>> {
         let primes = matches!(self.plant, Plant::Dynamic(_)).then_some([b[4], b[5]]);
-        self.n_matrix_in([b[0], b[1], b[2]], primes, s)
+        self.n_matrix_in([b[0], b[1], b[2]], primes, b[3])
     }
 
     fn n_matrix_in<const N: usize>(
         &self,
         p: [Dual<N>; 3],
         primes: Option<[Dual<N>; 2]>,
-        s: Interval,
+        s: Dual<N>,
     ) -> Option<DualMatrix<N>> {
         let (f, g, k) = self.fgk_in(p, primes);
         let (t, inv_t, frac) = self.scalars(s);
         let ra = t.sub(frac);
         let rb = frac;
-        // (Φ − I)/T = F φ₁(FT).
-        let phi_t = phi1(&f.scale_dual(t))?;
-        let phi_minus_i = f.mul(&phi_t);
-        // Γ₀/T = ((T − D')/T) φ₁(F(T − D')) G.
+        let (wa, wb) = (ra.mul(inv_t), rb.mul(inv_t));
         let fa = f.scale_dual(ra);
         let phi_a = phi1(&fa)?;
-        let gamma0 = phi_a.mul(&g).scale_dual(ra.mul(inv_t));
-        // Γ₁/T = e^{F(T−D')} (D'/T) φ₁(F D') G, e^{X} = I + X φ₁(X).
+        // e^{F(T−D')} φ₁(F D'), e^{X} = I + X φ₁(X).
         let nx = self.plant.states();
         let exp_a = DualMatrix::identity(nx).add(&fa.mul(&phi_a));
-        let gamma1 = exp_a.mul(&phi1(&f.scale_dual(rb))?).mul(&g).scale_dual(rb.mul(inv_t));
+        let exp_phi_b = exp_a.mul(&phi1(&f.scale_dual(rb))?);
+        // (Φ − I)/T = F φ₁(FT). With partials, Tφ₁(FT) = ∫₀ᵀ e^{Fr} dr split at T − D':
+        // φ₁(FT) = ((T − D')/T) φ₁(F(T − D')) + (D'/T) e^{F(T−D')} φ₁(F D'), so the
+        // longest series is not summed. Values alone (a box's centre, the searches'
+        // floating-point grids) cost little and take the series itself, so the
+        // searches see the floats they always saw.
+        let phi_t = if N == 0 {
+            phi1(&f.scale_dual(t))?
+        } else {
+            phi_a.scale_dual(wa).add(&exp_phi_b.scale_dual(wb))
+        };
+        let phi_minus_i = f.mul(&phi_t);
+        // Γ₀/T = ((T − D')/T) φ₁(F(T − D')) G.
+        let gamma0 = phi_a.mul(&g).scale_dual(wa);
+        // Γ₁/T = e^{F(T−D')} (D'/T) φ₁(F D') G.
+        let gamma1 = exp_phi_b.mul(&g).scale_dual(wb);
         let ell = self.ell;
         let slot = |s: usize| nx + 3 * s;
         let mut out = DualMatrix::zeros(self.dim(), self.dim());

@@ -21,6 +21,10 @@ use crate::control::check;
 
 /// Sub-boxes the branch and bound may examine per proof.
 const MAX_BOXES: usize = 40_000;
+/// A live coordinate whose weight (`Σ r_m |∂N/∂q_m|` over the entries) is below this
+/// fraction of the heaviest one's is folded into the remainder instead of being a
+/// vertex coordinate (the dynamic loop's ω̄′ weighs about 0.4 % of ϖ).
+const FOLD: f64 = 1.0 / 16.0;
 /// Bisections of one sub-box at most.
 pub(crate) const MAX_DEPTH: u32 = 40;
 
@@ -112,68 +116,116 @@ fn check_box(
     c: f64,
     b: &[Interval; VARS],
 ) -> Option<Result<(), usize>> {
+    // Partials only in the coordinates of positive width (the kinematic loop's v̄′, ω̄′
+    // and the file's own T are points): N does not vary in the others, which enter as
+    // their intervals.
+    let mut live = [0usize; VARS];
+    let mut n = 0;
+    for (k, x) in b.iter().enumerate() {
+        if x.width() > 0.0 {
+            live[n] = k;
+            n += 1;
+        }
+    }
+    let live = &live[..n];
+    match n {
+        0 => check_box_in::<0>(sl, pi, c, b, live),
+        1 => check_box_in::<1>(sl, pi, c, b, live),
+        2 => check_box_in::<2>(sl, pi, c, b, live),
+        3 => check_box_in::<3>(sl, pi, c, b, live),
+        4 => check_box_in::<4>(sl, pi, c, b, live),
+        5 => check_box_in::<5>(sl, pi, c, b, live),
+        _ => check_box_in::<VARS>(sl, pi, c, b, live),
+    }
+}
+
+/// [`check_box`] with partials in the `L` coordinates `live` (slot m is coordinate
+/// `live[m]`).
+fn check_box_in<const L: usize>(
+    sl: &SampledLoop,
+    pi: &[Vec<Interval>],
+    c: f64,
+    b: &[Interval; VARS],
+    live: &[usize],
+) -> Option<Result<(), usize>> {
     let d = sl.dim();
     let centre: [f64; VARS] = b.map(|x| x.mid());
-    let radius: [f64; VARS] =
-        std::array::from_fn(|k| (b[k].hi() - centre[k]).max(centre[k] - b[k].lo()).next_up());
-    let over = sl.n_matrix_of(std::array::from_fn(|k| Dual::<VARS>::var(b[k], k)), b[3])?;
-    let at_c = sl.n_matrix_of(
-        std::array::from_fn(|k| Dual::<0>::constant(Interval::point(centre[k]))),
-        Interval::point(centre[3]),
-    )?;
+    let radius: [f64; L] = std::array::from_fn(|m| {
+        let k = live[m];
+        (b[k].hi() - centre[k]).max(centre[k] - b[k].lo()).next_up()
+    });
+    let mut over_at = b.map(Dual::<L>::constant);
+    let mut centre_at = b.map(Dual::<0>::constant);
+    for (m, &k) in live.iter().enumerate() {
+        over_at[k] = Dual::var(b[k], m);
+        centre_at[k] = Dual::constant(Interval::point(centre[k]));
+    }
+    let over = sl.n_matrix_of(over_at)?;
+    let at_c = sl.n_matrix_of(centre_at)?;
     // W = N(q_c) + Σ_j ([∂N/∂q_j](B) − J_j)[−r_j, r_j], J_j the midpoints.
     let mut w = vec![vec![Interval::ZERO; d]; d];
-    let mut jac = vec![vec![[0.0f64; VARS]; d]; d];
-    let mut weight = [0.0f64; VARS];
+    let mut jac = vec![vec![[0.0f64; L]; d]; d];
+    let mut weight = [0.0f64; L];
     for i in 0..d {
         for j in 0..d {
             let e = over.at(i, j);
             let mut x = at_c.at(i, j).v;
-            for k in 0..VARS {
-                let m = e.d[k].mid();
-                jac[i][j][k] = m;
-                x += (e.d[k] - Interval::point(m)) * Interval::new(-radius[k], radius[k]);
-                weight[k] += radius[k] * e.d[k].mag();
+            for m in 0..L {
+                let mid = e.d[m].mid();
+                jac[i][j][m] = mid;
+                x += (e.d[m] - Interval::point(mid)) * Interval::new(-radius[m], radius[m]);
+                weight[m] += radius[m] * e.d[m].mag();
             }
             w[i][j] = x;
         }
     }
-    let split = (0..VARS).max_by(|&i, &j| weight[i].total_cmp(&weight[j])).unwrap_or(0);
+    let split = (0..L).max_by(|&i, &j| weight[i].total_cmp(&weight[j])).map_or(0, |m| live[m]);
+    // A coordinate that moves N little is not a vertex coordinate: its affine part
+    // J_m [−r_m, r_m] joins the remainder (a wider enclosure of the same set, half
+    // the vertices).
+    let heaviest = weight.iter().fold(0.0f64, |a, &x| a.max(x));
+    let folded: [bool; L] = std::array::from_fn(|m| weight[m] < FOLD * heaviest);
+    for (i, row) in w.iter_mut().enumerate() {
+        for (j, x) in row.iter_mut().enumerate() {
+            for m in (0..L).filter(|&m| folded[m]) {
+                *x += Interval::point(jac[i][j][m]) * Interval::new(-radius[m], radius[m]);
+            }
+        }
+    }
+    let vertex: Vec<usize> = (0..L).filter(|&m| !folded[m]).collect();
     let ci = Interval::point(c);
     let t = sl.periods_of(b[3]);
     let basis = centre_basis(pi, &at_c, c, t.mid());
-    // The vertices of the affine part: ± r_k in every coordinate of positive width.
-    let live: Vec<usize> = (0..VARS).filter(|&k| radius[k] > 0.0 && b[k].width() > 0.0).collect();
-    for mask in 0..(1u32 << live.len()) {
-        let mut sigma = [0.0f64; VARS];
-        for (bit, &k) in live.iter().enumerate() {
-            sigma[k] = if mask >> bit & 1 == 1 { radius[k] } else { -radius[k] };
+    // The vertices of the affine part: ± r_m in every vertex coordinate.
+    for mask in 0..(1u32 << vertex.len()) {
+        let mut sigma = [0.0f64; L];
+        for (bit, &m) in vertex.iter().enumerate() {
+            sigma[m] = if mask >> bit & 1 == 1 { radius[m] } else { -radius[m] };
         }
         let nv: Vec<Vec<Interval>> = (0..d)
             .map(|i| {
                 (0..d)
                     .map(|j| {
-                        (0..VARS).fold(w[i][j], |x, k| {
-                            x + Interval::point(jac[i][j][k]) * Interval::point(sigma[k])
+                        vertex.iter().fold(w[i][j], |x, &m| {
+                            x + Interval::point(jac[i][j][m]) * Interval::point(sigma[m])
                         })
                     })
                     .collect()
             })
             .collect();
-        // PN, then Q = cP − (NᵀP + PN) − T Nᵀ(PN).
+        // PN, then Q = cP − (NᵀP + PN) − T Nᵀ(PN): Q is symmetric, so its upper
+        // triangle is enclosed and mirrored.
         let pn: Vec<Vec<Interval>> = (0..d)
             .map(|i| (0..d).map(|j| (0..d).fold(Interval::ZERO, |s, k| s + pi[i][k] * nv[k][j])).collect())
             .collect();
-        let q: Vec<Vec<Interval>> = (0..d)
-            .map(|i| {
-                (0..d)
-                    .map(|j| {
-                        let ntpn = (0..d).fold(Interval::ZERO, |s, k| s + nv[k][i] * pn[k][j]);
-                        ci * pi[i][j] - (pn[j][i] + pn[i][j]) - t * ntpn
-                    })
-                    .collect()
-            })
-            .collect();
+        let mut q = vec![vec![Interval::ZERO; d]; d];
+        for i in 0..d {
+            for j in i..d {
+                let ntpn = (0..d).fold(Interval::ZERO, |s, k| s + nv[k][i] * pn[k][j]);
+                q[i][j] = ci * pi[i][j] - (pn[j][i] + pn[i][j]) - t * ntpn;
+                q[j][i] = q[i][j];
+            }
+        }
         let definite = match &basis {
             Some(s) => s.is_positive_definite(&q),
             None => is_positive_definite(&q),

@@ -322,3 +322,74 @@ fn etsro_delay_margin_lies_below_the_frozen_and_the_simulated_boundaries() {
         .expect("the loop goes unstable within 2 periods of delay");
     assert!(m.value < unstable, "D* = {} ≥ the first frozen-unstable delay {unstable}", m.value);
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    /// The proof's enclosure of the dynamic N over a sub-box, with partials in the five
+    /// coordinates that move (v̄, w̄, ϖ, v̄′, ω̄′; the file's own T is a point, as in the
+    /// branch and bound): it meets N at the corners (summed without the split of
+    /// φ₁(FT)), and its partials contain central differences at the centre.
+    #[test]
+    fn the_dynamic_enclosure_with_partials_contains_points_and_derivatives(
+        u in proptest::array::uniform5(0.0f64..1.0),
+        w in 1e-3f64..0.3,
+        ratio in prop_oneof![Just(0.0), 0.05f64..0.95, 1.05f64..1.9],
+        k1 in proptest::array::uniform2(5.0f64..40.0),
+    ) {
+        let t = 0.005;
+        let mut m = model(ETSRO, k1, [0.0, 0.0], 1.5, 0.8);
+        m.v_prime = (-0.02, 0.03);
+        m.w_prime = (-0.4, 0.2);
+        let pr = PathRanges { v: (0.08, 0.12), w: (-0.01, 0.01), vw: (-0.001, 0.001) };
+        let lin = Linearisation::new(0.04, 2.0, 1.0, 0.1, &pr, (0.75, 1.5));
+        let sl = SampledLoop::new(lin, t, ratio * t).unwrap().with_plant(Plant::Dynamic(m));
+        let whole = sl.whole_box();
+        let live = [0usize, 1, 2, 4, 5];
+        let mut b = whole;
+        for (slot, &k) in live.iter().enumerate() {
+            let (lo, hi) = (whole[k].lo(), whole[k].hi());
+            let a = lo + (hi - lo) * u[slot] * (1.0 - w);
+            b[k] = Interval::new(a, a + (hi - lo) * w);
+        }
+        let mut duals = b.map(Dual::<5>::constant);
+        for (slot, &k) in live.iter().enumerate() {
+            duals[k] = Dual::var(b[k], slot);
+        }
+        let over = sl.n_matrix_of(duals).unwrap();
+        let at = |q: [f64; 6]| sl.n_matrix_of(q.map(|x| Dual::<0>::constant(Interval::point(x)))).unwrap();
+        let n = sl.dim();
+        for corner in 0..32u32 {
+            let mut q = b.map(|x| x.mid());
+            for (slot, &k) in live.iter().enumerate() {
+                q[k] = if corner >> slot & 1 == 1 { b[k].hi() } else { b[k].lo() };
+            }
+            let e = at(q);
+            for i in 0..n {
+                for j in 0..n {
+                    let (a, o) = (e.at(i, j).v, over.at(i, j).v);
+                    prop_assert!(a.intersect(o).is_some(), "N[{i}][{j}] at corner {corner}: {a} vs {o}");
+                }
+            }
+        }
+        let c = b.map(|x| x.mid());
+        for (slot, &k) in live.iter().enumerate() {
+            let h = 1e-4 * b[k].width();
+            let (mut up, mut dn) = (c, c);
+            up[k] += h;
+            dn[k] -= h;
+            let (eu, ed) = (at(up), at(dn));
+            for i in 0..n {
+                for j in 0..n {
+                    let fd = (eu.at(i, j).v.mid() - ed.at(i, j).v.mid()) / (2.0 * h);
+                    let d = over.at(i, j).d[slot];
+                    let slack = 1e-6 * (1.0 + fd.abs());
+                    prop_assert!(
+                        d.lo() - slack <= fd && fd <= d.hi() + slack,
+                        "∂N[{i}][{j}]/∂q{k}: {fd} not in {d}"
+                    );
+                }
+            }
+        }
+    }
+}
