@@ -111,6 +111,7 @@ mod tolerances;
 
 use std::time::Instant;
 
+use formation_core::parallel::{thread_count, with_threads};
 use formation_core::Scenario;
 
 pub use certificates::tune::{tune, tune_with, TuneError, TuneOutcome, TunedGains, TunedK1};
@@ -192,23 +193,40 @@ pub fn verify_problem_with(
     let total = claims.len();
     let mut done: Vec<ClaimResult> = Vec::with_capacity(needed.len());
     let mut reported = 0;
-    for info in needed {
-        if control.cancelled() {
-            return Err(cancelled(info));
+    // A claim's run does not read the others' results (premises apply afterwards), so
+    // the heaviest one, `cert.sampled`, starts at once beside the rest on a thread of
+    // its own and is joined in its place: the same report, in less time. One thread:
+    // everything in order.
+    let threads = thread_count(usize::MAX);
+    let early_id = ClaimId::Sampled.as_str();
+    std::thread::scope(|scope| {
+        let cx = &cx;
+        let mut early = needed
+            .iter()
+            .find(|info| threads > 1 && info.id == early_id)
+            .map(|&info| scope.spawn(move || with_threads(threads, || claims::run_claim(cx, info))));
+        for info in needed {
+            if control.cancelled() {
+                return Err(cancelled(info));
+            }
+            let mut result = match early.take_if(|_| info.id == early_id) {
+                Some(handle) => handle.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)),
+                None => claims::run_claim(cx, info),
+            };
+            // Seen during the claim (its loops stop at once) or just after: no report.
+            if control.cancelled() {
+                return Err(cancelled(info));
+            }
+            result.depends_on = claims::premises(info, dynamic).into_iter().map(String::from).collect();
+            claims::apply_premises(&mut result, &done);
+            if claims.iter().any(|c| c.id == info.id) {
+                reported += 1;
+                control.report(reported, total, info.id);
+            }
+            done.push(result);
         }
-        let mut result = claims::run_claim(&cx, info);
-        // Seen during the claim (its loops stop at once) or just after: no report.
-        if control.cancelled() {
-            return Err(cancelled(info));
-        }
-        result.depends_on = claims::premises(info, dynamic).into_iter().map(String::from).collect();
-        claims::apply_premises(&mut result, &done);
-        if claims.iter().any(|c| c.id == info.id) {
-            reported += 1;
-            control.report(reported, total, info.id);
-        }
-        done.push(result);
-    }
+        Ok(())
+    })?;
     let claims: Vec<ClaimResult> = done.into_iter().filter(|r| claims.iter().any(|c| c.id == r.id)).collect();
     Ok(Report {
         tool: "formation verify".into(),

@@ -358,3 +358,25 @@ fn tune_on_a_sampled_file_maximises_alpha_s_and_verify_proves_it() {
         assert!(alpha <= cap, "{alpha} above the frozen cap {cap}");
     }
 }
+
+/// With more than one thread `cert.sampled` starts first, beside the other claims,
+/// and is joined in its place: the whole report (times aside) is the serial one.
+#[test]
+fn the_early_start_of_cert_sampled_leaves_the_report_as_the_serial_one() {
+    let rel = "examples/fig4-tuned-sampled.formation";
+    let s = scenario(rel);
+    let options = VerifyOptions { file: rel.into(), samples: Some(50), ..VerifyOptions::default() };
+    let timeless = |mut r: Report| {
+        r.elapsed_ms = 0.0;
+        for c in &mut r.claims {
+            c.elapsed_ms = 0.0;
+        }
+        serde_json::to_string(&r).unwrap()
+    };
+    let serial = formation_core::parallel::with_threads(1, || verify(&s, &options).unwrap());
+    let parallel = formation_core::parallel::with_threads(2, || verify(&s, &options).unwrap());
+    assert_eq!(claim(&parallel, SAMPLED).status, Status::Proved);
+    let ids: Vec<&str> = parallel.claims.iter().map(|c| c.id.as_str()).collect();
+    assert_eq!(ids, formation_verify::claim_ids(), "the claims in their fixed order");
+    assert_eq!(timeless(serial), timeless(parallel));
+}

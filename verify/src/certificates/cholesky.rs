@@ -116,6 +116,8 @@ impl Congruence {
     /// `SᵀXS` for the symmetric matrices X of `x`, enclosed: its upper triangle,
     /// mirrored (for symmetric X, `(SᵀXS)ⱼᵢ = (SᵀXS)ᵢⱼ`, and the upper entry is
     /// enclosed for every X of `x`), in about two thirds of the full product's work.
+    // The indices follow the formula (the upper triangle, then its mirror).
+    #[allow(clippy::needless_range_loop)]
     pub(crate) fn apply_symmetric(&self, x: &[Vec<Interval>]) -> Vec<Vec<Interval>> {
         let n = self.s.len();
         let y = self.times_s(x);
