@@ -15,7 +15,8 @@ use crate::certificates::sampled::inputs::{omega0_ranges, plant_of, unsaturated}
 use crate::certificates::sampled::margins::{max_delay, max_sample_period, Margin};
 use crate::certificates::sampled::refute::{unstable_eigenvalue, Eigenvalue};
 use crate::certificates::sampled::{
-    certify, margin_seed, refine_ultimate, OwnBound, Plant, SampledFailure, SampledLoop, SampledRate,
+    certify, certify_in, margin_seed, refine_ultimate_in, Boxes, OwnBound, Plant, SampledFailure,
+    SampledLoop, SampledRate,
 };
 use crate::context::{finite, Context, Outcome};
 use crate::report::Status;
@@ -77,9 +78,10 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
                     |_, job| match (job, &built) {
                         (0, _) => (
                             Some(built.clone().and_then(|sl| {
-                                let sl = sl.with_plant(plant);
-                                let mut r = certify(&sl, cancel)?;
-                                refine_ultimate(&sl, &mut r, cancel)?;
+                                // One set of enclosures for the rate's proof and the components'.
+                                let boxes = Boxes::shared(sl.with_plant(plant));
+                                let mut r = certify_in(&boxes, cancel)?;
+                                refine_ultimate_in(&boxes, &mut r, cancel)?;
                                 Ok(r)
                             })),
                             None,

@@ -52,7 +52,8 @@ use formation_core::parallel::{parallel_map, thread_count};
 use formation_core::Cancel;
 
 pub(crate) use model::{Plant, SampledLoop, SetupError};
-use proof::{prove, BoxProof, FailedBox};
+pub(crate) use proof::Boxes;
+use proof::{prove_in, BoxProof, FailedBox, MAX_BOXES};
 
 /// A certified sampled rate for one robot.
 #[derive(Clone, Debug, PartialEq)]
@@ -163,7 +164,7 @@ const ULTIMATE_BOXES: usize = 2_000;
 /// The ultimate bound per coordinate k of z with a Lyapunov matrix per component
 /// (docs/theory.md section 10): for each k, the P of [`SampledLoop::ultimate_candidates`]
 /// that minimises component k's bound at a fraction of the rate, proved by
-/// [`proof::prove_within`] at its own ρ, replaces the rate's bound where its
+/// [`proof::prove_in`] at its own ρ, replaces the rate's bound where its
 /// certified bound is lower (in `rate.ultimate`, the P in `rate.own_ultimate`).
 /// Nothing changes where the rate's bound is not certified.
 pub(crate) fn refine_ultimate(
@@ -171,6 +172,17 @@ pub(crate) fn refine_ultimate(
     rate: &mut SampledRate,
     cancel: Option<&Cancel>,
 ) -> Result<(), SampledFailure> {
+    refine_ultimate_in(&Boxes::shared(*sl), rate, cancel)
+}
+
+/// [`refine_ultimate`] on the loop of `boxes`, sharing its enclosures (those of the
+/// rate's proof, [`certify_in`]).
+pub(crate) fn refine_ultimate_in(
+    boxes: &Boxes,
+    rate: &mut SampledRate,
+    cancel: Option<&Cancel>,
+) -> Result<(), SampledFailure> {
+    let sl = boxes.sampled_loop();
     let Some(base) = rate.ultimate.clone() else { return Ok(()) };
     let n = base.len().min(sl.plant.states());
     let Some(search) = sl.ultimate_search() else { return Ok(()) };
@@ -187,7 +199,7 @@ pub(crate) fn refine_ultimate(
                 search.candidate(&lmis, &rate.p, (rate.candidate_alpha_s, rate.rho), rates, k)?;
             for &f in ladder {
                 let c = c_float * f;
-                match proof::prove_within(sl, &p, c, ULTIMATE_BOXES, cancel) {
+                match prove_in(boxes, &p, c, ULTIMATE_BOXES, cancel) {
                     BoxProof::Proved { sub_boxes, .. } => {
                         let rho = rho_bound(c, sl.period.0);
                         let bound = ultimate::per_unit_disturbance(sl, &p, rho)?.get(k).copied()?;
@@ -228,6 +240,13 @@ pub(crate) fn margin_seed(sl: &SampledLoop, cancel: Option<&Cancel>) -> Option<(
 
 /// Certificate S for one robot's sampled loop.
 pub(crate) fn certify(sl: &SampledLoop, cancel: Option<&Cancel>) -> Result<SampledRate, SampledFailure> {
+    certify_in(&Boxes::shared(*sl), cancel)
+}
+
+/// [`certify`] on the loop of `boxes`, keeping its sub-boxes' enclosures there (for
+/// the ladder's later steps and [`refine_ultimate_in`]).
+pub(crate) fn certify_in(boxes: &Boxes, cancel: Option<&Cancel>) -> Result<SampledRate, SampledFailure> {
+    let sl = boxes.sampled_loop();
     let frozen = sl.frozen_radius().ok_or_else(|| SampledFailure::NotProved {
         reason: "the series for e^{FT} did not settle on the p-box".into(),
         failed: None,
@@ -242,7 +261,7 @@ pub(crate) fn certify(sl: &SampledLoop, cancel: Option<&Cancel>) -> Result<Sampl
     let mut last = None;
     for &f in sl.plant.tuning().ladder {
         let c = c_float * f;
-        let r = prove(sl, &p, c, cancel);
+        let r = prove_in(boxes, &p, c, MAX_BOXES, cancel);
         match r {
             BoxProof::Proved { sub_boxes, depth } => {
                 let (rho, alpha_s) = rate_of(c, sl.period.0);

@@ -9,6 +9,9 @@
 //! interval of the sub-box's periods. Each vertex by the interval Cholesky test of
 //! section 8; P ≻ 0 by the same test.
 
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
 use nalgebra::DMatrix;
 
 use formation_core::interval::Interval;
@@ -20,7 +23,7 @@ use crate::certificates::cholesky::{is_positive_definite, Congruence};
 use crate::control::check;
 
 /// Sub-boxes the branch and bound may examine per proof.
-const MAX_BOXES: usize = 40_000;
+pub(crate) const MAX_BOXES: usize = 40_000;
 /// A live coordinate whose weight (`Σ r_m |∂N/∂q_m|` over the entries) is below this
 /// fraction of the heaviest one's is folded into the remainder instead of being a
 /// vertex coordinate (the dynamic loop's ω̄′ weighs about 0.4 % of ϖ).
@@ -56,6 +59,7 @@ pub(crate) enum BoxProof {
 }
 
 /// Proves `cP − (NᵀP + PN) − T NᵀPN ≻ 0` on the loop's whole box, and P ≻ 0.
+#[cfg(test)]
 pub(crate) fn prove(sl: &SampledLoop, p: &DMatrix<f64>, c: f64, cancel: Option<&Cancel>) -> BoxProof {
     prove_within(sl, p, c, MAX_BOXES, cancel)
 }
@@ -68,6 +72,18 @@ pub(crate) fn prove_within(
     max_boxes: usize,
     cancel: Option<&Cancel>,
 ) -> BoxProof {
+    prove_in(&Boxes::unshared(*sl), p, c, max_boxes, cancel)
+}
+
+/// [`prove_within`] on the loop of `boxes`, with its sub-boxes' enclosures shared.
+pub(crate) fn prove_in(
+    boxes: &Boxes,
+    p: &DMatrix<f64>,
+    c: f64,
+    max_boxes: usize,
+    cancel: Option<&Cancel>,
+) -> BoxProof {
+    let sl = &boxes.sl;
     let d = sl.dim();
     let pi: Vec<Vec<Interval>> =
         (0..d).map(|i| (0..d).map(|j| Interval::point(0.5 * (p[(i, j)] + p[(j, i)]))).collect()).collect();
@@ -90,9 +106,11 @@ pub(crate) fn prove_within(
         }
         done += 1;
         deepest = deepest.max(depth);
-        let split = match check_box(sl, &pi, c, &b) {
-            Some(Ok(())) => continue,
-            Some(Err(k)) => k,
+        let split = match boxes.enclosure(&b) {
+            Some(e) => match check_vertices(&pi, c, sl.periods_of(b[3]), &e) {
+                Ok(()) => continue,
+                Err(()) => e.split,
+            },
             None => (0..VARS).max_by(|&i, &j| b[i].width().total_cmp(&b[j].width())).unwrap_or(0),
         };
         if depth >= MAX_DEPTH || done + stack.len() >= max_boxes || b[split].width() <= 0.0 {
@@ -108,14 +126,74 @@ pub(crate) fn prove_within(
     BoxProof::Proved { sub_boxes: done, depth: deepest }
 }
 
-/// `Some(Ok(()))` when `Q ≻ 0` is proved on the box b; `Some(Err(k))` when not, with
-/// the coordinate whose variation weighs most; `None` when N could not be enclosed.
-fn check_box(
-    sl: &SampledLoop,
-    pi: &[Vec<Interval>],
-    c: f64,
-    b: &[Interval; VARS],
-) -> Option<Result<(), usize>> {
+/// Enclosures of N on the sub-boxes of one loop, kept for the other proofs on it:
+/// they depend on the box alone (not on P or c), and the bisection, which follows
+/// them, makes the same sub-boxes for every proof (the rate's, each ladder step's,
+/// each component's of the ultimate bound).
+pub(crate) struct Boxes {
+    sl: SampledLoop,
+    /// Enclosures kept at most (each a few kB).
+    capacity: usize,
+    kept: Mutex<HashMap<[u64; 2 * VARS], Option<Arc<Enclosure>>>>,
+}
+
+/// Sub-boxes whose enclosures a shared [`Boxes`] keeps (about 6 kB each on the
+/// dynamic loop): more than a proof of the file's own (T, D) examines.
+const SHARED_BOXES: usize = 4096;
+
+impl Boxes {
+    /// Enclosures shared by the proofs on `sl`.
+    pub(crate) fn shared(sl: SampledLoop) -> Self {
+        Boxes { sl, capacity: SHARED_BOXES, kept: Mutex::default() }
+    }
+
+    /// Enclosures computed for one proof and not kept.
+    fn unshared(sl: SampledLoop) -> Self {
+        Boxes { sl, capacity: 0, kept: Mutex::default() }
+    }
+
+    /// The loop.
+    pub(crate) fn sampled_loop(&self) -> &SampledLoop {
+        &self.sl
+    }
+
+    /// N's centred form on `b` ([`enclose`]), kept or computed (a pure function of
+    /// the box, so kept and computed are the same).
+    fn enclosure(&self, b: &[Interval; VARS]) -> Option<Arc<Enclosure>> {
+        if self.capacity == 0 {
+            return enclose(&self.sl, b).map(Arc::new);
+        }
+        let key: [u64; 2 * VARS] =
+            std::array::from_fn(|i| if i % 2 == 0 { b[i / 2].lo() } else { b[i / 2].hi() }.to_bits());
+        if let Some(e) = self.kept.lock().ok().and_then(|m| m.get(&key).cloned()) {
+            return e;
+        }
+        let e = enclose(&self.sl, b).map(Arc::new);
+        if let Ok(mut m) = self.kept.lock() {
+            if m.len() < self.capacity {
+                m.insert(key, e.clone());
+            }
+        }
+        e
+    }
+}
+
+/// N's centred form on one sub-box: `N(q) ∈ W + Σ_m J_m Δq_m` with `|Δq_m| ≤ r_m`
+/// over the vertex coordinates m (the others folded into W).
+pub(crate) struct Enclosure {
+    /// `W = N(q_c) + Σ_j ([∂N/∂q_j](B) − J_j)[−r_j, r_j]`, plus the folded
+    /// coordinates' `J_j [−r_j, r_j]`.
+    w: Vec<Vec<Interval>>,
+    /// Per vertex coordinate: `J_m` (row-major) and `r_m`.
+    vertices: Vec<(Vec<f64>, f64)>,
+    /// N at the centre of the box, in floating point (for the basis of the test).
+    centre: DMatrix<f64>,
+    /// The coordinate whose variation weighs most: the one to bisect.
+    split: usize,
+}
+
+/// [`Enclosure`] of N on the box b; `None` when N could not be enclosed.
+fn enclose(sl: &SampledLoop, b: &[Interval; VARS]) -> Option<Enclosure> {
     // Partials only in the coordinates of positive width (the kinematic loop's v̄′, ω̄′
     // and the file's own T are points): N does not vary in the others, which enter as
     // their intervals.
@@ -129,25 +207,19 @@ fn check_box(
     }
     let live = &live[..n];
     match n {
-        0 => check_box_in::<0>(sl, pi, c, b, live),
-        1 => check_box_in::<1>(sl, pi, c, b, live),
-        2 => check_box_in::<2>(sl, pi, c, b, live),
-        3 => check_box_in::<3>(sl, pi, c, b, live),
-        4 => check_box_in::<4>(sl, pi, c, b, live),
-        5 => check_box_in::<5>(sl, pi, c, b, live),
-        _ => check_box_in::<VARS>(sl, pi, c, b, live),
+        0 => enclose_in::<0>(sl, b, live),
+        1 => enclose_in::<1>(sl, b, live),
+        2 => enclose_in::<2>(sl, b, live),
+        3 => enclose_in::<3>(sl, b, live),
+        4 => enclose_in::<4>(sl, b, live),
+        5 => enclose_in::<5>(sl, b, live),
+        _ => enclose_in::<VARS>(sl, b, live),
     }
 }
 
-/// [`check_box`] with partials in the `L` coordinates `live` (slot m is coordinate
+/// [`enclose`] with partials in the `L` coordinates `live` (slot m is coordinate
 /// `live[m]`).
-fn check_box_in<const L: usize>(
-    sl: &SampledLoop,
-    pi: &[Vec<Interval>],
-    c: f64,
-    b: &[Interval; VARS],
-    live: &[usize],
-) -> Option<Result<(), usize>> {
+fn enclose_in<const L: usize>(sl: &SampledLoop, b: &[Interval; VARS], live: &[usize]) -> Option<Enclosure> {
     let d = sl.dim();
     let centre: [f64; VARS] = b.map(|x| x.mid());
     let radius: [f64; L] = std::array::from_fn(|m| {
@@ -164,19 +236,18 @@ fn check_box_in<const L: usize>(
     let at_c = sl.n_matrix_of(centre_at)?;
     // W = N(q_c) + Σ_j ([∂N/∂q_j](B) − J_j)[−r_j, r_j], J_j the midpoints.
     let mut w = vec![vec![Interval::ZERO; d]; d];
-    let mut jac = vec![vec![[0.0f64; L]; d]; d];
+    let mut jac = vec![vec![0.0f64; d * d]; L];
     let mut weight = [0.0f64; L];
-    for i in 0..d {
-        for j in 0..d {
+    for (i, row) in w.iter_mut().enumerate() {
+        for (j, x) in row.iter_mut().enumerate() {
             let e = over.at(i, j);
-            let mut x = at_c.at(i, j).v;
+            *x = at_c.at(i, j).v;
             for m in 0..L {
                 let mid = e.d[m].mid();
-                jac[i][j][m] = mid;
-                x += (e.d[m] - Interval::point(mid)) * Interval::new(-radius[m], radius[m]);
+                jac[m][i * d + j] = mid;
+                *x += (e.d[m] - Interval::point(mid)) * Interval::new(-radius[m], radius[m]);
                 weight[m] += radius[m] * e.d[m].mag();
             }
-            w[i][j] = x;
         }
     }
     let split = (0..L).max_by(|&i, &j| weight[i].total_cmp(&weight[j])).map_or(0, |m| live[m]);
@@ -184,30 +255,37 @@ fn check_box_in<const L: usize>(
     // J_m [−r_m, r_m] joins the remainder (a wider enclosure of the same set, half
     // the vertices).
     let heaviest = weight.iter().fold(0.0f64, |a, &x| a.max(x));
-    let folded: [bool; L] = std::array::from_fn(|m| weight[m] < FOLD * heaviest);
-    for (i, row) in w.iter_mut().enumerate() {
-        for (j, x) in row.iter_mut().enumerate() {
-            for m in (0..L).filter(|&m| folded[m]) {
-                *x += Interval::point(jac[i][j][m]) * Interval::new(-radius[m], radius[m]);
+    let mut vertices = Vec::new();
+    for (m, jm) in jac.into_iter().enumerate() {
+        if weight[m] < FOLD * heaviest {
+            for (i, row) in w.iter_mut().enumerate() {
+                for (j, x) in row.iter_mut().enumerate() {
+                    *x += Interval::point(jm[i * d + j]) * Interval::new(-radius[m], radius[m]);
+                }
             }
+        } else {
+            vertices.push((jm, radius[m]));
         }
     }
-    let vertex: Vec<usize> = (0..L).filter(|&m| !folded[m]).collect();
+    let centre = DMatrix::from_fn(d, d, |i, j| at_c.at(i, j).v.mid());
+    Some(Enclosure { w, vertices, centre, split })
+}
+
+/// `Ok(())` when `Q ≻ 0` is proved at every vertex of the enclosure `e` (so on its
+/// box), T ranging over `t`.
+fn check_vertices(pi: &[Vec<Interval>], c: f64, t: Interval, e: &Enclosure) -> Result<(), ()> {
+    let d = pi.len();
     let ci = Interval::point(c);
-    let t = sl.periods_of(b[3]);
-    let basis = centre_basis(pi, &at_c, c, t.mid());
+    let basis = centre_basis(pi, &e.centre, c, t.mid());
     // The vertices of the affine part: ± r_m in every vertex coordinate.
-    for mask in 0..(1u32 << vertex.len()) {
-        let mut sigma = [0.0f64; L];
-        for (bit, &m) in vertex.iter().enumerate() {
-            sigma[m] = if mask >> bit & 1 == 1 { radius[m] } else { -radius[m] };
-        }
+    for mask in 0..(1u32 << e.vertices.len()) {
         let nv: Vec<Vec<Interval>> = (0..d)
             .map(|i| {
                 (0..d)
                     .map(|j| {
-                        vertex.iter().fold(w[i][j], |x, &m| {
-                            x + Interval::point(jac[i][j][m]) * Interval::point(sigma[m])
+                        e.vertices.iter().enumerate().fold(e.w[i][j], |x, (bit, (jm, r))| {
+                            let sigma = if mask >> bit & 1 == 1 { *r } else { -r };
+                            x + Interval::point(jm[i * d + j]) * Interval::point(sigma)
                         })
                     })
                     .collect()
@@ -231,26 +309,20 @@ fn check_box_in<const L: usize>(
             None => is_positive_definite(&q),
         };
         if !definite {
-            return Some(Err(split));
+            return Err(());
         }
     }
-    Some(Ok(()))
+    Ok(())
 }
 
 /// The basis in which the vertices' Q are tested: `S = L⁻ᵀ` for the float
 /// `Q(N(q_c)) = LLᵀ` at the box centre ([`Congruence`]: Q ≻ 0 exactly when SᵀQS ≻ 0,
 /// and SᵀQS ≈ I near the centre whatever the scales of the modes). `None` when the
 /// float Q there is not positive definite (then the plain test runs, and fails).
-fn centre_basis(
-    pi: &[Vec<Interval>],
-    at_c: &super::dual::DualMatrix<0>,
-    c: f64,
-    t: f64,
-) -> Option<Congruence> {
+fn centre_basis(pi: &[Vec<Interval>], n: &DMatrix<f64>, c: f64, t: f64) -> Option<Congruence> {
     let d = pi.len();
     let p = nalgebra::DMatrix::from_fn(d, d, |i, j| pi[i][j].mid());
-    let n = nalgebra::DMatrix::from_fn(d, d, |i, j| at_c.at(i, j).v.mid());
-    let pn = &p * &n;
+    let pn = &p * n;
     let q = &p * c - (pn.transpose() + &pn) - n.transpose() * &pn * t;
     Congruence::of(
         &(0..d).map(|i| (0..d).map(|j| 0.5 * (q[(i, j)] + q[(j, i)])).collect()).collect::<Vec<_>>(),

@@ -7,7 +7,7 @@ use formation_core::Cancel;
 
 use super::dual::{Dual, DualMatrix, VARS};
 use super::margins::{max_delay, max_sample_period};
-use super::proof::{prove, BoxProof};
+use super::proof::{prove, prove_in, prove_within, BoxProof, Boxes};
 use super::{certify, Plant, SampledLoop, SampledRate, SetupError};
 use crate::certificates::local_rate::scenario1;
 
@@ -202,6 +202,33 @@ fn nothing_is_proved_beyond_the_frozen_radius() {
     let cancel = Cancel::new();
     cancel.cancel();
     assert_eq!(prove(&sl, &r.p, 0.5 * c, Some(&cancel)), BoxProof::Cancelled);
+}
+
+/// Enclosures kept for later proofs on the same loop change no answer: every proof
+/// through one shared set (the rate's c, a failing c, the identity, a small budget,
+/// and each again from what the first ones kept) is the proof computed afresh.
+#[test]
+fn shared_enclosures_change_no_proof() {
+    let sl = fig4_tuned_sampled();
+    let r = fig4_tuned_sampled_rate();
+    let boxes = Boxes::shared(sl);
+    let eye = DMatrix::identity(sl.dim(), sl.dim());
+    let frozen = r.frozen_radius.0 * (1.0 - 1e-5);
+    let failing = (frozen * frozen - 1.0) / sl.period.0;
+    let cases = [(&r.p, r.c, 40_000), (&r.p, failing, 40_000), (&eye, 0.5 * r.c, 40_000), (&r.p, r.c, 20)];
+    for round in 0..2 {
+        for (p, c, budget) in cases {
+            let fresh = prove_within(&sl, p, c, budget, None);
+            assert_eq!(
+                prove_in(&boxes, p, c, budget, None),
+                fresh,
+                "round {round}, c = {c}, budget {budget}"
+            );
+        }
+    }
+    assert!(
+        matches!(prove_in(&boxes, &r.p, r.c, 40_000, None), BoxProof::Proved { sub_boxes, .. } if sub_boxes == r.sub_boxes)
+    );
 }
 
 #[test]
