@@ -194,10 +194,10 @@ pub fn verify_problem_with(
     let mut done: Vec<ClaimResult> = Vec::with_capacity(needed.len());
     let mut reported = 0;
     // A claim's run does not read the others' results (premises apply afterwards), so
-    // the heaviest one, `cert.sampled`, starts at once beside the rest on a thread of
-    // its own and is joined in its place: the same report, in less time. One thread:
-    // everything in order.
-    let threads = thread_count(usize::MAX);
+    // the heaviest one, `cert.sampled` on a sampled file, starts at once beside the
+    // rest on a thread of its own and is joined in its place: the same report, in
+    // less time. One thread, or no sample period: everything in order.
+    let threads = if problem.sampled.is_some() { thread_count(usize::MAX) } else { 1 };
     let early_id = ClaimId::Sampled.as_str();
     std::thread::scope(|scope| {
         let cx = &cx;

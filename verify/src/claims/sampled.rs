@@ -96,6 +96,7 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
                     verdict = verdict.or(v);
                 }
                 robust.extend(verdict);
+                // Job 0 always answers; without it nothing was computed.
                 let Some(r) = rate else { return Outcome::stopped() };
                 if cx.cancelled() {
                     return Outcome::stopped();

@@ -137,14 +137,17 @@ pub(crate) struct Boxes {
     kept: Mutex<HashMap<[u64; 2 * VARS], Option<Arc<Enclosure>>>>,
 }
 
-/// Sub-boxes whose enclosures a shared [`Boxes`] keeps (about 6 kB each on the
-/// dynamic loop): more than a proof of the file's own (T, D) examines.
-const SHARED_BOXES: usize = 4096;
+/// Bytes of enclosures a shared [`Boxes`] keeps at most: on the dynamic loop (9 × 9,
+/// about 6 kB a sub-box) 4,096 sub-boxes, more than a proof at the file's own (T, D)
+/// examines.
+const SHARED_BYTES: usize = 24 << 20;
 
 impl Boxes {
     /// Enclosures shared by the proofs on `sl`.
     pub(crate) fn shared(sl: SampledLoop) -> Self {
-        Boxes { sl, capacity: SHARED_BOXES, kept: Mutex::default() }
+        // W (intervals), up to VARS matrices J and the centre's N, of d × d each.
+        let per_box = sl.dim() * sl.dim() * (16 + 8 * (VARS + 1));
+        Boxes { sl, capacity: SHARED_BYTES / per_box.max(1), kept: Mutex::default() }
     }
 
     /// Enclosures computed for one proof and not kept.
