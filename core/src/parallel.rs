@@ -104,9 +104,43 @@ where
     slots.into_iter().map(|r| r.expect("every job ran")).collect()
 }
 
+/// `(a(), b())` for two independent jobs of different kinds: side by side when
+/// [`thread_count`] gives two threads (`b` on a second thread, with the caller's
+/// thread count installed there), else one after the other on the calling thread. A
+/// panic in `b` is resumed on the calling thread.
+pub fn join<RA, RB>(a: impl FnOnce() -> RA, b: impl FnOnce() -> RB + Send) -> (RA, RB)
+where
+    RB: Send,
+{
+    if thread_count(2) < 2 {
+        return (a(), b());
+    }
+    let threads = thread_count(usize::MAX);
+    std::thread::scope(|scope| {
+        let second = scope.spawn(move || with_threads(threads, b));
+        let first = a();
+        (first, second.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn join_runs_both_and_keeps_the_thread_count() {
+        let caller = std::thread::current().id();
+        // One thread: both on the caller's.
+        let (a, b) = with_threads(1, || join(|| std::thread::current().id(), || std::thread::current().id()));
+        assert_eq!((a, b), (caller, caller));
+        // Two or more: the second elsewhere, seeing the caller's count.
+        let (a, (b, count)) = with_threads(3, || {
+            join(|| std::thread::current().id(), || (std::thread::current().id(), thread_count(99)))
+        });
+        assert_eq!(a, caller);
+        assert_ne!(b, caller);
+        assert_eq!(count, 3);
+    }
 
     #[test]
     fn parallel_map_is_in_job_order_for_any_thread_count() {

@@ -203,7 +203,8 @@ pub fn verify_problem_with(
         let cx = &cx;
         let mut early = needed
             .iter()
-            .find(|info| threads > 1 && info.id == early_id)
+            .filter(|_| threads > 1)
+            .find(|info| info.id == early_id)
             .map(|&info| scope.spawn(move || with_threads(threads, || claims::run_claim(cx, info))));
         for info in needed {
             if control.cancelled() {

@@ -7,7 +7,7 @@
 use serde_json::{json, Value};
 
 use formation_core::interval::Interval;
-use formation_core::parallel::{parallel_map, thread_count};
+use formation_core::parallel::{join, parallel_map, thread_count};
 
 use crate::cert_inputs::Common;
 use crate::certificates::local_rate::Linearisation;
@@ -70,34 +70,22 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
                 // The rate and the `true_within` block are independent: side by side
                 // (the answers are the serial ones).
                 let cancel = cx.cancel();
-                let (mut rate, mut verdict) = (None, None);
-                for (r, v) in parallel_map(
-                    2,
-                    thread_count(2),
-                    || (),
-                    |_, job| match (job, &built) {
-                        (0, _) => (
-                            Some(built.clone().and_then(|sl| {
-                                // One set of enclosures for the rate's proof and the components'.
-                                let boxes = Boxes::shared(sl.with_plant(plant));
-                                let mut r = certify_in(&boxes, cancel)?;
-                                refine_ultimate_in(&boxes, &mut r, cancel)?;
-                                Ok(r)
-                            })),
-                            None,
-                        ),
-                        (_, Ok(sl)) => {
-                            (None, box_plant.map(|bp| robust_block(&sl.with_plant(bp), &robot.name, cancel)))
-                        }
-                        (_, Err(_)) => (None, None),
+                let (r, verdict) = join(
+                    || {
+                        built.clone().and_then(|sl| {
+                            // One set of enclosures for the rate's proof and the components'.
+                            let boxes = Boxes::shared(sl.with_plant(plant));
+                            let mut r = certify_in(&boxes, cancel)?;
+                            refine_ultimate_in(&boxes, &mut r, cancel)?;
+                            Ok(r)
+                        })
                     },
-                ) {
-                    rate = rate.or(r);
-                    verdict = verdict.or(v);
-                }
+                    || match (&built, box_plant) {
+                        (Ok(sl), Some(bp)) => Some(robust_block(&sl.with_plant(bp), &robot.name, cancel)),
+                        _ => None,
+                    },
+                );
                 robust.extend(verdict);
-                // Job 0 always answers; without it nothing was computed.
-                let Some(r) = rate else { return Outcome::stopped() };
                 if cx.cancelled() {
                     return Outcome::stopped();
                 }

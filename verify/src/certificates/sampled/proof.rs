@@ -7,7 +7,9 @@
 //! in N (`NᵀPN` is matrix-convex for P ⪰ 0), so Q ≻ 0 at the vertices of the affine
 //! part, each with the interval remainder, proves Q ≻ 0 on B; T enters Q as the
 //! interval of the sub-box's periods. Each vertex by the interval Cholesky test of
-//! section 8; P ≻ 0 by the same test.
+//! section 8; P ≻ 0 by the same test. A coordinate that moves N little is folded into
+//! R instead of being a vertex coordinate; the enclosure depends on B alone, so the
+//! proofs on one loop share it ([`Boxes`]).
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -107,10 +109,8 @@ pub(crate) fn prove_in(
         done += 1;
         deepest = deepest.max(depth);
         let split = match boxes.enclosure(&b) {
-            Some(e) => match check_vertices(&pi, c, sl.periods_of(b[3]), &e) {
-                Ok(()) => continue,
-                Err(()) => e.split,
-            },
+            Some(e) if definite_at_vertices(&pi, c, sl.periods_of(b[3]), &e) => continue,
+            Some(e) => e.split,
             None => (0..VARS).max_by(|&i, &j| b[i].width().total_cmp(&b[j].width())).unwrap_or(0),
         };
         if depth >= MAX_DEPTH || done + stack.len() >= max_boxes || b[split].width() <= 0.0 {
@@ -183,7 +183,7 @@ impl Boxes {
 
 /// N's centred form on one sub-box: `N(q) ∈ W + Σ_m J_m Δq_m` with `|Δq_m| ≤ r_m`
 /// over the vertex coordinates m (the others folded into W).
-pub(crate) struct Enclosure {
+struct Enclosure {
     /// `W = N(q_c) + Σ_j ([∂N/∂q_j](B) − J_j)[−r_j, r_j]`, plus the folded
     /// coordinates' `J_j [−r_j, r_j]`.
     w: Vec<Vec<Interval>>,
@@ -274,9 +274,9 @@ fn enclose_in<const L: usize>(sl: &SampledLoop, b: &[Interval; VARS], live: &[us
     Some(Enclosure { w, vertices, centre, split })
 }
 
-/// `Ok(())` when `Q ≻ 0` is proved at every vertex of the enclosure `e` (so on its
-/// box), T ranging over `t`.
-fn check_vertices(pi: &[Vec<Interval>], c: f64, t: Interval, e: &Enclosure) -> Result<(), ()> {
+/// Whether `Q ≻ 0` is proved at every vertex of the enclosure `e` (so on its box), T
+/// ranging over `t`.
+fn definite_at_vertices(pi: &[Vec<Interval>], c: f64, t: Interval, e: &Enclosure) -> bool {
     let d = pi.len();
     let ci = Interval::point(c);
     let basis = centre_basis(pi, &e.centre, c, t.mid());
@@ -312,10 +312,10 @@ fn check_vertices(pi: &[Vec<Interval>], c: f64, t: Interval, e: &Enclosure) -> R
             None => is_positive_definite(&q),
         };
         if !definite {
-            return Err(());
+            return false;
         }
     }
-    Ok(())
+    true
 }
 
 /// The basis in which the vertices' Q are tested: `S = L⁻ᵀ` for the float
