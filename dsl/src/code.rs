@@ -191,6 +191,11 @@ impl Code {
         self.prefix[group]
     }
 
+    /// The instructions run for groups `0..=group`, in order.
+    pub(crate) fn ops_for(&self, group: usize) -> &[Op] {
+        &self.ops[..self.prefix[group]]
+    }
+
     /// Number of registers used by groups `0..=group`.
     pub fn registers_for(&self, group: usize) -> usize {
         1 + self.consts.len() + self.prefix[group]

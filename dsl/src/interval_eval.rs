@@ -107,6 +107,29 @@ fn op_smoothness(op: Op, r: &[Interval]) -> Smoothness {
     }
 }
 
+impl Op {
+    /// Whether the primitive is analytic on all of ℝ (or ℝ²): it is singular only
+    /// on a NaI operand.
+    fn is_entire(self) -> bool {
+        matches!(
+            self,
+            Op::Add(..)
+                | Op::Sub(..)
+                | Op::Mul(..)
+                | Op::Neg(_)
+                | Op::Sin(_)
+                | Op::Cos(_)
+                | Op::Atan(_)
+                | Op::Sinh(_)
+                | Op::Cosh(_)
+                | Op::Tanh(_)
+                | Op::Exp(_)
+                | Op::SinCos(_)
+                | Op::Nop
+        )
+    }
+}
+
 impl Code {
     /// Enclosures of the outputs of groups `0..=group` over every x in `x`, and
     /// whether the code is C^∞ on `x`: [`Smoothness::Smooth`] when every instruction
@@ -115,6 +138,43 @@ impl Code {
     /// successive derivatives; otherwise the first primitive that may not be.
     pub fn eval_interval(&self, x: Interval, group: usize) -> (Vec<Vec<Interval>>, Smoothness) {
         let mut regs = vec![x; self.registers_for(group)];
+        // Primitives with a singular set are checked as they run. An entire one fails
+        // only on a NaI operand, so it is looked for afterwards, and only when some
+        // register is NaI: the registers are SSA (every one written, none
+        // overwritten), so each still holds what its readers read. The flag is the
+        // first failure in instruction order, as if every instruction were checked as
+        // it ran (the same as `eval_interval_checking_each`, tested below).
+        let mut first: Option<(usize, Smoothness)> = None;
+        let mut at = 0;
+        self.run_observed(x, group, &mut regs, |op, r| {
+            if first.is_none() && !op.is_entire() {
+                let f = op_smoothness(op, r);
+                if !f.is_smooth() {
+                    first = Some((at, f));
+                }
+            }
+            at += 1;
+        });
+        if regs.iter().any(|r| r.is_nai()) {
+            let end = first.map_or(at, |(k, _)| k);
+            let ops = &self.ops_for(group)[..end];
+            if let Some(k) =
+                ops.iter().position(|&op| op.is_entire() && !op_smoothness(op, &regs).is_smooth())
+            {
+                first = Some((k, op_smoothness(ops[k], &regs)));
+            }
+        }
+        let flag = first.map_or(Smoothness::Smooth, |(_, f)| f);
+        let out = (0..=group).map(|g| self.outputs(g).iter().map(|&r| regs[r as usize]).collect()).collect();
+        // An output register that is the input or a constant runs no instruction.
+        (out, flag.and(smoothness::entire(&[x])))
+    }
+
+    /// [`Code::eval_interval`] checking every instruction as it runs: the definition
+    /// the faster check is tested against.
+    #[cfg(test)]
+    fn eval_interval_checking_each(&self, x: Interval, group: usize) -> (Vec<Vec<Interval>>, Smoothness) {
+        let mut regs = vec![x; self.registers_for(group)];
         let mut flag = Smoothness::Smooth;
         self.run_observed(x, group, &mut regs, |op, r| {
             if flag.is_smooth() {
@@ -122,7 +182,6 @@ impl Code {
             }
         });
         let out = (0..=group).map(|g| self.outputs(g).iter().map(|&r| regs[r as usize]).collect()).collect();
-        // An output register that is the input or a constant runs no instruction.
         (out, flag.and(smoothness::entire(&[x])))
     }
 }
@@ -174,6 +233,7 @@ mod tests {
     use super::*;
     use crate::graph::{Func, Graph, NodeId, Var};
     use formation_core::smoothness::Singularity;
+    use proptest::prelude::*;
 
     fn iv(lo: f64, hi: f64) -> Interval {
         Interval::new(lo, hi)
@@ -269,6 +329,105 @@ mod tests {
         let code = with_derivative(&mut g, a);
         assert_eq!(flag(&code, iv(3.0, 3.2)), Smoothness::NotSmooth(Atan2Cut));
         assert!(flag(&code, iv(3.15, 4.0)).is_smooth() && flag(&code, iv(2.0, 3.1)).is_smooth());
+    }
+
+    /// An expression of s: the language's functions and operators over s and constants.
+    #[derive(Clone, Debug)]
+    enum Tree {
+        S,
+        Num(f64),
+        Call(Func, Box<Tree>),
+        /// `+ − × / ^` by index.
+        Bin(u8, Box<Tree>, Box<Tree>),
+        Powi(Box<Tree>, i32),
+        Atan2(Box<Tree>, Box<Tree>),
+    }
+
+    fn build(g: &mut Graph, t: &Tree) -> NodeId {
+        match t {
+            Tree::S => g.var(Var::S),
+            Tree::Num(v) => g.num(*v),
+            Tree::Call(f, a) => {
+                let a = build(g, a);
+                g.call(*f, a)
+            }
+            Tree::Bin(op, a, b) => {
+                let (a, b) = (build(g, a), build(g, b));
+                match op {
+                    0 => g.add(a, b),
+                    1 => g.sub(a, b),
+                    2 => g.mul(a, b),
+                    3 => g.div(a, b),
+                    _ => g.pow(a, b),
+                }
+            }
+            Tree::Powi(a, n) => {
+                let a = build(g, a);
+                g.powi(a, *n)
+            }
+            Tree::Atan2(y, x) => {
+                let (y, x) = (build(g, y), build(g, x));
+                g.atan2(y, x)
+            }
+        }
+    }
+
+    /// Expressions of up to four levels, every primitive among them.
+    fn expression() -> impl Strategy<Value = Tree> {
+        let leaf = prop_oneof![Just(Tree::S), (-3.0..3.0f64).prop_map(Tree::Num)];
+        leaf.prop_recursive(4, 24, 2, |inner| {
+            prop_oneof![
+                (0..Func::ALL.len(), inner.clone())
+                    .prop_map(|(k, a)| Tree::Call(Func::ALL[k].1, Box::new(a))),
+                (0..5u8, inner.clone(), inner.clone()).prop_map(|(op, a, b)| Tree::Bin(
+                    op,
+                    Box::new(a),
+                    Box::new(b)
+                )),
+                (inner.clone(), -3..4i32).prop_map(|(a, n)| Tree::Powi(Box::new(a), n)),
+                (inner.clone(), inner).prop_map(|(y, x)| Tree::Atan2(Box::new(y), Box::new(x))),
+            ]
+        })
+    }
+
+    /// Boxes of s, narrow to wide, across the singularities near 0; now and then ENTIRE
+    /// or NaI.
+    fn s_box() -> impl Strategy<Value = Interval> {
+        prop_oneof![
+            8 => (-4.0..4.0f64, 0.0..3.0f64).prop_map(|(lo, w)| iv(lo, lo + w)),
+            1 => Just(Interval::ENTIRE),
+            1 => Just(Interval::NAI),
+        ]
+    }
+
+    /// The same bits, NaI equal to NaI.
+    fn same(a: Interval, b: Interval) -> bool {
+        (a.is_nai() && b.is_nai())
+            || (a.lo().to_bits() == b.lo().to_bits() && a.hi().to_bits() == b.hi().to_bits())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
+        /// The check of entire primitives after the run gives the enclosures and the
+        /// flag (the first singular primitive in instruction order) of checking every
+        /// instruction as it runs.
+        #[test]
+        fn checking_entire_primitives_afterwards_gives_the_flag_of_checking_each(e in expression(), s in s_box()) {
+            let mut g = Graph::default();
+            let root = build(&mut g, &e);
+            let d1 = g.derivative(root, Var::S);
+            let d2 = g.derivative(d1, Var::S);
+            prop_assume!(!g.overflowed());
+            let code = Code::new(&g, Var::S, &[vec![root], vec![d1], vec![d2]]);
+            for group in 0..3 {
+                let (out, flag) = code.eval_interval(s, group);
+                let (want, want_flag) = code.eval_interval_checking_each(s, group);
+                prop_assert_eq!(flag, want_flag, "group {} of {:?} on {}", group, e, s);
+                for (o, w) in out.iter().flatten().zip(want.iter().flatten()) {
+                    prop_assert!(same(*o, *w), "{} against {}", o, w);
+                }
+            }
+        }
     }
 
     /// The checked path evaluation returns the same enclosures as the unchecked one

@@ -12,6 +12,7 @@ use crate::bounds::{maximise_until, minimise_until, Budget};
 use crate::gain::{Margin, Omega0Bounds};
 use crate::problem::{IntervalPath, Problem, Smoothness};
 use crate::smooth::{derivatives, Rough};
+use formation_core::parallel::{parallel_map, thread_count};
 use formation_core::Cancel;
 
 /// Boxes per branch and bound of a path bound (docs/theory.md section 9).
@@ -266,15 +267,25 @@ impl Common {
         let mut c_start = 0.0;
         let mut c_box = 0.0;
         let any_box = p.start_boxes.iter().any(Option::is_some);
+        let enclosed = |i: usize| p.interval_paths.get(i).and_then(|x| x.as_ref());
+        // Each robot's ranges depend on its path alone: side by side, in robot order.
+        let n = f.robots.len();
+        let mut ranges = parallel_map(
+            n,
+            thread_count(n),
+            || (),
+            |_, i| enclosed(i).map(|ip| path_ranges(ip.as_ref(), s_range, cancel)),
+        )
+        .into_iter();
         for (i, r) in f.robots.iter().enumerate() {
-            let Some(ip) = p.interval_paths.get(i).and_then(|x| x.as_ref()) else {
+            let pr = ranges.next().flatten();
+            let (Some(ip), Some(pr)) = (enclosed(i), pr) else {
                 let why = format!("robot {} has no interval enclosure of its path", r.name);
                 missing_level.get_or_insert(why.clone());
                 missing.get_or_insert(why);
                 paths.push(None);
                 continue;
             };
-            let pr = path_ranges(ip.as_ref(), s_range, cancel);
             if let Err(why) = &pr {
                 missing.get_or_insert(format!("robot {}: {why}", r.name));
             }

@@ -279,6 +279,31 @@ fn local_rate_does_not_depend_on_the_thread_count() {
     assert_eq!(strip(&parallel), strip(&serial), "2 threads");
 }
 
+/// Regularity and the path ranges (cert.bounds, cert.input_bounds) run the robots side
+/// by side: the report is the serial one on any thread count, with the robots in
+/// order, on Fig. 4's and Fig. 5's distinct paths and on a cusp (a refutation).
+#[test]
+fn path_searches_do_not_depend_on_the_thread_count() {
+    use formation_verify::sampling::with_threads;
+    let mut o = options(64);
+    o.only = Some(vec!["assumption1.regular".into(), "cert.bounds".into(), "cert.input_bounds".into()]);
+    for (what, p) in [("fig4", fig4_problem()), ("cusp", cusp_problem()), ("fig5", fig5_problem())] {
+        let serial = with_threads(1, || verify_problem(&p, &o).unwrap());
+        let regular = claim(&serial, "assumption1.regular");
+        let names: Vec<&str> = regular.evidence["robots"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r["robot"].as_str().unwrap())
+            .collect();
+        assert!(names.len() > 1 || what == "cusp", "{what}: {names:?}");
+        for threads in [2, 3] {
+            let parallel = with_threads(threads, || verify_problem(&p, &o).unwrap());
+            assert_eq!(strip(&parallel), strip(&serial), "{what}: {threads} threads");
+        }
+    }
+}
+
 #[test]
 fn report_validates_against_the_schema() {
     for p in [fig4_problem(), cusp_problem()] {

@@ -30,6 +30,7 @@ use crate::problem::IntervalPath;
 use crate::report::Status;
 use crate::rounding;
 use crate::smooth::{derivatives, Rough};
+use formation_core::parallel::{parallel_map, thread_count};
 use formation_core::Cancel;
 
 /// Boxes per robot and bound (min and max of |ξ'|²).
@@ -142,15 +143,25 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
     let mut worst: Option<(f64, usize)> = None;
     let mut refuted: Option<(usize, f64, f64, Option<String>)> = None;
     let mut inconclusive = Vec::new();
-    for (i, (robot, ip)) in p.formation.robots.iter().zip(&p.interval_paths).enumerate() {
-        let Some(ip) = ip else {
+    // Each robot's searches depend on its path alone: side by side, in robot order.
+    let n = p.formation.robots.len();
+    let checked = parallel_map(
+        n,
+        thread_count(n),
+        || (),
+        |_, i| {
+            let ip = p.interval_paths.get(i).and_then(Option::as_ref);
+            ip.map(|ip| check_robot(ip.as_ref(), cx.s_range, cx.tol.regularity, cx.cancel()))
+        },
+    );
+    if cx.cancelled() {
+        return Outcome::stopped();
+    }
+    for (i, (robot, r)) in p.formation.robots.iter().zip(checked).enumerate() {
+        let Some(r) = r else {
             missing.push(robot.name.clone());
             continue;
         };
-        let r = check_robot(ip.as_ref(), cx.s_range, cx.tol.regularity, cx.cancel());
-        if cx.cancelled() {
-            return Outcome::stopped();
-        }
         robots.push(json!({
             "robot": robot.name,
             "status": r.status,
