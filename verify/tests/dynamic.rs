@@ -123,6 +123,35 @@ fn etsro_toolkit_claims_pass_and_the_intended_eq37_is_refuted() {
     schema_ok(&r);
 }
 
+/// (38)'s trajectory runs the file's method: under `auto` it hands over to Radau IIA
+/// where the loop turns stiff, and its excess over the bound is Dormand–Prince's alone
+/// (`method = explicit`, an independent integration) within the tolerances; the
+/// implicit method from the start agrees too.
+#[test]
+fn the_trajectory_of_eq37_runs_the_files_method_and_agrees_with_dormand_prince() {
+    use formation_core::Method;
+    let run = |method: Method| {
+        let scenario = etsro().modify(|s| s.simulation.method = method).unwrap();
+        let r = verify_problem(&Problem::from_scenario(&scenario), &only(400, &["eq37.intended"])).unwrap();
+        claim(&r, "eq37.intended").evidence["trajectory38"].clone()
+    };
+    let (auto, explicit, implicit) = (run(Method::Auto), run(Method::Explicit), run(Method::Implicit));
+    assert_eq!(auto["method"], "explicit (Dormand–Prince), then implicit (Radau IIA)", "{auto}");
+    assert!(auto["switched_after"].as_f64().unwrap() > 0.0, "{auto}");
+    assert_eq!(explicit["method"], "explicit (Dormand–Prince)");
+    assert_eq!(explicit["switched_after"], Value::Null);
+    assert_eq!(implicit["method"], "implicit (Radau IIA)");
+    for other in [&auto, &implicit] {
+        assert_eq!(other["violated"], true);
+        assert_eq!(other["first_violation_after"], explicit["first_violation_after"]);
+        assert_eq!(other["at_elapsed"], explicit["at_elapsed"]);
+        for k in ["max_violation", "v2_final"] {
+            let (a, b) = (other[k].as_f64().unwrap(), explicit[k].as_f64().unwrap());
+            assert!((a - b).abs() <= 1e-6 * b.abs(), "{k}: {a} against {b}");
+        }
+    }
+}
+
 #[test]
 fn kinematic_files_mark_the_dynamic_claims_not_applicable() {
     let r = verify_problem(&fig4_problem(), &options(200)).unwrap();

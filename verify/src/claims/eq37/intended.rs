@@ -5,9 +5,12 @@
 use serde_json::{json, Value};
 
 use formation_core::dynamic_loop::DynamicLoop;
-use formation_core::integrator::{Dopri5, OdeSystem, Tolerances};
+use formation_core::dynamic_loop::{DYNAMIC_ROBOT_STATES, SHARED};
+use formation_core::integrator::{
+    BlockAggregateNewton, BlockAggregateSystem, Dopri5, OdeSystem, Radau5, StiffnessWatch, Tolerances,
+};
 use formation_core::simulate::output_grid;
-use formation_core::NumericalFailure;
+use formation_core::{Method, NumericalFailure};
 
 use super::{delta, rho};
 use crate::cases::POSITION_BOX;
@@ -42,6 +45,23 @@ struct FieldSystem<'a, 'b> {
     lp: DynamicLoop<'b>,
 }
 
+/// Radau IIA's Newton matrix is the implemented loop's structured Jacobian (what
+/// `simulate` uses); the residuals are the field under test's. For the implemented
+/// field the two agree; for a planted one the matrix is an approximation, which
+/// changes how fast Newton converges (the step size adapts), not what it solves.
+impl BlockAggregateSystem<DYNAMIC_ROBOT_STATES, SHARED> for FieldSystem<'_, '_> {
+    fn rhs_with_shared(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        frozen: Option<&[f64; SHARED]>,
+        dy: &mut [f64],
+        parts: &mut [[f64; SHARED]],
+    ) -> Result<[f64; SHARED], NumericalFailure> {
+        self.lp.rhs_with_shared(t, y, frozen, dy, parts)
+    }
+}
+
 impl OdeSystem for FieldSystem<'_, '_> {
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> Result<(), NumericalFailure> {
         self.data.field.rhs(&mut self.lp, t, y, dy)
@@ -62,32 +82,73 @@ fn trajectory(cx: &Context<'_>, data: &DynData<'_>, case: &DynamicCase, d: f64, 
     let bound = |tau: f64| v2_0 * (-d * tau).exp() + r / d * (1.0 - (-d * tau).exp());
     let tol = 1e-9 * (1.0 + v2_0);
     let mut sys = FieldSystem { data, lp: DynamicLoop::new(data.f, data.dynamics) };
-    let mut work = Dopri5::new(y0.len());
     let mut first: Option<f64> = None;
     let mut worst = (f64::NEG_INFINITY, 0.0, 0.0, 0.0);
     let mut last = (t0, v2_0);
-    let grid = output_grid(horizon, settings.output_step).map(|tau| t0 + tau);
-    let result = work.integrate_monitored(
-        &mut sys,
-        t0,
-        &y0,
-        t0 + horizon,
-        &Tolerances::new(settings.rtol, settings.atol),
-        grid,
-        &mut crate::control::run_control(cx.cancel()),
-        |_, t, y| {
-            let v2 = lyapunov2_at(data, t, y, &mut sc);
-            let b = bound(t - t0);
-            if v2 - b > tol && first.is_none() {
-                first = Some(t - t0);
+    let mut grid = output_grid(horizon, settings.output_step).map(|tau| t0 + tau).peekable();
+    let tols = Tolerances::new(settings.rtol, settings.atol);
+    let mut control = crate::control::run_control(cx.cancel());
+    let mut on_output = |_: &mut FieldSystem<'_, '_>, t: f64, y: &[f64]| {
+        let v2 = lyapunov2_at(data, t, y, &mut sc);
+        let b = bound(t - t0);
+        if v2 - b > tol && first.is_none() {
+            first = Some(t - t0);
+        }
+        if v2 - b > worst.0 {
+            worst = (v2 - b, t - t0, v2, b);
+        }
+        last = (t, v2);
+        Ok::<(), RunStop>(())
+    };
+    // The file's method, as `simulate` runs it: `auto` is Dormand–Prince watched for
+    // stiffness, handing over to Radau IIA where the test fires (the dynamic loop's
+    // ω-loop is stiff).
+    let mut handover = None;
+    let mut result = Ok(());
+    let mut from = (t0, y0.clone(), None);
+    if settings.method != Method::Implicit {
+        let mut work = Dopri5::new(y0.len());
+        let watch = (settings.method == Method::Auto)
+            .then_some(StiffnessWatch { steps: u64::MAX, stop_after: false });
+        let end = t0 + horizon;
+        match work.integrate_watching(
+            &mut sys,
+            t0,
+            &y0,
+            end,
+            &tols,
+            &mut grid,
+            watch,
+            &mut control,
+            &mut on_output,
+        ) {
+            Ok(run) if !run.finished => {
+                from = (run.t, work.state().to_vec(), Some(run.h));
+                handover = Some(run.t - t0);
             }
-            if v2 - b > worst.0 {
-                worst = (v2 - b, t - t0, v2, b);
-            }
-            last = (t, v2);
-            Ok::<(), RunStop>(())
-        },
-    );
+            Ok(_) => from.1.clear(),
+            Err(e) => (result, from.1) = (Err(e), Vec::new()),
+        }
+    }
+    if !from.1.is_empty() {
+        let mut newton = BlockAggregateNewton::<DYNAMIC_ROBOT_STATES, SHARED>::new(data.f.robots.len());
+        let mut work = Radau5::new(y0.len());
+        work.set_initial_step(from.2);
+        let end = t0 + horizon;
+        result = work
+            .integrate_monitored(
+                &mut sys,
+                &mut newton,
+                from.0,
+                &from.1,
+                end,
+                &tols,
+                &mut grid,
+                &mut control,
+                &mut on_output,
+            )
+            .map(|_| ());
+    }
     let mut out = json!({
         "t0": t0,
         "horizon": horizon,
@@ -101,6 +162,12 @@ fn trajectory(cx: &Context<'_>, data: &DynData<'_>, case: &DynamicCase, d: f64, 
         "bound_at_max_violation": worst.3,
         "v2_final": last.1,
         "violated": first.is_some(),
+        "method": match (settings.method, handover) {
+            (Method::Implicit, _) => "implicit (Radau IIA)",
+            (_, Some(_)) => "explicit (Dormand–Prince), then implicit (Radau IIA)",
+            _ => "explicit (Dormand–Prince)",
+        },
+        "switched_after": handover,
     });
     match result {
         Err(RunStop::Cancelled) => return None,
