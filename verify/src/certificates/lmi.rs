@@ -152,6 +152,9 @@ impl Lmi {
                 7 => accumulate::<7>(b, x, &mut grad, &mut hess, &mut packed)?,
                 9 => accumulate::<9>(b, x, &mut grad, &mut hess, &mut packed)?,
                 10 => accumulate::<10>(b, x, &mut grad, &mut hess, &mut packed)?,
+                // The ultimate bound's [[P, e_k], [e_kᵀ, 1]] on the 7 × 7 loop: the
+                // general algorithm, inlined with its size known.
+                8 => accumulate_any(b, 8, x, &mut grad, &mut hess, &mut packed)?,
                 n => accumulate_any(b, n, x, &mut grad, &mut hess, &mut packed)?,
             }
         }
@@ -378,36 +381,48 @@ fn accumulate<const N: usize>(
 }
 
 /// `hess[k·m + q] += ⟨W_k, W_q⟩` for `q ≥ k` over the nonzero rows of `packed` (m rows
-/// of `len`). Four q at a time: each product is summed in its own order, as a plain
-/// dot product would (the same floats), but the four sums do not wait for each other.
+/// of `len`). Two k by four q at a time: each product is summed in its own order, as a
+/// plain dot product would (the same floats, tested against it), but the eight sums do
+/// not wait for each other and share their loads. The pair's second row also gets its
+/// product with the first row's q = k, below the diagonal, which is never read.
 fn hessian_products(m: usize, len: usize, packed: &[f64], zero: &[bool], hess: &mut [f64]) {
     let live: Vec<usize> = (0..m).filter(|&k| !zero[k]).collect();
-    for (a, &k) in live.iter().enumerate() {
-        let wk = &packed[k * len..(k + 1) * len];
-        let mut rest = live[a..].chunks_exact(4);
+    let row = |q: usize| &packed[q * len..(q + 1) * len];
+    let mut pairs = live.chunks_exact(2);
+    for (a, ks) in (&mut pairs).enumerate() {
+        let (w0, w1) = (row(ks[0]), row(ks[1]));
+        let mut rest = live[2 * a..].chunks_exact(4);
         for qs in &mut rest {
-            let row = |q: usize| &packed[q * len..(q + 1) * len];
-            let mut acc = [-0.0f64; 4];
-            for ((((x, a), b), c), d) in
-                wk.iter().zip(row(qs[0])).zip(row(qs[1])).zip(row(qs[2])).zip(row(qs[3]))
-            {
-                acc[0] += x * a;
-                acc[1] += x * b;
-                acc[2] += x * c;
-                acc[3] += x * d;
+            let mut acc = [[-0.0f64; 4]; 2];
+            let (r0, r1, r2, r3) = (row(qs[0]), row(qs[1]), row(qs[2]), row(qs[3]));
+            for e in 0..len {
+                let (x0, x1) = (w0[e], w1[e]);
+                let c = [r0[e], r1[e], r2[e], r3[e]];
+                for j in 0..4 {
+                    acc[0][j] += x0 * c[j];
+                    acc[1][j] += x1 * c[j];
+                }
             }
-            for (q, v) in qs.iter().zip(acc) {
-                hess[k * m + q] += v;
+            for (j, &q) in qs.iter().enumerate() {
+                hess[ks[0] * m + q] += acc[0][j];
+                hess[ks[1] * m + q] += acc[1][j];
             }
         }
         for &q in rest.remainder() {
-            let wq = &packed[q * len..(q + 1) * len];
-            hess[k * m + q] += wk.iter().zip(wq).map(|(a, b)| a * b).sum::<f64>();
+            let wq = row(q);
+            hess[ks[0] * m + q] += w0.iter().zip(wq).map(|(a, b)| a * b).sum::<f64>();
+            hess[ks[1] * m + q] += w1.iter().zip(wq).map(|(a, b)| a * b).sum::<f64>();
         }
+    }
+    // An odd row last: its only q is itself.
+    for &k in pairs.remainder() {
+        let wk = row(k);
+        hess[k * m + k] += wk.iter().zip(wk).map(|(a, b)| a * b).sum::<f64>();
     }
 }
 
 /// [`accumulate`] for a block of any size.
+#[inline(always)]
 fn accumulate_any(
     b: &Block,
     n: usize,
@@ -431,22 +446,15 @@ fn accumulate_any(
         grad[k] -= (0..n).map(|i| y[i * n + i]).sum::<f64>();
         packed[k * nn..(k + 1) * nn].copy_from_slice(&y);
     }
-    for k in 0..m {
-        for q in k..m {
-            let d: f64 = packed[k * nn..(k + 1) * nn]
-                .iter()
-                .zip(&packed[q * nn..(q + 1) * nn])
-                .map(|(a, b)| a * b)
-                .sum();
-            hess[k * m + q] += d;
-        }
-    }
+    // Every row, zero or not: the plain dot products of each pair.
+    hessian_products(m, nn, &packed[..], &vec![false; m], hess);
     Some(())
 }
 
 /// In-place Cholesky `A = LLᵀ` of a row-major `n × n` matrix (lower triangle of L
 /// written, the upper one left); returns `Σ log L_ii`, or `None` when a pivot is not
 /// positive.
+#[inline(always)]
 fn cholesky(n: usize, a: &mut [f64]) -> Option<f64> {
     let mut logdet = 0.0;
     for j in 0..n {
@@ -473,6 +481,7 @@ fn cholesky(n: usize, a: &mut [f64]) -> Option<f64> {
 
 /// Solves `L Y = B` in place for the columns of the row-major `b`, with L the lower
 /// triangle of `l`.
+#[inline(always)]
 fn lower_solve(n: usize, l: &[f64], b: &mut [f64]) {
     for col in 0..n {
         for i in 0..n {
@@ -485,6 +494,7 @@ fn lower_solve(n: usize, l: &[f64], b: &mut [f64]) {
     }
 }
 
+#[inline(always)]
 fn transpose(n: usize, a: &mut [f64]) {
     for i in 0..n {
         for j in i + 1..n {
@@ -496,6 +506,44 @@ fn transpose(n: usize, a: &mut [f64]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The blocked products are the plain dot products, bit for bit, on the upper
+    /// triangle of the live rows (zero rows skipped), for every count of rows.
+    #[test]
+    fn the_blocked_hessian_products_are_the_plain_dot_products() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for m in 1..12 {
+            for len in [1, 3, 10, 45] {
+                let packed: Vec<f64> = (0..m * len).map(|_| next() * 3.0).collect();
+                let zero: Vec<bool> = (0..m).map(|k| k % 5 == 3).collect();
+                let start: Vec<f64> = (0..m * m).map(|_| next()).collect();
+                let mut hess = start.clone();
+                hessian_products(m, len, &packed, &zero, &mut hess);
+                for k in (0..m).filter(|&k| !zero[k]) {
+                    for q in (k..m).filter(|&q| !zero[q]) {
+                        let (wk, wq) = (&packed[k * len..(k + 1) * len], &packed[q * len..(q + 1) * len]);
+                        let plain = start[k * m + q] + wk.iter().zip(wq).map(|(a, b)| a * b).sum::<f64>();
+                        assert_eq!(
+                            hess[k * m + q].to_bits(),
+                            plain.to_bits(),
+                            "m {m}, len {len}, ({k}, {q})"
+                        );
+                    }
+                }
+                for k in 0..m {
+                    for q in k..m {
+                        if zero[k] || zero[q] {
+                            assert_eq!(hess[k * m + q].to_bits(), start[k * m + q].to_bits());
+                        }
+                    }
+                }
+            }
+        }
+    }
 
     /// min t subject to diag(t − a_i) ⪰ 0 written as 1×1 blocks: t* = max a_i.
     #[test]
