@@ -182,7 +182,10 @@ impl Formatter {
             .name("csv".into())
             .spawn(move || {
                 for (values, width) in todo {
-                    let mut out = Vec::with_capacity(20 * values.len());
+                    // A decimal with its comma is mostly 18–25 bytes (Fig. 4: 20.5 on
+                    // average): room for those, so the block is rarely moved as it grows
+                    // (a copy of the block cost a fifth of this thread's time).
+                    let mut out = Vec::with_capacity(26 * values.len() + 64);
                     push_csv_rows(&mut out, &values, width, &shape);
                     if done.send(out).is_err() {
                         return;
