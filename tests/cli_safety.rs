@@ -110,6 +110,30 @@ fn the_corridor_is_verified_with_its_random_starts() {
     assert_eq!(c["evidence"]["random_starts"], 16);
 }
 
+/// The corridor's 17 filtered runs go side by side; the claim is the serial one, and a
+/// swap's refutation (its first failing start) too.
+#[test]
+fn safety_convergence_does_not_depend_on_the_thread_count() {
+    for file in ["examples/corridor.formation", "examples/swap.formation"] {
+        let run = |threads: &str| {
+            let o = Command::new(env!("CARGO_BIN_EXE_formation"))
+                .args(["verify", "--json", file, "--only", "safety.convergence"])
+                .env("FORMATION_THREADS", threads)
+                .current_dir(PathBuf::from(env!("CARGO_MANIFEST_DIR")))
+                .output()
+                .expect("run formation");
+            let doc: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+            let mut c = claim(&doc, "safety.convergence").clone();
+            c.as_object_mut().unwrap().remove("elapsed_ms");
+            c
+        };
+        let serial = run("1");
+        assert!(serial["evidence"]["runs"].as_array().is_some_and(|r| !r.is_empty()), "{serial}");
+        assert_eq!(run("2"), serial, "{file}");
+        assert_eq!(run("3"), serial, "{file}");
+    }
+}
+
 #[test]
 fn files_without_a_filter_have_the_safety_claims_not_applicable() {
     let doc = claims("examples/fig4-tuned.formation");

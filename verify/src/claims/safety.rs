@@ -14,6 +14,7 @@ use serde_json::{json, Value};
 
 use formation_core::bounds::{minimise_above, Budget, Minimum};
 use formation_core::interval::Interval;
+use formation_core::parallel::{parallel_map, thread_count};
 use formation_core::plant::{simulate_sampled_filtered_with, PlantOptions};
 use formation_core::random::Xoshiro256;
 use formation_core::safety::barrier::{violations, BarrierKind, Timing};
@@ -497,6 +498,15 @@ fn failure(r: &RunShown, f: &Formation, tol: f64) -> Option<String> {
     })
 }
 
+/// The formation `f` with its robots started at `poses`.
+fn started_at(f: &Formation, poses: &[Pose]) -> Formation {
+    let mut fk = f.clone();
+    for (r, p) in fk.robots.iter_mut().zip(poses) {
+        r.start = *p;
+    }
+    fk
+}
+
 /// `safety.convergence`.
 pub(crate) fn convergence(cx: &Context<'_>) -> Outcome {
     let Some(spec) = &cx.problem.safety else { return not_applicable() };
@@ -523,12 +533,13 @@ pub(crate) fn convergence(cx: &Context<'_>) -> Outcome {
     }
     let mut runs = Vec::new();
     let mut failed: Option<(usize, String)> = None;
-    for (k, poses) in starts.iter().enumerate() {
-        let mut fk = f.clone();
-        for (r, p) in fk.robots.iter_mut().zip(poses) {
-            r.start = *p;
-        }
-        let shown = match filtered_run(cx, &fk, spec) {
+    // The runs are independent: side by side, read in start order (the first failure
+    // is the same whatever the thread count).
+    let n = starts.len();
+    let shown =
+        parallel_map(n, thread_count(n), || (), |_, k| filtered_run(cx, &started_at(f, &starts[k]), spec));
+    for (k, shown) in shown.into_iter().enumerate() {
+        let shown = match shown {
             Ok(s) => s,
             Err(e) => {
                 if cx.cancelled() {
@@ -570,11 +581,8 @@ pub(crate) fn convergence(cx: &Context<'_>) -> Outcome {
         }
         Some((k, why)) => {
             // Re-checked: the same start run again (deterministic) must fail the same way.
-            let mut fk = f.clone();
-            for (r, p) in fk.robots.iter_mut().zip(&starts[k]) {
-                r.start = *p;
-            }
-            let again = filtered_run(cx, &fk, spec).ok().and_then(|r| failure(&r, f, tol));
+            let again =
+                filtered_run(cx, &started_at(f, &starts[k]), spec).ok().and_then(|r| failure(&r, f, tol));
             if again.as_deref() != Some(why.as_str()) {
                 out.status = Status::Inconclusive;
                 out.reason = Some(format!("start {k} failed once ({why}) but not when run again"));
