@@ -13,6 +13,7 @@ use nalgebra::{Matrix4, SymmetricEigen};
 
 use formation_core::closed_loop::ClosedLoop;
 use formation_core::interval::Interval;
+use formation_core::parallel::{parallel_map, thread_count};
 use formation_core::simulate::simulate_loop_with;
 use formation_core::{Cancel, Formation, Pose};
 
@@ -544,12 +545,20 @@ fn exact_ultimate(
     p0: &Matrix4<f64>,
     alpha: f64,
 ) -> Option<[f64; 4]> {
+    // The four components are four independent problems: side by side.
+    let found = parallel_map(
+        4,
+        thread_count(4),
+        || (),
+        |_, k| {
+            super::exact_rate::input_gain_p(verts, alpha, p0, k)
+                .iter()
+                .find_map(|p| ultimate_of(lin, p, alpha))
+        },
+    );
     let mut out = [0.0; 4];
-    for (k, o) in out.iter_mut().enumerate() {
-        let u = super::exact_rate::input_gain_p(verts, alpha, p0, k)
-            .iter()
-            .find_map(|p| ultimate_of(lin, p, alpha))?;
-        *o = u[k];
+    for (k, (o, u)) in out.iter_mut().zip(found).enumerate() {
+        *o = u?[k];
     }
     Some(out)
 }
