@@ -10,8 +10,8 @@ use crate::dynamic_loop_jacobian::DynamicNewton;
 use crate::errors::{CoreError, NumericalFailure};
 use crate::formation::{Formation, Method, SimulationSettings};
 use crate::integrator::{
-    BlockRankTwoNewton, Dopri5, ImplicitStats, NewtonSolver, OdeSystem, Radau5, StepStats, StiffnessProbe,
-    StiffnessWatch, Tolerances,
+    BlockRankTwoNewton, Dopri5, ImplicitStats, NewtonSolver, OdeSystem, Radau5, StepMonitor, StepStats,
+    StiffnessProbe, StiffnessWatch, Tolerances,
 };
 use crate::resolution::{MAX_OUTPUT_SAMPLES, MIN_RELATIVE_TOLERANCE};
 
@@ -360,6 +360,91 @@ pub fn choose_method<L: SimulatedLoop, N: NewtonSolver<L> + ?Sized>(
     }
 }
 
+/// How [`integrate_by_method`] integrated a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MethodRun {
+    /// Steps and right-hand sides of both methods together.
+    pub steps: StepStats,
+    /// The method the run ended with.
+    pub method: Method,
+    /// Radau IIA's Newton counters.
+    pub implicit: ImplicitStats,
+    /// The stiffness test's record: Dormand–Prince's when it ran, else `choice`'s.
+    pub probe: Option<StiffnessProbe>,
+    /// Where `auto` handed over to Radau IIA.
+    pub switched_at: Option<f64>,
+}
+
+/// Integrates `sys` from `(t0, y0)` to `t_end` by `choice.method`, delivering the
+/// states at `outputs` to `on_output`: `explicit` is Dormand–Prince; `implicit` is
+/// Radau IIA with `newton` from t0; `auto` is Dormand–Prince watched for stiffness on
+/// every accepted step, handing over to Radau IIA (from Dormand–Prince's state and
+/// step) where the test fires. Without a Newton solver the run is explicit
+/// ([`choose_method`] picks nothing else then). `monitor` sees every step of both.
+#[allow(clippy::too_many_arguments)] // Dopri5::integrate_watching's problem, plus the method and the solver
+pub fn integrate_by_method<S, N, E, I, M>(
+    sys: &mut S,
+    newton: Option<&mut N>,
+    choice: MethodChoice,
+    (t0, y0): (f64, &[f64]),
+    t_end: f64,
+    tol: &Tolerances,
+    outputs: &mut std::iter::Peekable<I>,
+    monitor: &mut M,
+    mut on_output: impl FnMut(&mut S, f64, &[f64]) -> Result<(), E>,
+) -> Result<MethodRun, E>
+where
+    S: OdeSystem,
+    N: NewtonSolver<S> + ?Sized,
+    E: From<NumericalFailure>,
+    I: Iterator<Item = f64>,
+    M: StepMonitor<E> + ?Sized,
+{
+    let mut run = MethodRun { method: choice.method, probe: choice.probe, ..MethodRun::default() };
+    let Some(newton) = newton else {
+        run.method = Method::Explicit;
+        let explicit = Dopri5::new(y0.len()).integrate_watching(
+            sys,
+            t0,
+            y0,
+            t_end,
+            tol,
+            outputs,
+            None,
+            monitor,
+            &mut on_output,
+        )?;
+        (run.steps, run.probe) = (explicit.stats, explicit.probe);
+        return Ok(run);
+    };
+    let (mut t, mut y) = (t0, y0.to_vec());
+    let mut step = None;
+    if run.method != Method::Implicit {
+        let mut work = Dopri5::new(y.len());
+        let watch =
+            (run.method == Method::Auto).then_some(StiffnessWatch { steps: u64::MAX, stop_after: false });
+        let explicit =
+            work.integrate_watching(sys, t, &y, t_end, tol, outputs, watch, monitor, &mut on_output)?;
+        (run.steps, run.probe, run.method) = (explicit.stats, explicit.probe, Method::Explicit);
+        if !explicit.finished {
+            (t, run.method) = (explicit.t, Method::Implicit);
+            y.copy_from_slice(work.state());
+            (step, run.switched_at) = (Some(explicit.h), Some(explicit.t));
+        }
+    }
+    if run.method == Method::Implicit {
+        let mut work = Radau5::new(y.len());
+        work.set_initial_step(step);
+        let (_, radau, newton_stats) =
+            work.integrate_monitored(sys, newton, t, &y, t_end, tol, outputs, monitor, &mut on_output)?;
+        run.steps.accepted += radau.accepted;
+        run.steps.rejected += radau.rejected;
+        run.steps.rhs_evaluations += radau.rhs_evaluations;
+        run.implicit = newton_stats;
+    }
+    Ok(run)
+}
+
 /// Stage (1) of `auto` ([`choose_method`]): ρ, the largest spectral radius of the
 /// per-robot Jacobian blocks at t = 0, and whether stability can cost
 /// Dormand–Prince at most [`STIFFNESS_PROBE_STEPS`] steps (ρ t_end / 3.3 below it).
@@ -425,7 +510,6 @@ pub fn simulate_loop_with<L: SimulatedLoop>(
     // Radau IIA where it fires, so the probe's steps are part of the run. The test
     // watches the whole run, as DOPRI5's does: a transient can keep the first steps
     // accuracy-limited (EtsRo experiment 2 becomes stability-limited after ~600).
-    let mut handover = None;
     let choice = match (settings.method, newton.as_deref_mut()) {
         (Method::Auto, Some(nw)) => {
             let (rho, cheap) = stability_bound(&mut lp, nw, &y0, settings)?;
@@ -453,60 +537,23 @@ pub fn simulate_loop_with<L: SimulatedLoop>(
         Ok(())
     };
     let mut grid = output_grid(settings.t_end, settings.output_step).peekable();
-    let mut method = choice.method;
-    let mut probe = choice.probe;
-    let (mut t0, mut y) = (0.0, y0);
-    let mut steps = StepStats::default();
-    if method != Method::Implicit {
-        let mut work = Dopri5::new(y.len());
-        let watch = (method == Method::Auto).then_some(StiffnessWatch { steps: u64::MAX, stop_after: false });
-        let run = work.integrate_watching(
-            &mut lp,
-            t0,
-            &y,
-            settings.t_end,
-            &tol,
-            &mut grid,
-            watch,
-            &mut control,
-            &mut on_output,
-        )?;
-        steps = run.stats;
-        probe = run.probe;
-        method = Method::Explicit;
-        if !run.finished {
-            (t0, method) = (run.t, Method::Implicit);
-            y.copy_from_slice(work.state());
-            handover = Some((run.t, run.h));
-        }
-    }
-    let mut implicit = ImplicitStats::default();
-    if method == Method::Implicit {
-        let nw = newton.as_deref_mut().ok_or(CoreError::Unsupported { what: NO_NEWTON_SOLVER })?;
-        let mut work = Radau5::new(y.len());
-        work.set_initial_step(handover.map(|(_, h)| h));
-        let (_, radau, newton_stats) = work.integrate_monitored(
-            &mut lp,
-            nw,
-            t0,
-            &y,
-            settings.t_end,
-            &tol,
-            &mut grid,
-            &mut control,
-            &mut on_output,
-        )?;
-        steps.accepted += radau.accepted;
-        steps.rejected += radau.rejected;
-        steps.rhs_evaluations += radau.rhs_evaluations;
-        implicit = newton_stats;
-    }
-    stats.steps = steps;
+    let run = integrate_by_method(
+        &mut lp,
+        newton.as_deref_mut(),
+        choice,
+        (0.0, &y0),
+        settings.t_end,
+        &tol,
+        &mut grid,
+        &mut control,
+        &mut on_output,
+    )?;
+    stats.steps = run.steps;
     stats.last = sample;
-    stats.method = method;
-    stats.implicit = implicit;
-    stats.probe = probe;
-    stats.switched_at = handover.map(|(t, _)| t);
+    stats.method = run.method;
+    stats.implicit = run.implicit;
+    stats.probe = run.probe;
+    stats.switched_at = run.switched_at;
     Ok(stats)
 }
 

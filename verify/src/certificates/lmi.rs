@@ -38,8 +38,17 @@ struct Block {
 impl Block {
     /// `G(x)`, row-major.
     fn value(&self, x: &[f64]) -> Vec<f64> {
+        let mut g = Vec::new();
+        self.value_into(x, &mut g);
+        g
+    }
+
+    /// `G(x)`, row-major, into `g` (resized; the barrier's line search calls this for
+    /// every block at every trial point, so it reuses one buffer).
+    fn value_into(&self, x: &[f64], g: &mut Vec<f64>) {
         let nn = self.n * self.n;
-        let mut g = self.g0.clone();
+        g.clear();
+        g.extend_from_slice(&self.g0);
         for (k, &xk) in x.iter().enumerate() {
             if xk != 0.0 {
                 for (gi, gk) in g.iter_mut().zip(&self.gk[k * nn..(k + 1) * nn]) {
@@ -47,7 +56,6 @@ impl Block {
                 }
             }
         }
-        g
     }
 }
 
@@ -111,9 +119,10 @@ impl Lmi {
     /// `−Σ_j log det G_j(x)`, or `None` when some block is not positive definite.
     fn barrier(&self, x: &[f64]) -> Option<f64> {
         let mut f = 0.0;
-        for j in 0..self.blocks.len() {
-            let mut g = self.block_at(j, x);
-            f -= 2.0 * cholesky(self.blocks[j].n, &mut g)?;
+        let mut g = Vec::new();
+        for b in &self.blocks {
+            b.value_into(x, &mut g);
+            f -= 2.0 * cholesky(b.n, &mut g)?;
         }
         Some(f)
     }

@@ -4,12 +4,10 @@
 
 use serde_json::{json, Value};
 
-use formation_core::dynamic_loop::DynamicLoop;
-use formation_core::dynamic_loop::{DYNAMIC_ROBOT_STATES, SHARED};
-use formation_core::integrator::{
-    BlockAggregateNewton, BlockAggregateSystem, Dopri5, OdeSystem, Radau5, StiffnessWatch, Tolerances,
-};
-use formation_core::simulate::output_grid;
+use formation_core::dynamic_loop::{DynamicLoop, DYNAMIC_ROBOT_STATES, SHARED};
+use formation_core::dynamic_loop_jacobian::DynamicNewton;
+use formation_core::integrator::{BlockAggregateSystem, OdeSystem, Tolerances};
+use formation_core::simulate::{integrate_by_method, output_grid, MethodChoice};
 use formation_core::{Method, NumericalFailure};
 
 use super::{delta, rho};
@@ -103,52 +101,29 @@ fn trajectory(cx: &Context<'_>, data: &DynData<'_>, case: &DynamicCase, d: f64, 
     // The file's method, as `simulate` runs it: `auto` is Dormand–Prince watched for
     // stiffness, handing over to Radau IIA where the test fires (the dynamic loop's
     // ω-loop is stiff).
-    let mut handover = None;
-    let mut result = Ok(());
-    let mut from = (t0, y0.clone(), None);
-    if settings.method != Method::Implicit {
-        let mut work = Dopri5::new(y0.len());
-        let watch = (settings.method == Method::Auto)
-            .then_some(StiffnessWatch { steps: u64::MAX, stop_after: false });
-        let end = t0 + horizon;
-        match work.integrate_watching(
-            &mut sys,
-            t0,
-            &y0,
-            end,
-            &tols,
-            &mut grid,
-            watch,
-            &mut control,
-            &mut on_output,
-        ) {
-            Ok(run) if !run.finished => {
-                from = (run.t, work.state().to_vec(), Some(run.h));
-                handover = Some(run.t - t0);
-            }
-            Ok(_) => from.1.clear(),
-            Err(e) => (result, from.1) = (Err(e), Vec::new()),
-        }
-    }
-    if !from.1.is_empty() {
-        let mut newton = BlockAggregateNewton::<DYNAMIC_ROBOT_STATES, SHARED>::new(data.f.robots.len());
-        let mut work = Radau5::new(y0.len());
-        work.set_initial_step(from.2);
-        let end = t0 + horizon;
-        result = work
-            .integrate_monitored(
-                &mut sys,
-                &mut newton,
-                from.0,
-                &from.1,
-                end,
-                &tols,
-                &mut grid,
-                &mut control,
-                &mut on_output,
-            )
-            .map(|_| ());
-    }
+    let mut newton = DynamicNewton::new(n);
+    let choice = MethodChoice { method: settings.method, spectral_radius: None, probe: None };
+    let end = t0 + horizon;
+    let run = integrate_by_method(
+        &mut sys,
+        Some(&mut newton),
+        choice,
+        (t0, &y0),
+        end,
+        &tols,
+        &mut grid,
+        &mut control,
+        &mut on_output,
+    );
+    let handover = run.as_ref().ok().and_then(|r| r.switched_at).map(|t| t - t0);
+    let method = match (&run, settings.method) {
+        (Ok(r), _) if r.switched_at.is_some() => "explicit (Dormand–Prince), then implicit (Radau IIA)",
+        (Ok(r), _) if r.method == Method::Implicit => "implicit (Radau IIA)",
+        (Ok(_), _) | (Err(_), Method::Explicit) => "explicit (Dormand–Prince)",
+        (Err(_), Method::Implicit) => "implicit (Radau IIA)",
+        (Err(_), _) => "auto (stopped by the error)",
+    };
+    let result = run.map(|_| ());
     let mut out = json!({
         "t0": t0,
         "horizon": horizon,
@@ -162,11 +137,7 @@ fn trajectory(cx: &Context<'_>, data: &DynData<'_>, case: &DynamicCase, d: f64, 
         "bound_at_max_violation": worst.3,
         "v2_final": last.1,
         "violated": first.is_some(),
-        "method": match (settings.method, handover) {
-            (Method::Implicit, _) => "implicit (Radau IIA)",
-            (_, Some(_)) => "explicit (Dormand–Prince), then implicit (Radau IIA)",
-            _ => "explicit (Dormand–Prince)",
-        },
+        "method": method,
         "switched_after": handover,
     });
     match result {
