@@ -617,6 +617,79 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
+    /// One run of `integrate_by_method` on a reference problem: its counters and every
+    /// output.
+    fn by_method<P: crate::integrator::test_models::ReferenceProblem>(
+        problem: &mut P,
+        method: Method,
+        with_newton: bool,
+    ) -> (MethodRun, Vec<(f64, Vec<f64>)>) {
+        use crate::integrator::{DenseNewton, Unmonitored};
+        let (y0, t_end) = (problem.initial_state(), problem.t_end());
+        let mut newton = DenseNewton::new(y0.len());
+        let mut grid = (0..=50).map(|k| k as f64 * t_end / 50.0).peekable();
+        let mut outputs = Vec::new();
+        let choice = MethodChoice { method, spectral_radius: None, probe: None };
+        let run = integrate_by_method(
+            problem,
+            with_newton.then_some(&mut newton),
+            choice,
+            (0.0, &y0),
+            t_end,
+            &Tolerances::new(1e-9, 1e-12),
+            &mut grid,
+            &mut Unmonitored,
+            |_, t, y| {
+                outputs.push((t, y.to_vec()));
+                Ok::<(), NumericalFailure>(())
+            },
+        )
+        .unwrap();
+        (run, outputs)
+    }
+
+    /// `auto` on the stiff linear system: Dormand–Prince's own outputs until the
+    /// stiffness test fires, then Radau IIA's, all near the closed form, in a fraction
+    /// of Dormand–Prince's steps; `explicit`, `implicit` and `auto` without a Newton
+    /// solver are the plain methods; on the non-stiff oscillator `auto` never switches.
+    #[test]
+    fn auto_hands_the_stiff_run_over_and_keeps_the_explicit_prefix() {
+        use crate::integrator::test_models::{Oscillator, ReferenceProblem, StiffLinear};
+        let mut stiff = StiffLinear { t_end: 5.0 };
+        let (auto, auto_out) = by_method(&mut stiff, Method::Auto, true);
+        let (explicit, explicit_out) = by_method(&mut stiff, Method::Explicit, true);
+        let (implicit, implicit_out) = by_method(&mut stiff, Method::Implicit, true);
+        let switched = auto.switched_at.expect("the stiffness test fires");
+        assert_eq!(
+            (auto.method, explicit.method, implicit.method),
+            (Method::Implicit, Method::Explicit, Method::Implicit)
+        );
+        assert!(explicit.switched_at.is_none() && implicit.switched_at.is_none());
+        assert_eq!(auto_out.len(), 51);
+        let before = auto_out.iter().take_while(|(t, _)| *t <= switched).count();
+        assert!(before > 0 && before < 51, "{before} outputs before t = {switched}");
+        assert_eq!(auto_out[..before], explicit_out[..before], "the explicit prefix, bit for bit");
+        for (t, y) in &auto_out {
+            let exact = stiff.solution(*t);
+            assert!(
+                y.iter().zip(&exact).all(|(a, b)| (a - b).abs() < 1e-6),
+                "t = {t}: {y:?} against {exact:?}"
+            );
+        }
+        assert!(auto.steps.accepted * 5 < explicit.steps.accepted, "{auto:?} against {explicit:?}");
+        assert!(auto.implicit.jacobians > 0 && explicit.implicit.jacobians == 0);
+        // Without a Newton solver: explicit, whatever the choice.
+        let (alone, alone_out) = by_method(&mut stiff, Method::Auto, false);
+        assert_eq!((alone.method, alone.switched_at), (Method::Explicit, None));
+        assert_eq!((alone.steps, alone_out), (explicit.steps, explicit_out));
+        assert_ne!(implicit_out, auto_out);
+        let mut calm = Oscillator { t_end: 10.0 };
+        let (auto, auto_out) = by_method(&mut calm, Method::Auto, true);
+        let (explicit, explicit_out) = by_method(&mut calm, Method::Explicit, true);
+        assert_eq!((auto.method, auto.switched_at, auto.steps), (Method::Explicit, None, explicit.steps));
+        assert_eq!(auto_out, explicit_out);
+    }
+
     proptest! {
         /// The arithmetic count bounds the grid's length, and is exact up to the one
         /// multiple of h that may round onto t_end.
