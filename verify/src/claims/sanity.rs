@@ -3,6 +3,9 @@
 //! it. The closest approach of desired positions at equal s is evidence either way
 //! (paths may cross at different s, which is fine).
 
+use std::cell::RefCell;
+use std::collections::HashMap;
+
 use serde_json::json;
 
 use formation_core::interval::Interval;
@@ -18,12 +21,54 @@ use crate::smooth::{derivatives, Rough};
 /// Grid points per pair when a path has no enclosure.
 const GRID: usize = 10_000;
 
+/// The branch and bound of one pair's closest approach.
+const PAIR_BUDGET: Budget = Budget { rel: 5e-5, abs: 1e-18, max_boxes: 50_000 };
+
+/// Entries of a [`PathMemo`] at most (about 150 bytes each: 22 MB).
+const MEMO_ENTRIES: usize = 150_000;
+
+/// One robot's path derivatives 0–3 over a box, with its smoothness there.
+type PathBox = ([[Interval; 2]; 4], Smoothness);
+
+/// Each robot's path derivatives by box, shared by the pairs: every pair's branch and
+/// bound bisects the same s-range the same way, so a robot's boxes recur across its
+/// pairs. The same enclosures as computed afresh, bit for bit (a test compares); at
+/// most `capacity` entries are kept.
+struct PathMemo {
+    seen: RefCell<HashMap<(usize, u64, u64), PathBox>>,
+    capacity: usize,
+}
+
+impl PathMemo {
+    fn new(capacity: usize) -> Self {
+        PathMemo { seen: RefCell::default(), capacity }
+    }
+
+    /// Robot `robot`'s path `path` over `s`, as [`derivatives`] encloses it.
+    fn derivatives(&self, (robot, path): Robot<'_>, s: Interval) -> PathBox {
+        let key = (robot, s.lo().to_bits(), s.hi().to_bits());
+        if let Some(known) = self.seen.borrow().get(&key) {
+            return *known;
+        }
+        let mut out = [[Interval::ZERO; 2]; 4];
+        let flag = derivatives(path, s, &mut out);
+        let mut seen = self.seen.borrow_mut();
+        if seen.len() < self.capacity {
+            seen.insert(key, (out, flag));
+        }
+        (out, flag)
+    }
+}
+
+/// A robot's index and its path.
+type Robot<'a> = (usize, &'a dyn IntervalPath);
+
 /// Natural enclosures of `g = |d|²`, `d = ξᵢ(s) − ξⱼ(s)`, and of its derivatives
 /// `g' = 2 d·d'`, `g'' = 2 (d'·d' + d·d'')`, `g''' = 2 (3 d'·d'' + d·d''')` over `s`,
 /// and whether both paths are smooth there (the derivatives ENTIRE where they are not).
-fn gap2_parts(a: &dyn IntervalPath, b: &dyn IntervalPath, s: Interval) -> ([Interval; 4], Smoothness) {
-    let (mut pa, mut pb) = ([[Interval::ZERO; 2]; 4], [[Interval::ZERO; 2]; 4]);
-    let flag = derivatives(a, s, &mut pa).and(derivatives(b, s, &mut pb));
+fn gap2_parts(memo: &PathMemo, a: Robot<'_>, b: Robot<'_>, s: Interval) -> ([Interval; 4], Smoothness) {
+    let ((pa, fa), (pb, fb)) = (memo.derivatives(a, s), memo.derivatives(b, s));
+    let flag = fa.and(fb);
     let d: [[Interval; 2]; 4] = std::array::from_fn(|k| [pa[k][0] - pb[k][0], pa[k][1] - pb[k][1]]);
     let dot = |x: [Interval; 2], y: [Interval; 2]| x[0] * y[0] + x[1] * y[1];
     let sq = |x: [Interval; 2]| x[0].sqr() + x[1].sqr();
@@ -42,8 +87,8 @@ fn gap2_parts(a: &dyn IntervalPath, b: &dyn IntervalPath, s: Interval) -> ([Inte
 /// `|ξᵢ(s) − ξⱼ(s)|²`, enclosed: natural ∩ the Taylor forms of orders 1 to 3 where
 /// both paths are smooth on `s`, the natural form alone where not (recorded in
 /// `rough`: the distance itself needs no derivative, so such a box is still bounded).
-fn gap2(a: &dyn IntervalPath, b: &dyn IntervalPath, s: Interval, rough: &Rough) -> Interval {
-    let (e, flag) = taylor_flagged(s, |x| gap2_parts(a, b, x));
+fn gap2(memo: &PathMemo, a: Robot<'_>, b: Robot<'_>, s: Interval, rough: &Rough) -> Interval {
+    let (e, flag) = taylor_flagged(s, |x| gap2_parts(memo, a, b, x));
     rough.note(s, flag);
     e
 }
@@ -115,14 +160,13 @@ fn coarse_gap2_lower(a: &[[Interval; 2]], b: &[[Interval; 2]]) -> f64 {
 /// Closest approach of one pair: squared distance bracketed, and where. The branch and
 /// bound stops once the pair is proved no closer than `cutoff` (the closest pair so
 /// far): its bracket then only says so, which is all the claim needs of it.
-fn closest(cx: &Context<'_>, i: usize, j: usize, cutoff: f64) -> (Minimum, bool) {
+fn closest(cx: &Context<'_>, memo: &PathMemo, i: usize, j: usize, cutoff: f64) -> (Minimum, bool) {
     let p = cx.problem;
     let (lo, hi) = cx.s_range;
     if let (Some(a), Some(b)) = (&p.interval_paths[i], &p.interval_paths[j]) {
-        let budget = Budget { rel: 5e-5, abs: 1e-18, max_boxes: 50_000 };
         let rough = Rough::default();
-        let gap = |s| gap2(a.as_ref(), b.as_ref(), s, &rough);
-        let mut m = minimise_above(lo, hi, gap, budget, cutoff, cx.cancel());
+        let gap = |s| gap2(memo, (i, a.as_ref()), (j, b.as_ref()), s, &rough);
+        let mut m = minimise_above(lo, hi, gap, PAIR_BUDGET, cutoff, cx.cancel());
         // The upper bound is a refutation's witness: re-checked at its point, by itself.
         m.upper = gap2_at(a.as_ref(), b.as_ref(), m.arg);
         return (m, true);
@@ -169,6 +213,7 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
     let mut all_enclosed = true;
     let mut min_lower = f64::INFINITY;
     let coarse = if n >= COARSE_ROBOTS { coarse_positions(cx) } else { vec![None; n] };
+    let memo = PathMemo::new(MEMO_ENTRIES);
     for i in 0..n {
         for j in i + 1..n {
             // A pair proved no closer than the closest so far changes neither the
@@ -186,7 +231,7 @@ pub(crate) fn run(cx: &Context<'_>) -> Outcome {
                     continue;
                 }
             }
-            let (m, certified) = closest(cx, i, j, cutoff);
+            let (m, certified) = closest(cx, &memo, i, j, cutoff);
             if cx.cancelled() {
                 return Outcome::stopped();
             }
@@ -328,19 +373,41 @@ mod tests {
         }
     }
 
+    /// Pairs bounded in order through one shared memo give the brackets of pairs bounded
+    /// each afresh, bit for bit, with and without cutoffs (Fig. 4's three paths).
+    #[test]
+    fn the_shared_path_memo_changes_no_bracket() {
+        let paths = formation_core::reference::fig4_paths();
+        let robot = |k: usize| (k, &paths[k] as &dyn IntervalPath);
+        let shared = PathMemo::new(MEMO_ENTRIES);
+        for cutoff in [f64::INFINITY, 0.5] {
+            for (i, j) in [(0, 1), (0, 2), (1, 2)] {
+                let bracket = |memo: &PathMemo| {
+                    let rough = Rough::default();
+                    let gap = |s| gap2(memo, robot(i), robot(j), s, &rough);
+                    let m = minimise_above(2.0, 155.6, gap, PAIR_BUDGET, cutoff, None);
+                    (m.lower.to_bits(), m.upper.to_bits(), m.arg.to_bits(), m.boxes, m.converged)
+                };
+                assert_eq!(bracket(&shared), bracket(&PathMemo::new(0)), "({i}, {j}), cutoff {cutoff}");
+            }
+        }
+        assert!(shared.seen.borrow().len() > 100);
+    }
+
     #[test]
     fn gap_across_a_jump_keeps_the_natural_enclosure() {
         // On [3, 3.3] the sawtooth jumps at π: |saw(3) − π|² ≈ 0.02 but at 3.15 it is
         // ≈ 39.4; a mean-value form around 3.15 with the formula's derivative would give
         // ≈ [37.5, 41.3] and miss 0.02.
         let rough = Rough::default();
-        let e = gap2(&Saw, &Point, Interval::new(3.0, 3.3), &rough);
+        let memo = PathMemo::new(0);
+        let e = gap2(&memo, (0, &Saw), (1, &Point), Interval::new(3.0, 3.3), &rough);
         let true_at_3 = (3.0f64.sin().atan2(3.0f64.cos()) - std::f64::consts::PI).powi(2);
         assert!(e.contains(true_at_3), "{e} misses {true_at_3}");
         assert!(rough.describe().unwrap().contains("atan2 crosses its branch cut"));
         // Away from the cut the centred form is used and tight.
         let rough = Rough::default();
-        let e = gap2(&Saw, &Point, Interval::new(1.0, 1.001), &rough);
+        let e = gap2(&memo, (0, &Saw), (1, &Point), Interval::new(1.0, 1.001), &rough);
         assert!(rough.get().is_none() && e.width() < 1e-2, "{e}");
         // The re-check of a refutation at a point agrees with the enclosure there.
         let v = gap2_at(&Saw, &Point, 3.0);
