@@ -137,15 +137,16 @@ fn a_flag_set_inside_a_branch_and_bound_stops_it_there() {
     let r = verify_problem(&problem(&full), &only("formation.sanity", 100)).expect("a report");
     assert_eq!(r.claims[0].status, formation_verify::Status::Proved);
     let all = full.calls();
-    // The Taylor forms make it short; still well beyond the 1000th enclosure below.
-    assert!(all > 2_000, "{all}");
-    // Tripped on the 1000th enclosure: the search stops before its next box, and
+    // The Taylor forms and the robots' shared enclosures make it short; still well
+    // beyond the 500th enclosure below.
+    assert!(all > 1_000, "{all}");
+    // Tripped on the 500th enclosure: the search stops before its next box, and
     // the other pairs' searches do not start.
-    let trip = Trip::new(1000);
+    let trip = Trip::new(500);
     let e = verify_problem_with(&problem(&trip), &only("formation.sanity", 100), controlled(&trip))
         .expect_err("cancelled");
     assert_eq!(e, VerifyError::Cancelled { claim: "formation.sanity".into() });
-    assert!(trip.calls() <= 1010, "{} of {all} calls", trip.calls());
+    assert!(trip.calls() <= 510, "{} of {all} calls", trip.calls());
 }
 
 #[test]
