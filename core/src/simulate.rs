@@ -400,23 +400,9 @@ where
     I: Iterator<Item = f64>,
     M: StepMonitor<E> + ?Sized,
 {
-    let mut run = MethodRun { method: choice.method, probe: choice.probe, ..MethodRun::default() };
-    let Some(newton) = newton else {
-        run.method = Method::Explicit;
-        let explicit = Dopri5::new(y0.len()).integrate_watching(
-            sys,
-            t0,
-            y0,
-            t_end,
-            tol,
-            outputs,
-            None,
-            monitor,
-            &mut on_output,
-        )?;
-        (run.steps, run.probe) = (explicit.stats, explicit.probe);
-        return Ok(run);
-    };
+    // Without a Newton solver only the explicit method can run.
+    let method = if newton.is_some() { choice.method } else { Method::Explicit };
+    let mut run = MethodRun { method, probe: choice.probe, ..MethodRun::default() };
     let (mut t, mut y) = (t0, y0.to_vec());
     let mut step = None;
     if run.method != Method::Implicit {
@@ -432,7 +418,7 @@ where
             (step, run.switched_at) = (Some(explicit.h), Some(explicit.t));
         }
     }
-    if run.method == Method::Implicit {
+    if let (Method::Implicit, Some(newton)) = (run.method, newton) {
         let mut work = Radau5::new(y.len());
         work.set_initial_step(step);
         let (_, radau, newton_stats) =

@@ -109,7 +109,8 @@ fn op_smoothness(op: Op, r: &[Interval]) -> Smoothness {
 
 impl Op {
     /// Whether the primitive is analytic on all of ℝ (or ℝ²): it is singular only
-    /// on a NaI operand.
+    /// on a NaI operand. (An operator missing here is checked as it runs: slower,
+    /// never wrong.)
     fn is_entire(self) -> bool {
         matches!(
             self,
@@ -157,11 +158,11 @@ impl Code {
         });
         if regs.iter().any(|r| r.is_nai()) {
             let end = first.map_or(at, |(k, _)| k);
-            let ops = &self.ops_for(group)[..end];
-            if let Some(k) =
-                ops.iter().position(|&op| op.is_entire() && !op_smoothness(op, &regs).is_smooth())
+            let entire = self.ops_for(group)[..end].iter().enumerate().filter(|(_, op)| op.is_entire());
+            if let Some(found) =
+                entire.map(|(k, &op)| (k, op_smoothness(op, &regs))).find(|(_, f)| !f.is_smooth())
             {
-                first = Some((k, op_smoothness(ops[k], &regs)));
+                first = Some(found);
             }
         }
         let flag = first.map_or(Smoothness::Smooth, |(_, f)| f);
