@@ -148,9 +148,9 @@ pub enum Command {
     /// Check every claim of the paper on the file's paths and gains.
     ///
     /// Exit status 0 if no `toolkit` claim is refuted or inconclusive, 1 otherwise,
-    /// 2 on an input error, 3 on a numerical failure. The sampled claims run on
-    /// FORMATION_THREADS threads (a positive integer; default: every core), with the
-    /// same report whatever the count.
+    /// 2 on an input error, 3 on a numerical failure. The claims, side by side, and
+    /// their samples run on FORMATION_THREADS threads (a positive integer; default:
+    /// every core), with the same report whatever the count.
     Verify {
         /// The .formation file.
         file: PathBuf,

@@ -4,7 +4,8 @@
 //! Results never depend on the thread count.
 
 use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc;
 
 /// The environment variable that sets how many threads the sampled claims of
 /// `verify`, U's distinct robot loops, the margin searches, `tune`'s first proofs and
@@ -123,6 +124,81 @@ where
     })
 }
 
+/// `run(k)` for every job `k` in `0..jobs` on `threads` threads (1: on the calling
+/// thread, in job order), started in the order `start` lists them (the jobs it leaves
+/// out follow in job order), with the caller's thread count installed on each thread;
+/// every result goes to `take(k, result)` on the calling thread in job order, as soon
+/// as it and every earlier one are in. So the results never depend on the thread count
+/// or the start order as long as `run` depends only on `k`, while the longest jobs,
+/// started first, overlap the rest. When `take` returns an error no further job starts,
+/// the running ones are waited for and the error is returned; a panic in a job is
+/// resumed on the calling thread the same way.
+pub fn in_order<R, E>(
+    jobs: usize,
+    threads: usize,
+    start: &[usize],
+    run: impl Fn(usize) -> R + Sync,
+    mut take: impl FnMut(usize, R) -> Result<(), E>,
+) -> Result<(), E>
+where
+    R: Send,
+{
+    let threads = threads.min(jobs).max(1);
+    if threads == 1 {
+        return (0..jobs).try_for_each(|k| take(k, run(k)));
+    }
+    let mut listed = vec![false; jobs];
+    let order: Vec<usize> = start
+        .iter()
+        .copied()
+        .chain(0..jobs)
+        .filter(|&k| k < jobs && !std::mem::replace(&mut listed[k], true))
+        .collect();
+    let installed = thread_count(usize::MAX);
+    let next = AtomicUsize::new(0);
+    let stop = AtomicBool::new(false);
+    let (sender, results) = mpsc::channel();
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            let sender = sender.clone();
+            let (run, order, next, stop) = (&run, &order, &next, &stop);
+            scope.spawn(move || {
+                with_threads(installed, || {
+                    while !stop.load(Ordering::SeqCst) {
+                        let Some(&k) = order.get(next.fetch_add(1, Ordering::SeqCst)) else { break };
+                        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(k)));
+                        // A failed send: the caller has stopped taking results.
+                        if sender.send((k, result)).is_err() {
+                            break;
+                        }
+                    }
+                })
+            });
+        }
+        drop(sender);
+        // However the caller's side ends (an error, a panic resumed or raised in
+        // `take`), no job starts after it.
+        struct StopOnDrop<'a>(&'a AtomicBool);
+        impl Drop for StopOnDrop<'_> {
+            fn drop(&mut self) {
+                self.0.store(true, Ordering::SeqCst);
+            }
+        }
+        let _stop = StopOnDrop(&stop);
+        let mut slots: Vec<Option<R>> = std::iter::repeat_with(|| None).take(jobs).collect();
+        let mut taken = 0;
+        while taken < jobs {
+            let Ok((k, result)) = results.recv() else { break };
+            slots[k] = Some(result.unwrap_or_else(|panic| std::panic::resume_unwind(panic)));
+            while let Some(r) = slots.get_mut(taken).and_then(Option::take) {
+                take(taken, r)?;
+                taken += 1;
+            }
+        }
+        Ok(())
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -166,6 +242,86 @@ mod tests {
             assert_eq!(parallel, serial, "{threads} threads");
         }
         assert!(parallel_map(0, 4, || (), |_, k| k).is_empty());
+    }
+
+    #[test]
+    fn in_order_takes_the_results_in_job_order_whatever_starts_first() {
+        let value = |k: usize| crate::random::Xoshiro256::seed_from(11 + k as u64).next_u64();
+        for threads in [1, 2, 3, 8] {
+            for start in [&[][..], &[6, 2], &[12, 0, 12, 40]] {
+                let mut seen = Vec::new();
+                let out: Result<(), ()> = in_order(13, threads, start, value, |k, v| {
+                    seen.push((k, v));
+                    Ok(())
+                });
+                assert_eq!(out, Ok(()));
+                let expected: Vec<(usize, u64)> = (0..13).map(|k| (k, value(k))).collect();
+                assert_eq!(seen, expected, "{threads} threads, start {start:?}");
+            }
+        }
+        let nothing: Result<(), ()> = in_order(0, 4, &[], |k| k, |_, _| panic!("no job"));
+        assert_eq!(nothing, Ok(()));
+    }
+
+    #[test]
+    fn in_order_installs_the_callers_thread_count_on_its_threads() {
+        let counts = with_threads(3, || {
+            let mut counts = Vec::new();
+            in_order::<_, ()>(
+                5,
+                3,
+                &[4],
+                |_| thread_count(99),
+                |_, c| {
+                    counts.push(c);
+                    Ok(())
+                },
+            )
+            .map(|()| counts)
+        });
+        assert_eq!(counts, Ok(vec![3; 5]));
+    }
+
+    #[test]
+    fn in_order_stops_starting_jobs_at_the_first_error() {
+        let started = AtomicUsize::new(0);
+        let run = |k: usize| {
+            started.fetch_add(1, Ordering::SeqCst);
+            std::thread::sleep(std::time::Duration::from_millis(1));
+            k
+        };
+        let mut taken = Vec::new();
+        let out = in_order(1000, 2, &[], run, |k, v| {
+            taken.push(v);
+            if k == 2 {
+                Err(format!("stop at {k}"))
+            } else {
+                Ok(())
+            }
+        });
+        assert_eq!(out, Err("stop at 2".to_string()));
+        assert_eq!(taken, vec![0, 1, 2]);
+        // Without the stop all 1000 would run (half a second on two threads).
+        assert!(started.load(Ordering::SeqCst) < 1000);
+    }
+
+    #[test]
+    fn in_order_resumes_a_jobs_panic_on_the_caller() {
+        let caught = std::panic::catch_unwind(|| {
+            let _: Result<(), ()> = in_order(
+                6,
+                2,
+                &[5],
+                |k| {
+                    assert_ne!(k, 3, "job three fails");
+                    k
+                },
+                |_, _| Ok(()),
+            );
+        });
+        let panic = caught.expect_err("the panic reaches the caller");
+        let message = panic.downcast_ref::<String>().cloned().unwrap_or_default();
+        assert!(message.contains("job three fails"), "{message}");
     }
 
     #[test]

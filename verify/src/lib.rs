@@ -49,6 +49,9 @@
 //! generator ([`sampling`]) in batches across threads, with results independent of
 //! the thread count (`FORMATION_THREADS`, or [`sampling::with_threads`]; default:
 //! the machine's parallelism); a failing case is shrunk to a readable counterexample.
+//! The claims themselves run side by side on as many threads (a claim's run reads no
+//! other claim's result) and are taken back in report order, so the report does not
+//! depend on the thread count either.
 //! The [`Report`] serialises to the JSON of `verify/schema/report.schema.json`.
 //!
 //! With the feature `proptest`, `testing` is a property-test kit: strategies
@@ -111,7 +114,7 @@ mod tolerances;
 
 use std::time::Instant;
 
-use formation_core::parallel::{thread_count, with_threads};
+use formation_core::parallel::{self, thread_count};
 use formation_core::Scenario;
 
 pub use certificates::tune::{tune, tune_with, TuneError, TuneOutcome, TunedGains, TunedK1};
@@ -193,31 +196,29 @@ pub fn verify_problem_with(
     let total = claims.len();
     let mut done: Vec<ClaimResult> = Vec::with_capacity(needed.len());
     let mut reported = 0;
-    // A claim's run does not read the others' results (premises apply afterwards), so
-    // the heaviest one, `cert.sampled` on a sampled file, starts at once beside the
-    // rest on a thread of its own and is joined in its place: the same report, in
-    // less time. One thread, or no sample period: everything in order.
-    let threads = if problem.sampled.is_some() { thread_count(usize::MAX) } else { 1 };
-    let early_id = ClaimId::Sampled.as_str();
-    std::thread::scope(|scope| {
-        let cx = &cx;
-        let mut early = needed
-            .iter()
-            .filter(|_| threads > 1)
-            .find(|info| info.id == early_id)
-            .map(|&info| scope.spawn(move || with_threads(threads, || claims::run_claim(cx, info))));
-        for info in needed {
-            if control.cancelled() {
-                return Err(cancelled(info));
-            }
-            let mut result = match early.take_if(|_| info.id == early_id) {
-                Some(handle) => handle.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)),
-                None => claims::run_claim(cx, info),
-            };
-            // Seen during the claim (its loops stop at once) or just after: no report.
-            if control.cancelled() {
-                return Err(cancelled(info));
-            }
+    // A claim's run reads only the context, never another claim's result (premises
+    // apply afterwards, in report order), so the claims run side by side, the longest
+    // first, and are taken back in their fixed order: the same report on any number
+    // of threads, in less time.
+    let start_order: Vec<usize> = claims::LONGEST_FIRST
+        .iter()
+        .filter_map(|id| needed.iter().position(|info| info.claim == *id))
+        .collect();
+    let cx = &cx;
+    parallel::in_order(
+        needed.len(),
+        thread_count(needed.len()),
+        &start_order,
+        // `None`: not run, or the flag was seen during the claim (its loops stop at
+        // once) or just after.
+        |k| {
+            let result = (!cx.cancelled()).then(|| claims::run_claim(cx, needed[k]));
+            result.filter(|_| !cx.cancelled())
+        },
+        |k, result| {
+            let info = needed[k];
+            // The first claim, in report order, that did not finish: no report.
+            let Some(mut result) = result else { return Err(cancelled(info)) };
             result.depends_on = claims::premises(info, dynamic).into_iter().map(String::from).collect();
             claims::apply_premises(&mut result, &done);
             if claims.iter().any(|c| c.id == info.id) {
@@ -225,9 +226,9 @@ pub fn verify_problem_with(
                 control.report(reported, total, info.id);
             }
             done.push(result);
-        }
-        Ok(())
-    })?;
+            Ok(())
+        },
+    )?;
     let claims: Vec<ClaimResult> = done.into_iter().filter(|r| claims.iter().any(|c| c.id == r.id)).collect();
     Ok(Report {
         tool: "formation verify".into(),

@@ -119,6 +119,35 @@ fn a_flag_set_inside_a_sampled_claim_stops_it_there() {
     assert!(trip.calls() >= 300 && trip.calls() <= 302, "{} calls", trip.calls());
 }
 
+/// The claims run side by side: a flag set inside one stops every claim running, and
+/// `verify` names the first claim, in report order, that did not finish; the progress
+/// callback has seen exactly the claims before it, in order.
+#[test]
+fn a_flag_set_while_claims_run_side_by_side_names_the_first_unfinished() {
+    let options = VerifyOptions { samples: Some(20_000), ..VerifyOptions::default() };
+    let full = Trip::new(0);
+    let p = fig4_problem().with_field(Arc::new(TripField(full.clone())));
+    with_threads(3, || verify_problem_with(&p, &options, controlled(&full))).expect("a report");
+    let all = full.calls();
+    // At least one call per case of eq19.lyapunov and of eq22.s_rate.
+    assert!(all >= 40_000, "{all}");
+    let trip = Trip::new(300);
+    let p = fig4_problem().with_field(Arc::new(TripField(trip.clone())));
+    let mut seen = Vec::new();
+    let mut progress = |done: usize, _: usize, id: &str| seen.push((done, id.to_string()));
+    let control = controlled(&trip).with_progress(&mut progress);
+    let e = with_threads(3, || verify_problem_with(&p, &options, control)).expect_err("cancelled");
+    let VerifyError::Cancelled { claim } = &e else { panic!("{e:?}") };
+    assert_eq!(e.to_string(), format!("cancelled at claim `{claim}`: no report"));
+    let ids = formation_verify::claim_ids();
+    let at = ids.iter().position(|id| id == claim).expect("a claim of the report");
+    let before: Vec<(usize, String)> =
+        ids[..at].iter().enumerate().map(|(k, id)| (k + 1, id.to_string())).collect();
+    assert_eq!(seen, before);
+    // Each claim that calls the field stops at its next case.
+    assert!(trip.calls() < 400, "{} of {all} calls", trip.calls());
+}
+
 #[test]
 fn a_flag_set_inside_a_branch_and_bound_stops_it_there() {
     // The Fig. 4 scenario with its paths carrying the tripping enclosure.

@@ -359,10 +359,10 @@ fn tune_on_a_sampled_file_maximises_alpha_s_and_verify_proves_it() {
     }
 }
 
-/// With more than one thread `cert.sampled` starts first, beside the other claims,
-/// and is joined in its place: the whole report (times aside) is the serial one.
+/// With more than one thread the claims run side by side, `cert.sampled` first, and
+/// are taken back in report order: the whole report (times aside) is the serial one.
 #[test]
-fn the_early_start_of_cert_sampled_leaves_the_report_as_the_serial_one() {
+fn claims_side_by_side_leave_the_report_as_the_serial_one() {
     let rel = "examples/fig4-tuned-sampled.formation";
     let s = scenario(rel);
     let options = VerifyOptions { file: rel.into(), samples: Some(50), ..VerifyOptions::default() };
@@ -374,9 +374,12 @@ fn the_early_start_of_cert_sampled_leaves_the_report_as_the_serial_one() {
         serde_json::to_string(&r).unwrap()
     };
     let serial = formation_core::parallel::with_threads(1, || verify(&s, &options).unwrap());
-    let parallel = formation_core::parallel::with_threads(2, || verify(&s, &options).unwrap());
-    assert_eq!(claim(&parallel, SAMPLED).status, Status::Proved);
-    let ids: Vec<&str> = parallel.claims.iter().map(|c| c.id.as_str()).collect();
-    assert_eq!(ids, formation_verify::claim_ids(), "the claims in their fixed order");
-    assert_eq!(timeless(serial), timeless(parallel));
+    assert_eq!(claim(&serial, SAMPLED).status, Status::Proved);
+    let serial = timeless(serial);
+    for threads in [2, 3] {
+        let parallel = formation_core::parallel::with_threads(threads, || verify(&s, &options).unwrap());
+        let ids: Vec<&str> = parallel.claims.iter().map(|c| c.id.as_str()).collect();
+        assert_eq!(ids, formation_verify::claim_ids(), "the claims in their fixed order");
+        assert_eq!(timeless(parallel), serial, "{threads} threads");
+    }
 }

@@ -457,6 +457,21 @@ fn outcome(cx: &Context<'_>, claim: ClaimId, data: Option<&DynData<'_>>) -> Outc
     }
 }
 
+/// The claims that take longest where they apply, which `verify` starts first so that
+/// the others fill the threads beside them; the rest start in report order.
+pub(crate) const LONGEST_FIRST: [ClaimId; 10] = [
+    ClaimId::Sampled,
+    ClaimId::SafetyConvergence,
+    ClaimId::Eq37Intended,
+    ClaimId::LocalRate,
+    ClaimId::Regular,
+    ClaimId::Bounds,
+    ClaimId::Sanity,
+    ClaimId::V2Decrease,
+    ClaimId::Lyapunov,
+    ClaimId::Simulation,
+];
+
 /// Runs claim `info` and times it.
 pub(crate) fn run_claim(cx: &Context<'_>, info: &ClaimInfo) -> ClaimResult {
     let start = Instant::now();
