@@ -187,16 +187,29 @@ pub(crate) fn refine_ultimate_in(
     let n = base.len().min(sl.plant.states());
     let Some(search) = sl.ultimate_search() else { return Ok(()) };
     let Some(lmis) = search.lmis() else { return Ok(()) };
-    // The components are independent: side by side.
+    // The components and their solves at each rate are independent: side by side,
+    // the solves first (the finer jobs keep both threads busy), then each component's
+    // best and its proof.
+    let ladder = sl.plant.tuning().ultimate_ladder;
+    let per = ULTIMATE_RATES.len();
+    let solves = parallel_map(
+        n * per,
+        thread_count(n * per),
+        || (),
+        |_, j| {
+            let at = (rate.candidate_alpha_s, ULTIMATE_RATES[j % per], ladder[0]);
+            search.solve_at(&lmis, &rate.p, at, j / per)
+        },
+    );
+    let mut solves = solves.into_iter();
+    let chosen: Vec<Option<(DMatrix<f64>, f64)>> =
+        (0..n).map(|k| search.best_of(solves.by_ref().take(per), &rate.p, rate.rho, k)).collect();
     let found = parallel_map(
         n,
         thread_count(n),
         || (),
         |_, k| {
-            let ladder = sl.plant.tuning().ultimate_ladder;
-            let rates = (&ULTIMATE_RATES[..], ladder[0]);
-            let (p, c_float) =
-                search.candidate(&lmis, &rate.p, (rate.candidate_alpha_s, rate.rho), rates, k)?;
+            let (p, c_float) = chosen[k].clone()?;
             for &f in ladder {
                 let c = c_float * f;
                 match prove_in(boxes, &p, c, ULTIMATE_BOXES, cancel) {

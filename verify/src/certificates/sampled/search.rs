@@ -455,31 +455,55 @@ impl UltimateSearch {
         }
     }
 
-    /// The candidate for coordinate k of z: the P of [`SampleLmis::ultimate_p`] at each
-    /// fraction `rates` of `alpha` (the α_S the rate's `p` shows at the fine grid), from
-    /// `p`, with the `c` it shows at the fine grid; the one whose bound, estimated at
-    /// the contraction `first · c`, is lowest, and only when that beats the estimate
-    /// of `p` at `rho` by a percent.
-    pub(super) fn candidate(
+    /// One solve of [`UltimateSearch::best_of`]: for coordinate k of z, the P of
+    /// [`SampleLmis::ultimate_p`] at the fraction `frac` of `alpha` (the α_S the rate's
+    /// `p` shows at the fine grid), from `p`, with the `c` it shows at the fine grid
+    /// and its bound estimated at the contraction `first · c`; `None` when the solve
+    /// fails or P does not contract there. Independent of the other solves, so they
+    /// run side by side.
+    pub(super) fn solve_at(
         &self,
         lmis: &SampleLmis<'_>,
         p: &DMatrix<f64>,
-        (alpha, rho): (f64, f64),
-        (rates, first): (&[f64], f64),
+        (alpha, frac, first): (f64, f64, f64),
+        k: usize,
+    ) -> Option<UltimateSolve> {
+        let q = lmis.ultimate_p(frac * alpha, p, k, &self.ws)?;
+        let c = c_of(&q, &self.fine).filter(|c| *c < 0.0)?;
+        let estimate = self.estimate(&q, k, (1.0 + first * c * self.period).sqrt());
+        Some(UltimateSolve { q, c, estimate })
+    }
+
+    /// The candidate for coordinate k of z from its solves ([`UltimateSearch::solve_at`]
+    /// at each rate, in order): the one whose estimated bound is lowest (the first of
+    /// equals), with its `c`, and only when that beats the estimate of the rate's `p`
+    /// at `rho` by a percent.
+    pub(super) fn best_of(
+        &self,
+        solves: impl IntoIterator<Item = Option<UltimateSolve>>,
+        p: &DMatrix<f64>,
+        rho: f64,
         k: usize,
     ) -> Option<(DMatrix<f64>, f64)> {
-        let mut best: Option<(DMatrix<f64>, f64, f64)> = None;
-        for frac in rates {
-            let Some(q) = lmis.ultimate_p(frac * alpha, p, k, &self.ws) else { continue };
-            let Some(c) = c_of(&q, &self.fine).filter(|c| *c < 0.0) else { continue };
-            let e = self.estimate(&q, k, (1.0 + first * c * self.period).sqrt());
-            if best.as_ref().is_none_or(|b| e < b.2) {
-                best = Some((q, c, e));
+        let mut best: Option<UltimateSolve> = None;
+        for s in solves.into_iter().flatten() {
+            if best.as_ref().is_none_or(|b| s.estimate < b.estimate) {
+                best = Some(s);
             }
         }
-        let (q, c, e) = best?;
-        (e < 0.99 * self.estimate(p, k, rho)).then(|| (normalised(q), c))
+        let best = best?;
+        (best.estimate < 0.99 * self.estimate(p, k, rho)).then(|| (normalised(best.q), best.c))
     }
+}
+
+/// One solve of the ultimate bound's search for a component.
+pub(super) struct UltimateSolve {
+    /// The P found.
+    q: DMatrix<f64>,
+    /// The `c` it shows at the fine grid.
+    c: f64,
+    /// Its estimated bound on the component.
+    estimate: f64,
 }
 
 /// P scaled to λmin = 1, so the interval test's margins are relative.
