@@ -12,11 +12,12 @@
 //! proofs on one loop share it ([`Boxes`]).
 
 use std::collections::HashMap;
-use std::sync::{Arc, Mutex};
+use std::sync::{mpsc, Arc, Mutex};
 
 use nalgebra::DMatrix;
 
 use formation_core::interval::Interval;
+use formation_core::parallel::thread_count;
 use formation_core::Cancel;
 
 use super::dual::{Dual, VARS};
@@ -100,30 +101,73 @@ pub(crate) fn prove_in(
     if p.nrows() != d || !is_positive_definite(&pi) {
         return fail(&whole, 0);
     }
-    let mut stack = vec![(whole, 0u32)];
-    let (mut done, mut deepest) = (0usize, 0u32);
-    while let Some((b, depth)) = stack.pop() {
-        if check(cancel).is_err() {
-            return BoxProof::Cancelled;
+    // What the branch and bound does with a sub-box depends on the box alone (with P
+    // and c), so a second thread may work it out ahead of its turn: the box below the
+    // one being examined on the stack (the other half of a pair, or the next box
+    // pending). The depth-first order itself, and so every answer, stays the serial
+    // one; only the last boxes of a failed proof are worked out in vain.
+    let step_of = |b: &[Interval; VARS]| match boxes.enclosure(b) {
+        Some(e) if definite_at_vertices(&pi, c, sl.periods_of(b[3]), &e) => Step::Proved,
+        Some(e) => Step::Split(e.split),
+        None => Step::Split((0..VARS).max_by(|&i, &j| b[i].width().total_cmp(&b[j].width())).unwrap_or(0)),
+    };
+    let ahead = thread_count(2) > 1;
+    std::thread::scope(|scope| {
+        let (to_helper, helper_in) = mpsc::channel::<[Interval; VARS]>();
+        let (helper_out, from_helper) = mpsc::channel::<Step>();
+        if ahead {
+            let step_of = &step_of;
+            scope.spawn(move || {
+                for b in helper_in {
+                    if helper_out.send(step_of(&b)).is_err() {
+                        break;
+                    }
+                }
+            });
         }
-        done += 1;
-        deepest = deepest.max(depth);
-        let split = match boxes.enclosure(&b) {
-            Some(e) if definite_at_vertices(&pi, c, sl.periods_of(b[3]), &e) => continue,
-            Some(e) => e.split,
-            None => (0..VARS).max_by(|&i, &j| b[i].width().total_cmp(&b[j].width())).unwrap_or(0),
-        };
-        if depth >= MAX_DEPTH || done + stack.len() >= max_boxes || b[split].width() <= 0.0 {
-            return fail(&b, depth);
+        let mut stack: Vec<([Interval; VARS], u32, Option<Step>)> = vec![(whole, 0u32, None)];
+        let (mut done, mut deepest) = (0usize, 0u32);
+        while let Some((b, depth, known)) = stack.pop() {
+            if check(cancel).is_err() {
+                return BoxProof::Cancelled;
+            }
+            done += 1;
+            deepest = deepest.max(depth);
+            let sent = ahead
+                && known.is_none()
+                && stack.last().is_some_and(|(next, _, k)| k.is_none() && to_helper.send(*next).is_ok());
+            let step = known.unwrap_or_else(|| step_of(&b));
+            if sent {
+                // A helper that stopped leaves the box to be worked out in its turn.
+                if let (Ok(s), Some(next)) = (from_helper.recv(), stack.last_mut()) {
+                    next.2 = Some(s);
+                }
+            }
+            let split = match step {
+                Step::Proved => continue,
+                Step::Split(k) => k,
+            };
+            if depth >= MAX_DEPTH || done + stack.len() >= max_boxes || b[split].width() <= 0.0 {
+                return fail(&b, depth);
+            }
+            let (lo, hi) = b[split].bisect();
+            let (mut b1, mut b2) = (b, b);
+            b1[split] = lo;
+            b2[split] = hi;
+            stack.push((b1, depth + 1, None));
+            stack.push((b2, depth + 1, None));
         }
-        let (lo, hi) = b[split].bisect();
-        let (mut b1, mut b2) = (b, b);
-        b1[split] = lo;
-        b2[split] = hi;
-        stack.push((b1, depth + 1));
-        stack.push((b2, depth + 1));
-    }
-    BoxProof::Proved { sub_boxes: done, depth: deepest }
+        BoxProof::Proved { sub_boxes: done, depth: deepest }
+    })
+}
+
+/// What the branch and bound does with one sub-box.
+#[derive(Clone, Copy, Debug)]
+enum Step {
+    /// `Q ≻ 0` is proved on it.
+    Proved,
+    /// Not proved there: it is bisected along this coordinate.
+    Split(usize),
 }
 
 /// Enclosures of N on the sub-boxes of one loop, kept for the other proofs on it:

@@ -231,6 +231,32 @@ fn shared_enclosures_change_no_proof() {
     );
 }
 
+/// The second thread works out the box below the one examined ahead of its turn; the
+/// depth-first order, and so every answer (proved with its count and depth, failed
+/// with its box, by the depth limit or the budget), is the serial one.
+#[test]
+fn working_boxes_out_ahead_changes_no_proof() {
+    use formation_core::parallel::with_threads;
+    let sl = fig4_tuned_sampled();
+    let r = fig4_tuned_sampled_rate();
+    let eye = DMatrix::identity(sl.dim(), sl.dim());
+    let frozen = r.frozen_radius.0 * (1.0 - 1e-5);
+    let failing = (frozen * frozen - 1.0) / sl.period.0;
+    let cases = [(&r.p, r.c, 40_000), (&r.p, failing, 40_000), (&eye, 0.5 * r.c, 40_000), (&r.p, r.c, 20)];
+    for (p, c, budget) in cases {
+        let serial = with_threads(1, || prove_within(&sl, p, c, budget, None));
+        match (budget, &serial) {
+            (40_000, BoxProof::Proved { .. }) => assert_eq!(c, r.c),
+            (_, BoxProof::Failed(_)) => {}
+            other => panic!("{other:?}"),
+        }
+        for threads in [2, 3] {
+            let ahead = with_threads(threads, || prove_within(&sl, p, c, budget, None));
+            assert_eq!(ahead, serial, "{threads} threads, c = {c}, budget {budget}");
+        }
+    }
+}
+
 #[test]
 fn the_setup_refuses_what_it_cannot_decide() {
     let lin = scenario1(2.0, 1.0, 0.5);
