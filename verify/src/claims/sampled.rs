@@ -15,8 +15,8 @@ use crate::certificates::sampled::inputs::{omega0_ranges, plant_of, unsaturated}
 use crate::certificates::sampled::margins::{max_delay, max_sample_period, Margin};
 use crate::certificates::sampled::refute::{unstable_eigenvalue, Eigenvalue};
 use crate::certificates::sampled::{
-    certify, certify_in, margin_seed, refine_ultimate_in, Boxes, OwnBound, Plant, SampledFailure,
-    SampledLoop, SampledRate,
+    certify, certify_refined_in, margin_seed, Boxes, OwnBound, Plant, SampledFailure, SampledLoop,
+    SampledRate,
 };
 use crate::context::{finite, Context, Outcome};
 use crate::report::Status;
@@ -74,10 +74,7 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
                     || {
                         built.clone().and_then(|sl| {
                             // One set of enclosures for the rate's proof and the components'.
-                            let boxes = Boxes::shared(sl.with_plant(plant));
-                            let mut r = certify_in(&boxes, cancel)?;
-                            refine_ultimate_in(&boxes, &mut r, cancel)?;
-                            Ok(r)
+                            certify_refined_in(&Boxes::shared(sl.with_plant(plant)), cancel)
                         })
                     },
                     || match (&built, box_plant) {

@@ -48,12 +48,13 @@ pub(crate) mod ultimate;
 use nalgebra::DMatrix;
 
 use formation_core::interval::Interval;
-use formation_core::parallel::{parallel_map, thread_count};
+use formation_core::parallel::{join, parallel_map, thread_count};
 use formation_core::Cancel;
 
 pub(crate) use model::{Plant, SampledLoop, SetupError};
 pub(crate) use proof::Boxes;
 use proof::{prove_in, BoxProof, FailedBox, MAX_BOXES};
+use search::{UltimateSearch, UltimateSolve};
 
 /// A certified sampled rate for one robot.
 #[derive(Clone, Debug, PartialEq)]
@@ -182,25 +183,51 @@ pub(crate) fn refine_ultimate_in(
     rate: &mut SampledRate,
     cancel: Option<&Cancel>,
 ) -> Result<(), SampledFailure> {
+    if rate.ultimate.is_none() {
+        return Ok(());
+    }
     let sl = boxes.sampled_loop();
-    let Some(base) = rate.ultimate.clone() else { return Ok(()) };
-    let n = base.len().min(sl.plant.states());
     let Some(search) = sl.ultimate_search() else { return Ok(()) };
-    let Some(lmis) = search.lmis() else { return Ok(()) };
-    // The components and their solves at each rate are independent: side by side,
-    // the solves first (the finer jobs keep both threads busy), then each component's
-    // best and its proof.
-    let ladder = sl.plant.tuning().ultimate_ladder;
-    let per = ULTIMATE_RATES.len();
-    let solves = parallel_map(
+    let solves = ultimate_solves(sl, &search, &rate.p, rate.candidate_alpha_s);
+    refine_with(boxes, rate, &search, solves, cancel)
+}
+
+/// The LMI solves of the ultimate bound's search ([`UltimateSearch::solve_at`]), for
+/// every component at every rate, side by side, in that order: they need only the
+/// rate's candidate `p` and the α_S it shows, not its proof. `None` when the samples'
+/// LMIs cannot be formed.
+fn ultimate_solves(
+    sl: &SampledLoop,
+    search: &UltimateSearch,
+    p: &DMatrix<f64>,
+    candidate_alpha_s: f64,
+) -> Option<Vec<Option<UltimateSolve>>> {
+    let lmis = search.lmis()?;
+    let (n, per) = (sl.plant.states(), ULTIMATE_RATES.len());
+    let first = sl.plant.tuning().ultimate_ladder[0];
+    Some(parallel_map(
         n * per,
         thread_count(n * per),
         || (),
-        |_, j| {
-            let at = (rate.candidate_alpha_s, ULTIMATE_RATES[j % per], ladder[0]);
-            search.solve_at(&lmis, &rate.p, at, j / per)
-        },
-    );
+        |_, j| search.solve_at(&lmis, p, (candidate_alpha_s, ULTIMATE_RATES[j % per], first), j / per),
+    ))
+}
+
+/// The rest of [`refine_ultimate_in`] from the solves: each component's best, its
+/// proof (the components side by side) and the bound.
+fn refine_with(
+    boxes: &Boxes,
+    rate: &mut SampledRate,
+    search: &UltimateSearch,
+    solves: Option<Vec<Option<UltimateSolve>>>,
+    cancel: Option<&Cancel>,
+) -> Result<(), SampledFailure> {
+    let sl = boxes.sampled_loop();
+    let Some(base) = rate.ultimate.clone() else { return Ok(()) };
+    let Some(solves) = solves else { return Ok(()) };
+    let n = base.len().min(sl.plant.states());
+    let ladder = sl.plant.tuning().ultimate_ladder;
+    let per = ULTIMATE_RATES.len();
     let mut solves = solves.into_iter();
     let chosen: Vec<Option<(DMatrix<f64>, f64)>> =
         (0..n).map(|k| search.best_of(solves.by_ref().take(per), &rate.p, rate.rho, k)).collect();
@@ -259,7 +286,44 @@ pub(crate) fn certify(sl: &SampledLoop, cancel: Option<&Cancel>) -> Result<Sampl
 /// [`certify`] on the loop of `boxes`, keeping its sub-boxes' enclosures there (for
 /// the ladder's later steps and [`refine_ultimate_in`]).
 pub(crate) fn certify_in(boxes: &Boxes, cancel: Option<&Cancel>) -> Result<SampledRate, SampledFailure> {
+    let candidate = rate_candidate(boxes.sampled_loop(), cancel)?;
+    prove_rate(boxes, candidate, cancel)
+}
+
+/// [`certify_in`] then [`refine_ultimate_in`], as one: the ultimate bound's LMI solves
+/// need only the rate's candidate, so they run beside the rate's proof. The answer is
+/// the two calls' (the solves are discarded when the rate is not proved).
+pub(crate) fn certify_refined_in(
+    boxes: &Boxes,
+    cancel: Option<&Cancel>,
+) -> Result<SampledRate, SampledFailure> {
     let sl = boxes.sampled_loop();
+    let candidate = rate_candidate(sl, cancel)?;
+    let search = sl.ultimate_search();
+    let (p, alpha) = (candidate.p.clone(), candidate.alpha_s);
+    let (rate, solves) = join(
+        || prove_rate(boxes, candidate, cancel),
+        || search.as_ref().map(|s| ultimate_solves(sl, s, &p, alpha)),
+    );
+    let mut rate = rate?;
+    if let (Some(search), Some(solves)) = (&search, solves) {
+        refine_with(boxes, &mut rate, search, solves, cancel)?;
+    }
+    Ok(rate)
+}
+
+/// The rate's candidate ([`SampledLoop::candidate`]) with the frozen radius.
+struct RateCandidate {
+    frozen: (f64, [f64; 3]),
+    p: DMatrix<f64>,
+    /// The `c` P shows at the fine grid.
+    c: f64,
+    /// The α_S that `c` means.
+    alpha_s: f64,
+}
+
+/// The frozen radius and the candidate P of [`certify_in`].
+fn rate_candidate(sl: &SampledLoop, cancel: Option<&Cancel>) -> Result<RateCandidate, SampledFailure> {
     let frozen = sl.frozen_radius().ok_or_else(|| SampledFailure::NotProved {
         reason: "the series for e^{FT} did not settle on the p-box".into(),
         failed: None,
@@ -267,10 +331,22 @@ pub(crate) fn certify_in(boxes: &Boxes, cancel: Option<&Cancel>) -> Result<Sampl
     if frozen.0.is_nan() || frozen.0 >= 1.0 {
         return Err(SampledFailure::FrozenUnstable { radius: frozen.0, p: frozen.1 });
     }
-    let (p, c_float) = sl
+    let (p, c) = sl
         .candidate(frozen.0, true, cancel)
         .map_err(|reason| SampledFailure::NotProved { reason, failed: None })?;
-    let candidate_alpha_s = -(1.0 + c_float * sl.period.0).ln() / (2.0 * sl.period.0);
+    let alpha_s = -(1.0 + c * sl.period.0).ln() / (2.0 * sl.period.0);
+    Ok(RateCandidate { frozen, p, c, alpha_s })
+}
+
+/// The proof of [`certify_in`]: the candidate at each step of the ladder until one is
+/// proved.
+fn prove_rate(
+    boxes: &Boxes,
+    candidate: RateCandidate,
+    cancel: Option<&Cancel>,
+) -> Result<SampledRate, SampledFailure> {
+    let sl = boxes.sampled_loop();
+    let RateCandidate { frozen, p, c: c_float, alpha_s: candidate_alpha_s } = candidate;
     let mut last = None;
     for &f in sl.plant.tuning().ladder {
         let c = c_float * f;

@@ -257,6 +257,24 @@ fn working_boxes_out_ahead_changes_no_proof() {
     }
 }
 
+/// The ultimate bound's solves run beside the rate's proof: the answer, own Ps and
+/// all, is the rate's proof and then the refinement, on one thread or two.
+#[test]
+fn refining_beside_the_proof_is_refining_after_it() {
+    use super::{certify_in, certify_refined_in, refine_ultimate_in};
+    use formation_core::parallel::with_threads;
+    let sl = fig4_tuned_sampled();
+    let boxes = Boxes::shared(sl);
+    let mut after = with_threads(1, || certify_in(&boxes, None)).unwrap();
+    with_threads(1, || refine_ultimate_in(&boxes, &mut after, None)).unwrap();
+    assert_eq!(after.own_ultimate.len(), 4);
+    assert!(after.own_ultimate.iter().all(Option::is_some), "{:?}", after.ultimate);
+    for threads in [1, 2] {
+        let beside = with_threads(threads, || certify_refined_in(&Boxes::shared(sl), None)).unwrap();
+        assert_eq!(beside, after, "{threads} threads");
+    }
+}
+
 #[test]
 fn the_setup_refuses_what_it_cannot_decide() {
     let lin = scenario1(2.0, 1.0, 0.5);
