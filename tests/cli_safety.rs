@@ -99,6 +99,24 @@ fn the_swap_reports_its_deadlock() {
     assert!(warnings.iter().any(|w| w.as_str().unwrap().starts_with("describes the unfiltered law")));
 }
 
+/// The swap's starts lie on their paths, so sqrt(2c) is 1.8e-15 (sin(π)'s rounding):
+/// Clarabel stalls on G's SOC (its constant is 1e15), and the closed form answers, in
+/// `verify` and in `tune` alike. Both said "Clarabel setup failed" before.
+#[test]
+fn gains_on_starts_on_their_paths_are_answered_by_the_closed_form() {
+    let doc = claims("examples/swap.formation");
+    let g = claim(&doc, "cert.gains");
+    assert_eq!(g["status"], "proved", "{g}");
+    let by = g["evidence"]["answered_by"].as_str().unwrap_or_default();
+    assert!(by.starts_with("the closed form (Clarabel: "), "{g}");
+    assert_eq!(g["evidence"]["robots"][1]["chosen"], serde_json::json!({ "k1": 1.0, "k2": 2.0 }));
+    let o = formation(&["tune", "examples/swap.formation"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{out}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("// G answered by its closed form: Clarabel stopped with status "), "{out}");
+    assert!(out.contains("controller kinematic { k1 = "), "{out}");
+}
+
 #[test]
 fn the_corridor_is_verified_with_its_random_starts() {
     let doc = claims("examples/corridor.formation");

@@ -56,7 +56,7 @@ pub(crate) fn linear_max_over_ball_box(k: f64, a: f64, r: f64) -> Result<LinearM
     s.constrain(Cone::Nonneg, vec![Affine::var(0, 1.0), Affine::var(1, 1.0)]);
     let sol = s.solve()?;
     if !sol.solved() {
-        return Err(SolveError::Setup { message: format!("status {:?}", sol.status) });
+        return Err(SolveError::Stalled { status: format!("{:?}", sol.status), also: String::new() });
     }
     let mu = sol.block_duals(cap)[0].max(0.0);
     let mui = Interval::point(mu);

@@ -4,7 +4,9 @@
 //! `k1ᵢ r + V̄ᵢW̄ ≤ v_max` (12) and `r ‖(k2ᵢ, V̄ᵢW̄)‖₂ + Ω̄ᵢW̄ ≤ ω_max` (18), an SOC.
 //! Solved by Clarabel (the point nearest the file's gains); the answer is re-checked
 //! in interval arithmetic, and an infeasibility certificate (dual ray) is translated
-//! into the limit that cannot be met and by how much. Dynamic files: `torque`.
+//! into the limit that cannot be met and by how much. Where Clarabel stalls, the
+//! closed form of the (separable) feasible box answers, with the same re-checks.
+//! Dynamic files: `torque`.
 
 use formation_core::interval::Interval;
 
@@ -71,6 +73,9 @@ pub(crate) struct Feasible {
     pub eps: (f64, f64),
     /// The chosen point: per robot (k1, k2), and ε_ω.
     pub point: (Vec<(f64, f64)>, f64),
+    /// `Some(Clarabel's status)` when Clarabel stalled and the point is the closed
+    /// form's ([`GainProblem::closed_form_answer`]).
+    pub stalled: Option<String>,
 }
 
 /// A limit that cannot be met.
@@ -161,11 +166,21 @@ impl GainProblem {
             .map(|rb| {
                 let ffv = Interval::point(rb.v_bar) * self.w_hi;
                 let ffw = Interval::point(rb.w_bar) * self.w_hi;
-                let k1_hi = rb
-                    .v_max
-                    .map_or(self.k1_box.1, |v| ((Interval::point(v) - ffv) / r).lo().min(self.k1_box.1));
+                // r = 0 (every start on its path): the limits do not depend on the
+                // gains, and x / [0, 0] would be ENTIRE.
+                let k1_hi = rb.v_max.map_or(self.k1_box.1, |v| {
+                    let room = Interval::point(v) - ffv;
+                    if r.hi() == 0.0 {
+                        return if room.lo() >= 0.0 { self.k1_box.1 } else { f64::NEG_INFINITY };
+                    }
+                    (room / r).lo().min(self.k1_box.1)
+                });
                 let k2_hi = rb.omega_max.map_or(self.k2_box.1, |w| {
-                    let t = (Interval::point(w) - ffw) / r;
+                    let room = Interval::point(w) - ffw;
+                    if r.hi() == 0.0 {
+                        return if room.lo() >= 0.0 { self.k2_box.1 } else { f64::NEG_INFINITY };
+                    }
+                    let t = room / r;
                     if t.hi() < 0.0 {
                         return f64::NEG_INFINITY;
                     }
@@ -251,7 +266,12 @@ impl GainProblem {
                 .collect();
             let e = sol.x[eps].clamp(eps_range.0, eps_range.1.max(eps_range.0));
             if self.holds(&point, e) {
-                return Ok(GainAnswer::Feasible(Feasible { ranges, eps: eps_range, point: (point, e) }));
+                return Ok(GainAnswer::Feasible(Feasible {
+                    ranges,
+                    eps: eps_range,
+                    point: (point, e),
+                    stalled: None,
+                }));
             }
             return Err(SolveError::Setup {
                 message: "the solver's point failed the interval re-check of G".into(),
@@ -278,7 +298,63 @@ impl GainProblem {
             }
             return Ok(GainAnswer::Infeasible(conflicts));
         }
-        Err(SolveError::Setup { message: format!("Clarabel status {:?}", sol.status) })
+        self.closed_form_answer(objective, format!("{:?}", sol.status))
+    }
+
+    /// G's answer from the closed form alone, for when Clarabel neither solves nor finds
+    /// an infeasibility certificate. It stalls when sqrt(2c) is tiny, e.g. 1.8e-15 on
+    /// starts that lie on their paths: then the SOC's constant (ω_max − Ω̄W̄)/sqrt(2c)
+    /// is 1e15. The constraints separate per robot and increase with the gains, so:
+    /// - a limit that the smallest gains of the box already break is a conflict
+    ///   ([`GainProblem::explain`], re-checked);
+    /// - otherwise the feasible set is the box of [`GainProblem::closed_form`] (rounded
+    ///   inward), and the objective's optimum on a box is the file's gains clamped into
+    ///   it (`NearestFile`: the objective is separable) or its upper corner (`Largest`).
+    ///   That point must pass [`GainProblem::holds`].
+    ///
+    /// An error only when neither decides (within rounding of a limit).
+    pub(crate) fn closed_form_answer(
+        &self,
+        objective: Objective,
+        status: String,
+    ) -> Result<GainAnswer, SolveError> {
+        let mut conflicts: Vec<Conflict> = Vec::new();
+        let kinds = (0..self.robots.len()).flat_map(|i| [("v_max", Some(i)), ("omega_max", Some(i))]);
+        for (kind, robot) in kinds.chain([("(21)", None)]) {
+            if let Some(c) = self.explain(kind, robot) {
+                if !conflicts.contains(&c) {
+                    conflicts.push(c);
+                }
+            }
+        }
+        if !conflicts.is_empty() {
+            return Ok(GainAnswer::Infeasible(conflicts));
+        }
+        let (ranges, eps) = self.closed_form();
+        let pick = |(lo, hi): (f64, f64), file: f64| match objective {
+            Objective::NearestFile => file.clamp(lo, hi.max(lo)),
+            Objective::Largest => hi.max(lo),
+        };
+        let point: Vec<(f64, f64)> = self
+            .robots
+            .iter()
+            .zip(&ranges)
+            .map(|(rb, (k1, k2))| (pick(*k1, rb.file.0), pick(*k2, rb.file.1)))
+            .collect();
+        let e = pick(eps, self.eps_file);
+        if self.holds(&point, e) {
+            return Ok(GainAnswer::Feasible(Feasible {
+                ranges,
+                eps,
+                point: (point, e),
+                stalled: Some(status),
+            }));
+        }
+        Err(SolveError::Stalled {
+            status,
+            also: ", and the closed form decides neither way (a limit within rounding of what the smallest gains need)"
+                .into(),
+        })
     }
 
     /// Whether (k1ᵢ, k2ᵢ, ε) satisfies every constraint, in interval arithmetic.
@@ -309,8 +385,9 @@ impl GainProblem {
             ("v_max", Some(i)) => {
                 let rb = &self.robots[i];
                 let v = rb.v_max?;
-                let ffv = (Interval::point(rb.v_bar) * w0).hi();
-                let needed = (r * self.k1_box.0 + ffv).lo();
+                let ffv_i = Interval::point(rb.v_bar) * w0;
+                let ffv = ffv_i.hi();
+                let needed = (r * self.k1_box.0 + ffv_i).lo();
                 (needed > v).then(|| Conflict {
                     limit: "v_max",
                     robot: Some(rb.name.clone()),
@@ -333,8 +410,9 @@ impl GainProblem {
                 let rb = &self.robots[i];
                 let w = rb.omega_max?;
                 let ffv = Interval::point(rb.v_bar) * w0;
-                let ffw = (Interval::point(rb.w_bar) * w0).hi();
-                let needed = (r * (Interval::point(self.k2_box.0).sqr() + ffv.sqr()).sqrt() + ffw).lo();
+                let ffw_i = Interval::point(rb.w_bar) * w0;
+                let ffw = ffw_i.hi();
+                let needed = (r * (Interval::point(self.k2_box.0).sqr() + ffv.sqr()).sqrt() + ffw_i).lo();
                 (needed > w).then(|| Conflict {
                     limit: "omega_max",
                     robot: Some(rb.name.clone()),
@@ -374,6 +452,7 @@ impl GainProblem {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use approx::assert_abs_diff_eq;
 
     fn one(v_max: f64, w_max: f64) -> GainProblem {
         GainProblem {
@@ -408,6 +487,111 @@ mod tests {
         assert!((fs.point.1 - 0.124).abs() < 1e-6 || (fs.point.1 - (1.125 - 1e-3)).abs() < 1e-6, "{fs:?}");
         assert!(g.holds(&fs.point.0, fs.point.1));
         assert!(!g.holds(&[(0.23, 1.0)], 0.5));
+    }
+
+    /// The swap example's G: two robots on straight lanes, starts on their paths, so
+    /// sqrt(2c) is `r` (1.8e-15 there, from sin(π)'s rounding).
+    fn on_their_paths(r: f64) -> GainProblem {
+        let robot = |name: &str| RobotLimits {
+            name: name.into(),
+            v_bar: 0.25,
+            w_bar: 0.0,
+            v_max: Some(1.0),
+            omega_max: Some(2.0),
+            file: (1.0, 2.0),
+        };
+        GainProblem {
+            robots: vec![robot("a"), robot("b")],
+            r,
+            w_hi: 1.0,
+            limit21: 1.0,
+            margin: 1e-3,
+            k1_box: K_BOX,
+            k2_box: K_BOX,
+            eps_box: (EPS_LO, 1.0),
+            eps_file: 0.2,
+        }
+    }
+
+    #[test]
+    fn the_closed_form_answers_as_clarabel_does() {
+        // Feasible: the same point (Largest: the box's corner; NearestFile: the file's
+        // gains clamped into it).
+        for (g, objective) in [(one(1.0, 3.0), Objective::Largest), (one(1.0, 3.0), Objective::NearestFile)] {
+            let GainAnswer::Feasible(by_socp) = g.solve(objective).unwrap() else { panic!() };
+            let GainAnswer::Feasible(closed) = g.closed_form_answer(objective, "test".into()).unwrap() else {
+                panic!()
+            };
+            assert_eq!(by_socp.stalled, None);
+            assert_eq!(closed.stalled.as_deref(), Some("test"));
+            assert_eq!((&closed.ranges, closed.eps), (&by_socp.ranges, by_socp.eps));
+            let (a, b) = (&closed.point, &by_socp.point);
+            assert_abs_diff_eq!(a.0[0].0, b.0[0].0, epsilon = 1e-6);
+            assert_abs_diff_eq!(a.0[0].1, b.0[0].1, epsilon = 1e-6);
+            assert_abs_diff_eq!(a.1, b.1, epsilon = 1e-6);
+            assert!(g.holds(&a.0, a.1));
+        }
+        // Infeasible: the same conflicts, by the same re-check.
+        for g in [one(0.3, 3.0), one(1.0, 0.5), one(0.3, 0.5)] {
+            let GainAnswer::Infeasible(by_socp) = g.solve(Objective::NearestFile).unwrap() else { panic!() };
+            let GainAnswer::Infeasible(closed) =
+                g.closed_form_answer(Objective::NearestFile, "test".into()).unwrap()
+            else {
+                panic!()
+            };
+            let limits = |cs: &[Conflict]| cs.iter().map(|c| c.limit).collect::<Vec<_>>();
+            assert_eq!(limits(&closed), limits(&by_socp), "{closed:?} {by_socp:?}");
+        }
+        // (21) below the ε_ω box.
+        let mut g = one(1.0, 3.0);
+        g.eps_box = (0.5, 1.125);
+        g.limit21 = 0.4;
+        let GainAnswer::Infeasible(cs) = g.closed_form_answer(Objective::NearestFile, "test".into()).unwrap()
+        else {
+            panic!()
+        };
+        assert_eq!(cs.iter().map(|c| c.limit).collect::<Vec<_>>(), ["(21)"]);
+    }
+
+    #[test]
+    fn a_limit_within_rounding_is_an_error_not_an_answer() {
+        // v_max at the lower end of the enclosure of what the smallest k1 needs: no
+        // conflict can be shown, and no point passes the re-check.
+        let mut g = one(1.0, 3.0);
+        g.r = 0.1;
+        let needed = Interval::point(g.r) * g.k1_box.0 + Interval::point(g.robots[0].v_bar) * g.w_hi;
+        assert!(needed.lo() < needed.hi(), "{needed}");
+        g.robots[0].v_max = Some(needed.lo());
+        let e = g.closed_form_answer(Objective::NearestFile, "InsufficientProgress".into()).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "Clarabel stopped without an answer (status InsufficientProgress), and the closed form decides neither way (a limit within rounding of what the smallest gains need)"
+        );
+    }
+
+    #[test]
+    fn starts_on_their_paths_keep_the_file_gains() {
+        // r ≈ 1.8e-15 made the SOC's constant 1e15 and Clarabel stall
+        // (InsufficientProgress); r = 0 made the closed form divide by [0, 0].
+        for r in [1.776356839400251e-15, 0.0] {
+            let g = on_their_paths(r);
+            let (ranges, eps) = g.closed_form();
+            for (k1, k2) in &ranges {
+                assert_eq!((*k1, *k2), (K_BOX, K_BOX), "r = {r}");
+            }
+            assert_eq!(eps, (EPS_LO, 1.0 - 1e-3));
+            let GainAnswer::Feasible(fs) = g.solve(Objective::NearestFile).unwrap() else {
+                panic!("r = {r}")
+            };
+            assert_eq!(fs.point, (vec![(1.0, 2.0), (1.0, 2.0)], 0.2), "r = {r}");
+            assert!(g.holds(&fs.point.0, fs.point.1));
+        }
+        // The feed-forward alone over the limit: infeasible whatever r.
+        let mut g = on_their_paths(0.0);
+        g.robots[1].v_max = Some(0.2);
+        let GainAnswer::Infeasible(cs) = g.solve(Objective::NearestFile).unwrap() else { panic!() };
+        assert_eq!((cs[0].limit, cs[0].robot.as_deref()), ("v_max", Some("b")));
+        assert!(cs[0].message.contains("below the feed-forward speed 0.2500"), "{}", cs[0].message);
     }
 
     #[test]

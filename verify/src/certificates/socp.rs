@@ -109,6 +109,15 @@ pub(crate) enum SolveError {
         /// Clarabel's message.
         message: String,
     },
+    /// Clarabel stopped without a solution or an infeasibility certificate (e.g.
+    /// `InsufficientProgress`, `MaxIterations`).
+    #[error("Clarabel stopped without an answer (status {status}){also}")]
+    Stalled {
+        /// Clarabel's status.
+        status: String,
+        /// What else was tried and why it did not decide (empty: nothing).
+        also: String,
+    },
     /// Clarabel panicked; the panic was caught.
     #[error("Clarabel panicked: {message}")]
     Panicked {

@@ -265,7 +265,7 @@ impl TorqueProblem {
             }
             return Ok(TorqueAnswer::Infeasible(conflicts));
         }
-        Err(SolveError::Setup { message: format!("Clarabel status {:?}", sol.status) })
+        Err(SolveError::Stalled { status: format!("{:?}", sol.status), also: String::new() })
     }
 
     /// The conflict a certificate's nonzero wheel row names, re-checked at the smallest K1.

@@ -477,6 +477,12 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
                     k2_box = (k2_box.0.max(*a2), k2_box.1.min(*b2));
                 }
                 eps_box = (eps_box.0.max(fs.eps.0), eps_box.1.min(fs.eps.1));
+                if let Some(status) = &fs.stalled {
+                    limits.push(format!(
+                        "G answered by its closed form: Clarabel stopped with status {status} (sqrt(2c) = {:.3e})",
+                        g.r
+                    ));
+                }
                 for rb in &g.robots {
                     if let Some(v) = rb.v_max {
                         limits.push(format!(

@@ -1,7 +1,7 @@
 //! Claim `cert.gains` (docs/theory.md section 8 G): the file's gains satisfy (21) with
 //! margin and keep `|vᵢ| ≤ v_max`, `|ωᵢ| ≤ ω_max` for t ≤ T* — the SOCP of
 //! [`crate::certificates::gains`] with Clarabel, re-checked, infeasibility explained
-//! from the dual ray; for a dynamic controller, K1 keeping every wheel torque
+//! from the dual ray (the closed form answers where Clarabel stalls); for a dynamic controller, K1 keeping every wheel torque
 //! `|τ| ≤ tau_max`, the LP over diag(K1) of [`crate::certificates::torque`].
 
 use serde_json::{json, Value};
@@ -57,6 +57,9 @@ pub(crate) fn run(cx: &Context<'_>, common: &Common) -> Outcome {
         }
         Ok(GainAnswer::Feasible(fs)) => {
             obj.insert("feasible".into(), json!(true));
+            if let Some(status) = &fs.stalled {
+                obj.insert("answered_by".into(), json!(format!("the closed form (Clarabel: {status})")));
+            }
             let robots: Vec<Value> = g
                 .robots
                 .iter()
