@@ -229,3 +229,21 @@ fn margins_of_the_sampled_certificate() {
     assert!(!String::from_utf8_lossy(&formation(&["verify", file, "--only", "cert.sampled"]).stdout)
         .contains("margins"));
 }
+
+/// Starts on their paths: sqrt(2c) ≈ 6e-162, Clarabel stops on G (NumericalError), and
+/// the closed form answers in `verify` and `tune` (both failed before).
+#[test]
+fn starts_on_their_paths_get_gains_from_the_closed_form() {
+    let (code, doc) = json_report(&["tests/verify/on-their-paths.formation"]);
+    assert_eq!(code, Some(0), "{doc}");
+    assert_eq!(status_of(&doc, "cert.gains"), "proved");
+    let claims = doc["claims"].as_array().expect("claims");
+    let g = claims.iter().find(|c| c["id"] == "cert.gains").expect("cert.gains");
+    assert!(g["evidence"]["radius"].as_f64().unwrap() < 1e-100, "{g}");
+    let by = g["evidence"]["answered_by"].as_str().unwrap_or_default();
+    assert!(by.starts_with("the closed form (Clarabel: "), "{g}");
+    let o = formation(&["tune", "tests/verify/on-their-paths.formation"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{out}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("// G answered by its closed form"), "{out}");
+}
