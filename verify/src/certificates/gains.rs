@@ -157,39 +157,40 @@ impl GainProblem {
     }
 
     /// The closed form of the feasible set (the constraints separate per robot):
-    /// `k1 ≤ (v_max − V̄W̄)/r`, `k2 ≤ sqrt(((ω_max − Ω̄W̄)/r)² − (V̄W̄)²)`, rounded inward.
+    /// `k1 ≤ (v_max − V̄W̄)/r` from (12), `k2 ≤ sqrt(((ω_max − Ω̄W̄)/r)² − (V̄W̄)²)` from
+    /// (18), rounded inward.
     pub(crate) fn closed_form(&self) -> (Vec<GainRanges>, (f64, f64)) {
         let r = Interval::point(self.r);
+        // The largest gain `of((limit − feed-forward) / r)` allows, at most `hi`. With
+        // r = 0 (every start on its path) the limit does not depend on the gain, and
+        // x / [0, 0] would be ENTIRE.
+        let cap = |room: Interval, hi: f64, of: &dyn Fn(Interval) -> f64| {
+            if r.hi() != 0.0 {
+                of(room / r).min(hi)
+            } else if room.lo() >= 0.0 {
+                hi
+            } else {
+                f64::NEG_INFINITY
+            }
+        };
         let ranges = self
             .robots
             .iter()
             .map(|rb| {
                 let ffv = Interval::point(rb.v_bar) * self.w_hi;
                 let ffw = Interval::point(rb.w_bar) * self.w_hi;
-                // r = 0 (every start on its path): the limits do not depend on the
-                // gains, and x / [0, 0] would be ENTIRE.
-                let k1_hi = rb.v_max.map_or(self.k1_box.1, |v| {
-                    let room = Interval::point(v) - ffv;
-                    if r.hi() == 0.0 {
-                        return if room.lo() >= 0.0 { self.k1_box.1 } else { f64::NEG_INFINITY };
-                    }
-                    (room / r).lo().min(self.k1_box.1)
-                });
+                let k1_hi = rb
+                    .v_max
+                    .map_or(self.k1_box.1, |v| cap(Interval::point(v) - ffv, self.k1_box.1, &|t| t.lo()));
                 let k2_hi = rb.omega_max.map_or(self.k2_box.1, |w| {
-                    let room = Interval::point(w) - ffw;
-                    if r.hi() == 0.0 {
-                        return if room.lo() >= 0.0 { self.k2_box.1 } else { f64::NEG_INFINITY };
-                    }
-                    let t = room / r;
-                    if t.hi() < 0.0 {
-                        return f64::NEG_INFINITY;
-                    }
-                    let s = t.sqr() - ffv.sqr();
-                    if s.lo() < 0.0 {
-                        f64::NEG_INFINITY
-                    } else {
-                        s.sqrt().lo().min(self.k2_box.1)
-                    }
+                    cap(Interval::point(w) - ffw, self.k2_box.1, &|t| {
+                        let s = t.sqr() - ffv.sqr();
+                        if t.hi() < 0.0 || s.lo() < 0.0 {
+                            f64::NEG_INFINITY
+                        } else {
+                            s.sqrt().lo()
+                        }
+                    })
                 });
                 ((self.k1_box.0, k1_hi), (self.k2_box.0, k2_hi))
             })
@@ -279,18 +280,11 @@ impl GainProblem {
         }
         if sol.infeasible() {
             let zmax = sol.z.iter().fold(0.0f64, |m, z| m.max(z.abs()));
-            let mut conflicts = Vec::new();
-            for &(b, kind, robot) in &named {
-                let weight = sol.block_duals(b).iter().fold(0.0f64, |m, z| m.max(z.abs()));
-                if weight <= 1e-6 * zmax {
-                    continue;
-                }
-                if let Some(c) = self.explain(kind, robot) {
-                    if !conflicts.contains(&c) {
-                        conflicts.push(c);
-                    }
-                }
-            }
+            let weighted = named.iter().filter(|&&(b, _, _)| {
+                // f64::max drops NaN, so neither side is NaN and `>` is `not ≤`.
+                sol.block_duals(b).iter().fold(0.0f64, |m, z| m.max(z.abs())) > 1e-6 * zmax
+            });
+            let conflicts = self.conflicts(weighted.map(|&(_, kind, robot)| (kind, robot)));
             if conflicts.is_empty() {
                 return Err(SolveError::Setup {
                     message: "Clarabel reports infeasibility, but no limit is violated at the smallest gains (re-check failed)".into(),
@@ -301,8 +295,9 @@ impl GainProblem {
         self.closed_form_answer(objective, format!("{:?}", sol.status))
     }
 
-    /// G's answer from the closed form alone, for when Clarabel neither solves nor finds
-    /// an infeasibility certificate. It stalls when sqrt(2c) is tiny, e.g. 1.8e-15 on
+    /// G's answer from the closed form alone ((12), (18) and (21) as in
+    /// [`GainProblem::closed_form`]), for when Clarabel neither solves nor finds an
+    /// infeasibility certificate. It stalls when sqrt(2c) is tiny, e.g. 1.8e-15 on
     /// starts that lie on their paths: then the SOC's constant (ω_max − Ω̄W̄)/sqrt(2c)
     /// is 1e15. The constraints separate per robot and increase with the gains, so:
     /// - a limit that the smallest gains of the box already break is a conflict
@@ -318,15 +313,8 @@ impl GainProblem {
         objective: Objective,
         status: String,
     ) -> Result<GainAnswer, SolveError> {
-        let mut conflicts: Vec<Conflict> = Vec::new();
         let kinds = (0..self.robots.len()).flat_map(|i| [("v_max", Some(i)), ("omega_max", Some(i))]);
-        for (kind, robot) in kinds.chain([("(21)", None)]) {
-            if let Some(c) = self.explain(kind, robot) {
-                if !conflicts.contains(&c) {
-                    conflicts.push(c);
-                }
-            }
-        }
+        let conflicts = self.conflicts(kinds.chain([("(21)", None)]));
         if !conflicts.is_empty() {
             return Ok(GainAnswer::Infeasible(conflicts));
         }
@@ -375,6 +363,18 @@ impl GainProblem {
                     .is_none_or(|w| (r * (Interval::point(k2).sqr() + ffv.sqr()).sqrt() + ffw).hi() <= w);
                 boxes && v && w
             })
+    }
+
+    /// The conflicts [`GainProblem::explain`] finds among these constraints, each once,
+    /// in their order.
+    fn conflicts<'a>(&self, kinds: impl Iterator<Item = (&'a str, Option<usize>)>) -> Vec<Conflict> {
+        let mut conflicts: Vec<Conflict> = Vec::new();
+        for c in kinds.filter_map(|(kind, robot)| self.explain(kind, robot)) {
+            if !conflicts.contains(&c) {
+                conflicts.push(c);
+            }
+        }
+        conflicts
     }
 
     /// The conflict a certificate's nonzero block names, re-checked at the smallest gains.
