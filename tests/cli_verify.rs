@@ -190,6 +190,37 @@ fn formation_threads_does_not_change_the_report_and_is_validated() {
     }
 }
 
+/// The interval evaluation's build for FMA and AVX2 (picked where the CPU has them)
+/// and the baseline one (`FORMATION_BASELINE`) give the same report, bit for bit, on
+/// the branch-and-bound claims over paths (body-frame circles, whose |ξ'|² is
+/// constant; an atan2 kink; a square root at the edge of its domain).
+#[test]
+fn the_baseline_build_gives_the_same_report() {
+    let run = |file: &str, only: &str, baseline: bool| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_formation"));
+        c.args(["verify", file, "--json", "--only", only])
+            .current_dir(PathBuf::from(env!("CARGO_MANIFEST_DIR")));
+        if baseline {
+            c.env("FORMATION_BASELINE", "1");
+        }
+        let o = c.output().expect("run formation");
+        let mut v: serde_json::Value = serde_json::from_slice(&o.stdout)
+            .unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(&o.stderr)));
+        strip(&mut v);
+        (o.status.code(), v)
+    };
+    let path_claims = "assumption1.regular,cert.bounds,formation.sanity";
+    for (file, only) in [
+        ("examples/diamond-circle.formation", path_claims),
+        ("tests/verify/atan2-kink.formation", path_claims),
+        ("tests/verify/sqrt-edge.formation", path_claims),
+    ] {
+        let (wide, baseline) = (run(file, only, false), run(file, only, true));
+        assert_eq!(wide, baseline, "{file}");
+        assert!(wide.1["claims"].as_array().is_some_and(|c| !c.is_empty()), "{file}");
+    }
+}
+
 /// `--margins` (with `--only`): cert.sampled's delay and period margins in JSON (with
 /// their intervals) and as a table after the claim lines; without it, null.
 #[test]

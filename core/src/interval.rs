@@ -641,7 +641,7 @@ impl Sub for Interval {
 
 impl Mul for Interval {
     type Output = Interval;
-    #[inline]
+    #[inline(always)]
     fn mul(self, rhs: Interval) -> Interval {
         if self.is_nai() || rhs.is_nai() {
             return Interval::NAI;

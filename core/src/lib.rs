@@ -81,6 +81,7 @@ pub mod smoothness;
 pub mod sweep;
 pub mod sync;
 pub mod tracking;
+pub mod wide;
 
 pub use cancel::{Cancel, Cancelled, RunControl};
 pub use enclosure::{IntervalFunction, IntervalPath};

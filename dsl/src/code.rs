@@ -227,6 +227,8 @@ impl Code {
     /// checks that every primitive it runs is smooth on its arguments
     /// ([`crate::interval_eval`]). Every instruction of groups `0..=group` is
     /// observed, including those of lower orders that a derivative no longer reads.
+    /// Always inlined, so that the wide build of interval evaluation holds the loop.
+    #[inline(always)]
     pub(crate) fn run_observed<S: Scalar>(
         &self,
         x: S,

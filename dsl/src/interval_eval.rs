@@ -132,12 +132,22 @@ impl Op {
 }
 
 impl Code {
-    /// Enclosures of the outputs of groups `0..=group` over every x in `x`, and
-    /// whether the code is C^∞ on `x`: [`Smoothness::Smooth`] when every instruction
-    /// run (all of groups `0..=group`) is analytic on its operands' enclosures, so
-    /// that group k + 1 encloses the derivative of group k where the groups are
-    /// successive derivatives; otherwise the first primitive that may not be.
-    pub fn eval_interval(&self, x: Interval, group: usize) -> (Vec<Vec<Interval>>, Smoothness) {
+    formation_core::wide_twin! {
+        /// Enclosures of the outputs of groups `0..=group` over every x in `x`, and
+        /// whether the code is C^∞ on `x`: [`Smoothness::Smooth`] when every instruction
+        /// run (all of groups `0..=group`) is analytic on its operands' enclosures, so
+        /// that group k + 1 encloses the derivative of group k where the groups are
+        /// successive derivatives; otherwise the first primitive that may not be.
+        ///
+        /// The branch and bound's hot loop: built for FMA and AVX2 where the CPU has
+        /// them ([`formation_core::wide`]; the same floats).
+        pub fn eval_interval(&self, x: Interval, group: usize) -> (Vec<Vec<Interval>>, Smoothness) =
+            eval_interval_wide / eval_interval_body
+    }
+
+    /// [`Code::eval_interval`]'s body, inlined into both of its builds.
+    #[inline(always)]
+    fn eval_interval_body(&self, x: Interval, group: usize) -> (Vec<Vec<Interval>>, Smoothness) {
         let mut regs = vec![x; self.registers_for(group)];
         // Primitives with a singular set are checked as they run. An entire one fails
         // only on a NaI operand, so it is looked for afterwards, and only when some
@@ -407,6 +417,35 @@ mod tests {
             || (a.lo().to_bits() == b.lo().to_bits() && a.hi().to_bits() == b.hi().to_bits())
     }
 
+    /// The code of `e` and its first two derivatives (groups 0–2), unless the graph
+    /// overflowed.
+    fn three_groups(e: &Tree) -> Option<Code> {
+        let mut g = Graph::default();
+        let root = build(&mut g, e);
+        let d1 = g.derivative(root, Var::S);
+        let d2 = g.derivative(d1, Var::S);
+        (!g.overflowed()).then(|| Code::new(&g, Var::S, &[vec![root], vec![d1], vec![d2]]))
+    }
+
+    type Evaluation = (Vec<Vec<Interval>>, Smoothness);
+
+    /// `eval_interval` on every group against `want`: the same flag, the same bits.
+    fn agrees_on_every_group(
+        code: &Code,
+        s: Interval,
+        want: impl Fn(&Code, Interval, usize) -> Evaluation,
+    ) -> Result<(), TestCaseError> {
+        for group in 0..3 {
+            let (out, flag) = code.eval_interval(s, group);
+            let (expected, expected_flag) = want(code, s, group);
+            prop_assert_eq!(flag, expected_flag, "group {} on {}", group, s);
+            for (o, w) in out.iter().flatten().zip(expected.iter().flatten()) {
+                prop_assert!(same(*o, *w), "{} against {}", o, w);
+            }
+        }
+        Ok(())
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
         /// The check of entire primitives after the run gives the enclosures and the
@@ -414,20 +453,18 @@ mod tests {
         /// instruction as it runs.
         #[test]
         fn checking_entire_primitives_afterwards_gives_the_flag_of_checking_each(e in expression(), s in s_box()) {
-            let mut g = Graph::default();
-            let root = build(&mut g, &e);
-            let d1 = g.derivative(root, Var::S);
-            let d2 = g.derivative(d1, Var::S);
-            prop_assume!(!g.overflowed());
-            let code = Code::new(&g, Var::S, &[vec![root], vec![d1], vec![d2]]);
-            for group in 0..3 {
-                let (out, flag) = code.eval_interval(s, group);
-                let (want, want_flag) = code.eval_interval_checking_each(s, group);
-                prop_assert_eq!(flag, want_flag, "group {} of {:?} on {}", group, e, s);
-                for (o, w) in out.iter().flatten().zip(want.iter().flatten()) {
-                    prop_assert!(same(*o, *w), "{} against {}", o, w);
-                }
-            }
+            let code = three_groups(&e);
+            prop_assume!(code.is_some());
+            agrees_on_every_group(&code.unwrap(), s, Code::eval_interval_checking_each)?;
+        }
+
+        /// The build for FMA and AVX2 (taken on a CPU that has them) gives the baseline
+        /// build's enclosures and flag, bit for bit.
+        #[test]
+        fn the_wide_build_evaluates_as_the_baseline(e in expression(), s in s_box()) {
+            let code = three_groups(&e);
+            prop_assume!(code.is_some());
+            agrees_on_every_group(&code.unwrap(), s, Code::eval_interval_body)?;
         }
     }
 

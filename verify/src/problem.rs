@@ -246,7 +246,7 @@ impl Problem {
 }
 
 /// A path's own enclosure, shared.
-fn enclosure_of(path: &Arc<dyn Path>) -> Option<Arc<dyn IntervalPath>> {
+pub(crate) fn enclosure_of(path: &Arc<dyn Path>) -> Option<Arc<dyn IntervalPath>> {
     path.enclosure().is_some().then(|| Arc::new(OwnEnclosure(path.clone())) as Arc<dyn IntervalPath>)
 }
 

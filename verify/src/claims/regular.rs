@@ -55,9 +55,9 @@ fn speed2_parts(path: &dyn IntervalPath, s: Interval) -> ([Interval; 3], Smoothn
 
 /// An enclosure of `|ξ'(s)|²` over `s`: natural ∩ its Taylor forms of orders 1 and 2
 /// where the path is smooth on `s`, ENTIRE where it is not; and the box's smoothness
-/// (the caller notes it in its `Rough`).
-fn speed2(path: &dyn IntervalPath, s: Interval) -> (Interval, Smoothness) {
-    let (e, flag) = taylor_flagged(s, |x| speed2_parts(path, x));
+/// (the caller notes it in its `Rough`). `parts` is [`speed2_parts`] of the path.
+fn speed2(parts: impl Fn(Interval) -> ([Interval; 3], Smoothness), s: Interval) -> (Interval, Smoothness) {
+    let (e, flag) = taylor_flagged(s, parts);
     (if flag.is_smooth() { e } else { Interval::ENTIRE }, flag)
 }
 
@@ -91,18 +91,45 @@ impl RobotRegularity {
 
 fn check_robot(
     path: &dyn IntervalPath,
-    (lo, hi): (f64, f64),
+    range: (f64, f64),
     floor: f64,
     cancel: Option<&Cancel>,
 ) -> RobotRegularity {
+    check_robot_remembering(path, range, floor, cancel, true)
+}
+
+/// [`check_robot`], remembering the parts at points or not (the same verdict and
+/// evidence, bit for bit: a test compares).
+fn check_robot_remembering(
+    path: &dyn IntervalPath,
+    (lo, hi): (f64, f64),
+    floor: f64,
+    cancel: Option<&Cancel>,
+    remember: bool,
+) -> RobotRegularity {
     let rough = Rough::default();
+    // A box's Taylor forms are centred at its midpoint, where the search then splits it
+    // and probes f: the parts at a point are computed once (the same bits; a third
+    // of the evaluations on a nearly constant |ξ'|², diamond-circle's).
+    let centres: RefCell<HashMap<u64, ([Interval; 3], Smoothness)>> = RefCell::default();
+    let parts = |s: Interval| {
+        if !remember || s.lo() != s.hi() {
+            return speed2_parts(path, s);
+        }
+        let known = centres.borrow().get(&s.lo().to_bits()).copied();
+        known.unwrap_or_else(|| {
+            let fresh = speed2_parts(path, s);
+            centres.borrow_mut().insert(s.lo().to_bits(), fresh);
+            fresh
+        })
+    };
     // The two searches bisect the same range the same way: each box's enclosure is
     // computed once (the same enclosures bit for bit; roughness noted at every lookup).
     let seen: RefCell<HashMap<(u64, u64), (Interval, Smoothness)>> = RefCell::default();
     let f = |s: Interval| {
         let key = (s.lo().to_bits(), s.hi().to_bits());
         let known = seen.borrow().get(&key).copied();
-        let (e, flag) = known.unwrap_or_else(|| speed2(path, s));
+        let (e, flag) = known.unwrap_or_else(|| speed2(parts, s));
         if known.is_none() {
             seen.borrow_mut().insert(key, (e, flag));
         }
@@ -385,6 +412,42 @@ mod tests {
         let r = check_robot(&CuspPath, (-2.0, 155.6), 1e-12, None);
         assert_eq!(r.status, Status::Refuted);
         assert_eq!(r.witness.map(|w| w.0), Some(0.0));
+    }
+
+    /// The parts remembered at points change nothing: the same brackets, arguments,
+    /// box counts, witnesses and rough boxes as computing every one afresh.
+    #[test]
+    fn remembering_the_centres_changes_no_bound() {
+        let fig4 = fig4_paths();
+        // The example the memo is for: body-frame offsets round a circle, |ξ'|² constant.
+        let text = include_str!("../../../examples/diamond-circle.formation");
+        let compiled = formation_dsl::compile("diamond-circle.formation", text).expect("compiles");
+        let scenario = compiled.scenario();
+        let diamond: Vec<_> = scenario
+            .formation()
+            .robots
+            .iter()
+            .map(|r| crate::problem::enclosure_of(&r.path).expect("an enclosure"))
+            .collect();
+        let mut cases: Vec<(&dyn IntervalPath, (f64, f64))> = vec![
+            (&ExpPath, (0.0, 150.0)),
+            (&TanPath, (0.0, 3.0)),
+            (&KinkPath, (1.0, 6.0)),
+            (&CuspPath, (-2.0, 155.6)),
+            (&fig4[0], (2.0, 155.6)),
+            (&fig4[2], (2.0, 155.6)),
+        ];
+        cases.extend(diamond.iter().map(|p| (p.as_ref(), (0.0, 270.0))));
+        for (path, range) in cases {
+            let fresh = check_robot_remembering(path, range, 1e-12, None, false);
+            let kept = check_robot(path, range, 1e-12, None);
+            assert_eq!((kept.status, kept.min, kept.max), (fresh.status, fresh.min, fresh.max), "{path:?}");
+            assert_eq!((kept.witness, &kept.rough), (fresh.witness, &fresh.rough), "{path:?}");
+            // Bit for bit, not only equal as floats.
+            for (a, b) in [(kept.min.lower, fresh.min.lower), (kept.max.upper, fresh.max.upper)] {
+                assert_eq!(a.to_bits(), b.to_bits(), "{path:?}");
+            }
+        }
     }
 
     #[test]
