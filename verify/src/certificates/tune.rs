@@ -40,6 +40,11 @@ const GRID: usize = 14;
 const MAX_CERTIFIED: usize = 4;
 /// Gains within this fraction of the best α count as equally good.
 const FLAT: f64 = 0.05;
+/// Relative distance from the best cap, or from the flat threshold, within which S's
+/// floating-point caps are computed again from the enclosed maps (they agree to
+/// about 1e-13 relative; a near-defective eigenvalue's error is at most the square
+/// root of that).
+const CAP_TIE: f64 = 1e-6;
 
 /// Why `tune` could not answer: the scenario's ranges or a missing certificate input
 /// (input errors), or no candidate certified (a numerical failure).
@@ -528,8 +533,8 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
     let lins = |k1: f64, k2: f64, e: f64| -> Vec<(Linearisation, Plant)> {
         kinds.iter().map(|(g, pr, pl)| (Linearisation::new(k1, k2, *g, e, pr, varpi), *pl)).collect()
     };
-    let eig = |k: &(f64, f64, f64)| {
-        lins(k.0, k.1, k.2).iter().map(|(l, pl)| goal.cap(l, *pl)).fold(f64::INFINITY, f64::min)
+    let eig = |k: &(f64, f64, f64), exact: bool| {
+        lins(k.0, k.1, k.2).iter().map(|(l, pl)| goal.cap(l, *pl, exact)).fold(f64::INFINITY, f64::min)
     };
     // Certified answers by gains (S proves each candidate once).
     let seen: std::cell::RefCell<Vec<(Gains, Certified)>> = Default::default();
@@ -590,7 +595,24 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
         }
     }
     // Independent bounds, side by side (in grid order whatever the thread count).
-    let caps = parallel_map(grid_k.len(), thread_count(grid_k.len()), || (), |_, j| eig(&grid_k[j]));
+    let mut caps =
+        parallel_map(grid_k.len(), thread_count(grid_k.len()), || (), |_, j| eig(&grid_k[j], false));
+    if matches!(goal, Goal::Sampled { .. }) {
+        // S's caps come from floating-point maps, equal to the enclosed maps' midpoints
+        // to rounding (within 1e-13 relative on the examples). The ranking reads the
+        // best cap and which caps reach the flat threshold; only caps within CAP_TIE
+        // of either can order otherwise, so those are computed from the enclosed maps,
+        // and the ranking is theirs.
+        let best = caps.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let (edge, tie) = ((1.0 - FLAT) * best, CAP_TIE * best.abs());
+        let near: Vec<usize> =
+            (0..caps.len()).filter(|&j| caps[j] >= best - tie || (caps[j] - edge).abs() <= tie).collect();
+        let exact =
+            parallel_map(near.len(), thread_count(near.len()), || (), |_, i| eig(&grid_k[near[i]], true));
+        for (j, c) in near.into_iter().zip(exact) {
+            caps[j] = c;
+        }
+    }
     let mut cands: Vec<((f64, f64, f64), f64)> = grid_k.into_iter().zip(caps).collect();
     cands.sort_by(|a, b| b.1.total_cmp(&a.1));
     let best_eig = cands.first().map_or(f64::NEG_INFINITY, |c| c.1);
@@ -798,13 +820,22 @@ impl Goal {
 
     /// An upper bound on the rate, cheap, for ranking: U's vertex eigenvalue bound, or
     /// S's frozen cap `−ln ρ(M(p))/T` at the points of a coarse grid (an upper bound on
-    /// α_S, since any P must beat every frozen map).
-    fn cap(&self, lin: &Linearisation, plant: Plant) -> f64 {
+    /// α_S, since any P must beat every frozen map), with the maps M(p) from their
+    /// enclosures' midpoints (`exact`) or in plain floating point (an estimate several
+    /// times faster, equal to rounding).
+    fn cap(&self, lin: &Linearisation, plant: Plant, exact: bool) -> f64 {
         match self {
             Goal::Continuous => lin.vertex_bound(),
             Goal::Sampled { period, delay, .. } => SampledLoop::new(*lin, *period, *delay)
                 .ok()
-                .and_then(|sl| sl.with_plant(plant).frozen_radius_on(plant.cap_grid()))
+                .and_then(|sl| {
+                    let sl = sl.with_plant(plant);
+                    if exact {
+                        sl.frozen_radius_on(plant.cap_grid())
+                    } else {
+                        sl.frozen_radius_float_on(plant.cap_grid())
+                    }
+                })
                 .filter(|(r, _)| r.is_finite())
                 .map_or(f64::NEG_INFINITY, |(r, _)| -r.ln() / period),
         }

@@ -13,7 +13,7 @@ use crate::cert_inputs::Common;
 use crate::certificates::local_rate::Linearisation;
 use crate::certificates::sampled::inputs::{omega0_ranges, plant_of, unsaturated};
 use crate::certificates::sampled::margins::{max_delay, max_sample_period, Margin};
-use crate::certificates::sampled::refute::{unstable_eigenvalue, Eigenvalue};
+use crate::certificates::sampled::refute::{frozen_screen, unstable_eigenvalue, Eigenvalue};
 use crate::certificates::sampled::{
     certify, certify_refined_in, margin_seed, Boxes, OwnBound, Plant, SampledFailure, SampledLoop,
     SampledRate,
@@ -403,19 +403,7 @@ fn refute_on_run(
 fn robust_block(sl: &SampledLoop, robot: &str, cancel: Option<&formation_core::Cancel>) -> Value {
     let Plant::Dynamic(model) = sl.plant else { return Value::Null };
     let theta_box: Vec<Value> = model.theta.iter().map(|(a, b)| json!([a, b])).collect();
-    let mut worst: Option<(f64, [f64; 6], [f64; 3])> = None;
-    for mask in 0..64u32 {
-        let theta: [f64; 6] =
-            std::array::from_fn(|j| if mask >> j & 1 == 1 { model.theta[j].1 } else { model.theta[j].0 });
-        let vertex = sl.with_plant(Plant::Dynamic(model.at_theta(theta)));
-        for p in vertex.grid(3) {
-            let Some(m) = vertex.m_at(p) else { continue };
-            let r = m.complex_eigenvalues().iter().map(|c| c.norm()).fold(0.0f64, f64::max);
-            if worst.is_none_or(|(w, _, _)| r > w) {
-                worst = Some((r, theta, p));
-            }
-        }
-    }
+    let worst = frozen_screen(sl, &model, true);
     let Some((radius, theta, p)) = worst else {
         return json!({ "model": "true_within", "robot": robot, "theta_box": theta_box, "verdict": "inconclusive",
                        "reason": "the series for e^{FT} did not settle on the box" });

@@ -4,6 +4,8 @@
 //! derivative over the whole box; matrices of them; and the series
 //! `φ₁(X) = Σ X^j/(j+1)!` with its tail bounded.
 
+use nalgebra::DMatrix;
+
 use formation_core::interval::Interval;
 
 /// Coordinates of a sub-box: v̄, w̄, ϖ, the sampling coordinate, v̄′ and ω̄′.
@@ -236,6 +238,38 @@ pub(super) fn phi1<const N: usize>(x: &DualMatrix<N>) -> Option<DualMatrix<N>> {
                 }
             }
             return Some(sum);
+        }
+    }
+    None
+}
+
+/// `φ₁(X) = Σ_{j≥0} X^j/(j+1)!` in plain floating point, summed until the tail bound
+/// of [`phi1`] (values alone) is below 1e-18 ‖·‖∞, and `None` where [`phi1`] gives up
+/// (the series does not settle within its largest order): an estimate for ranking,
+/// not an enclosure.
+pub(super) fn phi1_float(x: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    let n = x.nrows();
+    let xn = x.row_iter().map(|r| r.iter().map(|v| v.abs()).sum::<f64>()).fold(0.0f64, f64::max);
+    if !xn.is_finite() {
+        return None;
+    }
+    let mut sum = DMatrix::identity(n, n);
+    let mut term = DMatrix::identity(n, n);
+    // c = x^j/(j+1)! after order j.
+    let mut c = 1.0;
+    for j in 1..=MAX_ORDER {
+        let jf = f64::from(j);
+        term = &term * x / (jf + 1.0);
+        sum += &term;
+        c *= xn / (jf + 1.0);
+        if jf + 3.0 <= 2.0 * xn {
+            continue;
+        }
+        // The tail after order J = j, as in `phi1`.
+        let tail = c * xn / (jf + 2.0) / (1.0 - xn / (jf + 3.0));
+        let q = (jf + 2.0) * xn / ((jf + 1.0) * (jf + 3.0));
+        if tail <= 1e-18 || j == MAX_ORDER {
+            return (tail.is_finite() && q < 1.0).then_some(sum);
         }
     }
     None

@@ -6,7 +6,7 @@ use nalgebra::DMatrix;
 
 use formation_core::interval::Interval;
 
-use super::dual::{phi1, Dual, DualMatrix, VARS};
+use super::dual::{phi1, phi1_float, Dual, DualMatrix, VARS};
 use super::dynamic::{self, DynamicModel};
 use crate::certificates::local_rate::Linearisation;
 
@@ -374,18 +374,32 @@ impl SampledLoop {
         let gamma0 = phi_a.mul(&g).scale_dual(wa);
         // Γ₁/T = e^{F(T−D')} (D'/T) φ₁(F D') G.
         let gamma1 = exp_phi_b.mul(&g).scale_dual(wb);
+        Some(self.assemble(&phi_minus_i, &gamma0, &gamma1, &k, inv_t))
+    }
+
+    /// N from its blocks: `(Φ − I)/T`, `Γ₀/T`, `Γ₁/T`, K and 1/T, the state z followed
+    /// by the ℓ + 1 held inputs.
+    fn assemble<const N: usize>(
+        &self,
+        phi_minus_i: &DualMatrix<N>,
+        gamma0: &DualMatrix<N>,
+        gamma1: &DualMatrix<N>,
+        k: &DualMatrix<N>,
+        inv_t: Dual<N>,
+    ) -> DualMatrix<N> {
+        let nx = self.plant.states();
         let ell = self.ell;
         let slot = |s: usize| nx + 3 * s;
         let mut out = DualMatrix::zeros(self.dim(), self.dim());
         // Row z: (Φ − I)/T z + Γ₀/T u_{k−ℓ} + Γ₁/T u_{k−ℓ−1}.
-        out.add_block(0, 0, &phi_minus_i);
+        out.add_block(0, 0, phi_minus_i);
         if ell == 0 {
             // u_k = −K z_k acts at once.
-            out.add_block(0, 0, &gamma0.mul(&k).scale(-Interval::ONE));
+            out.add_block(0, 0, &gamma0.mul(k).scale(-Interval::ONE));
         } else {
-            out.add_block(0, slot(ell - 1), &gamma0);
+            out.add_block(0, slot(ell - 1), gamma0);
         }
-        out.add_block(0, slot(ell), &gamma1);
+        out.add_block(0, slot(ell), gamma1);
         // Slot 0 (u_k): (−K z_k − u_{k−1})/T; slot s: (u_{k−s} − u_{k−s−1})/T.
         let minus_inv_t = inv_t.neg();
         out.add_block(slot(0), 0, &k.scale_dual(minus_inv_t));
@@ -396,7 +410,7 @@ impl SampledLoop {
                 out.add_block(slot(s), slot(s - 1), &eye.scale_dual(inv_t));
             }
         }
-        Some(out)
+        out
     }
 
     /// The midpoint of the fourth coordinate.
@@ -419,6 +433,39 @@ impl SampledLoop {
     /// The one-step map `M = I + T N` at p, in floating point.
     pub fn m_at(&self, p: [f64; 3]) -> Option<DMatrix<f64>> {
         let n = self.n_at(p)?;
+        Some(DMatrix::identity(n.nrows(), n.nrows()) + n * self.mid_period())
+    }
+
+    /// [`Self::m_at`] in plain floating point: F, G, K and T, 1/T, D' from the
+    /// midpoints of their enclosures at p, the series ([`phi1_float`]) and products in
+    /// f64. Several times faster, and agrees with [`Self::m_at`] to rounding (tested);
+    /// for `tune`'s ranking of candidate gains, which wants an estimate of many frozen
+    /// maps, not an enclosure.
+    pub fn m_at_float(&self, p: [f64; 3]) -> Option<DMatrix<f64>> {
+        let point = |x: f64| Dual::<0>::constant(Interval::point(x));
+        let (f, g, k) = self.fgk_in(p.map(point), None);
+        let (t, inv_t, frac) = self.scalars(point(self.mid_s()));
+        let mid = |m: &DualMatrix<0>| DMatrix::from_fn(m.rows, m.cols, |i, j| m.at(i, j).v.mid());
+        let (f, g) = (mid(&f), mid(&g));
+        let (t, inv_t_f, frac) = (t.v.mid(), inv_t.v.mid(), frac.v.mid());
+        // As in `n_matrix_in` with values alone.
+        let (ra, rb) = (t - frac, frac);
+        let fa = &f * ra;
+        let phi_a = phi1_float(&fa)?;
+        let exp_a = DMatrix::identity(f.nrows(), f.nrows()) + &fa * &phi_a;
+        let exp_phi_b = exp_a * phi1_float(&(&f * rb))?;
+        let phi_minus_i = &f * phi1_float(&(&f * t))?;
+        let gamma0 = &phi_a * &g * (ra * inv_t_f);
+        let gamma1 = &exp_phi_b * &g * (rb * inv_t_f);
+        let dual = |m: &DMatrix<f64>| {
+            let mut d = DualMatrix::<0>::zeros(m.nrows(), m.ncols());
+            for ((i, j), &v) in m.iter().enumerate().map(|(e, v)| ((e % m.nrows(), e / m.nrows()), v)) {
+                d.set(i, j, point(v));
+            }
+            d
+        };
+        let n = self.assemble(&dual(&phi_minus_i), &dual(&gamma0), &dual(&gamma1), &k, point(inv_t_f));
+        let n = mid(&n);
         Some(DMatrix::identity(n.nrows(), n.nrows()) + n * self.mid_period())
     }
 
@@ -488,9 +535,24 @@ impl SampledLoop {
 
     /// [`Self::frozen_radius`] on a grid of `k` points per axis.
     pub fn frozen_radius_on(&self, k: usize) -> Option<(f64, [f64; 3])> {
+        self.frozen_radius_by(k, Self::m_at)
+    }
+
+    /// [`Self::frozen_radius_on`] with the maps of [`Self::m_at_float`]: `tune`'s
+    /// ranking of candidate gains.
+    pub fn frozen_radius_float_on(&self, k: usize) -> Option<(f64, [f64; 3])> {
+        self.frozen_radius_by(k, Self::m_at_float)
+    }
+
+    /// The largest spectral radius of `m_of(p)` over the grid of `k` points per axis.
+    fn frozen_radius_by(
+        &self,
+        k: usize,
+        m_of: impl Fn(&Self, [f64; 3]) -> Option<DMatrix<f64>>,
+    ) -> Option<(f64, [f64; 3])> {
         let mut best: Option<(f64, [f64; 3])> = None;
         for p in self.grid(k) {
-            let m = self.m_at(p)?;
+            let m = m_of(self, p)?;
             let r = m.complex_eigenvalues().iter().map(|c| c.norm()).fold(0.0f64, f64::max);
             if best.is_none_or(|(b, _)| r > b) {
                 best = Some((r, p));

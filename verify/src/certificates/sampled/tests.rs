@@ -81,6 +81,86 @@ fn the_discretisation_matches_van_loan() {
     }
 }
 
+/// Kinematic gains (k1, k2, ε_ω) over the tune boxes' range.
+fn kinematic_gains() -> impl proptest::strategy::Strategy<Value = (f64, f64, f64)> {
+    (0.2..60.0f64, 0.2..60.0f64, 0.05..1.2f64)
+}
+
+/// `|a − b| ≤ rel · max(1, max |b|)` entrywise.
+fn maps_agree(a: &DMatrix<f64>, b: &DMatrix<f64>, rel: f64) -> bool {
+    (a - b).abs().max() <= rel * b.abs().max().max(1.0)
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 64, ..Default::default() })]
+    /// The floating-point one-step map (tune's ranking) agrees with the enclosed one's
+    /// midpoints to rounding, with and without delays of up to two periods, and so do
+    /// the frozen radii taken from them.
+    #[test]
+    fn the_float_map_agrees_with_the_enclosed_one(
+        (k1, k2, eps) in kinematic_gains(),
+        (t, d) in period_and_delay(),
+    ) {
+        let Ok(sl) = SampledLoop::new(scenario1(k1, k2, eps), t, d) else { return Ok(()) };
+        for p in sl.grid(2) {
+            let (m, want) = (sl.m_at_float(p), sl.m_at(p));
+            let (Some(m), Some(want)) = (m, want) else {
+                proptest::prop_assert!(false, "the series did not settle at T {} p {:?}", t, p);
+                unreachable!()
+            };
+            proptest::prop_assert!(maps_agree(&m, &want, 1e-13), "T {} D {} p {:?}\n{}\n{}", t, d, p, m, want);
+        }
+        let (r, exact) = (sl.frozen_radius_float_on(2).unwrap(), sl.frozen_radius_on(2).unwrap());
+        proptest::prop_assert!((r.0 - exact.0).abs() <= 1e-9 * exact.0, "{:?} against {:?}", r, exact);
+    }
+}
+
+/// φ₁ in floating point against its closed form on a diagonal, `(eˣ − 1)/x`, and
+/// against the enclosure of [`super::dual::phi1`] on a full matrix; `None` where the
+/// enclosure gives up.
+#[test]
+fn the_float_series_meets_its_closed_form_and_the_enclosure() {
+    let x = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![-3.0, -0.5, 1e-9, 0.7, 4.0]));
+    let phi = super::dual::phi1_float(&x).unwrap();
+    for i in 0..5 {
+        let v = x[(i, i)];
+        let want = if v.abs() < 1e-6 { 1.0 + v / 2.0 } else { v.exp_m1() / v };
+        assert!((phi[(i, i)] - want).abs() <= 2e-15 * want.abs(), "{v}: {} vs {want}", phi[(i, i)]);
+    }
+    let full = DMatrix::from_fn(4, 4, |i, j| ((i * 4 + j) as f64 * 0.37).sin() * 1.5);
+    let enclosed = {
+        let mut m = DualMatrix::<0>::zeros(4, 4);
+        for i in 0..4 {
+            for j in 0..4 {
+                m.set(i, j, Dual::constant(Interval::point(full[(i, j)])));
+            }
+        }
+        super::dual::phi1(&m).unwrap()
+    };
+    let phi = super::dual::phi1_float(&full).unwrap();
+    for i in 0..4 {
+        for j in 0..4 {
+            let e = enclosed.at(i, j).v;
+            let slack = 1e-15 * (1.0 + e.mid().abs());
+            assert!(
+                e.lo() - slack <= phi[(i, j)] && phi[(i, j)] <= e.hi() + slack,
+                "[{i}][{j}]: {} not in {e}",
+                phi[(i, j)]
+            );
+        }
+    }
+    // ‖X‖∞ = 200: past the series' largest order, for both.
+    let huge = DMatrix::from_diagonal_element(3, 3, 200.0);
+    let huge_enclosed = {
+        let mut m = DualMatrix::<0>::zeros(3, 3);
+        for i in 0..3 {
+            m.set(i, i, Dual::constant(Interval::point(200.0)));
+        }
+        m
+    };
+    assert!(super::dual::phi1_float(&huge).is_none() && super::dual::phi1(&huge_enclosed).is_none());
+}
+
 /// Fig. 4 with the tuned gains (2, 1, 0.5) at T = 50 ms, D = 10 ms (issue 17's
 /// kinematic sampled example: frozen spectral radius about 0.9967, α_S ≈ 0.067).
 pub(super) fn fig4_tuned_sampled() -> SampledLoop {

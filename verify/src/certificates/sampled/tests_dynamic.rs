@@ -286,6 +286,56 @@ fn etsro_sampled() -> (Linearisation, Plant) {
     (lin, Plant::Dynamic(m))
 }
 
+/// The dynamic loop's floating-point one-step map (tune's ranking) agrees with the
+/// enclosed one's midpoints to rounding: EtsRo's loop at 200 Hz, with and without a
+/// delay, and at a slower rate with a delay over a period.
+#[test]
+fn the_dynamic_float_map_agrees_with_the_enclosed_one() {
+    let (lin, plant) = etsro_sampled();
+    for (t, d) in [(0.005, 0.001), (0.005, 0.0), (0.02, 0.03)] {
+        let sl = SampledLoop::new(lin, t, d).unwrap().with_plant(plant);
+        for p in sl.grid(3) {
+            let (m, want) = (sl.m_at_float(p).unwrap(), sl.m_at(p).unwrap());
+            let err = (&m - &want).abs().max();
+            assert!(err <= 1e-13 * want.abs().max().max(1.0), "T {t} D {d} p {p:?}: {err:e}");
+        }
+        let (r, exact) = (sl.frozen_radius_float_on(2).unwrap(), sl.frozen_radius_on(2).unwrap());
+        assert!((r.0 - exact.0).abs() <= 1e-9 * exact.0, "{r:?} against {exact:?}");
+    }
+}
+
+/// The robust block's screen from floating-point maps gives the enclosed maps'
+/// verdict: on a `true_within` box wide enough to hold an unstable frozen loop (as
+/// examples/etsro-sampled.formation's) the same largest radius, Θ and p, the witness
+/// the refutation starts from; on a narrow one, where every frozen loop is stable, a
+/// radius below 1 within rounding of theirs.
+#[test]
+fn the_fast_robust_screen_is_the_enclosed_maps_screen() {
+    let (lin, plant) = etsro_sampled();
+    let Plant::Dynamic(nominal) = plant else { unreachable!() };
+    let sl = SampledLoop::new(lin, 0.005, 0.001).unwrap();
+    let mut radii = Vec::new();
+    for relative in [0.5, 0.02] {
+        let mut m = nominal;
+        m.theta = ETSRO.map(|x| {
+            let (a, b) = (x * (1.0 - relative), x * (1.0 + relative));
+            (a.min(b), a.max(b))
+        });
+        let exact = super::refute::frozen_screen(&sl, &m, false).expect("maps found");
+        let fast = super::refute::frozen_screen(&sl, &m, true).expect("maps found");
+        if exact.0 >= 1.0 {
+            assert_eq!(fast, exact, "relative {relative}");
+        } else {
+            assert!(
+                fast.0 < 1.0 && (fast.0 - exact.0).abs() <= 1e-12,
+                "relative {relative}: {fast:?} {exact:?}"
+            );
+        }
+        radii.push(exact.0);
+    }
+    assert!(radii[0] >= 1.0 && radii[1] < 1.0, "{radii:?}");
+}
+
 /// That loop at (T, D) and its certificate S.
 fn etsro_sampled_rate(period: f64, delay: f64) -> (SampledLoop, super::SampledRate) {
     let (lin, plant) = etsro_sampled();
