@@ -459,8 +459,10 @@ impl SampledLoop {
         let gamma1 = &exp_phi_b * &g * (rb * inv_t_f);
         let dual = |m: &DMatrix<f64>| {
             let mut d = DualMatrix::<0>::zeros(m.nrows(), m.ncols());
-            for ((i, j), &v) in m.iter().enumerate().map(|(e, v)| ((e % m.nrows(), e / m.nrows()), v)) {
-                d.set(i, j, point(v));
+            for i in 0..m.nrows() {
+                for j in 0..m.ncols() {
+                    d.set(i, j, point(m[(i, j)]));
+                }
             }
             d
         };
