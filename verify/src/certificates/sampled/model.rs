@@ -159,6 +159,11 @@ impl std::fmt::Display for SetupError {
     }
 }
 
+/// Relative distance below the largest floating-point frozen radius within which
+/// [`SampledLoop::frozen_radius_on`] computes the radii again from the enclosed maps
+/// (they agree to about 1e-13 relative, 3e-7 for a near-defective eigenvalue).
+pub(crate) const FROZEN_WINDOW: f64 = 1e-6;
+
 impl SampledLoop {
     /// The loop at the file's period `period` and delay `delay`.
     pub fn new(lin: Linearisation, period: f64, delay: f64) -> Result<Self, SetupError> {
@@ -535,8 +540,43 @@ impl SampledLoop {
         self.frozen_radius_on(9)
     }
 
-    /// [`Self::frozen_radius`] on a grid of `k` points per axis.
+    /// [`Self::frozen_radius`] on a grid of `k` points per axis: the largest spectral
+    /// radius of the maps [`Self::m_at`] and the first p (in grid order) that attains
+    /// it; `None` when a map is not found.
+    ///
+    /// Computed with [`Self::m_at_float`] first, which equals [`Self::m_at`] to
+    /// rounding (radii within 1e-9 relative, tested): the largest radius of the maps
+    /// `m_at` lies among the points whose floating-point radius is within
+    /// [`FROZEN_WINDOW`] of the floating-point largest, and only those are computed
+    /// from the enclosed maps (every point when a floating-point map or radius is not
+    /// found), so the answer is that of [`Self::m_at`] at every point.
     pub fn frozen_radius_on(&self, k: usize) -> Option<(f64, [f64; 3])> {
+        let grid = self.grid(k);
+        let radius_of =
+            |m: DMatrix<f64>| m.complex_eigenvalues().iter().map(|c| c.norm()).fold(0.0f64, f64::max);
+        let floats: Option<Vec<f64>> =
+            grid.iter().map(|&p| self.m_at_float(p).map(radius_of).filter(|r| r.is_finite())).collect();
+        let window: Vec<usize> = match floats {
+            Some(fl) if !fl.is_empty() => {
+                let best = fl.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                (0..grid.len()).filter(|&i| fl[i] >= best * (1.0 - FROZEN_WINDOW)).collect()
+            }
+            _ => (0..grid.len()).collect(),
+        };
+        let mut best: Option<(f64, [f64; 3])> = None;
+        for i in window {
+            let r = radius_of(self.m_at(grid[i])?);
+            if best.is_none_or(|(b, _)| r > b) {
+                best = Some((r, grid[i]));
+            }
+        }
+        best
+    }
+
+    /// [`Self::frozen_radius_on`] from every point's enclosed map: what it stands for
+    /// (tests).
+    #[cfg(test)]
+    pub(super) fn frozen_radius_enclosed_on(&self, k: usize) -> Option<(f64, [f64; 3])> {
         self.frozen_radius_by(k, Self::m_at)
     }
 
@@ -546,7 +586,8 @@ impl SampledLoop {
         self.frozen_radius_by(k, Self::m_at_float)
     }
 
-    /// The largest spectral radius of `m_of(p)` over the grid of `k` points per axis.
+    /// The largest spectral radius of `m_of(p)` over the grid of `k` points per axis,
+    /// and the first p that attains it.
     fn frozen_radius_by(
         &self,
         k: usize,

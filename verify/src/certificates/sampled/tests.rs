@@ -110,9 +110,19 @@ proptest::proptest! {
             };
             proptest::prop_assert!(maps_agree(&m, &want, 1e-13), "T {} D {} p {:?}\n{}\n{}", t, d, p, m, want);
         }
-        let (r, exact) = (sl.frozen_radius_float_on(2).unwrap(), sl.frozen_radius_on(2).unwrap());
+        let (r, exact) = (sl.frozen_radius_float_on(2).unwrap(), sl.frozen_radius_enclosed_on(2).unwrap());
         proptest::prop_assert!((r.0 - exact.0).abs() <= 1e-9 * exact.0, "{:?} against {:?}", r, exact);
+        // The frozen radius from the floating-point window is the enclosed maps' own.
+        proptest::prop_assert_eq!(sl.frozen_radius_on(3), sl.frozen_radius_enclosed_on(3));
     }
+}
+
+/// The frozen radius on the fine grid (9 points per axis, the cap of S's search) is
+/// the enclosed maps' own, value and point, on Fig. 4 tuned at 50 ms.
+#[test]
+fn the_frozen_radius_is_the_enclosed_maps_own() {
+    let sl = fig4_tuned_sampled();
+    assert_eq!(sl.frozen_radius(), sl.frozen_radius_enclosed_on(9));
 }
 
 /// φ₁ in floating point against its closed form on a diagonal, `(eˣ − 1)/x`, and

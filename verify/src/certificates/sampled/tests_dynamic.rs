@@ -299,8 +299,9 @@ fn the_dynamic_float_map_agrees_with_the_enclosed_one() {
             let err = (&m - &want).abs().max();
             assert!(err <= 1e-13 * want.abs().max().max(1.0), "T {t} D {d} p {p:?}: {err:e}");
         }
-        let (r, exact) = (sl.frozen_radius_float_on(2).unwrap(), sl.frozen_radius_on(2).unwrap());
+        let (r, exact) = (sl.frozen_radius_float_on(2).unwrap(), sl.frozen_radius_enclosed_on(2).unwrap());
         assert!((r.0 - exact.0).abs() <= 1e-9 * exact.0, "{r:?} against {exact:?}");
+        assert_eq!(sl.frozen_radius_on(5), sl.frozen_radius_enclosed_on(5), "T {t} D {d}");
     }
 }
 
