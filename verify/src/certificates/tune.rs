@@ -41,9 +41,10 @@ const MAX_CERTIFIED: usize = 4;
 /// Gains within this fraction of the best α count as equally good.
 const FLAT: f64 = 0.05;
 /// Relative distance from the best cap, or from the flat threshold, within which S's
-/// floating-point caps are computed again from the enclosed maps (they agree to
-/// about 1e-13 relative; a near-defective eigenvalue's error is at most the square
-/// root of that).
+/// floating-point caps are computed again from the enclosed maps. A cap `−ln ρ/T`
+/// carries the radius's relative error (about 1e-13) divided by `−ln ρ`: about 1e-8 at
+/// etsro-sampled's ρ = 0.99998. Only the ranking reads the caps; every candidate it
+/// picks is proved as before.
 const CAP_TIE: f64 = 1e-6;
 
 /// Why `tune` could not answer: the scenario's ranges or a missing certificate input
@@ -599,7 +600,7 @@ fn tune_in(cx: &Context<'_>, steps: &mut Steps<'_, '_>) -> Result<TuneOutcome, T
         parallel_map(grid_k.len(), thread_count(grid_k.len()), || (), |_, j| eig(&grid_k[j], false));
     if matches!(goal, Goal::Sampled { .. }) {
         // S's caps come from floating-point maps, equal to the enclosed maps' midpoints
-        // to rounding (within 1e-13 relative on the examples). The ranking reads the
+        // to rounding (see CAP_TIE). The ranking reads the
         // best cap and which caps reach the flat threshold; only caps within CAP_TIE
         // of either can order otherwise, so those are computed from the enclosed maps,
         // and the ranking is theirs.

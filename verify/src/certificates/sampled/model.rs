@@ -159,10 +159,30 @@ impl std::fmt::Display for SetupError {
     }
 }
 
-/// Relative distance below the largest floating-point frozen radius within which
-/// [`SampledLoop::frozen_radius_on`] computes the radii again from the enclosed maps
-/// (they agree to about 1e-13 relative, 3e-7 for a near-defective eigenvalue).
+/// Relative distance below the largest floating-point frozen radius within which the
+/// radii are computed again from the enclosed maps ([`frozen_window`]): the maps agree
+/// to about 1e-13 relative, so a simple eigenvalue's radius to about that, a double
+/// one's to about its square root, 3e-7.
 pub(crate) const FROZEN_WINDOW: f64 = 1e-6;
+
+/// The indices among `floats` (floating-point frozen radii, `None` when one was not
+/// found) whose radius lies within [`FROZEN_WINDOW`] of the largest: where the largest
+/// radius of the enclosed maps lies, and the first point that attains it. Every one of
+/// the `n` indices when a radius is missing or not finite.
+pub(crate) fn frozen_window(floats: Option<&[f64]>, n: usize) -> Vec<usize> {
+    match floats {
+        Some(fl) if !fl.is_empty() && fl.iter().all(|r| r.is_finite()) => {
+            let best = fl.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            (0..fl.len()).filter(|&i| fl[i] >= best * (1.0 - FROZEN_WINDOW)).collect()
+        }
+        _ => (0..n).collect(),
+    }
+}
+
+/// The largest modulus of the eigenvalues of `m`.
+pub(crate) fn spectral_radius(m: DMatrix<f64>) -> f64 {
+    m.complex_eigenvalues().iter().map(|c| c.norm()).fold(0.0f64, f64::max)
+}
 
 impl SampledLoop {
     /// The loop at the file's period `period` and delay `delay`.
@@ -441,9 +461,9 @@ impl SampledLoop {
         Some(DMatrix::identity(n.nrows(), n.nrows()) + n * self.mid_period())
     }
 
-    /// [`Self::m_at`] in plain floating point: F, G, K and T, 1/T, D' from the
-    /// midpoints of their enclosures at p, the series ([`phi1_float`]) and products in
-    /// f64. Several times faster, and agrees with [`Self::m_at`] to rounding (tested);
+    /// [`Self::m_at`] (docs/theory.md section 10) in plain floating point: F, G, K and
+    /// T, 1/T, D' from the midpoints of their enclosures at p, the series
+    /// ([`phi1_float`]) and products in f64. Several times faster, and agrees with [`Self::m_at`] to rounding (tested);
     /// for `tune`'s ranking of candidate gains, which wants an estimate of many frozen
     /// maps, not an enclosure.
     pub fn m_at_float(&self, p: [f64; 3]) -> Option<DMatrix<f64>> {
@@ -547,25 +567,16 @@ impl SampledLoop {
     /// Computed with [`Self::m_at_float`] first, which equals [`Self::m_at`] to
     /// rounding (radii within 1e-9 relative, tested): the largest radius of the maps
     /// `m_at` lies among the points whose floating-point radius is within
-    /// [`FROZEN_WINDOW`] of the floating-point largest, and only those are computed
-    /// from the enclosed maps (every point when a floating-point map or radius is not
-    /// found), so the answer is that of [`Self::m_at`] at every point.
+    /// [`FROZEN_WINDOW`] of the floating-point largest ([`frozen_window`]), and only
+    /// those are computed from the enclosed maps, so the answer is that of
+    /// [`Self::m_at`] at every point.
     pub fn frozen_radius_on(&self, k: usize) -> Option<(f64, [f64; 3])> {
         let grid = self.grid(k);
-        let radius_of =
-            |m: DMatrix<f64>| m.complex_eigenvalues().iter().map(|c| c.norm()).fold(0.0f64, f64::max);
         let floats: Option<Vec<f64>> =
-            grid.iter().map(|&p| self.m_at_float(p).map(radius_of).filter(|r| r.is_finite())).collect();
-        let window: Vec<usize> = match floats {
-            Some(fl) if !fl.is_empty() => {
-                let best = fl.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                (0..grid.len()).filter(|&i| fl[i] >= best * (1.0 - FROZEN_WINDOW)).collect()
-            }
-            _ => (0..grid.len()).collect(),
-        };
+            grid.iter().map(|&p| self.m_at_float(p).map(spectral_radius)).collect();
         let mut best: Option<(f64, [f64; 3])> = None;
-        for i in window {
-            let r = radius_of(self.m_at(grid[i])?);
+        for i in frozen_window(floats.as_deref(), grid.len()) {
+            let r = spectral_radius(self.m_at(grid[i])?);
             if best.is_none_or(|(b, _)| r > b) {
                 best = Some((r, grid[i]));
             }
@@ -595,8 +606,7 @@ impl SampledLoop {
     ) -> Option<(f64, [f64; 3])> {
         let mut best: Option<(f64, [f64; 3])> = None;
         for p in self.grid(k) {
-            let m = m_of(self, p)?;
-            let r = m.complex_eigenvalues().iter().map(|c| c.norm()).fold(0.0f64, f64::max);
+            let r = spectral_radius(m_of(self, p)?);
             if best.is_none_or(|(b, _)| r > b) {
                 best = Some((r, p));
             }

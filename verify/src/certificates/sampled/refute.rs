@@ -13,7 +13,7 @@ use formation_core::interval::Interval;
 
 use super::dual::Dual;
 use super::dynamic::DynamicModel;
-use super::model::{Plant, SampledLoop};
+use super::model::{frozen_window, spectral_radius, Plant, SampledLoop, FROZEN_WINDOW};
 
 /// A proved eigenvalue outside the unit disc.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -53,11 +53,6 @@ fn m_enclosure(sl: &SampledLoop, p: [f64; 3]) -> Option<Vec<Vec<Interval>>> {
     )
 }
 
-/// [`frozen_screen`] takes the floating-point screen for the enclosed maps' below
-/// `1 − SCREEN_MARGIN`; above, the points within this relative distance of its
-/// largest radius are screened again with the enclosed maps.
-const SCREEN_MARGIN: f64 = 1e-6;
-
 /// The largest frozen spectral radius over the `true_within` box of `model` (its 64
 /// vertices, Θ̂ = Θ) and the grid of 3 points per axis of the p-box, with the Θ and p
 /// that attain it first (vertices, then grid points, in order): the robust block's
@@ -67,12 +62,11 @@ const SCREEN_MARGIN: f64 = 1e-6;
 /// With `fast`, the same verdict for less: the floating-point maps
 /// ([`SampledLoop::m_at_float`]) equal those to rounding (radii within 1e-9 relative,
 /// tested). Where every one is found and their largest radius is below
-/// `1 − SCREEN_MARGIN`, that largest and its point are returned (below 1, like the
+/// `1 − FROZEN_WINDOW`, that largest and its point are returned (below 1, like the
 /// enclosed maps'; the point may be another of nearly equal radius, and the robust
-/// block reads only that it is below 1). Otherwise the enclosed maps' largest radius
-/// lies among the points within `SCREEN_MARGIN` of the floating-point largest, and only
-/// those are screened again, so the answer is the enclosed maps' exactly (all points
-/// are, when a floating-point map was not found).
+/// block reads only that it is below 1). Otherwise only the points of
+/// [`frozen_window`] are screened again with the enclosed maps, so the answer is theirs
+/// exactly.
 pub(crate) fn frozen_screen(
     sl: &SampledLoop,
     model: &DynamicModel,
@@ -88,34 +82,26 @@ pub(crate) fn frozen_screen(
         .collect();
     let radius = |&(theta, p): &([f64; 6], [f64; 3]), exact: bool| {
         let v = vertex(theta);
-        let m = if exact { v.m_at(p) } else { v.m_at_float(p) }?;
-        Some(m.complex_eigenvalues().iter().map(|c| c.norm()).fold(0.0f64, f64::max))
-    };
-    // The first largest radius of the enclosed maps among `among`.
-    let largest = |among: &mut dyn Iterator<Item = usize>| {
-        let mut worst: Option<(f64, [f64; 6], [f64; 3])> = None;
-        for k in among {
-            let Some(r) = radius(&points[k], true) else { continue };
-            if worst.is_none_or(|(w, _, _)| r > w) {
-                worst = Some((r, points[k].0, points[k].1));
-            }
-        }
-        worst
+        if exact { v.m_at(p) } else { v.m_at_float(p) }.map(spectral_radius)
     };
     let floats: Option<Vec<f64>> =
         if fast { points.iter().map(|q| radius(q, false)).collect() } else { None };
-    match floats {
-        Some(fl) if !fl.is_empty() => {
-            let best = fl.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            if best < 1.0 - SCREEN_MARGIN {
-                let k = fl.iter().position(|&r| r == best)?;
-                Some((best, points[k].0, points[k].1))
-            } else {
-                largest(&mut (0..points.len()).filter(|&k| fl[k] >= best * (1.0 - SCREEN_MARGIN)))
-            }
+    if let Some(fl) = floats.as_deref().filter(|fl| fl.iter().all(|r| r.is_finite())) {
+        let best = fl.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if best < 1.0 - FROZEN_WINDOW {
+            let k = fl.iter().position(|&r| r == best)?;
+            return Some((best, points[k].0, points[k].1));
         }
-        _ => largest(&mut (0..points.len())),
     }
+    // The first largest radius of the enclosed maps in the window.
+    let mut worst: Option<(f64, [f64; 6], [f64; 3])> = None;
+    for k in frozen_window(floats.as_deref(), points.len()) {
+        let Some(r) = radius(&points[k], true) else { continue };
+        if worst.is_none_or(|(w, _, _)| r > w) {
+            worst = Some((r, points[k].0, points[k].1));
+        }
+    }
+    worst
 }
 
 /// Proves an eigenvalue of `M(p)` with `|λ| > 1`, if floating point finds one: the
