@@ -51,9 +51,9 @@ pub fn available() -> bool {
 /// `&self`.
 #[macro_export]
 macro_rules! wide_twin {
-    ($(#[$m:meta])* $vis:vis fn $name:ident(&self $(, $a:ident: $t:ty)* $(,)?) -> $ret:ty = $wide:ident / $body:ident) => {
+    ($(#[$m:meta])* $vis:vis fn $name:ident(&self $(, $a:ident: $t:ty)* $(,)?) $(-> $ret:ty)? = $wide:ident / $body:ident) => {
         $(#[$m])*
-        $vis fn $name(&self $(, $a: $t)*) -> $ret {
+        $vis fn $name(&self $(, $a: $t)*) $(-> $ret)? {
             #[cfg(target_arch = "x86_64")]
             if $crate::wide::available() {
                 // SAFETY: `available` checked that this CPU has FMA and AVX2.
@@ -64,7 +64,7 @@ macro_rules! wide_twin {
 
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "fma,avx2")]
-        fn $wide(&self $(, $a: $t)*) -> $ret {
+        fn $wide(&self $(, $a: $t)*) $(-> $ret)? {
             self.$body($($a),*)
         }
     };

@@ -33,6 +33,14 @@ struct Block {
     g0: Vec<f64>,
     /// `G_k` for every variable k, each `n × n`, concatenated.
     gk: Vec<f64>,
+    /// The k whose `G_k` is not zero, ascending.
+    live: Vec<usize>,
+    /// The same entries by entry, then by live k: `gkt[e·S + i] = G_{live[i]}[e]`,
+    /// zero for `i ≥ live.len()`, so that the barrier's congruences run across k in
+    /// vectors of [`LANES`].
+    gkt: Vec<f64>,
+    /// `S`: `live.len()` rounded up to a multiple of [`LANES`].
+    stride: usize,
 }
 
 impl Block {
@@ -43,16 +51,38 @@ impl Block {
         g
     }
 
-    /// `G(x)`, row-major, into `g` (resized; the barrier's line search calls this for
-    /// every block at every trial point, so it reuses one buffer).
-    fn value_into(&self, x: &[f64], g: &mut Vec<f64>) {
+    formation_core::wide_twin! {
+        /// `G(x)`, row-major, into `g` (resized; the barrier's line search calls this
+        /// for every block at every trial point, so it reuses one buffer). Each entry
+        /// is `G0 + x_0 G_0 + x_1 G_1 + …` summed in the order of k, skipping the
+        /// `x_k = 0`.
+        fn value_into(&self, x: &[f64], g: &mut Vec<f64>) = value_wide / value_body
+    }
+
+    #[inline(always)]
+    fn value_body(&self, x: &[f64], g: &mut Vec<f64>) {
+        const W: usize = 8;
         let nn = self.n * self.n;
         g.clear();
         g.extend_from_slice(&self.g0);
-        for (k, &xk) in x.iter().enumerate() {
-            if xk != 0.0 {
-                for (gi, gk) in g.iter_mut().zip(&self.gk[k * nn..(k + 1) * nn]) {
-                    *gi += xk * gk;
+        let full = nn / W * W;
+        // Eight entries at a time in registers; each sums in the order of k.
+        for c in (0..full).step_by(W) {
+            let mut acc: [f64; W] = g[c..c + W].try_into().expect("W entries");
+            for (k, &xk) in x.iter().enumerate() {
+                if xk != 0.0 {
+                    let r: &[f64; W] = self.gk[k * nn + c..k * nn + c + W].try_into().expect("W entries");
+                    for u in 0..W {
+                        acc[u] += xk * r[u];
+                    }
+                }
+            }
+            g[c..c + W].copy_from_slice(&acc);
+        }
+        for (e, ge) in g.iter_mut().enumerate().skip(full) {
+            for (k, &xk) in x.iter().enumerate() {
+                if xk != 0.0 {
+                    *ge += xk * self.gk[k * nn + e];
                 }
             }
         }
@@ -97,13 +127,21 @@ impl Lmi {
     /// Adds `G0 + Σ_k x_k G_k ⪰ 0`: `g0` is `n × n` row-major and `gk(k)` gives `G_k`.
     pub(crate) fn add_block(&mut self, n: usize, g0: Vec<f64>, gk: impl Fn(usize) -> Vec<f64>) {
         debug_assert_eq!(g0.len(), n * n);
-        let mut all = Vec::with_capacity(self.m * n * n);
+        let nn = n * n;
+        let mut all = Vec::with_capacity(self.m * nn);
         for k in 0..self.m {
             let g = gk(k);
-            debug_assert_eq!(g.len(), n * n);
+            debug_assert_eq!(g.len(), nn);
             all.extend_from_slice(&g);
         }
-        self.blocks.push(Block { n, g0, gk: all });
+        let live: Vec<usize> =
+            (0..self.m).filter(|&k| all[k * nn..(k + 1) * nn].iter().any(|v| *v != 0.0)).collect();
+        let stride = live.len().div_ceil(LANES) * LANES;
+        let gkt = (0..nn)
+            .flat_map(|e| (0..stride).map(move |i| (i, e)))
+            .map(|(i, e)| live.get(i).map_or(0.0, |&k| all[k * nn + e]))
+            .collect();
+        self.blocks.push(Block { n, g0, gk: all, live, gkt, stride });
     }
 
     /// The barrier parameter `ν = Σ_j n_j`.
@@ -149,22 +187,22 @@ impl Lmi {
         let mut grad = vec![0.0; m];
         // Upper triangle of the Hessian, row-major m × m.
         let mut hess = vec![0.0; m * m];
-        let mut packed: Vec<f64> = Vec::new();
+        let mut sc = Scratch::default();
         for b in &self.blocks {
             // Fixed sizes let the compiler unroll the small products.
             match b.n {
-                1 => accumulate::<1>(b, x, &mut grad, &mut hess, &mut packed)?,
-                2 => accumulate::<2>(b, x, &mut grad, &mut hess, &mut packed)?,
-                4 => accumulate::<4>(b, x, &mut grad, &mut hess, &mut packed)?,
-                5 => accumulate::<5>(b, x, &mut grad, &mut hess, &mut packed)?,
+                1 => accumulate::<1>(b, x, &mut grad, &mut hess, &mut sc)?,
+                2 => accumulate::<2>(b, x, &mut grad, &mut hess, &mut sc)?,
+                4 => accumulate::<4>(b, x, &mut grad, &mut hess, &mut sc)?,
+                5 => accumulate::<5>(b, x, &mut grad, &mut hess, &mut sc)?,
                 // The sampled LMIs of S: 4 + 3 and 6 + 3 states, and 4 + 6 (ℓ = 1).
-                7 => accumulate::<7>(b, x, &mut grad, &mut hess, &mut packed)?,
-                9 => accumulate::<9>(b, x, &mut grad, &mut hess, &mut packed)?,
-                10 => accumulate::<10>(b, x, &mut grad, &mut hess, &mut packed)?,
+                7 => accumulate::<7>(b, x, &mut grad, &mut hess, &mut sc)?,
+                9 => accumulate::<9>(b, x, &mut grad, &mut hess, &mut sc)?,
+                10 => accumulate::<10>(b, x, &mut grad, &mut hess, &mut sc)?,
                 // The ultimate bound's [[P, e_k], [e_kᵀ, 1]] on the 7 × 7 loop: the
                 // general algorithm, inlined with its size known.
-                8 => accumulate_any(b, 8, x, &mut grad, &mut hess, &mut packed)?,
-                n => accumulate_any(b, n, x, &mut grad, &mut hess, &mut packed)?,
+                8 => accumulate_any(b, 8, x, &mut grad, &mut hess, &mut sc)?,
+                n => accumulate_any(b, n, x, &mut grad, &mut hess, &mut sc)?,
             }
         }
         Some((grad, DMatrix::from_fn(m, m, |k, q| hess[k.min(q) * m + k.max(q)])))
@@ -297,23 +335,41 @@ impl Lmi {
     }
 }
 
+/// Buffers of [`Lmi::derivatives`], reused from block to block.
+#[derive(Default)]
+struct Scratch {
+    /// `G(x)`, row-major.
+    value: Vec<f64>,
+    /// `L⁻¹`, row-major.
+    li: Vec<f64>,
+    /// `T_k = G_k L⁻ᵀ` for every live k, by entry then by k.
+    t: Vec<f64>,
+    /// The packed `Ŵ_k` for every live k, by entry then by k.
+    w: Vec<f64>,
+    /// `tr Ŵ_k` for every live k.
+    trace: Vec<f64>,
+    /// `0..m`: every k (the live ones of a block of any size).
+    all: Vec<usize>,
+    /// One `Ŵ_k` of a block of any size.
+    y: Vec<f64>,
+}
+
 /// Adds one block's barrier derivatives at x: with `G = LLᵀ` and
 /// `Ŵ_k = L⁻¹ G_k L⁻ᵀ`, `∂_k(−log det G) = −tr Ŵ_k` and
 /// `∂_k∂_q(−log det G) = ⟨Ŵ_k, Ŵ_q⟩`. Ŵ_k is stored packed (upper triangle, the
 /// off-diagonal entries scaled by √2) so that a plain dot product is the Frobenius one.
-// The indices follow the formulas (triangular factors, packed storage).
+/// The k whose `G_k` is zero add nothing and are skipped.
+// The indices follow the formulas (triangular factors).
 #[allow(clippy::needless_range_loop)]
 fn accumulate<const N: usize>(
     b: &Block,
     x: &[f64],
     grad: &mut [f64],
     hess: &mut [f64],
-    packed: &mut Vec<f64>,
+    sc: &mut Scratch,
 ) -> Option<()> {
-    let m = grad.len();
-    let nn = N * N;
-    let value = b.value(x);
-    let g: [[f64; N]; N] = std::array::from_fn(|i| std::array::from_fn(|j| value[i * N + j]));
+    b.value_into(x, &mut sc.value);
+    let g: [[f64; N]; N] = std::array::from_fn(|i| std::array::from_fn(|j| sc.value[i * N + j]));
     // L, then L⁻¹ (lower triangular).
     let mut l = [[0.0f64; N]; N];
     for j in 0..N {
@@ -333,130 +389,210 @@ fn accumulate<const N: usize>(
             l[i][j] = v / l[j][j];
         }
     }
-    let mut li = [[0.0f64; N]; N];
+    sc.li.clear();
+    sc.li.resize(N * N, 0.0);
     for j in 0..N {
-        li[j][j] = 1.0 / l[j][j];
+        sc.li[j * N + j] = 1.0 / l[j][j];
         for i in j + 1..N {
             let mut v = 0.0;
             for k in j..i {
-                v += l[i][k] * li[k][j];
+                v += l[i][k] * sc.li[k * N + j];
             }
-            li[i][j] = -v / l[i][i];
+            sc.li[i * N + j] = -v / l[i][i];
         }
     }
-    let len = N * (N + 1) / 2;
-    packed.clear();
-    packed.resize(m * len, 0.0);
-    let mut zero = vec![false; m];
-    for k in 0..m {
-        let gk = &b.gk[k * nn..(k + 1) * nn];
-        if gk.iter().all(|v| *v == 0.0) {
-            zero[k] = true;
-            continue;
-        }
-        // T = G_k L⁻ᵀ, then Ŵ = L⁻¹ T (upper triangle).
-        let mut t = [[0.0f64; N]; N];
-        for i in 0..N {
-            for j in 0..N {
-                let mut v = 0.0;
-                for a in 0..=j {
-                    v += gk[i * N + a] * li[j][a];
-                }
-                t[i][j] = v;
-            }
-        }
-        let out = &mut packed[k * len..(k + 1) * len];
-        let mut idx = 0;
-        let mut trace = 0.0;
-        for i in 0..N {
-            for j in i..N {
-                let mut v = 0.0;
-                for a in 0..=i {
-                    v += li[i][a] * t[a][j];
-                }
-                if i == j {
-                    trace += v;
-                    out[idx] = v;
-                } else {
-                    out[idx] = v * std::f64::consts::SQRT_2;
-                }
-                idx += 1;
-            }
-        }
-        grad[k] -= trace;
+    congruences(N, &sc.li, &b.gkt, b.stride, &mut sc.t, &mut sc.w, &mut sc.trace);
+    for (&k, tr) in b.live.iter().zip(&sc.trace) {
+        grad[k] -= tr;
     }
-    hessian_products(m, len, &packed[..], &zero, hess);
+    hessian_products(grad.len(), N * (N + 1) / 2, &b.live, b.stride, &sc.w, hess);
     Some(())
 }
 
-/// `hess[k·m + q] += ⟨W_k, W_q⟩` for `q ≥ k` over the nonzero rows of `packed` (m rows
-/// of `len`). Two k by four q at a time: each product is summed in its own order, as a
-/// plain dot product would (the same floats, tested against it), but the eight sums do
-/// not wait for each other and share their loads. The pair's second row also gets its
-/// product with the first row's q = k, below the diagonal, which is never read.
-fn hessian_products(m: usize, len: usize, packed: &[f64], zero: &[bool], hess: &mut [f64]) {
-    let live: Vec<usize> = (0..m).filter(|&k| !zero[k]).collect();
-    let row = |q: usize| &packed[q * len..(q + 1) * len];
-    let mut pairs = live.chunks_exact(2);
-    for (a, ks) in (&mut pairs).enumerate() {
-        let (w0, w1) = (row(ks[0]), row(ks[1]));
-        let mut rest = live[2 * a..].chunks_exact(4);
-        for qs in &mut rest {
-            let mut acc = [[-0.0f64; 4]; 2];
-            let (r0, r1, r2, r3) = (row(qs[0]), row(qs[1]), row(qs[2]), row(qs[3]));
-            for e in 0..len {
-                let (x0, x1) = (w0[e], w1[e]);
-                let c = [r0[e], r1[e], r2[e], r3[e]];
-                for j in 0..4 {
-                    acc[0][j] += x0 * c[j];
-                    acc[1][j] += x1 * c[j];
-                }
-            }
-            for (j, &q) in qs.iter().enumerate() {
-                hess[ks[0] * m + q] += acc[0][j];
-                hess[ks[1] * m + q] += acc[1][j];
-            }
-        }
-        for &q in rest.remainder() {
-            let wq = row(q);
-            hess[ks[0] * m + q] += w0.iter().zip(wq).map(|(a, b)| a * b).sum::<f64>();
-            hess[ks[1] * m + q] += w1.iter().zip(wq).map(|(a, b)| a * b).sum::<f64>();
+formation_core::wide_twin! {
+    /// `T_k = G_k L⁻ᵀ` and the packed upper triangle of `Ŵ_k = L⁻¹ T_k` with its
+    /// trace, for every k of `gkt` at once ([`Block::gkt`]'s layout with `stride`,
+    /// and so the outputs'): each entry is the sum, in the order of the formula, that
+    /// a product of one k would compute, so the floats are that product's; the k run
+    /// side by side in vectors.
+    fn congruences(
+        n: usize,
+        li: &[f64],
+        gkt: &[f64],
+        stride: usize,
+        t: &mut Vec<f64>,
+        w: &mut Vec<f64>,
+        trace: &mut Vec<f64>,
+    ) = congruences_wide / congruences_body
+}
+
+#[inline(always)]
+fn congruences_body(
+    n: usize,
+    li: &[f64],
+    gkt: &[f64],
+    stride: usize,
+    t: &mut Vec<f64>,
+    w: &mut Vec<f64>,
+    trace: &mut Vec<f64>,
+) {
+    debug_assert_eq!(stride % LANES, 0);
+    t.clear();
+    t.resize(n * n * stride, 0.0);
+    // T_ij = Σ_{a ≤ j} (G_k)_ia (L⁻¹)_ja: the rows (i, a) of gkt for a = 0..=j follow
+    // each other.
+    for i in 0..n {
+        let g = &gkt[i * n * stride..(i + 1) * n * stride];
+        for (j, out) in t[i * n * stride..(i + 1) * n * stride].chunks_exact_mut(stride).enumerate() {
+            combine(out, &li[j * n..j * n + j + 1], g.chunks_exact(stride));
         }
     }
-    // An odd row last: its only q is itself.
-    for &k in pairs.remainder() {
-        let wk = row(k);
-        hess[k * m + k] += wk.iter().zip(wk).map(|(a, b)| a * b).sum::<f64>();
+    // Ŵ_ij = Σ_{a ≤ i} (L⁻¹)_ia T_aj, i ≤ j: the rows (a, j) of T, n apart.
+    w.clear();
+    w.resize(n * (n + 1) / 2 * stride, 0.0);
+    trace.clear();
+    trace.resize(stride, 0.0);
+    let mut outs = w.chunks_exact_mut(stride);
+    for i in 0..n {
+        let lrow = &li[i * n..i * n + i + 1];
+        for j in i..n {
+            let out = outs.next().expect("n(n + 1)/2 rows");
+            combine(out, lrow, t[j * stride..].chunks_exact(stride).step_by(n));
+            if i == j {
+                for (tr, o) in trace.iter_mut().zip(out.iter()) {
+                    *tr += *o;
+                }
+            } else {
+                for o in out.iter_mut() {
+                    *o *= std::f64::consts::SQRT_2;
+                }
+            }
+        }
     }
 }
 
-/// [`accumulate`] for a block of any size.
+/// The k of the barrier's kernels that run side by side.
+const LANES: usize = 8;
+
+/// `out[k] = Σ_a coef[a]·rows_a[k]`, summed from +0 in the order of a for each k,
+/// [`LANES`] k at a time in registers (`out.len()` a multiple of it; the rows as long).
 #[inline(always)]
+fn combine<'r>(out: &mut [f64], coef: &[f64], rows: impl Iterator<Item = &'r [f64]> + Clone) {
+    for (c, o) in out.chunks_exact_mut(LANES).enumerate() {
+        let mut acc = [0.0f64; LANES];
+        for (r, &l) in rows.clone().zip(coef) {
+            let r: &[f64; LANES] = r[c * LANES..(c + 1) * LANES].try_into().expect("LANES entries");
+            for u in 0..LANES {
+                acc[u] += r[u] * l;
+            }
+        }
+        o.copy_from_slice(&acc);
+    }
+}
+
+formation_core::wide_twin! {
+    /// `hess[k·m + q] += ⟨W_k, W_q⟩` for `q ≥ k` over the rows `live` of `w`, whose
+    /// `len` entries are stored by entry, then by row (`w[e·stride + i]` is entry e of
+    /// row `live[i]`). Each product is summed from −0 in the order of e, as a plain dot
+    /// product would (the same floats, tested against it); two rows by eight, four or
+    /// one q at a time, the q side by side in vectors. The pair's second row also gets
+    /// its product with the first row, below the diagonal, which is never read.
+    fn hessian_products(m: usize, len: usize, live: &[usize], stride: usize, w: &[f64], hess: &mut [f64]) =
+        hessian_wide / hessian_body
+}
+
+#[inline(always)]
+fn hessian_body(m: usize, len: usize, live: &[usize], stride: usize, w: &[f64], hess: &mut [f64]) {
+    let rows = live.len();
+    if rows == 0 {
+        return;
+    }
+    debug_assert!(stride >= rows);
+    let w = &w[..len * stride];
+    let mut a = 0;
+    while a + 1 < rows {
+        let mut q = a;
+        while q + 8 <= rows {
+            pair_products::<8>(m, live, stride, w, a, q, hess);
+            q += 8;
+        }
+        while q + 4 <= rows {
+            pair_products::<4>(m, live, stride, w, a, q, hess);
+            q += 4;
+        }
+        while q < rows {
+            pair_products::<1>(m, live, stride, w, a, q, hess);
+            q += 1;
+        }
+        a += 2;
+    }
+    // An odd row last: its only q is itself.
+    if a < rows {
+        let sum = w.chunks_exact(stride).fold(-0.0, |acc, r| acc + r[a] * r[a]);
+        hess[live[a] * m + live[a]] += sum;
+    }
+}
+
+/// The products of rows `a`, `a + 1` with rows `q..q + W` of [`hessian_body`].
+#[inline(always)]
+fn pair_products<const W: usize>(
+    m: usize,
+    live: &[usize],
+    stride: usize,
+    w: &[f64],
+    a: usize,
+    q: usize,
+    hess: &mut [f64],
+) {
+    let mut acc = [[-0.0f64; W]; 2];
+    for r in w.chunks_exact(stride) {
+        let (x0, x1) = (r[a], r[a + 1]);
+        let c: &[f64; W] = r[q..q + W].try_into().expect("W entries");
+        for j in 0..W {
+            acc[0][j] += x0 * c[j];
+            acc[1][j] += x1 * c[j];
+        }
+    }
+    for j in 0..W {
+        hess[live[a] * m + live[q + j]] += acc[0][j];
+        hess[live[a + 1] * m + live[q + j]] += acc[1][j];
+    }
+}
+
+/// [`accumulate`] for a block of any size, by triangular solves: Ŵ_k whole (both
+/// triangles, unscaled), every k.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // k indexes the gradient and the columns of Ŵ.
 fn accumulate_any(
     b: &Block,
     n: usize,
     x: &[f64],
     grad: &mut [f64],
     hess: &mut [f64],
-    packed: &mut Vec<f64>,
+    sc: &mut Scratch,
 ) -> Option<()> {
     let m = grad.len();
     let nn = n * n;
     let mut l = b.value(x);
     cholesky(n, &mut l)?;
-    packed.clear();
-    packed.resize(m * nn, 0.0);
-    let mut y = vec![0.0; nn];
+    sc.w.clear();
+    sc.w.resize(m * nn, 0.0);
+    sc.y.resize(nn, 0.0);
     for k in 0..m {
-        y.copy_from_slice(&b.gk[k * nn..(k + 1) * nn]);
-        lower_solve(n, &l, &mut y);
-        transpose(n, &mut y);
-        lower_solve(n, &l, &mut y);
-        grad[k] -= (0..n).map(|i| y[i * n + i]).sum::<f64>();
-        packed[k * nn..(k + 1) * nn].copy_from_slice(&y);
+        sc.y.copy_from_slice(&b.gk[k * nn..(k + 1) * nn]);
+        lower_solve(n, &l, &mut sc.y);
+        transpose(n, &mut sc.y);
+        lower_solve(n, &l, &mut sc.y);
+        grad[k] -= (0..n).map(|i| sc.y[i * n + i]).sum::<f64>();
+        for (e, v) in sc.y.iter().enumerate() {
+            sc.w[e * m + k] = *v;
+        }
     }
     // Every row, zero or not: the plain dot products of each pair.
-    hessian_products(m, nn, &packed[..], &vec![false; m], hess);
+    if sc.all.len() != m {
+        sc.all = (0..m).collect();
+    }
+    hessian_products(m, nn, &sc.all, m, &sc.w, hess);
     Some(())
 }
 
@@ -513,43 +649,123 @@ fn transpose(n: usize, a: &mut [f64]) {
 }
 
 #[cfg(test)]
+#[path = "lmi_reference.rs"]
+mod reference;
+
+#[cfg(test)]
 mod tests {
     use super::*;
 
-    /// The blocked products are the plain dot products, bit for bit, on the upper
-    /// triangle of the live rows (zero rows skipped), for every count of rows.
-    #[test]
-    fn the_blocked_hessian_products_are_the_plain_dot_products() {
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
+    /// A generator of uniform floats in [−0.5, 0.5).
+    fn uniform(seed: u64) -> impl FnMut() -> f64 {
+        let mut state = seed;
+        move || {
             state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
             (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        for m in 1..12 {
+        }
+    }
+
+    /// The blocked products are the plain dot products, bit for bit, on the upper
+    /// triangle of the live rows (the other rows untouched), for every count of rows,
+    /// in both builds.
+    #[test]
+    fn the_blocked_hessian_products_are_the_plain_dot_products() {
+        let mut next = uniform(0x9e37_79b9_7f4a_7c15);
+        for m in 1..20 {
             for len in [1, 3, 10, 45] {
                 let packed: Vec<f64> = (0..m * len).map(|_| next() * 3.0).collect();
-                let zero: Vec<bool> = (0..m).map(|k| k % 5 == 3).collect();
+                let live: Vec<usize> = (0..m).filter(|k| k % 5 != 3).collect();
+                // Stored by entry with three columns of padding, which must not be read.
+                let stride = live.len() + 3;
+                let by_entry: Vec<f64> = (0..len)
+                    .flat_map(|e| (0..stride).map(move |i| (i, e)))
+                    .map(|(i, e)| live.get(i).map_or(f64::NAN, |&k| packed[k * len + e]))
+                    .collect();
                 let start: Vec<f64> = (0..m * m).map(|_| next()).collect();
                 let mut hess = start.clone();
-                hessian_products(m, len, &packed, &zero, &mut hess);
-                for k in (0..m).filter(|&k| !zero[k]) {
-                    for q in (k..m).filter(|&q| !zero[q]) {
+                hessian_products(m, len, &live, stride, &by_entry, &mut hess);
+                let mut baseline = start.clone();
+                hessian_body(m, len, &live, stride, &by_entry, &mut baseline);
+                for k in 0..m {
+                    for q in k..m {
                         let (wk, wq) = (&packed[k * len..(k + 1) * len], &packed[q * len..(q + 1) * len]);
-                        let plain = start[k * m + q] + wk.iter().zip(wq).map(|(a, b)| a * b).sum::<f64>();
+                        let want = if live.contains(&k) && live.contains(&q) {
+                            start[k * m + q] + wk.iter().zip(wq).map(|(a, b)| a * b).sum::<f64>()
+                        } else {
+                            start[k * m + q]
+                        };
+                        let at = format!("m {m}, len {len}, ({k}, {q})");
+                        assert_eq!(hess[k * m + q].to_bits(), want.to_bits(), "{at}");
+                        assert_eq!(baseline[k * m + q].to_bits(), want.to_bits(), "baseline {at}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// The barrier's gradient and Hessian are those of the per-k formulation
+    /// ([`reference`]), bit for bit, for every block size the dispatch names and two it
+    /// does not, with zero `G_k` among the variables, in both builds of the kernels.
+    #[test]
+    fn the_derivatives_are_the_per_k_formulations() {
+        let mut next = uniform(0x2545_f491_4f6c_dd1d);
+        for n in [1, 2, 3, 4, 5, 6, 7, 8, 9, 10] {
+            for m in [1, 2, 7, 12, 46] {
+                let mut lmi = Lmi::new(m);
+                for _ in 0..3 {
+                    // G0 = AAᵀ + n·I (positive definite at x = 0); G_k symmetric, every
+                    // fourth zero.
+                    let a: Vec<f64> = (0..n * n).map(|_| next()).collect();
+                    let g0: Vec<f64> = (0..n * n)
+                        .map(|e| {
+                            let (i, j) = (e / n, e % n);
+                            (0..n).map(|c| a[i * n + c] * a[j * n + c]).sum::<f64>()
+                                + if i == j { n as f64 } else { 0.0 }
+                        })
+                        .collect();
+                    let gk: Vec<Vec<f64>> = (0..m)
+                        .map(|k| {
+                            let r: Vec<f64> = (0..n * n).map(|_| next()).collect();
+                            (0..n * n)
+                                .map(|e| {
+                                    if k % 4 == 1 {
+                                        0.0
+                                    } else {
+                                        r[(e / n) * n + e % n] + r[(e % n) * n + e / n]
+                                    }
+                                })
+                                .collect()
+                        })
+                        .collect();
+                    lmi.add_block(n, g0, |k| gk[k].clone());
+                }
+                let x: Vec<f64> =
+                    (0..m).map(|k| if k % 3 == 2 { 0.0 } else { 0.1 * next() / m as f64 }).collect();
+                let (grad, hess) = lmi.derivatives(&x).expect("positive definite");
+                let (want_grad, want_hess) = reference::derivatives(&lmi, &x).expect("positive definite");
+                for k in 0..m {
+                    assert_eq!(grad[k].to_bits(), want_grad[k].to_bits(), "n {n}, m {m}, gradient {k}");
+                    for q in 0..m {
                         assert_eq!(
-                            hess[k * m + q].to_bits(),
-                            plain.to_bits(),
-                            "m {m}, len {len}, ({k}, {q})"
+                            hess[(k, q)].to_bits(),
+                            want_hess[(k, q)].to_bits(),
+                            "n {n}, m {m}, ({k}, {q})"
                         );
                     }
                 }
-                for k in 0..m {
-                    for q in k..m {
-                        if zero[k] || zero[q] {
-                            assert_eq!(hess[k * m + q].to_bits(), start[k * m + q].to_bits());
-                        }
-                    }
-                }
+                // The baseline builds of G(x) and the congruences compute the same floats.
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                let b = &lmi.blocks[0];
+                let mut sc = Scratch::default();
+                b.value_into(&x, &mut sc.value);
+                let mut baseline = Vec::new();
+                b.value_body(&x, &mut baseline);
+                assert_eq!(bits(&sc.value), bits(&baseline), "n {n}, m {m}: G(x)");
+                let li: Vec<f64> = (0..n * n).map(|_| next()).collect();
+                congruences(n, &li, &b.gkt, b.stride, &mut sc.t, &mut sc.w, &mut sc.trace);
+                let wide = (bits(&sc.t), bits(&sc.w), bits(&sc.trace));
+                congruences_body(n, &li, &b.gkt, b.stride, &mut sc.t, &mut sc.w, &mut sc.trace);
+                assert_eq!(wide, (bits(&sc.t), bits(&sc.w), bits(&sc.trace)), "n {n}, m {m}");
             }
         }
     }
