@@ -190,10 +190,11 @@ fn formation_threads_does_not_change_the_report_and_is_validated() {
     }
 }
 
-/// The interval evaluation's build for FMA and AVX2 (picked where the CPU has them)
-/// and the baseline one (`FORMATION_BASELINE`) give the same report, bit for bit, on
-/// the branch-and-bound claims over paths (body-frame circles, whose |ξ'|² is
-/// constant; an atan2 kink; a square root at the edge of its domain).
+/// The builds for FMA and AVX2 (picked where the CPU has them) and the baseline ones
+/// (`FORMATION_BASELINE`) give the same report, bit for bit: on the branch-and-bound
+/// claims over paths (body-frame circles, whose |ξ'|² is constant; an atan2 kink; a
+/// square root at the edge of its domain), and on the certificates whose barrier
+/// kernels and vertex test are built twice (`cert.local_rate`, `cert.sampled`).
 #[test]
 fn the_baseline_build_gives_the_same_report() {
     let run = |file: &str, only: &str, baseline: bool| {
@@ -214,6 +215,7 @@ fn the_baseline_build_gives_the_same_report() {
         ("examples/diamond-circle.formation", path_claims),
         ("tests/verify/atan2-kink.formation", path_claims),
         ("tests/verify/sqrt-edge.formation", path_claims),
+        ("examples/fig4-tuned-sampled.formation", "cert.local_rate,cert.sampled"),
     ] {
         let (wide, baseline) = (run(file, only, false), run(file, only, true));
         assert_eq!(wide, baseline, "{file}");

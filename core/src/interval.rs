@@ -677,6 +677,25 @@ impl Mul for Interval {
     }
 }
 
+impl Interval {
+    /// `x·self`: the same interval, bit for bit, as `Interval::point(x) * self` and as
+    /// `self * Interval::point(x)` (NaI when x is not finite), without the sign cases
+    /// of a second interval. For x ≥ 0 the exact extremes are `x·lo` and `x·hi`, for
+    /// x < 0 `x·hi` and `x·lo`: the product's cases for a point factor all reduce to
+    /// these two, and both end points are rounded by the same routines.
+    #[inline(always)]
+    pub fn scaled(self, x: f64) -> Interval {
+        if self.is_nai() || !x.is_finite() {
+            return Interval::NAI;
+        }
+        if x >= 0.0 {
+            Interval::raw(mul_down(x, self.lo), mul_up(x, self.hi))
+        } else {
+            Interval::raw(mul_down(x, self.hi), mul_up(x, self.lo))
+        }
+    }
+}
+
 impl Div for Interval {
     type Output = Interval;
     /// `a / b`. If `b` contains 0 the result is ENTIRE, or half-infinite where that is

@@ -356,6 +356,52 @@ fn points(x: Interval, fr: &[f64]) -> Vec<f64> {
     v.into_iter().map(|p| p + 0.0).collect() // −0 → +0: the same real
 }
 
+/// Factors for [`Interval::scaled`]: ordinary floats, signed zeros, magnitudes whose
+/// products underflow or overflow, and the non-finite values.
+fn scale_factor() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        4 => float_in(1e6),
+        1 => prop::sample::select(vec![
+            0.0,
+            -0.0,
+            1e-160,
+            -1e-160,
+            1e-300,
+            5e-324,
+            -5e-324,
+            1e200,
+            -1e300,
+            f64::MAX,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ]),
+    ]
+}
+
+/// Intervals for [`Interval::scaled`]: [`interval_strategy`]'s, half-lines, the whole
+/// line, tiny and huge ones, and NaI.
+fn scaled_interval() -> impl Strategy<Value = Interval> {
+    prop_oneof![
+        6 => interval_strategy(),
+        1 => float_in(1e6).prop_map(|a| Interval::new(a, f64::INFINITY)),
+        1 => float_in(1e6).prop_map(|a| Interval::new(f64::NEG_INFINITY, a)),
+        1 => prop::sample::select(vec![
+            Interval::ENTIRE,
+            Interval::NAI,
+            Interval::ZERO,
+            Interval::new(-0.0, 0.0),
+            Interval::new(1e-300, 1e-200),
+            Interval::new(-1e-310, 1e-310),
+            Interval::new(-f64::MAX, 1e300),
+        ]),
+    ]
+}
+
+fn bits(x: Interval) -> (u64, u64) {
+    (x.lo().to_bits(), x.hi().to_bits())
+}
+
 // ------------------------------------------------------------------------------ tests
 
 proptest! {
@@ -375,6 +421,14 @@ proptest! {
         // Interval ∘ f64 is the same as with a point interval.
         prop_assert_eq!(a + b.lo(), a + Interval::point(b.lo()));
         prop_assert_eq!(b.hi() - a, Interval::point(b.hi()) - a);
+    }
+
+    /// `scaled` is the product with a point interval, bit for bit, on either side.
+    #[test]
+    fn scaled_is_the_product_with_a_point(a in scaled_interval(), x in scale_factor()) {
+        let want = Interval::point(x) * a;
+        prop_assert_eq!(bits(a.scaled(x)), bits(want), "{:?}·{:?}", x, a);
+        prop_assert_eq!(bits(a * Interval::point(x)), bits(want));
     }
 
     #[test]

@@ -88,21 +88,21 @@ impl Congruence {
 
     /// `XS`, enclosed (S is exact: its entries are the floats stored; `S[k][j] = 0` for
     /// k > j).
+    #[inline(always)]
     fn times_s(&self, x: &[Vec<Interval>]) -> Vec<Vec<Interval>> {
         let n = self.s.len();
         let s = &self.s;
         (0..n)
             .map(|i| {
-                (0..n)
-                    .map(|j| (0..=j).fold(Interval::ZERO, |a, k| a + x[i][k] * Interval::point(s[k][j])))
-                    .collect()
+                (0..n).map(|j| (0..=j).fold(Interval::ZERO, |a, k| a + x[i][k].scaled(s[k][j]))).collect()
             })
             .collect()
     }
 
     /// `(SᵀY)ᵢⱼ` for `Y = XS`, enclosed (`S[k][i] = 0` for k > i).
+    #[inline(always)]
     fn entry(&self, y: &[Vec<Interval>], i: usize, j: usize) -> Interval {
-        (0..=i).fold(Interval::ZERO, |a, k| a + Interval::point(self.s[k][i]) * y[k][j])
+        (0..=i).fold(Interval::ZERO, |a, k| a + y[k][j].scaled(self.s[k][i]))
     }
 
     /// `SᵀXS`, enclosed: the oracle of [`Self::apply_symmetric`].
@@ -118,6 +118,7 @@ impl Congruence {
     /// enclosed for every X of `x`), in about two thirds of the full product's work.
     // The indices follow the formula (the upper triangle, then its mirror).
     #[allow(clippy::needless_range_loop)]
+    #[inline(always)]
     pub(crate) fn apply_symmetric(&self, x: &[Vec<Interval>]) -> Vec<Vec<Interval>> {
         let n = self.s.len();
         let y = self.times_s(x);
@@ -132,6 +133,7 @@ impl Congruence {
     }
 
     /// Whether every symmetric matrix of `x` is positive definite, tested in the basis S.
+    #[inline(always)]
     pub(crate) fn is_positive_definite(&self, x: &[Vec<Interval>]) -> bool {
         x.len() == self.s.len() && is_positive_definite(&self.apply_symmetric(x))
     }

@@ -88,8 +88,10 @@ pub(crate) fn prove_in(
 ) -> BoxProof {
     let sl = &boxes.sl;
     let d = sl.dim();
+    let sym: Vec<Vec<f64>> =
+        (0..d).map(|i| (0..d).map(|j| 0.5 * (p[(i, j)] + p[(j, i)])).collect()).collect();
     let pi: Vec<Vec<Interval>> =
-        (0..d).map(|i| (0..d).map(|j| Interval::point(0.5 * (p[(i, j)] + p[(j, i)]))).collect()).collect();
+        sym.iter().map(|r| r.iter().map(|&x| Interval::point(x)).collect()).collect();
     let whole = sl.whole_box();
     let fail = |b: &[Interval; VARS], depth| {
         BoxProof::Failed(FailedBox {
@@ -107,7 +109,7 @@ pub(crate) fn prove_in(
     // pending). The depth-first order itself, and so every answer, stays the serial
     // one; only the last boxes of a failed proof are worked out in vain.
     let step_of = |b: &[Interval; VARS]| match boxes.enclosure(b) {
-        Some(e) if definite_at_vertices(&pi, c, sl.periods_of(b[3]), &e) => Step::Proved,
+        Some(e) if definite_at_vertices(&sym, c, sl.periods_of(b[3]), &e) => Step::Proved,
         Some(e) => Step::Split(e.split),
         None => Step::Split((0..VARS).max_by(|&i, &j| b[i].width().total_cmp(&b[j].width())).unwrap_or(0)),
     };
@@ -318,36 +320,50 @@ fn enclose_in<const L: usize>(sl: &SampledLoop, b: &[Interval; VARS], live: &[us
     Some(Enclosure { w, vertices, centre, split })
 }
 
-/// Whether `Q ≻ 0` is proved at every vertex of the enclosure `e` (so on its box), T
-/// ranging over `t`.
-fn definite_at_vertices(pi: &[Vec<Interval>], c: f64, t: Interval, e: &Enclosure) -> bool {
-    let d = pi.len();
-    let ci = Interval::point(c);
-    let basis = centre_basis(pi, &e.centre, c, t.mid());
+formation_core::wide_twin! {
+    /// Whether `Q ≻ 0` is proved at every vertex of the enclosure `e` (so on its box),
+    /// T ranging over `t`; `p` is P's symmetric part in floating point (the proof's P,
+    /// so its products are [`Interval::scaled`], the same intervals as with point
+    /// intervals). Built for FMA and AVX2 too: the outward roundings' `mul_add` inline.
+    fn definite_at_vertices(p: &[Vec<f64>], c: f64, t: Interval, e: &Enclosure) -> bool = vertices_wide / vertices_body
+}
+
+#[inline(always)]
+fn vertices_body(p: &[Vec<f64>], c: f64, t: Interval, e: &Enclosure) -> bool {
+    let d = p.len();
+    let basis = centre_basis(p, &e.centre, c, t.mid());
+    // What every vertex shares: cP, and each vertex coordinate's J_m·(±r_m).
+    let cp: Vec<Vec<Interval>> =
+        p.iter().map(|r| r.iter().map(|&x| Interval::point(c).scaled(x)).collect()).collect();
+    let terms: Vec<[Vec<Interval>; 2]> = e
+        .vertices
+        .iter()
+        .map(|(jm, r)| {
+            [-r, *r].map(|sigma| jm.iter().map(|&x| Interval::point(x) * Interval::point(sigma)).collect())
+        })
+        .collect();
+    let mut nv = vec![Interval::ZERO; d * d];
+    let mut pn = vec![Interval::ZERO; d * d];
+    let mut q = vec![vec![Interval::ZERO; d]; d];
     // The vertices of the affine part: ± r_m in every vertex coordinate.
     for mask in 0..(1u32 << e.vertices.len()) {
-        let nv: Vec<Vec<Interval>> = (0..d)
-            .map(|i| {
-                (0..d)
-                    .map(|j| {
-                        e.vertices.iter().enumerate().fold(e.w[i][j], |x, (bit, (jm, r))| {
-                            let sigma = if mask >> bit & 1 == 1 { *r } else { -r };
-                            x + Interval::point(jm[i * d + j]) * Interval::point(sigma)
-                        })
-                    })
-                    .collect()
-            })
-            .collect();
+        for (at, x) in nv.iter_mut().enumerate() {
+            *x = terms
+                .iter()
+                .enumerate()
+                .fold(e.w[at / d][at % d], |x, (bit, pm)| x + pm[(mask >> bit & 1) as usize][at]);
+        }
         // PN, then Q = cP − (NᵀP + PN) − T Nᵀ(PN): Q is symmetric, so its upper
         // triangle is enclosed and mirrored.
-        let pn: Vec<Vec<Interval>> = (0..d)
-            .map(|i| (0..d).map(|j| (0..d).fold(Interval::ZERO, |s, k| s + pi[i][k] * nv[k][j])).collect())
-            .collect();
-        let mut q = vec![vec![Interval::ZERO; d]; d];
+        for i in 0..d {
+            for j in 0..d {
+                pn[i * d + j] = (0..d).fold(Interval::ZERO, |s, k| s + nv[k * d + j].scaled(p[i][k]));
+            }
+        }
         for i in 0..d {
             for j in i..d {
-                let ntpn = (0..d).fold(Interval::ZERO, |s, k| s + nv[k][i] * pn[k][j]);
-                q[i][j] = ci * pi[i][j] - (pn[j][i] + pn[i][j]) - t * ntpn;
+                let ntpn = (0..d).fold(Interval::ZERO, |s, k| s + nv[k * d + i] * pn[k * d + j]);
+                q[i][j] = cp[i][j] - (pn[j * d + i] + pn[i * d + j]) - t * ntpn;
                 q[j][i] = q[i][j];
             }
         }
@@ -366,9 +382,9 @@ fn definite_at_vertices(pi: &[Vec<Interval>], c: f64, t: Interval, e: &Enclosure
 /// `Q(N(q_c)) = LLᵀ` at the box centre ([`Congruence`]: Q ≻ 0 exactly when SᵀQS ≻ 0,
 /// and SᵀQS ≈ I near the centre whatever the scales of the modes). `None` when the
 /// float Q there is not positive definite (then the plain test runs, and fails).
-fn centre_basis(pi: &[Vec<Interval>], n: &DMatrix<f64>, c: f64, t: f64) -> Option<Congruence> {
-    let d = pi.len();
-    let p = nalgebra::DMatrix::from_fn(d, d, |i, j| pi[i][j].mid());
+fn centre_basis(p: &[Vec<f64>], n: &DMatrix<f64>, c: f64, t: f64) -> Option<Congruence> {
+    let d = p.len();
+    let p = nalgebra::DMatrix::from_fn(d, d, |i, j| p[i][j]);
     let pn = &p * n;
     let q = &p * c - (pn.transpose() + &pn) - n.transpose() * &pn * t;
     Congruence::of(
