@@ -165,44 +165,65 @@ impl Lmi {
         Some(f)
     }
 
-    /// `f_s(x) = s·cᵀx − Σ_j log det G_j(x)`, or `None` outside the domain.
-    fn objective_checked(&self, c: &[f64], x: &[f64], s: f64) -> Option<f64> {
-        let lin: f64 = c.iter().zip(x).map(|(a, b)| a * b).sum();
-        self.barrier(x).map(|b| s * lin + b).filter(|f| f.is_finite())
+    /// [`Lmi::barrier`] at x, keeping every block's factor in `into`.
+    fn factor(&self, x: &[f64], into: &mut Factors) -> Option<f64> {
+        into.x.clear();
+        into.l.resize_with(self.blocks.len(), Vec::new);
+        let mut f = 0.0;
+        for (b, g) in self.blocks.iter().zip(&mut into.l) {
+            b.value_into(x, g);
+            f -= 2.0 * cholesky(b.n, g)?;
+        }
+        into.x.extend(x.iter().map(|v| v.to_bits()));
+        into.barrier = f;
+        Some(f)
     }
 
-    /// `f_s(x)` at a point of the domain.
-    fn objective(&self, c: &[f64], x: &[f64], s: f64) -> f64 {
-        self.objective_checked(c, x, s).unwrap_or(f64::INFINITY)
+    /// `f_s(x) = s·cᵀx − Σ_j log det G_j(x)` from `barrier(x)`, or `None` outside the
+    /// domain.
+    fn objective_of(c: &[f64], x: &[f64], s: f64, barrier: Option<f64>) -> Option<f64> {
+        let lin: f64 = c.iter().zip(x).map(|(a, b)| a * b).sum();
+        barrier.map(|b| s * lin + b).filter(|f| f.is_finite())
     }
 
     /// Whether every block is positive definite at x (by floating-point Cholesky).
-    pub(crate) fn strictly_feasible(&self, x: &[f64]) -> bool {
+    #[cfg(test)]
+    fn strictly_feasible(&self, x: &[f64]) -> bool {
         self.barrier(x).is_some_and(f64::is_finite)
     }
 
-    /// The gradient and Hessian of the barrier at x.
-    fn derivatives(&self, x: &[f64]) -> Option<(Vec<f64>, DMatrix<f64>)> {
+    /// The gradient and Hessian of the barrier at x, from the blocks' factors there
+    /// when `known` holds them.
+    fn derivatives(&self, x: &[f64], known: Option<&Factors>) -> Option<(Vec<f64>, DMatrix<f64>)> {
         let m = self.m;
         let mut grad = vec![0.0; m];
         // Upper triangle of the Hessian, row-major m × m.
         let mut hess = vec![0.0; m * m];
         let mut sc = Scratch::default();
-        for b in &self.blocks {
+        let mut own = Vec::new();
+        for (j, b) in self.blocks.iter().enumerate() {
+            let l: &[f64] = match known {
+                Some(f) => &f.l[j],
+                None => {
+                    b.value_into(x, &mut own);
+                    cholesky(b.n, &mut own)?;
+                    &own
+                }
+            };
             // Fixed sizes let the compiler unroll the small products.
             match b.n {
-                1 => accumulate::<1>(b, x, &mut grad, &mut hess, &mut sc)?,
-                2 => accumulate::<2>(b, x, &mut grad, &mut hess, &mut sc)?,
-                4 => accumulate::<4>(b, x, &mut grad, &mut hess, &mut sc)?,
-                5 => accumulate::<5>(b, x, &mut grad, &mut hess, &mut sc)?,
+                1 => accumulate::<1>(b, l, &mut grad, &mut hess, &mut sc),
+                2 => accumulate::<2>(b, l, &mut grad, &mut hess, &mut sc),
+                4 => accumulate::<4>(b, l, &mut grad, &mut hess, &mut sc),
+                5 => accumulate::<5>(b, l, &mut grad, &mut hess, &mut sc),
                 // The sampled LMIs of S: 4 + 3 and 6 + 3 states, and 4 + 6 (ℓ = 1).
-                7 => accumulate::<7>(b, x, &mut grad, &mut hess, &mut sc)?,
-                9 => accumulate::<9>(b, x, &mut grad, &mut hess, &mut sc)?,
-                10 => accumulate::<10>(b, x, &mut grad, &mut hess, &mut sc)?,
+                7 => accumulate::<7>(b, l, &mut grad, &mut hess, &mut sc),
+                9 => accumulate::<9>(b, l, &mut grad, &mut hess, &mut sc),
+                10 => accumulate::<10>(b, l, &mut grad, &mut hess, &mut sc),
                 // The ultimate bound's [[P, e_k], [e_kᵀ, 1]] on the 7 × 7 loop: the
                 // general algorithm, inlined with its size known.
-                8 => accumulate_any(b, 8, x, &mut grad, &mut hess, &mut sc)?,
-                n => accumulate_any(b, n, x, &mut grad, &mut hess, &mut sc)?,
+                8 => accumulate_any(b, 8, l, &mut grad, &mut hess, &mut sc),
+                n => accumulate_any(b, n, l, &mut grad, &mut hess, &mut sc),
             }
         }
         Some((grad, DMatrix::from_fn(m, m, |k, q| hess[k.min(q) * m + k.max(q)])))
@@ -219,7 +240,9 @@ impl Lmi {
         gap: f64,
         mut stop: impl FnMut(&Centred) -> bool,
     ) -> Result<Centred, LmiFailure> {
-        if !self.strictly_feasible(&x0) {
+        // The factors at x and at the line search's latest trial.
+        let (mut at_x, mut at_trial) = (Factors::default(), Factors::default());
+        if !self.factor(&x0, &mut at_x).is_some_and(f64::is_finite) {
             return Err(LmiFailure::Start);
         }
         let nu = self.nu();
@@ -229,7 +252,7 @@ impl Lmi {
             Some(s) => s,
             None => {
                 // The s that best centres x0: argmin over s of ‖s c + ∇φ‖ in H⁻¹.
-                let (g, h) = self.derivatives(&x).ok_or(LmiFailure::Numerical)?;
+                let (g, h) = self.derivatives(&x, Some(&at_x)).ok_or(LmiFailure::Numerical)?;
                 let ch = h.cholesky().ok_or(LmiFailure::Numerical)?;
                 let hc = ch.solve(&nalgebra::DVector::from_column_slice(c));
                 let cc: f64 = c.iter().zip(hc.iter()).map(|(a, b)| a * b).sum();
@@ -243,7 +266,7 @@ impl Lmi {
             }
         };
         loop {
-            self.centre(c, &mut x, s, &mut steps)?;
+            self.centre(c, &mut x, s, &mut steps, (&mut at_x, &mut at_trial))?;
             let point = Centred { x: x.clone(), s, gap: nu / s };
             if point.gap <= gap || stop(&point) {
                 return Ok(point);
@@ -252,14 +275,25 @@ impl Lmi {
         }
     }
 
-    /// Newton's method on `s·cᵀx + barrier(x)`, in place.
-    fn centre(&self, c: &[f64], x: &mut [f64], s: f64, steps: &mut usize) -> Result<(), LmiFailure> {
+    /// Newton's method on `s·cᵀx + barrier(x)`, in place. `at_x` holds the blocks'
+    /// factors at x where they are known (those of the trial the line search
+    /// accepted), `at_trial` those of its latest trial: a factor is computed once per
+    /// point.
+    fn centre(
+        &self,
+        c: &[f64],
+        x: &mut [f64],
+        s: f64,
+        steps: &mut usize,
+        (at_x, at_trial): (&mut Factors, &mut Factors),
+    ) -> Result<(), LmiFailure> {
         loop {
             if *steps >= MAX_NEWTON {
                 return Err(LmiFailure::Budget);
             }
             *steps += 1;
-            let (mut g, h) = self.derivatives(x).ok_or(LmiFailure::Numerical)?;
+            let known = at_x.holds(x).then_some(&*at_x);
+            let (mut g, h) = self.derivatives(x, known).ok_or(LmiFailure::Numerical)?;
             for (gk, ck) in g.iter_mut().zip(c) {
                 *gk += s * ck;
             }
@@ -276,7 +310,11 @@ impl Lmi {
             // Backtracking from the full step (Armijo on f_s); where the rounding of f
             // hides the decrease, the damped step `1/(1 + λ)`, which decreases f_s by
             // at least `λ − ln(1 + λ)` in exact arithmetic.
-            let f0 = self.objective(c, x, s);
+            let barrier = match known {
+                Some(f) => Some(f.barrier),
+                None => self.barrier(x),
+            };
+            let f0 = Self::objective_of(c, x, s, barrier).unwrap_or(f64::INFINITY);
             let mut trial = vec![0.0; x.len()];
             let mut accepted = false;
             let mut tau = 1.0;
@@ -288,7 +326,8 @@ impl Lmi {
             if lambda > FULL_STEP {
                 for _ in 0..30 {
                     at(tau, &mut trial);
-                    if let Some(f) = self.objective_checked(c, &trial, s) {
+                    let barrier = self.factor(&trial, at_trial);
+                    if let Some(f) = Self::objective_of(c, &trial, s, barrier) {
                         if f <= f0 - 0.25 * tau * dec2 {
                             accepted = true;
                             break;
@@ -304,7 +343,7 @@ impl Lmi {
                 let mut moved = false;
                 for _ in 0..60 {
                     at(tau, &mut trial);
-                    if self.strictly_feasible(&trial) {
+                    if self.factor(&trial, at_trial).is_some_and(f64::is_finite) {
                         moved = true;
                         break;
                     }
@@ -319,6 +358,7 @@ impl Lmi {
                 return Ok(());
             }
             x.copy_from_slice(&trial);
+            std::mem::swap(at_x, at_trial);
         }
     }
 
@@ -335,11 +375,30 @@ impl Lmi {
     }
 }
 
+/// Every block's Cholesky factor at one point, with the barrier there: the line
+/// search factors each trial, and the accepted one is where [`Lmi::derivatives`]
+/// runs next (and the next line search starts), so they reuse its factors: the same
+/// function of the same point, so the same floats.
+#[derive(Default)]
+struct Factors {
+    /// The point's bits; empty when no factor is held.
+    x: Vec<u64>,
+    /// `barrier(x)`.
+    barrier: f64,
+    /// Per block, `G_j(x)` factored in place by [`cholesky`] (L in the lower triangle).
+    l: Vec<Vec<f64>>,
+}
+
+impl Factors {
+    /// Whether these are the factors at x.
+    fn holds(&self, x: &[f64]) -> bool {
+        !self.x.is_empty() && self.x.len() == x.len() && self.x.iter().zip(x).all(|(a, b)| *a == b.to_bits())
+    }
+}
+
 /// Buffers of [`Lmi::derivatives`], reused from block to block.
 #[derive(Default)]
 struct Scratch {
-    /// `G(x)`, row-major.
-    value: Vec<f64>,
     /// `L⁻¹`, row-major.
     li: Vec<f64>,
     /// `T_k = G_k L⁻ᵀ` for every live k, by entry then by k.
@@ -354,41 +413,18 @@ struct Scratch {
     y: Vec<f64>,
 }
 
-/// Adds one block's barrier derivatives at x: with `G = LLᵀ` and
+/// Adds one block's barrier derivatives at x from the factor `G(x) = LLᵀ` (L in the
+/// lower triangle of the row-major `l`): with
 /// `Ŵ_k = L⁻¹ G_k L⁻ᵀ`, `∂_k(−log det G) = −tr Ŵ_k` and
 /// `∂_k∂_q(−log det G) = ⟨Ŵ_k, Ŵ_q⟩`. Ŵ_k is stored packed (upper triangle, the
 /// off-diagonal entries scaled by √2) so that a plain dot product is the Frobenius one.
 /// The k whose `G_k` is zero add nothing and are skipped.
 // The indices follow the formulas (triangular factors).
 #[allow(clippy::needless_range_loop)]
-fn accumulate<const N: usize>(
-    b: &Block,
-    x: &[f64],
-    grad: &mut [f64],
-    hess: &mut [f64],
-    sc: &mut Scratch,
-) -> Option<()> {
-    b.value_into(x, &mut sc.value);
-    let g: [[f64; N]; N] = std::array::from_fn(|i| std::array::from_fn(|j| sc.value[i * N + j]));
-    // L, then L⁻¹ (lower triangular).
-    let mut l = [[0.0f64; N]; N];
-    for j in 0..N {
-        let mut d = g[j][j];
-        for k in 0..j {
-            d -= l[j][k] * l[j][k];
-        }
-        if d.is_nan() || d <= 0.0 {
-            return None;
-        }
-        l[j][j] = d.sqrt();
-        for i in j + 1..N {
-            let mut v = g[i][j];
-            for k in 0..j {
-                v -= l[i][k] * l[j][k];
-            }
-            l[i][j] = v / l[j][j];
-        }
-    }
+fn accumulate<const N: usize>(b: &Block, l: &[f64], grad: &mut [f64], hess: &mut [f64], sc: &mut Scratch) {
+    // L⁻¹ (lower triangular) from L, the lower triangle of `l`.
+    let l: [[f64; N]; N] =
+        std::array::from_fn(|i| std::array::from_fn(|j| if j <= i { l[i * N + j] } else { 0.0 }));
     sc.li.clear();
     sc.li.resize(N * N, 0.0);
     for j in 0..N {
@@ -406,7 +442,6 @@ fn accumulate<const N: usize>(
         grad[k] -= tr;
     }
     hessian_products(grad.len(), N * (N + 1) / 2, &b.live, b.stride, &sc.w, hess);
-    Some(())
 }
 
 formation_core::wide_twin! {
@@ -563,26 +598,17 @@ fn pair_products<const W: usize>(
 /// triangles, unscaled), every k.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // k indexes the gradient and the columns of Ŵ.
-fn accumulate_any(
-    b: &Block,
-    n: usize,
-    x: &[f64],
-    grad: &mut [f64],
-    hess: &mut [f64],
-    sc: &mut Scratch,
-) -> Option<()> {
+fn accumulate_any(b: &Block, n: usize, l: &[f64], grad: &mut [f64], hess: &mut [f64], sc: &mut Scratch) {
     let m = grad.len();
     let nn = n * n;
-    let mut l = b.value(x);
-    cholesky(n, &mut l)?;
     sc.w.clear();
     sc.w.resize(m * nn, 0.0);
     sc.y.resize(nn, 0.0);
     for k in 0..m {
         sc.y.copy_from_slice(&b.gk[k * nn..(k + 1) * nn]);
-        lower_solve(n, &l, &mut sc.y);
+        lower_solve(n, l, &mut sc.y);
         transpose(n, &mut sc.y);
-        lower_solve(n, &l, &mut sc.y);
+        lower_solve(n, l, &mut sc.y);
         grad[k] -= (0..n).map(|i| sc.y[i * n + i]).sum::<f64>();
         for (e, v) in sc.y.iter().enumerate() {
             sc.w[e * m + k] = *v;
@@ -593,7 +619,6 @@ fn accumulate_any(
         sc.all = (0..m).collect();
     }
     hessian_products(m, nn, &sc.all, m, &sc.w, hess);
-    Some(())
 }
 
 /// In-place Cholesky `A = LLᵀ` of a row-major `n × n` matrix (lower triangle of L
@@ -741,26 +766,30 @@ mod tests {
                 }
                 let x: Vec<f64> =
                     (0..m).map(|k| if k % 3 == 2 { 0.0 } else { 0.1 * next() / m as f64 }).collect();
-                let (grad, hess) = lmi.derivatives(&x).expect("positive definite");
                 let (want_grad, want_hess) = reference::derivatives(&lmi, &x).expect("positive definite");
-                for k in 0..m {
-                    assert_eq!(grad[k].to_bits(), want_grad[k].to_bits(), "n {n}, m {m}, gradient {k}");
-                    for q in 0..m {
-                        assert_eq!(
-                            hess[(k, q)].to_bits(),
-                            want_hess[(k, q)].to_bits(),
-                            "n {n}, m {m}, ({k}, {q})"
-                        );
+                // From the blocks' own factors, and from those the line search keeps.
+                let mut factors = Factors::default();
+                let barrier = lmi.factor(&x, &mut factors);
+                assert!(factors.holds(&x));
+                assert_eq!(barrier.map(f64::to_bits), lmi.barrier(&x).map(f64::to_bits), "n {n}, m {m}");
+                for known in [None, Some(&factors)] {
+                    let (grad, hess) = lmi.derivatives(&x, known).expect("positive definite");
+                    for k in 0..m {
+                        assert_eq!(grad[k].to_bits(), want_grad[k].to_bits(), "n {n}, m {m}, gradient {k}");
+                        for q in 0..m {
+                            let at = format!("n {n}, m {m}, ({k}, {q}), factors kept: {}", known.is_some());
+                            assert_eq!(hess[(k, q)].to_bits(), want_hess[(k, q)].to_bits(), "{at}");
+                        }
                     }
                 }
                 // The baseline builds of G(x) and the congruences compute the same floats.
                 let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
                 let b = &lmi.blocks[0];
                 let mut sc = Scratch::default();
-                b.value_into(&x, &mut sc.value);
-                let mut baseline = Vec::new();
+                let (mut value, mut baseline) = (Vec::new(), Vec::new());
+                b.value_into(&x, &mut value);
                 b.value_body(&x, &mut baseline);
-                assert_eq!(bits(&sc.value), bits(&baseline), "n {n}, m {m}: G(x)");
+                assert_eq!(bits(&value), bits(&baseline), "n {n}, m {m}: G(x)");
                 let li: Vec<f64> = (0..n * n).map(|_| next()).collect();
                 congruences(n, &li, &b.gkt, b.stride, &mut sc.t, &mut sc.w, &mut sc.trace);
                 let wide = (bits(&sc.t), bits(&sc.w), bits(&sc.trace));
