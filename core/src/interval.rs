@@ -766,6 +766,7 @@ macro_rules! scalar_ops {
             }
         }
         impl $assign_trait for Interval {
+            #[inline]
             fn $assign_method(&mut self, rhs: Interval) {
                 *self = (*self).$method(rhs);
             }

@@ -92,17 +92,28 @@ impl Congruence {
     fn times_s(&self, x: &[Vec<Interval>]) -> Vec<Vec<Interval>> {
         let n = self.s.len();
         let s = &self.s;
-        (0..n)
-            .map(|i| {
-                (0..n).map(|j| (0..=j).fold(Interval::ZERO, |a, k| a + x[i][k].scaled(s[k][j]))).collect()
-            })
-            .collect()
+        // Plain loops, not folds: they are inlined into callers' FMA/AVX2 builds.
+        let mut y = vec![vec![Interval::ZERO; n]; n];
+        for (yi, xi) in y.iter_mut().zip(x) {
+            for (j, yij) in yi.iter_mut().enumerate() {
+                let mut a = Interval::ZERO;
+                for k in 0..=j {
+                    a += xi[k].scaled(s[k][j]);
+                }
+                *yij = a;
+            }
+        }
+        y
     }
 
     /// `(SᵀY)ᵢⱼ` for `Y = XS`, enclosed (`S[k][i] = 0` for k > i).
     #[inline(always)]
     fn entry(&self, y: &[Vec<Interval>], i: usize, j: usize) -> Interval {
-        (0..=i).fold(Interval::ZERO, |a, k| a + y[k][j].scaled(self.s[k][i]))
+        let mut a = Interval::ZERO;
+        for (yk, sk) in y.iter().zip(&self.s).take(i + 1) {
+            a += yk[j].scaled(sk[i]);
+        }
+        a
     }
 
     /// `SᵀXS`, enclosed: the oracle of [`Self::apply_symmetric`].

@@ -347,22 +347,31 @@ fn vertices_body(p: &[Vec<f64>], c: f64, t: Interval, e: &Enclosure) -> bool {
     let mut q = vec![vec![Interval::ZERO; d]; d];
     // The vertices of the affine part: ± r_m in every vertex coordinate.
     for mask in 0..(1u32 << e.vertices.len()) {
+        // Plain loops, not folds: they are inlined into the FMA/AVX2 build.
         for (at, x) in nv.iter_mut().enumerate() {
-            *x = terms
-                .iter()
-                .enumerate()
-                .fold(e.w[at / d][at % d], |x, (bit, pm)| x + pm[(mask >> bit & 1) as usize][at]);
+            let mut v = e.w[at / d][at % d];
+            for (bit, pm) in terms.iter().enumerate() {
+                v += pm[(mask >> bit & 1) as usize][at];
+            }
+            *x = v;
         }
         // PN, then Q = cP − (NᵀP + PN) − T Nᵀ(PN): Q is symmetric, so its upper
         // triangle is enclosed and mirrored.
         for i in 0..d {
             for j in 0..d {
-                pn[i * d + j] = (0..d).fold(Interval::ZERO, |s, k| s + nv[k * d + j].scaled(p[i][k]));
+                let mut v = Interval::ZERO;
+                for k in 0..d {
+                    v += nv[k * d + j].scaled(p[i][k]);
+                }
+                pn[i * d + j] = v;
             }
         }
         for i in 0..d {
             for j in i..d {
-                let ntpn = (0..d).fold(Interval::ZERO, |s, k| s + nv[k * d + i] * pn[k * d + j]);
+                let mut ntpn = Interval::ZERO;
+                for k in 0..d {
+                    ntpn += nv[k * d + i] * pn[k * d + j];
+                }
                 q[i][j] = cp[i][j] - (pn[j * d + i] + pn[i * d + j]) - t * ntpn;
                 q[j][i] = q[i][j];
             }
