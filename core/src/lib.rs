@@ -60,6 +60,7 @@ pub mod errors;
 pub mod formation;
 pub mod integrator;
 pub mod interval;
+pub mod interval_lanes;
 pub mod jet;
 mod order;
 pub mod parallel;

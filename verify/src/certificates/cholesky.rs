@@ -4,6 +4,7 @@
 //! radius matrix and `δ` covers the rounding errors of the factorisation.
 
 use formation_core::interval::Interval;
+use formation_core::interval_lanes::{add_scaled, add_scaled_each};
 
 /// Unit roundoff of f64.
 const U: f64 = f64::EPSILON / 2.0;
@@ -87,56 +88,59 @@ impl Congruence {
     }
 
     /// `XS`, enclosed (S is exact: its entries are the floats stored; `S[k][j] = 0` for
-    /// k > j).
-    #[inline(always)]
+    /// k > j): the oracle's.
+    #[cfg(test)]
     fn times_s(&self, x: &[Vec<Interval>]) -> Vec<Vec<Interval>> {
         let n = self.s.len();
         let s = &self.s;
-        // Plain loops, not folds: they are inlined into callers' FMA/AVX2 builds.
-        let mut y = vec![vec![Interval::ZERO; n]; n];
-        for (yi, xi) in y.iter_mut().zip(x) {
-            for (j, yij) in yi.iter_mut().enumerate() {
-                let mut a = Interval::ZERO;
-                for k in 0..=j {
-                    a += xi[k].scaled(s[k][j]);
-                }
-                *yij = a;
-            }
-        }
-        y
+        (0..n)
+            .map(|i| {
+                (0..n)
+                    .map(|j| (0..=j).fold(Interval::ZERO, |a, k| a + x[i][k] * Interval::point(s[k][j])))
+                    .collect()
+            })
+            .collect()
     }
 
-    /// `(SᵀY)ᵢⱼ` for `Y = XS`, enclosed (`S[k][i] = 0` for k > i).
-    #[inline(always)]
-    fn entry(&self, y: &[Vec<Interval>], i: usize, j: usize) -> Interval {
-        let mut a = Interval::ZERO;
-        for (yk, sk) in y.iter().zip(&self.s).take(i + 1) {
-            a += yk[j].scaled(sk[i]);
-        }
-        a
-    }
-
-    /// `SᵀXS`, enclosed: the oracle of [`Self::apply_symmetric`].
+    /// `SᵀXS`, enclosed entry by entry: the oracle of [`Self::apply_symmetric`].
     #[cfg(test)]
     fn apply(&self, x: &[Vec<Interval>]) -> Vec<Vec<Interval>> {
         let n = self.s.len();
         let y = self.times_s(x);
-        (0..n).map(|i| (0..n).map(|j| self.entry(&y, i, j)).collect()).collect()
+        let entry = |i: usize, j: usize| {
+            (0..=i).fold(Interval::ZERO, |a, k| a + Interval::point(self.s[k][i]) * y[k][j])
+        };
+        (0..n).map(|i| (0..n).map(|j| entry(i, j)).collect()).collect()
     }
 
     /// `SᵀXS` for the symmetric matrices X of `x`, enclosed: its upper triangle,
     /// mirrored (for symmetric X, `(SᵀXS)ⱼᵢ = (SᵀXS)ᵢⱼ`, and the upper entry is
     /// enclosed for every X of `x`), in about two thirds of the full product's work.
-    // The indices follow the formula (the upper triangle, then its mirror).
-    #[allow(clippy::needless_range_loop)]
+    /// Each entry is the oracle's sum in the oracle's order (`Y = XS`,
+    /// `Y_ij = Σ_{k ≤ j} X_ik S_kj`, then `Σ_{k ≤ i} S_ki Y_kj`), the j of a row side by
+    /// side ([`formation_core::interval_lanes`]), so the same intervals bit for bit.
     #[inline(always)]
     pub(crate) fn apply_symmetric(&self, x: &[Vec<Interval>]) -> Vec<Vec<Interval>> {
         let n = self.s.len();
-        let y = self.times_s(x);
+        let s = &self.s;
+        let (mut ylo, mut yhi) = (vec![0.0; n * n], vec![0.0; n * n]);
+        for (i, xi) in x.iter().enumerate().take(n) {
+            let (lo, hi) = (&mut ylo[i * n..(i + 1) * n], &mut yhi[i * n..(i + 1) * n]);
+            for (k, (xik, sk)) in xi.iter().zip(s).enumerate() {
+                add_scaled_each(&mut lo[k..], &mut hi[k..], xik.lo(), xik.hi(), &sk[k..]);
+            }
+        }
         let mut out = vec![vec![Interval::ZERO; n]; n];
+        let (mut lo, mut hi) = (vec![0.0; n], vec![0.0; n]);
         for i in 0..n {
-            for j in i..n {
-                out[i][j] = self.entry(&y, i, j);
+            let (lo, hi) = (&mut lo[i..], &mut hi[i..]);
+            lo.fill(0.0);
+            hi.fill(0.0);
+            for (k, sk) in s.iter().enumerate().take(i + 1) {
+                add_scaled(lo, hi, &ylo[k * n + i..(k + 1) * n], &yhi[k * n + i..(k + 1) * n], sk[i]);
+            }
+            for (j, (l, h)) in (i..n).zip(lo.iter().zip(hi.iter())) {
+                out[i][j] = Interval::new(*l, *h);
                 out[j][i] = out[i][j];
             }
         }
@@ -281,7 +285,8 @@ mod tests {
                 for i in 0..n {
                     for j in 0..n {
                         if j >= i {
-                            prop_assert_eq!(half[i][j], full[i][j]);
+                            let bits = |x: Interval| (x.lo().to_bits(), x.hi().to_bits());
+                            prop_assert_eq!(bits(half[i][j]), bits(full[i][j]), "({}, {})", i, j);
                         }
                         prop_assert_eq!(half[i][j], half[j][i]);
                         let (e, h) = (exact[i][j], half[i][j]);

@@ -17,6 +17,7 @@ use std::sync::{mpsc, Arc, Mutex};
 use nalgebra::DMatrix;
 
 use formation_core::interval::Interval;
+use formation_core::interval_lanes::add_scaled;
 use formation_core::parallel::thread_count;
 use formation_core::Cancel;
 
@@ -344,6 +345,8 @@ fn vertices_body(p: &[Vec<f64>], c: f64, t: Interval, e: &Enclosure) -> bool {
         .collect();
     let mut nv = vec![Interval::ZERO; d * d];
     let mut pn = vec![Interval::ZERO; d * d];
+    let (mut nv_lo, mut nv_hi, mut pn_lo, mut pn_hi) =
+        (vec![0.0; d * d], vec![0.0; d * d], vec![0.0; d * d], vec![0.0; d * d]);
     let mut q = vec![vec![Interval::ZERO; d]; d];
     // The vertices of the affine part: ± r_m in every vertex coordinate.
     for mask in 0..(1u32 << e.vertices.len()) {
@@ -357,14 +360,20 @@ fn vertices_body(p: &[Vec<f64>], c: f64, t: Interval, e: &Enclosure) -> bool {
         }
         // PN, then Q = cP − (NᵀP + PN) − T Nᵀ(PN): Q is symmetric, so its upper
         // triangle is enclosed and mirrored.
-        for i in 0..d {
-            for j in 0..d {
-                let mut v = Interval::ZERO;
-                for k in 0..d {
-                    v += nv[k * d + j].scaled(p[i][k]);
-                }
-                pn[i * d + j] = v;
+        // (PN)_ij = Σ_k P_ik N_kj in the order of k, the j of a row side by side.
+        for (at, x) in nv.iter().enumerate() {
+            (nv_lo[at], nv_hi[at]) = (x.lo(), x.hi());
+        }
+        for (i, pi) in p.iter().enumerate() {
+            let (lo, hi) = (&mut pn_lo[i * d..(i + 1) * d], &mut pn_hi[i * d..(i + 1) * d]);
+            lo.fill(0.0);
+            hi.fill(0.0);
+            for (k, &pik) in pi.iter().enumerate() {
+                add_scaled(lo, hi, &nv_lo[k * d..(k + 1) * d], &nv_hi[k * d..(k + 1) * d], pik);
             }
+        }
+        for (at, x) in pn.iter_mut().enumerate() {
+            *x = Interval::new(pn_lo[at], pn_hi[at]);
         }
         for i in 0..d {
             for j in i..d {
