@@ -159,6 +159,61 @@ pub fn add_scaled_each(acc_lo: &mut [f64], acc_hi: &mut [f64], b_lo: f64, b_hi: 
     }
 }
 
+/// `Interval`'s product `[al, ah]·[bl, bh]` (valid intervals): by the signs of the
+/// factors, the end points that attain the exact extremes (both straddling 0: the
+/// extremes of two pairs), as selects on b's signs.
+#[inline(always)]
+fn product(al: f64, ah: f64, bl: f64, bh: f64) -> (f64, f64) {
+    let (b_pos, b_neg) = (bl >= 0.0, bh <= 0.0);
+    if al >= 0.0 {
+        let lo = mul_down(if b_pos { al } else { ah }, bl);
+        let hi = mul_up(if !b_pos & b_neg { al } else { ah }, bh);
+        (lo, hi)
+    } else if ah <= 0.0 {
+        let lo = mul_down(if !b_pos & b_neg { ah } else { al }, bh);
+        let hi = mul_up(if b_pos { ah } else { al }, bl);
+        (lo, hi)
+    } else {
+        let (l1, l2) = (mul_down(al, bh), mul_down(ah, bl));
+        let (h1, h2) = (mul_up(al, bl), mul_up(ah, bh));
+        let lo = if b_pos {
+            l1
+        } else if b_neg {
+            l2
+        } else {
+            l1.min(l2)
+        };
+        let hi = if b_pos {
+            h2
+        } else if b_neg {
+            h1
+        } else {
+            h1.max(h2)
+        };
+        (lo, hi)
+    }
+}
+
+/// `acc[j] ← acc[j] + a·b[j]` for every j: the same intervals, bit for bit, as
+/// `Interval::new(acc_lo[j], acc_hi[j]) + a * Interval::new(b_lo[j], b_hi[j])` (NaI
+/// where any of them is NaI). The product's sign cases of a are taken once, those of
+/// each b[j] by selects. The four slices have the same length.
+#[inline(always)]
+pub fn add_product(acc_lo: &mut [f64], acc_hi: &mut [f64], (al, ah): (f64, f64), b_lo: &[f64], b_hi: &[f64]) {
+    let n = acc_lo.len();
+    let (acc_hi, b_lo, b_hi) = (&mut acc_hi[..n], &b_lo[..n], &b_hi[..n]);
+    let a_nai = al.is_nan();
+    for j in 0..n {
+        let (acl, ach, bl, bh) = (acc_lo[j], acc_hi[j], b_lo[j], b_hi[j]);
+        let (pl, ph) = product(al, ah, bl, bh);
+        let (pl, ph) = raw(pl, ph);
+        let (sl, sh) = raw(add_down(acl, pl), add_up(ach, ph));
+        let nai = a_nai | acl.is_nan() | bl.is_nan();
+        acc_lo[j] = if nai { f64::NAN } else { sl };
+        acc_hi[j] = if nai { f64::NAN } else { sh };
+    }
+}
+
 /// `add_scaled` on [`Interval`]s, one at a time: the reference.
 #[cfg(test)]
 fn add_scaled_reference(acc: Interval, b: Interval, x: f64) -> Interval {
@@ -216,6 +271,22 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(4096))]
+
+        /// Products of intervals, lane by lane: the interval operators' results, bit for
+        /// bit, for every sign case of both factors.
+        #[test]
+        fn lanes_of_products_are_the_interval_operators(
+            lanes in prop::collection::vec((any_interval(), any_interval()), 1..11),
+            a in any_interval(),
+        ) {
+            let (mut lo, mut hi): (Vec<f64>, Vec<f64>) = lanes.iter().map(|(c, _)| (c.lo(), c.hi())).unzip();
+            let (blo, bhi): (Vec<f64>, Vec<f64>) = lanes.iter().map(|(_, b)| (b.lo(), b.hi())).unzip();
+            add_product(&mut lo, &mut hi, (a.lo(), a.hi()), &blo, &bhi);
+            for (j, (c, b)) in lanes.iter().enumerate() {
+                let want = *c + a * *b;
+                prop_assert_eq!((lo[j].to_bits(), hi[j].to_bits()), bits(want), "{:?} + {:?}·{:?}", c, a, b);
+            }
+        }
 
         /// With a factor per lane, the interval operators' results, bit for bit.
         #[test]

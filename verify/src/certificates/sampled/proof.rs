@@ -17,7 +17,7 @@ use std::sync::{mpsc, Arc, Mutex};
 use nalgebra::DMatrix;
 
 use formation_core::interval::Interval;
-use formation_core::interval_lanes::add_scaled;
+use formation_core::interval_lanes::{add_product, add_scaled};
 use formation_core::parallel::thread_count;
 use formation_core::Cancel;
 
@@ -345,8 +345,9 @@ fn vertices_body(p: &[Vec<f64>], c: f64, t: Interval, e: &Enclosure) -> bool {
         .collect();
     let mut nv = vec![Interval::ZERO; d * d];
     let mut pn = vec![Interval::ZERO; d * d];
-    let (mut nv_lo, mut nv_hi, mut pn_lo, mut pn_hi) =
-        (vec![0.0; d * d], vec![0.0; d * d], vec![0.0; d * d], vec![0.0; d * d]);
+    let (mut nv_lo, mut nv_hi) = (vec![0.0; d * d], vec![0.0; d * d]);
+    let (mut pn_lo, mut pn_hi) = (vec![0.0; d * d], vec![0.0; d * d]);
+    let (mut ntpn_lo, mut ntpn_hi) = (vec![0.0; d], vec![0.0; d]);
     let mut q = vec![vec![Interval::ZERO; d]; d];
     // The vertices of the affine part: ± r_m in every vertex coordinate.
     for mask in 0..(1u32 << e.vertices.len()) {
@@ -376,11 +377,16 @@ fn vertices_body(p: &[Vec<f64>], c: f64, t: Interval, e: &Enclosure) -> bool {
             *x = Interval::new(pn_lo[at], pn_hi[at]);
         }
         for i in 0..d {
+            // (Nᵀ(PN))_ij = Σ_k N_ki (PN)_kj in the order of k, the j ≥ i side by side.
+            let (lo, hi) = (&mut ntpn_lo[i..], &mut ntpn_hi[i..]);
+            lo.fill(0.0);
+            hi.fill(0.0);
+            for k in 0..d {
+                let nki = (nv_lo[k * d + i], nv_hi[k * d + i]);
+                add_product(lo, hi, nki, &pn_lo[k * d + i..(k + 1) * d], &pn_hi[k * d + i..(k + 1) * d]);
+            }
             for j in i..d {
-                let mut ntpn = Interval::ZERO;
-                for k in 0..d {
-                    ntpn += nv[k * d + i] * pn[k * d + j];
-                }
+                let ntpn = Interval::new(ntpn_lo[j], ntpn_hi[j]);
                 q[i][j] = cp[i][j] - (pn[j * d + i] + pn[i * d + j]) - t * ntpn;
                 q[j][i] = q[i][j];
             }
