@@ -214,7 +214,7 @@ fn ultimate_solves(
 }
 
 /// The rest of [`refine_ultimate_in`] from the solves: each component's best, its
-/// proof (the components side by side) and the bound.
+/// proof where it beats the rate's bound (the components side by side) and the bound.
 fn refine_with(
     boxes: &Boxes,
     rate: &mut SampledRate,
@@ -222,28 +222,47 @@ fn refine_with(
     solves: Option<Vec<Option<UltimateSolve>>>,
     cancel: Option<&Cancel>,
 ) -> Result<(), SampledFailure> {
-    let sl = boxes.sampled_loop();
-    let Some(base) = rate.ultimate.clone() else { return Ok(()) };
-    let Some(solves) = solves else { return Ok(()) };
-    let n = base.len().min(sl.plant.states());
-    let ladder = sl.plant.tuning().ultimate_ladder;
-    let per = ULTIMATE_RATES.len();
+    let (Some(solves), Some(_)) = (solves, &rate.ultimate) else { return Ok(()) };
+    let bests = bests_of(boxes.sampled_loop(), solves);
+    let worth: Vec<bool> = bests
+        .iter()
+        .enumerate()
+        .map(|(k, b)| b.as_ref().is_some_and(|b| search.beats(b, &rate.p, rate.rho, k)))
+        .collect();
+    let proofs = own_proofs(boxes, &bests, &worth, cancel);
+    finish_ultimate(rate, search, &bests, proofs, cancel)
+}
+
+/// Each component's best solve ([`UltimateSearch::best`] of its rates).
+fn bests_of(sl: &SampledLoop, solves: Vec<Option<UltimateSolve>>) -> Vec<Option<UltimateSolve>> {
     let mut solves = solves.into_iter();
-    let chosen: Vec<Option<(DMatrix<f64>, f64)>> =
-        (0..n).map(|k| search.best_of(solves.by_ref().take(per), &rate.p, rate.rho, k)).collect();
-    let found = parallel_map(
-        n,
-        thread_count(n),
+    (0..sl.plant.states()).map(|_| UltimateSearch::best(solves.by_ref().take(ULTIMATE_RATES.len()))).collect()
+}
+
+/// The proofs of the components' best P where `prove[k]` (side by side): each at the
+/// ladder's steps until one is proved, with its bound on component k. A proof
+/// depends on the component's P alone, not on the rate's.
+fn own_proofs(
+    boxes: &Boxes,
+    bests: &[Option<UltimateSolve>],
+    prove: &[bool],
+    cancel: Option<&Cancel>,
+) -> Vec<Option<OwnBound>> {
+    let sl = boxes.sampled_loop();
+    let ladder = sl.plant.tuning().ultimate_ladder;
+    parallel_map(
+        bests.len(),
+        thread_count(bests.len()),
         || (),
         |_, k| {
-            let (p, c_float) = chosen[k].clone()?;
+            let (p, c_float) = bests[k].as_ref().filter(|_| prove[k])?.candidate();
             for &f in ladder {
                 let c = c_float * f;
                 match prove_in(boxes, &p, c, ULTIMATE_BOXES, cancel) {
                     BoxProof::Proved { sub_boxes, .. } => {
                         let rho = rho_bound(c, sl.period.0);
                         let bound = ultimate::per_unit_disturbance(sl, &p, rho)?.get(k).copied()?;
-                        return (bound < base[k]).then_some(OwnBound { bound, p, rho, sub_boxes });
+                        return Some(OwnBound { bound, p, rho, sub_boxes });
                     }
                     BoxProof::Failed(_) => {}
                     BoxProof::Cancelled => return None,
@@ -251,10 +270,33 @@ fn refine_with(
             }
             None
         },
-    );
+    )
+}
+
+/// The bound from the components' proofs: component k's own bound replaces the rate's
+/// where its best beats the rate's estimate ([`UltimateSearch::beats`]) and its proved
+/// bound is lower. Nothing changes where the rate's bound is not certified.
+fn finish_ultimate(
+    rate: &mut SampledRate,
+    search: &UltimateSearch,
+    bests: &[Option<UltimateSolve>],
+    proofs: Vec<Option<OwnBound>>,
+    cancel: Option<&Cancel>,
+) -> Result<(), SampledFailure> {
+    let Some(base) = rate.ultimate.clone() else { return Ok(()) };
     if cancel.is_some_and(Cancel::is_cancelled) {
         return Err(SampledFailure::Cancelled);
     }
+    let n = base.len().min(proofs.len());
+    let found: Vec<Option<OwnBound>> = proofs
+        .into_iter()
+        .take(n)
+        .enumerate()
+        .map(|(k, own)| {
+            let worth = bests[k].as_ref().is_some_and(|b| search.beats(b, &rate.p, rate.rho, k));
+            own.filter(|o| worth && o.bound < base[k])
+        })
+        .collect();
     let mut ultimate = base;
     for (u, own) in ultimate.iter_mut().zip(&found) {
         if let Some(o) = own {
@@ -291,8 +333,10 @@ pub(crate) fn certify_in(boxes: &Boxes, cancel: Option<&Cancel>) -> Result<Sampl
 }
 
 /// [`certify_in`] then [`refine_ultimate_in`], as one: the ultimate bound's LMI solves
-/// need only the rate's candidate, so they run beside the rate's proof. The answer is
-/// the two calls' (the solves are discarded when the rate is not proved).
+/// need only the rate's candidate, and the components' proofs only their own P, so
+/// both run beside the rate's proof. The answer is the two calls' (what runs beside
+/// is discarded when the rate is not proved, and a component's proof where it would
+/// not have been run).
 pub(crate) fn certify_refined_in(
     boxes: &Boxes,
     cancel: Option<&Cancel>,
@@ -301,13 +345,20 @@ pub(crate) fn certify_refined_in(
     let candidate = rate_candidate(sl, cancel)?;
     let search = sl.ultimate_search();
     let (p, alpha) = (candidate.p.clone(), candidate.alpha_s);
-    let (rate, solves) = join(
+    // Beside the rate's proof: the components' solves, then the proofs of their best
+    // P, every one (which of them count needs the rate's ρ; a proof needs only its P).
+    let (rate, own) = join(
         || prove_rate(boxes, candidate, cancel),
-        || search.as_ref().map(|s| ultimate_solves(sl, s, &p, alpha)),
+        || {
+            let solves = ultimate_solves(sl, search.as_ref()?, &p, alpha)?;
+            let bests = bests_of(sl, solves);
+            let proofs = own_proofs(boxes, &bests, &vec![true; bests.len()], cancel);
+            Some((bests, proofs))
+        },
     );
     let mut rate = rate?;
-    if let (Some(search), Some(solves)) = (&search, solves) {
-        refine_with(boxes, &mut rate, search, solves, cancel)?;
+    if let (Some(search), Some((bests, proofs))) = (&search, own) {
+        finish_ultimate(&mut rate, search, &bests, proofs, cancel)?;
     }
     Ok(rate)
 }

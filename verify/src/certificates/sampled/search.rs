@@ -474,25 +474,29 @@ impl UltimateSearch {
         Some(UltimateSolve { q, c, estimate })
     }
 
-    /// The candidate for coordinate k of z from its solves ([`UltimateSearch::solve_at`]
-    /// at each rate, in order): the one whose estimated bound is lowest (the first of
-    /// equals), with its `c`, and only when that beats the estimate of the rate's `p`
-    /// at `rho` by a percent.
-    pub(super) fn best_of(
-        &self,
-        solves: impl IntoIterator<Item = Option<UltimateSolve>>,
-        p: &DMatrix<f64>,
-        rho: f64,
-        k: usize,
-    ) -> Option<(DMatrix<f64>, f64)> {
+    /// The best of coordinate k's solves ([`UltimateSearch::solve_at`] at each rate,
+    /// in order): the one whose estimated bound is lowest (the first of equals).
+    pub(super) fn best(solves: impl IntoIterator<Item = Option<UltimateSolve>>) -> Option<UltimateSolve> {
         let mut best: Option<UltimateSolve> = None;
         for s in solves.into_iter().flatten() {
             if best.as_ref().is_none_or(|b| s.estimate < b.estimate) {
                 best = Some(s);
             }
         }
-        let best = best?;
-        (best.estimate < 0.99 * self.estimate(p, k, rho)).then(|| (normalised(best.q), best.c))
+        best
+    }
+
+    /// Whether `best` is worth proving for coordinate k: its estimate beats that of the
+    /// rate's `p` at `rho` by a percent.
+    pub(super) fn beats(&self, best: &UltimateSolve, p: &DMatrix<f64>, rho: f64, k: usize) -> bool {
+        best.estimate < 0.99 * self.estimate(p, k, rho)
+    }
+}
+
+impl UltimateSolve {
+    /// The candidate to prove: the P scaled to λmin = 1, with its `c`.
+    pub(super) fn candidate(&self) -> (DMatrix<f64>, f64) {
+        (normalised(self.q.clone()), self.c)
     }
 }
 
