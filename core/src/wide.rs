@@ -4,9 +4,11 @@
 //! Why: the interval arithmetic rounds each product outward from the sign of its
 //! exact error `x·y − p`, an `f64::mul_add`. Built for the baseline, every one is a
 //! call into the runtime's dispatching `fma` routine, and the call makes the caller
-//! spill its registers. The wider build runs it as one instruction, inline. Used by
-//! the interpreter of compiled paths over intervals (`Code::eval_interval` in the
-//! language crate), the branch and bound's hot loop.
+//! spill its registers. The wider build runs it as one instruction, inline, and runs
+//! loops written lane by lane ([`crate::interval_lanes`], the barrier's kernels) four
+//! to a register. Used by the interpreter of compiled paths over intervals
+//! (`Code::eval_interval` in the language crate), the branch and bound's hot loop, and
+//! by the verifier's barrier method and sampled-loop vertex test.
 //!
 //! **The same floats.** Rust never fuses `a * b + c` into an FMA and never reorders a
 //! float sum, whatever the target features; `mul_add` is the correctly rounded fused
