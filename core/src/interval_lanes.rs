@@ -1,14 +1,15 @@
-//! Interval sums of products with a float, many at once: `acc[j] + b[j]·x` for every
-//! j, with the end points stored apart (`lo` and `hi` slices). Each result is the
-//! interval [`Interval`]'s operators give, bit for bit: the same roundings (TwoSum and
-//! a fused residual pick the direction, one step outward where the rounding went
-//! inward or the residual is not reliable), the same clamping and the same NaI. What
-//! differs is the form: every step is a select, not a branch, so the compiler runs
-//! the j side by side in vectors (four to a register in the FMA/AVX2 builds of
-//! [`crate::wide`]).
+//! Interval sums of products, many at once: `acc[j] + b[j]·x` for every j, with the
+//! end points stored apart (`lo` and `hi` slices). Each result is the interval that
+//! [`Interval`](crate::interval::Interval)'s operators give, bit for bit: the same
+//! roundings (TwoSum and a fused residual pick the direction, one step outward where
+//! the rounding went inward or the residual is not reliable), the same clamping and
+//! the same NaI. What differs is the form: every step is a select, not a branch, so
+//! the compiler runs the j side by side in vectors (four to a register in the FMA/AVX2
+//! builds of [`crate::wide`]).
 //!
-//! Why: a sampled loop's proof tests `Q ≻ 0` at the vertices of every sub-box, and
-//! the product `PN` there is a few hundred such sums per vertex.
+//! Why: a sampled loop's proof tests `Q ≻ 0` at the vertices of every sub-box, and its
+//! products there (`PN`, `Nᵀ(PN)`, `SᵀQS`) are nearly two thousand such sums per
+//! vertex.
 
 #[cfg(test)]
 use crate::interval::Interval;
@@ -141,7 +142,7 @@ pub fn add_scaled(acc_lo: &mut [f64], acc_hi: &mut [f64], b_lo: &[f64], b_hi: &[
 
 /// `acc[j] ← acc[j] + b·xs[j]` for every j: the same intervals, bit for bit, as
 /// `Interval::new(acc_lo[j], acc_hi[j]) + b.scaled(xs[j])` (NaI where acc or b is
-/// NaI, or xs[j] is not finite). The three slices have the same length.
+/// NaI, or `xs[j]` is not finite). The three slices have the same length.
 #[inline(always)]
 pub fn add_scaled_each(acc_lo: &mut [f64], acc_hi: &mut [f64], b_lo: f64, b_hi: f64, xs: &[f64]) {
     let n = acc_lo.len();
@@ -197,7 +198,7 @@ fn product(al: f64, ah: f64, bl: f64, bh: f64) -> (f64, f64) {
 /// `acc[j] ← acc[j] + a·b[j]` for every j: the same intervals, bit for bit, as
 /// `Interval::new(acc_lo[j], acc_hi[j]) + a * Interval::new(b_lo[j], b_hi[j])` (NaI
 /// where any of them is NaI). The product's sign cases of a are taken once, those of
-/// each b[j] by selects. The four slices have the same length.
+/// each `b[j]` by selects. The four slices have the same length.
 #[inline(always)]
 pub fn add_product(acc_lo: &mut [f64], acc_hi: &mut [f64], (al, ah): (f64, f64), b_lo: &[f64], b_hi: &[f64]) {
     let n = acc_lo.len();
