@@ -343,8 +343,6 @@ fn vertices_body(p: &[Vec<f64>], c: f64, t: Interval, e: &Enclosure) -> bool {
             [-r, *r].map(|sigma| jm.iter().map(|&x| Interval::point(x) * Interval::point(sigma)).collect())
         })
         .collect();
-    let mut nv = vec![Interval::ZERO; d * d];
-    let mut pn = vec![Interval::ZERO; d * d];
     let (mut nv_lo, mut nv_hi) = (vec![0.0; d * d], vec![0.0; d * d]);
     let (mut pn_lo, mut pn_hi) = (vec![0.0; d * d], vec![0.0; d * d]);
     let (mut ntpn_lo, mut ntpn_hi) = (vec![0.0; d], vec![0.0; d]);
@@ -352,19 +350,16 @@ fn vertices_body(p: &[Vec<f64>], c: f64, t: Interval, e: &Enclosure) -> bool {
     // The vertices of the affine part: ± r_m in every vertex coordinate.
     for mask in 0..(1u32 << e.vertices.len()) {
         // Plain loops, not folds: they are inlined into the FMA/AVX2 build.
-        for (at, x) in nv.iter_mut().enumerate() {
+        for at in 0..d * d {
             let mut v = e.w[at / d][at % d];
             for (bit, pm) in terms.iter().enumerate() {
                 v += pm[(mask >> bit & 1) as usize][at];
             }
-            *x = v;
+            (nv_lo[at], nv_hi[at]) = (v.lo(), v.hi());
         }
         // PN, then Q = cP − (NᵀP + PN) − T Nᵀ(PN): Q is symmetric, so its upper
         // triangle is enclosed and mirrored.
         // (PN)_ij = Σ_k P_ik N_kj in the order of k, the j of a row side by side.
-        for (at, x) in nv.iter().enumerate() {
-            (nv_lo[at], nv_hi[at]) = (x.lo(), x.hi());
-        }
         for (i, pi) in p.iter().enumerate() {
             let (lo, hi) = (&mut pn_lo[i * d..(i + 1) * d], &mut pn_hi[i * d..(i + 1) * d]);
             lo.fill(0.0);
@@ -372,9 +367,6 @@ fn vertices_body(p: &[Vec<f64>], c: f64, t: Interval, e: &Enclosure) -> bool {
             for (k, &pik) in pi.iter().enumerate() {
                 add_scaled(lo, hi, &nv_lo[k * d..(k + 1) * d], &nv_hi[k * d..(k + 1) * d], pik);
             }
-        }
-        for (at, x) in pn.iter_mut().enumerate() {
-            *x = Interval::new(pn_lo[at], pn_hi[at]);
         }
         for i in 0..d {
             // (Nᵀ(PN))_ij = Σ_k N_ki (PN)_kj in the order of k, the j ≥ i side by side.
@@ -387,7 +379,8 @@ fn vertices_body(p: &[Vec<f64>], c: f64, t: Interval, e: &Enclosure) -> bool {
             }
             for j in i..d {
                 let ntpn = Interval::new(ntpn_lo[j], ntpn_hi[j]);
-                q[i][j] = cp[i][j] - (pn[j * d + i] + pn[i * d + j]) - t * ntpn;
+                let pn = |at: usize| Interval::new(pn_lo[at], pn_hi[at]);
+                q[i][j] = cp[i][j] - (pn(j * d + i) + pn(i * d + j)) - t * ntpn;
                 q[j][i] = q[i][j];
             }
         }
