@@ -188,6 +188,8 @@ pub fn centred(s: Interval, f_df: impl Fn(Interval) -> (Interval, Interval, Smoo
 /// `f_d(S)` returns the natural enclosures `[f, f', …, f⁽ᴺ⁻¹⁾]` (of f and of the
 /// formulas of its derivatives) over S, and whether f is smooth on S; where it is not,
 /// only the natural enclosure is used.
+/// At the centre m only `f(m), …, f⁽ᴺ⁻²⁾(m)` are read: callers may leave the last
+/// entry of a point evaluation unevaluated.
 pub fn taylor<const N: usize>(
     s: Interval,
     f_d: impl Fn(Interval) -> ([Interval; N], Smoothness),
@@ -225,7 +227,9 @@ pub fn taylor_flagged<const N: usize>(
             _ if out.is_nai() => out = form,
             _ => {}
         }
-        poly += at[k] * hk;
+        if k + 1 < N {
+            poly += at[k] * hk;
+        }
     }
     (out, smooth)
 }
@@ -355,6 +359,23 @@ mod tests {
         };
         let s = Interval::new(0.3, 0.5);
         assert_eq!(taylor(s, rough), pythagoras::<4>(s).0[0]);
+    }
+
+    /// The claims' parts leave a centre's highest entry ENTIRE (they do not evaluate
+    /// it there): the forms must not read it.
+    #[test]
+    fn a_centres_highest_part_is_never_read() {
+        let s = Interval::new(0.3, 0.45);
+        let want = taylor::<4>(s, pythagoras::<4>);
+        let blind = |x: Interval| {
+            let (mut v, flag) = pythagoras::<4>(x);
+            if x.lo() == x.hi() {
+                v[3] = Interval::NAI;
+            }
+            (v, flag)
+        };
+        let got = taylor::<4>(s, blind);
+        assert_eq!((got.lo().to_bits(), got.hi().to_bits()), (want.lo().to_bits(), want.hi().to_bits()));
     }
 
     proptest::proptest! {

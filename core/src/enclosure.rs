@@ -29,6 +29,16 @@ pub trait IntervalPath: Send + Sync + Debug {
     /// `NotSmooth` where it is smooth costs only precision (closed-form paths that
     /// are smooth everywhere return `Smooth`).
     fn eval_interval(&self, s: Interval, out: &mut [[Interval; 2]]) -> Smoothness;
+
+    /// Whether evaluations of fewer orders are prefixes of evaluations of more: for
+    /// every `s` and `k < m ≤ 4`, the first `k` entries written by an evaluation into
+    /// `m` entries are, bit for bit, those written by one into `k`, and `Smooth` for
+    /// `m` entries implies `Smooth` for `k`. A caller may then answer a request for
+    /// fewer orders from an evaluation of more (`verify` evaluates each box once for
+    /// all of its claims). `false` by default, which costs only evaluations.
+    fn orders_nest(&self) -> bool {
+        false
+    }
 }
 
 /// Encloses a scalar function such as ω₀(t) over an interval of its argument.

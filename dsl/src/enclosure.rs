@@ -25,6 +25,14 @@ impl IntervalPath for CompiledPath {
         }
         flag
     }
+
+    /// The orders are prefixes of one instruction list in SSA form (no register is
+    /// overwritten), so the registers of orders `0..=k` hold the same bits whatever
+    /// the order asked for; the flag of fewer orders checks a subset of the
+    /// instructions (and the missing-orders case only adds `NotSmooth`).
+    fn orders_nest(&self) -> bool {
+        true
+    }
 }
 
 impl IntervalFunction for CompiledScalar {

@@ -234,6 +234,40 @@ proptest! {
     }
 }
 
+/// A box of s: a point, a narrow box or a wide one (wide boxes straddle the
+/// expressions' singularities, so some flags are `NotSmooth`).
+fn s_box() -> impl Strategy<Value = (f64, f64)> {
+    (parameter(), prop_oneof![Just(0.0), 1e-9f64..1e-3, 1e-3f64..3.0]).prop_map(|(a, w)| (a, a + w))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(512))]
+
+    /// What `orders_nest` promises, which `verify` relies on to answer a request for
+    /// fewer orders from an evaluation of more: the same bits, and `Smooth` for more
+    /// orders only where fewer are `Smooth` too.
+    #[test]
+    fn interval_evaluations_of_fewer_orders_are_prefixes(e in expression(), f in expression(), (lo, hi) in s_box()) {
+        use formation_core::interval::Interval;
+        let c = ok(&file_with_path(&e.src(), &f.src()));
+        let robot = &c.scenario().formation().robots[0];
+        let enclosure = robot.path.enclosure().expect("compiled paths are enclosed");
+        prop_assert!(enclosure.orders_nest());
+        let s = Interval::new(lo, hi);
+        let bits = |v: &[[Interval; 2]]| -> Vec<u64> {
+            v.iter().flatten().flat_map(|x| [x.lo().to_bits(), x.hi().to_bits()]).collect()
+        };
+        let mut all = [[Interval::ZERO; 2]; 4];
+        let flag_all = enclosure.eval_interval(s, &mut all);
+        for m in 0..4 {
+            let mut few = vec![[Interval::ZERO; 2]; m];
+            let flag = enclosure.eval_interval(s, &mut few);
+            prop_assert_eq!(bits(&few), bits(&all[..m]), "{} entries of ({}, {}) on [{}, {}]", m, e.src(), f.src(), lo, hi);
+            prop_assert!(!flag_all.is_smooth() || flag.is_smooth(), "{} entries: {:?} but {:?} for 4", m, flag, flag_all);
+        }
+    }
+}
+
 #[test]
 fn simplification_removes_neutral_and_absorbing_elements() {
     let c = ok(&file_with_path("0*s + 1*s", "s^1"));

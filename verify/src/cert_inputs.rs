@@ -3,8 +3,8 @@
 //! W̲, W̄ and the horizons T*, computed once per run ([`Common`], cached in the
 //! claims' context) with interval arithmetic (section 9).
 
+use crate::bits_map::BitsMap;
 use std::cell::RefCell;
-use std::collections::HashMap;
 
 use formation_core::interval::Interval;
 
@@ -52,7 +52,7 @@ type BoxDerivatives = ([Interval; 2], [Interval; 2], Smoothness);
 struct Memo<'a> {
     path: &'a dyn IntervalPath,
     rough: &'a Rough,
-    seen: RefCell<HashMap<(u64, u64), BoxDerivatives>>,
+    seen: RefCell<BitsMap<(u64, u64), BoxDerivatives>>,
 }
 
 impl Memo<'_> {

@@ -87,6 +87,7 @@
 
 // Branch and bound over interval enclosures lives in core (shared with the language).
 pub(crate) use formation_core::bounds;
+mod bits_map;
 pub mod cases;
 mod cert_inputs;
 pub mod certificates;
@@ -95,6 +96,7 @@ mod context;
 mod control;
 mod dual;
 pub mod dynamic;
+mod enclosure_cache;
 pub mod fixtures;
 mod gain;
 pub mod lyapunov;

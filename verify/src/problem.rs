@@ -4,6 +4,7 @@
 use std::fmt::Debug;
 use std::sync::Arc;
 
+use crate::enclosure_cache::SharedEnclosure;
 use formation_core::closed_loop::ClosedLoop;
 use formation_core::dynamic_loop::{DynamicLoop, RobotDynamics};
 use formation_core::interval::Interval;
@@ -159,7 +160,16 @@ impl Problem {
     pub fn from_scenario(scenario: &Scenario) -> Problem {
         let formation = scenario.formation().clone();
         let n = formation.robots.len();
-        let interval_paths = formation.robots.iter().map(|r| enclosure_of(&r.path)).collect();
+        // The claims share each box's evaluation (crate::enclosure_cache).
+        let used = Arc::default();
+        let interval_paths = formation
+            .robots
+            .iter()
+            .map(|r| {
+                enclosure_of(&r.path)
+                    .map(|e| Arc::new(SharedEnclosure::new(e, Arc::clone(&used))) as Arc<dyn IntervalPath>)
+            })
+            .collect();
         let interval_omega0 = formation
             .sync
             .omega0
@@ -264,6 +274,9 @@ impl IntervalPath for OwnEnclosure<dyn Path> {
                 Smoothness::NotSmooth(Singularity::Undefined)
             }
         }
+    }
+    fn orders_nest(&self) -> bool {
+        self.0.enclosure().is_some_and(IntervalPath::orders_nest)
     }
 }
 

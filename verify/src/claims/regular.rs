@@ -20,8 +20,8 @@ use serde_json::json;
 use formation_core::interval::Interval;
 use formation_core::smoothness::Smoothness;
 
+use crate::bits_map::BitsMap;
 use std::cell::RefCell;
-use std::collections::HashMap;
 
 use crate::bounds::{maximise_until, minimise_until, taylor_flagged, Budget, Minimum};
 use crate::cases::readable_candidates;
@@ -40,9 +40,19 @@ const MAX_BOXES: u64 = 20_000;
 /// `g'' = 2 (|ξ''|² + ξ'·ξ''')`, and the path's smoothness on `s` to order 2 (the
 /// derivatives ENTIRE where it is not smooth; `g''` ENTIRE where the path is smooth
 /// to order 2 but not to order 3).
+///
+/// At a point `g''` is ENTIRE without ξ''' being evaluated: a point is a Taylor
+/// form's centre, which needs `g` and `g'` only ([`taylor_flagged`] never reads a
+/// centre's highest part), or a probe of f, which needs `g`. The flag of orders 0–2
+/// already covers every primitive of the path (docs/theory.md section 9).
 fn speed2_parts(path: &dyn IntervalPath, s: Interval) -> ([Interval; 3], Smoothness) {
     let dot = |x: [Interval; 2], y: [Interval; 2]| x[0] * y[0] + x[1] * y[1];
     let two = Interval::point(2.0);
+    if s.lo() == s.hi() {
+        let mut d = [[Interval::ZERO; 2]; 3];
+        let flag = derivatives(path, s, &mut d);
+        return ([dot(d[1], d[1]), dot(d[1], d[2]) * two, Interval::ENTIRE], flag);
+    }
     let mut d = [[Interval::ZERO; 2]; 4];
     if path.eval_interval(s, &mut d).is_smooth() {
         let g2 = (dot(d[2], d[2]) + dot(d[1], d[3])) * two;
@@ -111,7 +121,7 @@ fn check_robot_remembering(
     // A box's Taylor forms are centred at its midpoint, where the search then splits it
     // and probes f: the parts at a point are computed once (the same bits; a third
     // of the evaluations on a nearly constant |ξ'|², diamond-circle's).
-    let centres: RefCell<HashMap<u64, ([Interval; 3], Smoothness)>> = RefCell::default();
+    let centres: RefCell<BitsMap<u64, ([Interval; 3], Smoothness)>> = RefCell::default();
     let parts = |s: Interval| {
         if !remember || s.lo() != s.hi() {
             return speed2_parts(path, s);
@@ -125,7 +135,7 @@ fn check_robot_remembering(
     };
     // The two searches bisect the same range the same way: each box's enclosure is
     // computed once (the same enclosures bit for bit; roughness noted at every lookup).
-    let seen: RefCell<HashMap<(u64, u64), (Interval, Smoothness)>> = RefCell::default();
+    let seen: RefCell<BitsMap<(u64, u64), (Interval, Smoothness)>> = RefCell::default();
     let f = |s: Interval| {
         let key = (s.lo().to_bits(), s.hi().to_bits());
         let known = seen.borrow().get(&key).copied();

@@ -3,8 +3,8 @@
 //! it. The closest approach of desired positions at equal s is evidence either way
 //! (paths may cross at different s, which is fine).
 
+use crate::bits_map::BitsMap;
 use std::cell::RefCell;
-use std::collections::HashMap;
 
 use serde_json::json;
 
@@ -35,7 +35,7 @@ type PathBox = ([[Interval; 2]; 4], Smoothness);
 /// pairs. The same enclosures as computed afresh, bit for bit (a test compares); at
 /// most `capacity` entries are kept.
 struct PathMemo {
-    seen: RefCell<HashMap<(usize, u64, u64), PathBox>>,
+    seen: RefCell<BitsMap<(usize, u64, u64), PathBox>>,
     capacity: usize,
 }
 
@@ -50,8 +50,11 @@ impl PathMemo {
         if let Some(known) = self.seen.borrow().get(&key) {
             return *known;
         }
-        let mut out = [[Interval::ZERO; 2]; 4];
-        let flag = derivatives(path, s, &mut out);
+        let mut out = [[Interval::ENTIRE; 2]; 4];
+        // At a point (a Taylor form's centre, or a probe) the third derivative is not
+        // used (`taylor_flagged` never reads a centre's highest part): ENTIRE there.
+        let orders = if s.lo() == s.hi() { 3 } else { 4 };
+        let flag = derivatives(path, s, &mut out[..orders]);
         let mut seen = self.seen.borrow_mut();
         if seen.len() < self.capacity {
             seen.insert(key, (out, flag));

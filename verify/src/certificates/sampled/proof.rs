@@ -11,7 +11,7 @@
 //! R instead of being a vertex coordinate; the enclosure depends on B alone, so the
 //! proofs on one loop share it ([`Boxes`]).
 
-use std::collections::HashMap;
+use crate::bits_map::BitsMap;
 use std::sync::{mpsc, Arc, Mutex};
 
 use nalgebra::DMatrix;
@@ -181,7 +181,7 @@ pub(crate) struct Boxes {
     sl: SampledLoop,
     /// Enclosures kept at most (each a few kB).
     capacity: usize,
-    kept: Mutex<HashMap<[u64; 2 * VARS], Option<Arc<Enclosure>>>>,
+    kept: Mutex<BitsMap<[u64; 2 * VARS], Option<Arc<Enclosure>>>>,
 }
 
 /// Bytes of enclosures a shared [`Boxes`] keeps at most: on the dynamic loop (9 × 9,
