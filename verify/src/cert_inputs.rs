@@ -40,33 +40,39 @@ impl PathRanges {
     }
 }
 
-/// ξ', ξ'' and the smoothness over one box.
-type BoxDerivatives = ([Interval; 2], [Interval; 2], Smoothness);
+/// v̄ = |ξ'|, ω̄ = (x'y'' − x''y')/|ξ'|² and v̄ω̄ = (x'y'' − x''y')/|ξ'| over one box.
+type BoxValues = [Interval; 3];
 
-/// Path derivatives 1 and 2 over a box, ENTIRE where the path is not smooth on it
-/// (there they would be derivative formulas, not derivatives), recorded in `rough`, and
-/// remembered by box: the six searches of [`path_ranges`] (v̄, ω̄, v̄ω̄, each
-/// minimised and maximised) bisect the same range the same way, so they meet the same
-/// boxes; each box's enclosure is computed once. The same enclosures as without the
-/// memo, bit for bit, and every lookup still notes its smoothness in `rough`.
+/// The three quantities of [`path_ranges`] over a box, from ξ' and ξ'' (ENTIRE where
+/// the path is not smooth on it: there they would be derivative formulas, not
+/// derivatives), its smoothness recorded in `rough`, and remembered by box: the six
+/// searches (v̄, ω̄, v̄ω̄, each minimised and maximised) bisect the same range the
+/// same way, so they meet the same boxes, and each box's values are computed once.
+/// The same values as computed per search, bit for bit (a test compares); `rough` is
+/// noted once per box, which leaves it as noting at every lookup would (it keeps the
+/// narrowest box, whatever the multiplicity).
 struct Memo<'a> {
     path: &'a dyn IntervalPath,
     rough: &'a Rough,
-    seen: RefCell<BitsMap<(u64, u64), BoxDerivatives>>,
+    seen: RefCell<BitsMap<(u64, u64), BoxValues>>,
 }
 
 impl Memo<'_> {
-    fn derivs(&self, s: Interval) -> ([Interval; 2], [Interval; 2]) {
+    fn values(&self, s: Interval) -> BoxValues {
         let key = (s.lo().to_bits(), s.hi().to_bits());
-        if let Some(&(d1, d2, flag)) = self.seen.borrow().get(&key) {
-            self.rough.note(s, flag);
-            return (d1, d2);
+        if let Some(known) = self.seen.borrow().get(&key) {
+            return *known;
         }
         let mut d = [[Interval::ZERO; 2]; 3];
         let flag = derivatives(self.path, s, &mut d);
         self.rough.note(s, flag);
-        self.seen.borrow_mut().insert(key, (d[1], d[2], flag));
-        (d[1], d[2])
+        let (d1, d2) = (d[1], d[2]);
+        let speed2 = d1[0].sqr() + d1[1].sqr();
+        let v = speed2.sqrt();
+        let cross = d1[0] * d2[1] - d2[0] * d1[1];
+        let values = [v, cross / speed2, cross / v];
+        self.seen.borrow_mut().insert(key, values);
+        values
     }
 }
 
@@ -81,19 +87,9 @@ pub(crate) fn path_ranges(
 ) -> Result<PathRanges, String> {
     let rough = Rough::default();
     let memo = Memo { path: p, rough: &rough, seen: RefCell::default() };
-    let v = |s: Interval| {
-        let (d1, _) = memo.derivs(s);
-        (d1[0].sqr() + d1[1].sqr()).sqrt()
-    };
-    let cross = |s: Interval| {
-        let (d1, d2) = memo.derivs(s);
-        d1[0] * d2[1] - d2[0] * d1[1]
-    };
-    let w = |s: Interval| {
-        let (d1, _) = memo.derivs(s);
-        cross(s) / (d1[0].sqr() + d1[1].sqr())
-    };
-    let vw = |s: Interval| cross(s) / v(s);
+    let v = |s: Interval| memo.values(s)[0];
+    let w = |s: Interval| memo.values(s)[1];
+    let vw = |s: Interval| memo.values(s)[2];
     let [v, w, vw] = certified_ranges(
         (lo, hi),
         [&v, &w, &vw],
@@ -452,4 +448,68 @@ fn c2_upper(p: &Problem, dynamics: &[formation_core::dynamic_loop::RobotDynamics
         extra += best;
     }
     (Interval::point(c) + extra).hi()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fixtures::{fig4_paths, CuspPath};
+
+    /// [`path_ranges`] as it was before its values were remembered by box: each
+    /// search computes its own quantity from the path's derivatives, noting the
+    /// smoothness at every evaluation.
+    fn path_ranges_per_search(p: &dyn IntervalPath, (lo, hi): (f64, f64)) -> Result<PathRanges, String> {
+        let rough = Rough::default();
+        let derivs = |s: Interval| {
+            let mut d = [[Interval::ZERO; 2]; 3];
+            rough.note(s, derivatives(p, s, &mut d));
+            (d[1], d[2])
+        };
+        let v = |s: Interval| {
+            let (d1, _) = derivs(s);
+            (d1[0].sqr() + d1[1].sqr()).sqrt()
+        };
+        let cross = |s: Interval| {
+            let (d1, d2) = derivs(s);
+            d1[0] * d2[1] - d2[0] * d1[1]
+        };
+        let w = |s: Interval| {
+            let (d1, _) = derivs(s);
+            cross(s) / (d1[0].sqr() + d1[1].sqr())
+        };
+        let vw = |s: Interval| cross(s) / v(s);
+        let [v, w, vw] = certified_ranges(
+            (lo, hi),
+            [&v, &w, &vw],
+            &rough,
+            None,
+            "the path is not known to be C¹ on {where}, so V̄ and Ω̄ are not certified",
+            "the path bounds over s_range are not finite",
+        )?;
+        Ok(PathRanges { v, w, vw })
+    }
+
+    #[test]
+    fn remembered_values_are_the_per_search_ones() {
+        let bits = |r: &Result<PathRanges, String>| match r {
+            Ok(r) => Ok([r.v.0, r.v.1, r.w.0, r.w.1, r.vw.0, r.vw.1].map(f64::to_bits)),
+            Err(e) => Err(e.clone()),
+        };
+        let paths: Vec<Box<dyn IntervalPath>> =
+            fig4_paths().into_iter().map(|p| Box::new(p) as Box<dyn IntervalPath>).collect();
+        for (i, p) in paths.iter().enumerate() {
+            for range in [(0.0, 30.0), (-3.0, 50.0), (2.5, 2.5 + 1e-3)] {
+                let (ours, theirs) =
+                    (path_ranges(p.as_ref(), range, None), path_ranges_per_search(p.as_ref(), range));
+                assert!(ours.is_ok(), "path {i} on {range:?}: {ours:?}");
+                assert_eq!(bits(&ours), bits(&theirs), "path {i} on {range:?}");
+            }
+        }
+        // A cusp: not finite, with the same reason.
+        for range in [(-1.0, 1.0), (0.5, 2.0)] {
+            let (ours, theirs) =
+                (path_ranges(&CuspPath, range, None), path_ranges_per_search(&CuspPath, range));
+            assert_eq!(bits(&ours), bits(&theirs), "cusp on {range:?}");
+        }
+    }
 }
