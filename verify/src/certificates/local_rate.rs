@@ -139,13 +139,22 @@ impl Linearisation {
         self.vertices().iter().map(|q| self.rate_at(q)).fold(f64::INFINITY, f64::min)
     }
 
+    /// The eigenvalue cap alone: `caps().0`.
+    #[cfg(test)]
+    pub fn eigenvalue_cap(&self) -> f64 {
+        self.caps().0
+    }
+
     /// The eigenvalue cap of section 8 U: the vertex LMIs force `Re λ(A) ≤ −α` for
     /// every A in the hull of the vertices, so `α ≤ −max Re λ(A(q(p)))` for every p of
     /// the p-box whose `q(p) = (v̄², v̄w̄, w̄², v̄ϖ, w̄ϖ, v̄, w̄)` lies in the q-box; the
     /// minimum over a grid of the p-box (with w̄ = 0, where the (y_e, θ_e) block has
     /// the eigenvalue `(−k2 + sqrt(k2² − 4(v̄ϖ)²))/2`) and over the vertices. No P can
     /// certify more; a candidate above it is never reported as certified.
-    pub fn eigenvalue_cap(&self) -> f64 {
+    ///
+    /// Returned with [`Self::vertex_bound`], whose eigenvalues it computes once:
+    /// `(eigenvalue_cap, vertex_bound)`.
+    pub(crate) fn caps(&self) -> (f64, f64) {
         let axis = |(lo, hi): (f64, f64), zero: bool| {
             let mut v: Vec<f64> =
                 (0..CAP_GRID).map(|k| lo + (hi - lo) * k as f64 / (CAP_GRID - 1) as f64).collect();
@@ -155,7 +164,8 @@ impl Linearisation {
             v
         };
         let inside = |q: &[f64; 7]| q.iter().zip(&self.q).all(|(x, (lo, hi))| (*lo..=*hi).contains(x));
-        let mut cap = self.vertex_bound();
+        let vertex = self.vertex_bound();
+        let mut cap = vertex;
         for &v in &axis(self.p[0], false) {
             for &w in &axis(self.p[1], true) {
                 for &varpi in &axis(self.p[2], false) {
@@ -166,7 +176,7 @@ impl Linearisation {
                 }
             }
         }
-        cap
+        (cap, vertex)
     }
 }
 
@@ -384,7 +394,7 @@ pub(crate) struct Rate {
     pub candidate: f64,
     /// The solver that found P.
     pub solver: Solver,
-    /// The eigenvalue cap over the p-box ([`Linearisation::eigenvalue_cap`]).
+    /// The eigenvalue cap over the p-box ([`Linearisation::caps`]).
     pub eigenvalue_cap: f64,
     /// The looser cap over the q-box's vertices only.
     pub vertex_bound: f64,
@@ -431,14 +441,16 @@ pub(crate) fn certify(
     cancel: Option<&Cancel>,
 ) -> Result<Rate, RateFailure> {
     let verts = lin.vertex_matrices();
-    let eig = lin.eigenvalue_cap();
+    // Each cap is a grid of eigenvalue problems: computed once for the answer.
+    let caps = lin.caps();
+    let eig = caps.0;
     if eig.is_nan() || eig <= 0.0 || !eig.is_finite() {
         return Err(RateFailure::NoRate(format!("the eigenvalue cap is {eig}: no α > 0 exists")));
     }
     check(cancel).map_err(|_| RateFailure::Cancelled)?;
     if let Some((shown, p)) = super::exact_rate::largest_rate(&verts, eig) {
         if let Some(alpha) = certified_below(lin, &p, &verts, eig) {
-            let mut r = rate_of(lin, &verts, p, alpha, shown, Solver::Exact);
+            let mut r = rate_of(caps, &verts, p, alpha, shown, Solver::Exact);
             if with_ultimate {
                 check(cancel).map_err(|_| RateFailure::Cancelled)?;
                 r.ultimate = exact_ultimate(lin, &verts, &p, 0.9 * alpha)
@@ -447,40 +459,34 @@ pub(crate) fn certify(
             return Ok(r);
         }
     }
-    certify_sdd(lin, &verts, eig, with_ultimate, cancel)
+    certify_sdd(lin, &verts, caps, with_ultimate, cancel)
 }
 
 /// A [`Rate`] without its ultimate bound.
+/// `caps` are the linearisation's `(eigenvalue_cap, vertex_bound)`.
 fn rate_of(
-    lin: &Linearisation,
+    (eigenvalue_cap, vertex_bound): (f64, f64),
     verts: &[Matrix4<f64>],
     p: Matrix4<f64>,
     alpha: f64,
     candidate: f64,
     solver: Solver,
 ) -> Rate {
-    Rate {
-        alpha,
-        p,
-        candidate,
-        solver,
-        eigenvalue_cap: lin.eigenvalue_cap(),
-        vertex_bound: lin.vertex_bound(),
-        vertices: verts.len(),
-        ultimate: None,
-    }
+    Rate { alpha, p, candidate, solver, eigenvalue_cap, vertex_bound, vertices: verts.len(), ultimate: None }
 }
 
 /// Certificate U by the SDD inner approximation alone (Clarabel, bisection on α with a
 /// basis change from the first solution): the fallback of [`certify`].
-/// `verts` are the vertex matrices and `eig` the eigenvalue cap (positive).
+/// `verts` are the vertex matrices and `caps` the linearisation's `(eigenvalue_cap,
+/// vertex_bound)` (the first positive).
 fn certify_sdd(
     lin: &Linearisation,
     verts: &[Matrix4<f64>],
-    eig: f64,
+    caps: (f64, f64),
     with_ultimate: bool,
     cancel: Option<&Cancel>,
 ) -> Result<Rate, RateFailure> {
+    let eig = caps.0;
     let lo = 1e-6 * eig;
     let Some((a1, p1)) = bisect(lin, verts, lo, eig, &Bases::default(), cancel)? else {
         return Err(RateFailure::NoRate(format!("no P found even at α = {lo:.3e}")));
@@ -502,7 +508,7 @@ fn certify_sdd(
             "the solver's P for α = {a2:.6e} failed the interval Cholesky re-check"
         )));
     };
-    let mut r = rate_of(lin, verts, p2, alpha, a2, Solver::Sdd);
+    let mut r = rate_of(caps, verts, p2, alpha, a2, Solver::Sdd);
     if with_ultimate {
         r.ultimate = ultimate_bound(lin, verts, &p2, 0.9 * alpha);
     }
@@ -691,7 +697,7 @@ mod tests {
         for (k1, k2, eps) in [(2.0, 1.0, 0.5), (150.0, 70.0, 0.12)] {
             let lin = scenario1(k1, k2, eps);
             let exact = certify(&lin, true, None).unwrap();
-            let sdd = certify_sdd(&lin, &lin.vertex_matrices(), lin.eigenvalue_cap(), true, None).unwrap();
+            let sdd = certify_sdd(&lin, &lin.vertex_matrices(), lin.caps(), true, None).unwrap();
             assert_eq!(sdd.solver, Solver::Sdd);
             assert!(
                 sdd.alpha <= exact.alpha * (1.0 + 1e-5) && sdd.alpha > 0.99 * exact.alpha,
