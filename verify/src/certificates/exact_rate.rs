@@ -16,7 +16,7 @@
 //!
 //! The answers are candidates: the caller re-checks P in interval arithmetic.
 
-use nalgebra::{Matrix4, SymmetricEigen};
+use nalgebra::Matrix4;
 
 use super::lmi::{Centred, Lmi};
 use super::local_rate::{alpha_of, input_gain, lmi_value, pidx, vertex_rates};
@@ -99,7 +99,7 @@ impl TraceOne {
 fn smallest_lmi_eigenvalue(verts: &[Matrix4<f64>], p: &Matrix4<f64>, alpha: f64) -> f64 {
     verts
         .iter()
-        .map(|a| SymmetricEigen::new(lmi_value(a, p, alpha).symmetric_part()).eigenvalues.min())
+        .map(|a| lmi_value(a, p, alpha).symmetric_part().symmetric_eigenvalues().min())
         .fold(f64::INFINITY, f64::min)
 }
 
@@ -431,7 +431,7 @@ mod tests {
         let (verts, cap) = vertices(2.0, 1.0, 0.5);
         let (alpha, p) = largest_rate(&verts, cap).unwrap();
         let gain = |p: &Matrix4<f64>| {
-            let lmin = SymmetricEigen::new(p.symmetric_part()).eigenvalues.min();
+            let lmin = p.symmetric_part().symmetric_eigenvalues().min();
             let q = p / lmin;
             nalgebra::Matrix2::new(q[(0, 0)], q[(0, 2)], q[(2, 0)], q[(2, 2)]).symmetric_eigenvalues().max()
         };

@@ -9,7 +9,7 @@
 //! `−(AⱼᵀP + PAⱼ + 2αP)` enclosed in interval arithmetic and shown positive definite
 //! by the interval Cholesky test. U is local: it says nothing about large errors.
 
-use nalgebra::{Matrix4, SymmetricEigen};
+use nalgebra::Matrix4;
 
 use formation_core::closed_loop::ClosedLoop;
 use formation_core::interval::Interval;
@@ -330,7 +330,7 @@ pub(crate) fn vertex_rates(p: &Matrix4<f64>, verts: &[Matrix4<f64>]) -> Vec<f64>
         .map(|a| {
             let s = lmi_value(a, p, 0.0);
             let m = li * s * li.transpose();
-            SymmetricEigen::new(m.symmetric_part()).eigenvalues.min() / 2.0
+            m.symmetric_part().symmetric_eigenvalues().min() / 2.0
         })
         .collect()
 }

@@ -146,7 +146,7 @@ fn walk(
         let sl = (w.loop_of)(lo, hi, ell);
         match prove_interval(&sl, prev.as_ref(), cancel)? {
             Some((p, c, rho)) => {
-                let ev = p.clone().symmetric_eigen().eigenvalues;
+                let ev = p.symmetric_eigenvalues();
                 intervals.push(MarginInterval { lo, hi, ell, rho, cond: ev.max() / ev.min() });
                 prev = Some((p, c));
                 lo = hi;

@@ -46,7 +46,7 @@ pub(super) fn sample_cs(p: &DMatrix<f64>, samples: &[Sample]) -> Option<Vec<f64>
                 let h = s.n.transpose() * p + p * &s.n + s.n.transpose() * p * &s.n * s.t;
                 let m = &li * h * li.transpose();
                 let m = (&m + m.transpose()) * 0.5;
-                m.symmetric_eigen().eigenvalues.max()
+                m.symmetric_eigenvalues().max()
             })
             .collect(),
     )
@@ -351,7 +351,7 @@ impl SampledLoop {
             Ok(found)
         };
         // Pass 1: every block in the basis of p0 (scaled so that p0 ⪰ 2I).
-        let lmin = p0.clone().symmetric_eigen().eigenvalues.min();
+        let lmin = p0.symmetric_eigenvalues().min();
         let p0 = p0 * (2.0 / lmin);
         let b0 = basis_of(&p0);
         let same = vec![b0.clone(); samples.len()];
@@ -512,6 +512,6 @@ pub(super) struct UltimateSolve {
 
 /// P scaled to λmin = 1, so the interval test's margins are relative.
 fn normalised(p: DMatrix<f64>) -> DMatrix<f64> {
-    let lmin = p.clone().symmetric_eigen().eigenvalues.min();
+    let lmin = p.symmetric_eigenvalues().min();
     p / lmin
 }
