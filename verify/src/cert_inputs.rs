@@ -3,11 +3,11 @@
 //! W̲, W̄ and the horizons T*, computed once per run ([`Common`], cached in the
 //! claims' context) with interval arithmetic (section 9).
 
-use crate::bits_map::BitsMap;
 use std::cell::RefCell;
 
 use formation_core::interval::Interval;
 
+use crate::bits_map::BitsMap;
 use crate::bounds::{maximise_until, minimise_until, Budget};
 use crate::gain::{Margin, Omega0Bounds};
 use crate::problem::{IntervalPath, Problem, Smoothness};
@@ -40,7 +40,8 @@ impl PathRanges {
     }
 }
 
-/// v̄ = |ξ'|, ω̄ = (x'y'' − x''y')/|ξ'|² and v̄ω̄ = (x'y'' − x''y')/|ξ'| over one box.
+/// v̄ = |ξ'|, ω̄ = (x'y'' − x''y')/|ξ'|² (the path quantities of (3)–(10)) and
+/// v̄ω̄ = (x'y'' − x''y')/|ξ'| over one box.
 type BoxValues = [Interval; 3];
 
 /// The three quantities of [`path_ranges`] over a box, from ξ' and ξ'' (ENTIRE where
@@ -90,16 +91,15 @@ pub(crate) fn path_ranges(
     let v = |s: Interval| memo.values(s)[0];
     let w = |s: Interval| memo.values(s)[1];
     let vw = |s: Interval| memo.values(s)[2];
-    let [v, w, vw] = certified_ranges(
-        (lo, hi),
-        [&v, &w, &vw],
-        &rough,
-        cancel,
-        "the path is not known to be C¹ on {where}, so V̄ and Ω̄ are not certified",
-        "the path bounds over s_range are not finite",
-    )?;
+    let [v, w, vw] =
+        certified_ranges((lo, hi), [&v, &w, &vw], &rough, cancel, RANGES_ROUGH, RANGES_NOT_FINITE)?;
     Ok(PathRanges { v, w, vw })
 }
+
+/// Why [`path_ranges`] fails on a box where the path is not known to be smooth.
+const RANGES_ROUGH: &str = "the path is not known to be C¹ on {where}, so V̄ and Ω̄ are not certified";
+/// Why [`path_ranges`] fails otherwise.
+const RANGES_NOT_FINITE: &str = "the path bounds over s_range are not finite";
 
 /// The certified range of each of `fs` over `[lo, hi]` by branch and bound, or why
 /// not: `rough_reason` (with `{where}` replaced by where the path was not smooth) or
@@ -478,14 +478,8 @@ mod tests {
             cross(s) / (d1[0].sqr() + d1[1].sqr())
         };
         let vw = |s: Interval| cross(s) / v(s);
-        let [v, w, vw] = certified_ranges(
-            (lo, hi),
-            [&v, &w, &vw],
-            &rough,
-            None,
-            "the path is not known to be C¹ on {where}, so V̄ and Ω̄ are not certified",
-            "the path bounds over s_range are not finite",
-        )?;
+        let [v, w, vw] =
+            certified_ranges((lo, hi), [&v, &w, &vw], &rough, None, RANGES_ROUGH, RANGES_NOT_FINITE)?;
         Ok(PathRanges { v, w, vw })
     }
 

@@ -23,7 +23,7 @@ const ENTRIES: usize = 4;
 
 /// Boxes remembered over all the paths of one problem (≈ 170 bytes each): beyond
 /// it, new boxes are evaluated and not remembered.
-pub(crate) const CAPACITY: usize = 1 << 17;
+const CAPACITY: usize = 1 << 17;
 
 /// One remembered evaluation: `len` entries of `out` written, and the flag.
 #[derive(Clone, Copy)]
@@ -96,9 +96,12 @@ impl IntervalPath for SharedEnclosure {
         // answer is evaluated as asked). A point, a Taylor form's centre, is asked for
         // one order less ([`crate::claims`]' parts): evaluated as asked.
         let len = if self.nest && s.lo() != s.hi() { ENTRIES } else { m };
-        let mut known =
-            Known { len: len as u8, out: [[Interval::NAI; 2]; ENTRIES], flag: Smoothness::Smooth };
-        known.flag = self.inner.eval_interval(s, &mut known.out[..len]);
+        let mut evaluated = [[Interval::NAI; 2]; ENTRIES];
+        let known = Known {
+            len: len as u8,
+            flag: self.inner.eval_interval(s, &mut evaluated[..len]),
+            out: evaluated,
+        };
         let flag = match self.recall(&known, out) {
             Some(flag) => flag,
             None => self.inner.eval_interval(s, out),

@@ -462,8 +462,8 @@ pub(crate) fn certify(
     certify_sdd(lin, &verts, caps, with_ultimate, cancel)
 }
 
-/// A [`Rate`] without its ultimate bound.
-/// `caps` are the linearisation's `(eigenvalue_cap, vertex_bound)`.
+/// A [`Rate`] without its ultimate bound, with the linearisation's caps
+/// ([`Linearisation::caps`]).
 fn rate_of(
     (eigenvalue_cap, vertex_bound): (f64, f64),
     verts: &[Matrix4<f64>],

@@ -20,9 +20,9 @@ use serde_json::json;
 use formation_core::interval::Interval;
 use formation_core::smoothness::Smoothness;
 
-use crate::bits_map::BitsMap;
 use std::cell::RefCell;
 
+use crate::bits_map::BitsMap;
 use crate::bounds::{maximise_until, minimise_until, taylor_flagged, Budget, Minimum};
 use crate::cases::readable_candidates;
 use crate::context::{Context, Outcome};

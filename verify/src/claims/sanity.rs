@@ -3,7 +3,6 @@
 //! it. The closest approach of desired positions at equal s is evidence either way
 //! (paths may cross at different s, which is fine).
 
-use crate::bits_map::BitsMap;
 use std::cell::RefCell;
 
 use serde_json::json;
@@ -12,6 +11,7 @@ use formation_core::interval::Interval;
 
 use formation_core::smoothness::Smoothness;
 
+use crate::bits_map::BitsMap;
 use crate::bounds::{minimise_above, taylor_flagged, Budget, Minimum};
 use crate::context::{Context, Outcome};
 use crate::problem::IntervalPath;

@@ -224,13 +224,19 @@ fn refine_with(
 ) -> Result<(), SampledFailure> {
     let (Some(solves), Some(_)) = (solves, &rate.ultimate) else { return Ok(()) };
     let bests = bests_of(boxes.sampled_loop(), solves);
-    let worth: Vec<bool> = bests
+    let worth = worth_proving(search, &bests, rate);
+    let proofs = own_proofs(boxes, &bests, &worth, cancel);
+    finish_ultimate(rate, &worth, proofs, cancel)
+}
+
+/// Which components' best solves beat the rate's estimate at its proved ρ
+/// ([`UltimateSearch::beats`]): only their proofs may replace the rate's bound.
+fn worth_proving(search: &UltimateSearch, bests: &[Option<UltimateSolve>], rate: &SampledRate) -> Vec<bool> {
+    bests
         .iter()
         .enumerate()
         .map(|(k, b)| b.as_ref().is_some_and(|b| search.beats(b, &rate.p, rate.rho, k)))
-        .collect();
-    let proofs = own_proofs(boxes, &bests, &worth, cancel);
-    finish_ultimate(rate, search, &bests, proofs, cancel)
+        .collect()
 }
 
 /// Each component's best solve ([`UltimateSearch::best`] of its rates).
@@ -274,12 +280,11 @@ fn own_proofs(
 }
 
 /// The bound from the components' proofs: component k's own bound replaces the rate's
-/// where its best beats the rate's estimate ([`UltimateSearch::beats`]) and its proved
-/// bound is lower. Nothing changes where the rate's bound is not certified.
+/// where `worth[k]` ([`worth_proving`]) and its proved bound is lower. Nothing changes
+/// where the rate's bound is not certified.
 fn finish_ultimate(
     rate: &mut SampledRate,
-    search: &UltimateSearch,
-    bests: &[Option<UltimateSolve>],
+    worth: &[bool],
     proofs: Vec<Option<OwnBound>>,
     cancel: Option<&Cancel>,
 ) -> Result<(), SampledFailure> {
@@ -292,10 +297,7 @@ fn finish_ultimate(
         .into_iter()
         .take(n)
         .enumerate()
-        .map(|(k, own)| {
-            let worth = bests[k].as_ref().is_some_and(|b| search.beats(b, &rate.p, rate.rho, k));
-            own.filter(|o| worth && o.bound < base[k])
-        })
+        .map(|(k, own)| own.filter(|o| worth[k] && o.bound < base[k]))
         .collect();
     let mut ultimate = base;
     for (u, own) in ultimate.iter_mut().zip(&found) {
@@ -358,7 +360,8 @@ pub(crate) fn certify_refined_in(
     );
     let mut rate = rate?;
     if let (Some(search), Some((bests, proofs))) = (&search, own) {
-        finish_ultimate(&mut rate, search, &bests, proofs, cancel)?;
+        let worth = worth_proving(search, &bests, &rate);
+        finish_ultimate(&mut rate, &worth, proofs, cancel)?;
     }
     Ok(rate)
 }

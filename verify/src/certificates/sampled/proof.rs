@@ -11,7 +11,6 @@
 //! R instead of being a vertex coordinate; the enclosure depends on B alone, so the
 //! proofs on one loop share it ([`Boxes`]).
 
-use crate::bits_map::BitsMap;
 use std::sync::{mpsc, Arc, Mutex};
 
 use nalgebra::DMatrix;
@@ -23,6 +22,7 @@ use formation_core::Cancel;
 
 use super::dual::{Dual, VARS};
 use super::model::SampledLoop;
+use crate::bits_map::BitsMap;
 use crate::certificates::cholesky::{is_positive_definite, Congruence};
 use crate::control::check;
 
