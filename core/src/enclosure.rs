@@ -8,6 +8,7 @@
 //! compiled from a file.
 
 use std::fmt::Debug;
+use std::sync::Arc;
 
 use crate::interval::Interval;
 use crate::path::MAX_ORDER;
@@ -39,6 +40,28 @@ pub trait IntervalPath: Send + Sync + Debug {
     fn orders_nest(&self) -> bool {
         false
     }
+
+    /// The paths this one is evaluated together with, and its index among them:
+    /// `Some((family, k))` promises that member k of
+    /// [`IntervalPaths::eval_interval_all`] is, bit for bit and flag for flag, what
+    /// [`IntervalPath::eval_interval`] of this path writes and returns. Robots whose
+    /// paths share most of their instructions (a formation's offsets of one centre
+    /// path) are then evaluated once per box for all of them. `None` by default.
+    fn family(&self) -> Option<(Arc<dyn IntervalPaths>, usize)> {
+        None
+    }
+}
+
+/// Several paths' enclosures evaluated at once ([`IntervalPath::family`]).
+pub trait IntervalPaths: Send + Sync + Debug {
+    /// Number of member paths.
+    fn members(&self) -> usize;
+
+    /// Evaluates every member on `s`, `m ≤ 4` entries each: member k's entries into
+    /// `out[k·m .. (k + 1)·m]` and its flag into `flags[k]`, each exactly what the
+    /// member's own [`IntervalPath::eval_interval`] would write and return.
+    /// `out` holds `members()·m` entries and `flags` `members()`.
+    fn eval_interval_all(&self, s: Interval, m: usize, out: &mut [[Interval; 2]], flags: &mut [Smoothness]);
 }
 
 /// Encloses a scalar function such as ω₀(t) over an interval of its argument.

@@ -85,7 +85,7 @@ pub mod tracking;
 pub mod wide;
 
 pub use cancel::{Cancel, Cancelled, RunControl};
-pub use enclosure::{IntervalFunction, IntervalPath};
+pub use enclosure::{IntervalFunction, IntervalPath, IntervalPaths};
 pub use errors::{CoreError, NumericalFailure};
 pub use formation::{
     ActuatorLimits, Formation, KinematicGains, Method, Pose, Robot, SimulationSettings, SyncLaw, Weights,

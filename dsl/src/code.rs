@@ -88,6 +88,11 @@ pub struct Code {
     prefix: Vec<usize>,
     /// Output registers of each group.
     outputs: Vec<Vec<u32>>,
+    /// The groups' nodes, as compiled.
+    group_nodes: Vec<Vec<NodeId>>,
+    /// Per instruction, the node it computes (a `SinCos` its sine, the `Nop` after it
+    /// the cosine).
+    nodes: Vec<NodeId>,
     input: Var,
     /// The f64 lowering.
     fast: Fast,
@@ -117,6 +122,7 @@ impl Code {
         let mut ops = Vec::new();
         let mut prefix = Vec::new();
         let mut outputs = Vec::new();
+        let mut nodes = Vec::new();
         for group in groups {
             let mut needed = graph.reachable(group);
             needed.retain(|id| !reg.contains_key(id));
@@ -133,6 +139,7 @@ impl Code {
                         reg.insert(cos, base + ops.len() as u32 + 1);
                         ops.push(Op::SinCos(reg[&a]));
                         ops.push(Op::Nop);
+                        nodes.extend([sin, cos]);
                         continue;
                     }
                 }
@@ -167,13 +174,14 @@ impl Code {
                 };
                 reg.insert(id, base + ops.len() as u32);
                 ops.push(op);
+                nodes.push(id);
             }
             prefix.push(ops.len());
             outputs.push(group.iter().map(|id| reg[id]).collect());
         }
         let const_values: Vec<f64> = consts.iter().map(|c| c.value).collect();
         let fast = Fast::lower(&ops, &const_values, &prefix, &outputs);
-        Code { ops, consts, prefix, outputs, input, fast }
+        Code { ops, consts, prefix, outputs, group_nodes: groups.to_vec(), nodes, input, fast }
     }
 
     /// The variable this code is a function of.
@@ -214,6 +222,22 @@ impl Code {
     /// The output registers of a group.
     pub fn outputs(&self, group: usize) -> &[u32] {
         &self.outputs[group]
+    }
+
+    /// The nodes of a group, as compiled.
+    pub(crate) fn group_nodes(&self, group: usize) -> &[NodeId] {
+        &self.group_nodes[group]
+    }
+
+    /// The instructions in order with the node each computes (a `SinCos` its sine,
+    /// the `Nop` after it the cosine).
+    pub(crate) fn ops_with_nodes(&self) -> impl Iterator<Item = (Op, NodeId)> + '_ {
+        self.ops.iter().copied().zip(self.nodes.iter().copied())
+    }
+
+    /// Instruction `i`.
+    pub(crate) fn op(&self, i: usize) -> Op {
+        self.ops[i]
     }
 
     /// Runs the instructions for groups `0..=group` with input `x`, writing

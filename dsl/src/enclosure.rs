@@ -3,7 +3,9 @@
 //! ([`crate::interval_eval`], constants enclosed), with the smoothness flag of
 //! every instruction of the orders asked for.
 
-use formation_core::enclosure::{IntervalFunction, IntervalPath, Singularity, Smoothness};
+use std::sync::Arc;
+
+use formation_core::enclosure::{IntervalFunction, IntervalPath, IntervalPaths, Singularity, Smoothness};
 use formation_core::interval::Interval;
 
 use crate::compile::OMEGA0_ORDER;
@@ -32,6 +34,13 @@ impl IntervalPath for CompiledPath {
     /// instructions (and the missing-orders case only adds `NotSmooth`).
     fn orders_nest(&self) -> bool {
         true
+    }
+
+    /// The robots' family ([`Program::family`](crate::Program::family)): its members'
+    /// answers are their own paths', bit for bit.
+    fn family(&self) -> Option<(Arc<dyn IntervalPaths>, usize)> {
+        let (f, k) = self.program().family(self.robot())?;
+        Some((f as Arc<dyn IntervalPaths>, k))
     }
 }
 

@@ -81,7 +81,7 @@ impl Scalar for Interval {
 }
 
 /// Whether the primitive of `op` is analytic on the enclosures of its operands `r[..]`.
-fn op_smoothness(op: Op, r: &[Interval]) -> Smoothness {
+pub(crate) fn op_smoothness(op: Op, r: &[Interval]) -> Smoothness {
     let g = |a: u32| r[a as usize];
     match op {
         Op::Add(a, b) | Op::Sub(a, b) | Op::Mul(a, b) => smoothness::entire(&[g(a), g(b)]),
@@ -111,7 +111,7 @@ impl Op {
     /// Whether the primitive is analytic on all of ℝ (or ℝ²): it is singular only
     /// on a NaI operand. (An operator missing here is checked as it runs: slower,
     /// never wrong.)
-    fn is_entire(self) -> bool {
+    pub(crate) fn is_entire(self) -> bool {
         matches!(
             self,
             Op::Add(..)

@@ -68,6 +68,7 @@ pub mod compiled;
 pub mod edit;
 pub mod enclosure;
 pub mod errors;
+pub mod family;
 pub mod graph;
 pub mod interval_eval;
 pub mod lint;
@@ -86,6 +87,7 @@ pub use compiled::{
     TuneSettings, VerifySettings, OMEGA0_ORDER, PATH_ORDER,
 };
 pub use errors::{Diagnostic, Diagnostics, ErrorKind};
+pub use family::PathFamily;
 pub use formation_core::interval::Interval;
 pub use graph::{Graph, NodeId, Var};
 pub use program::{CompiledPath, CompiledScalar, PathCode, PathNodes, Program};

@@ -4,10 +4,11 @@
 //! scalar functions (the f64 hot path by jets for body-frame offsets).
 
 use std::collections::HashMap;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 // The instruction lists' former home: `formation_dsl::program::Code` keeps working.
 pub use crate::code::{Code, Outputs};
+use crate::family::{PathFamily, MAX_MEMBERS};
 use crate::graph::{Const, Graph, Node, NodeId, Var};
 use crate::scalar::Scalar;
 
@@ -64,6 +65,17 @@ pub struct Program {
     codes: Vec<Arc<PathCode>>,
     paths: Vec<RobotPath>,
     omega0: Code,
+    /// The robots' path families for interval evaluation, built when first asked for
+    /// (only the rigorous claims evaluate over intervals).
+    families: OnceLock<Families>,
+}
+
+/// The robots grouped into [`PathFamily`]s.
+#[derive(Clone, Debug, Default)]
+struct Families {
+    list: Vec<Arc<PathFamily>>,
+    /// Per robot, its family and its index there.
+    of_robot: Vec<Option<(usize, usize)>>,
 }
 
 /// `(base, c)` if `id` is `c + base` or `base − c` (as `base + (−c)`) for a constant c.
@@ -157,7 +169,48 @@ impl Program {
             robots.push(RobotPath { code, offset, hot });
         }
         let codes = codes.codes;
-        Program { graph, codes, paths: robots, omega0 }
+        Program { graph, codes, paths: robots, omega0, families: OnceLock::new() }
+    }
+
+    /// Robot `robot`'s path family and its index there, if it has one: robots in
+    /// file order, at most eight to a family, grouped where their joint
+    /// code is at most three quarters of their own codes together (they share a
+    /// centre path, or are one path with world offsets).
+    pub fn family(&self, robot: usize) -> Option<(Arc<PathFamily>, usize)> {
+        let families = self.families.get_or_init(|| {
+            let mut f = Families { list: Vec::new(), of_robot: vec![None; self.paths.len()] };
+            for (chunk, robots) in self.paths.chunks(MAX_MEMBERS).enumerate() {
+                if robots.len() < 2 {
+                    continue;
+                }
+                let first = chunk * MAX_MEMBERS;
+                let total: usize = robots.iter().map(|r| self.codes[r.code].0.len()).sum();
+                let Some(family) = self
+                    .family_of(&(first..first + robots.len()).collect::<Vec<_>>())
+                    .filter(|j| 4 * j.len() <= 3 * total)
+                else {
+                    continue;
+                };
+                for k in 0..robots.len() {
+                    f.of_robot[chunk * MAX_MEMBERS + k] = Some((f.list.len(), k));
+                }
+                f.list.push(Arc::new(family));
+            }
+            f
+        });
+        let (i, k) = families.of_robot.get(robot).copied().flatten()?;
+        Some((Arc::clone(&families.list[i]), k))
+    }
+
+    /// The family of the given robots' paths, member k being `robots[k]`, whatever
+    /// their joint code's size ([`Program::family`] chooses the families verify
+    /// uses). `None` if a robot is out of range or their codes differ in orders.
+    pub fn family_of(&self, robots: &[usize]) -> Option<PathFamily> {
+        let own: Vec<(&Code, [Option<Const>; 2])> = robots
+            .iter()
+            .map(|&r| self.paths.get(r).map(|p| (&self.codes[p.code].0, p.offset)))
+            .collect::<Option<_>>()?;
+        PathFamily::new(&self.graph, &own)
     }
 
     /// The expression graph (for printing and for compiling further nodes).

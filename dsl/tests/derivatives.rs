@@ -268,6 +268,101 @@ proptest! {
     }
 }
 
+/// Robots on offsets of one centre path `(e, f)`: body-frame (two constant ones and
+/// s-dependent), world-frame, the centre itself, and one on a path of their own
+/// (`(g, s)`).
+fn file_with_family(e: &E, f: &E, g: &E) -> String {
+    format!(
+        "formation \"t\"\n\
+         path c(s) = ({}, {})\n\
+         path o(s) = ({}, s)\n\
+         robot a {{ path = c + body(0.5, -0.25); start = (0, 0, 0) }}\n\
+         robot d {{ path = c + body(-0.5, 0.25); start = (0, 0, 0) }}\n\
+         robot b {{ path = c + body(0, 0.1*s); start = (0, 0, 0) }}\n\
+         robot w {{ path = c + world(1, 2); start = (0, 0, 0) }}\n\
+         robot z {{ path = c; start = (0, 0, 0) }}\n\
+         robot q {{ path = o; start = (0, 0, 0) }}\n\
+         controller kinematic {{ k1 = 1; k2 = 1 }}\n\
+         sync {{ eps_omega = 0.1; omega0(t) = 1 }}\n",
+        e.src(),
+        f.src(),
+        g.src()
+    )
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(128))]
+
+    /// A family's evaluation gives each member its own path's entries, bit for bit,
+    /// and its flag, for every number of entries, on points, narrow and wide boxes.
+    #[test]
+    fn family_members_are_evaluated_as_their_own_paths(
+        e in expression(), f in expression(), g in expression(), (lo, hi) in s_box(),
+    ) {
+        let c = ok(&file_with_family(&e, &f, &g));
+        let robots = &c.scenario().formation().robots;
+        let s = formation_core::interval::Interval::new(lo, hi);
+        // Every robot, and each robot with the next (as verify's families would be
+        // whatever their sizes), in file order and reversed.
+        let n = robots.len();
+        let all: Vec<usize> = (0..n).collect();
+        let mut groups = vec![all.clone(), all.iter().rev().copied().collect()];
+        groups.extend((0..n).map(|r| vec![r, (r + 1) % n]));
+        for members in groups {
+            let family = c.program.family_of(&members).expect("paths of equal orders");
+            prop_assert_eq!(formation_core::IntervalPaths::members(&family), members.len());
+            for (k, &r) in members.iter().enumerate() {
+                check_member(&family, k, &robots[r], s)?;
+                // NaI operands: every instruction on s fails, the entire ones too.
+                check_member(&family, k, &robots[r], formation_core::interval::Interval::NAI)?;
+            }
+        }
+    }
+}
+
+/// Member `k` of `family` against the robot's own path on `s`.
+fn check_member(
+    family: &dyn formation_core::IntervalPaths,
+    k: usize,
+    robot: &formation_core::Robot,
+    s: formation_core::interval::Interval,
+) -> Result<(), TestCaseError> {
+    use formation_core::enclosure::Smoothness;
+    use formation_core::interval::Interval;
+    let bits = |v: &[[Interval; 2]]| -> Vec<u64> {
+        v.iter().flatten().flat_map(|x| [x.lo().to_bits(), x.hi().to_bits()]).collect()
+    };
+    let own = robot.path.enclosure().expect("compiled paths are enclosed");
+    let n = family.members();
+    for m in 0..=4 {
+        let mut want = vec![[Interval::ZERO; 2]; m];
+        let flag = own.eval_interval(s, &mut want);
+        let mut all = vec![[Interval::ZERO; 2]; n * m];
+        let mut flags = vec![Smoothness::Smooth; n];
+        family.eval_interval_all(s, m, &mut all, &mut flags);
+        prop_assert_eq!(bits(&all[k * m..(k + 1) * m]), bits(&want), "{} entries of {}", m, robot.name);
+        prop_assert_eq!(flags[k], flag, "{} entries of {}", m, robot.name);
+    }
+    Ok(())
+}
+
+#[test]
+fn offsets_of_one_centre_are_one_family() {
+    let c = ok(&file_with_family(&E::S, &E::Func("sin", Box::new(E::S)), &E::S));
+    let program = &c.program;
+    let families: Vec<_> = (0..program.robot_count()).map(|r| program.family(r)).collect();
+    let (first, _) = families[0].clone().expect("a family");
+    for (r, f) in families.iter().enumerate() {
+        let (f, k) = f.clone().expect("every robot is a member");
+        assert!(std::sync::Arc::ptr_eq(&f, &first));
+        assert_eq!(k, r);
+    }
+    let own: usize = (0..program.robot_count()).map(|r| program.path_code(r).len()).sum();
+    assert!(4 * first.len() <= 3 * own, "joint {} against {own}", first.len());
+    // A lone robot has none.
+    assert!(ok(&file_with_path("s", "sin(s)")).program.family(0).is_none());
+}
+
 #[test]
 fn simplification_removes_neutral_and_absorbing_elements() {
     let c = ok(&file_with_path("0*s + 1*s", "s^1"));

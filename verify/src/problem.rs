@@ -2,9 +2,9 @@
 //! paths and of ω₀, and the closed-loop vector field under test.
 
 use std::fmt::Debug;
+use std::sync::atomic::AtomicUsize;
 use std::sync::Arc;
 
-use crate::enclosure_cache::SharedEnclosure;
 use formation_core::closed_loop::ClosedLoop;
 use formation_core::dynamic_loop::{DynamicLoop, RobotDynamics};
 use formation_core::interval::Interval;
@@ -12,8 +12,10 @@ use formation_core::projection::ProjectionBounds;
 use formation_core::{Formation, NumericalFailure, Path, ScalarFunction, Scenario, SimulationSettings};
 use nalgebra::Vector2;
 
+use crate::enclosure_cache::{FamilyBoxes, SharedEnclosure};
+
 // The enclosure traits are core's: paths carry their own (docs/theory.md section 9).
-pub use formation_core::enclosure::{IntervalFunction, IntervalPath, Singularity, Smoothness};
+pub use formation_core::enclosure::{IntervalFunction, IntervalPath, IntervalPaths, Singularity, Smoothness};
 pub use formation_core::scenario::{TuneSettings, VerifySettings};
 
 /// The closed-loop vector field whose Lyapunov identity (19) and rate (22) the
@@ -161,13 +163,32 @@ impl Problem {
         let formation = scenario.formation().clone();
         let n = formation.robots.len();
         // The claims share each box's evaluation (crate::enclosure_cache).
-        let used = Arc::default();
+        let used: Arc<AtomicUsize> = Arc::default();
+        // Robots whose paths are evaluated together share one memo: per family (by
+        // its address), its boxes.
+        let mut families: Vec<(*const (), Arc<FamilyBoxes>)> = Vec::new();
         let interval_paths = formation
             .robots
             .iter()
             .map(|r| {
-                enclosure_of(&r.path)
-                    .map(|e| Arc::new(SharedEnclosure::new(e, Arc::clone(&used))) as Arc<dyn IntervalPath>)
+                let e = enclosure_of(&r.path)?;
+                let used = Arc::clone(&used);
+                let shared = match e.family().filter(|(f, k)| *k < f.members()) {
+                    Some((f, k)) => {
+                        let at = Arc::as_ptr(&f) as *const ();
+                        let boxes = match families.iter().find(|(p, _)| *p == at) {
+                            Some((_, b)) => Arc::clone(b),
+                            None => {
+                                let b = FamilyBoxes::new(f);
+                                families.push((at, Arc::clone(&b)));
+                                b
+                            }
+                        };
+                        SharedEnclosure::member(e, boxes, k, used)
+                    }
+                    None => SharedEnclosure::new(e, used),
+                };
+                Some(Arc::new(shared) as Arc<dyn IntervalPath>)
             })
             .collect();
         let interval_omega0 = formation
@@ -277,6 +298,9 @@ impl IntervalPath for OwnEnclosure<dyn Path> {
     }
     fn orders_nest(&self) -> bool {
         self.0.enclosure().is_some_and(IntervalPath::orders_nest)
+    }
+    fn family(&self) -> Option<(Arc<dyn IntervalPaths>, usize)> {
+        self.0.enclosure()?.family()
     }
 }
 
