@@ -2,6 +2,10 @@
 //! compiled DSL (`formation_dsl::compile`, then `CompiledPath::eval_into` with 4
 //! outputs) next to the same computation written by hand with closed-form
 //! derivatives — the floor. Goal: compiled within 1.5× of hand-written.
+//!
+//! Issue 16: the interval enclosures `verify` evaluates on boxes of s, to order 3, of
+//! diamond-circle's four robots (offsets of one centre path), one robot at a time
+//! and as their family (`formation_dsl::PathFamily`, one joint code).
 
 use std::hint::black_box;
 
@@ -138,5 +142,67 @@ fn bench_paths(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_paths);
+/// Boxes of s, `BATCH` of them, of widths a branch and bound meets.
+fn s_boxes() -> Vec<formation_core::interval::Interval> {
+    (0..BATCH)
+        .map(|k| {
+            let lo = 0.125 * k as f64;
+            formation_core::interval::Interval::new(lo, lo + 0.5f64.powi(1 + (k % 12) as i32))
+        })
+        .collect()
+}
+
+fn bench_enclosures(c: &mut Criterion) {
+    use formation_core::enclosure::Smoothness;
+    use formation_core::interval::Interval;
+    let path = format!("{}/examples/diamond-circle.formation", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let compiled = formation_dsl::compile("diamond-circle.formation", &text).expect("the example compiles");
+    let robots = &compiled.scenario().formation().robots;
+    let enclosures: Vec<_> =
+        robots.iter().map(|r| r.path.enclosure().expect("compiled paths are enclosed")).collect();
+    let (family, _) = enclosures[0].family().expect("the four robots are one family");
+    let n = family.members();
+    assert_eq!(n, robots.len());
+    let boxes = s_boxes();
+    // The family's entries are the robots' own (the property test's claim, on these boxes).
+    let mut all = vec![[Interval::ZERO; 2]; 4 * n];
+    let mut flags = vec![Smoothness::Smooth; n];
+    for &s in boxes.iter().step_by(37) {
+        family.eval_interval_all(s, 4, &mut all, &mut flags);
+        for (k, e) in enclosures.iter().enumerate() {
+            let mut own = [[Interval::ZERO; 2]; 4];
+            assert_eq!(e.eval_interval(s, &mut own), flags[k]);
+            assert_eq!(format!("{own:?}"), format!("{:?}", &all[4 * k..4 * k + 4]));
+        }
+    }
+    let mut group = c.benchmark_group("path_interval_order3");
+    group.throughput(Throughput::Elements((BATCH * n) as u64));
+    group.bench_function("diamond_circle/one_robot_at_a_time", |b| {
+        let mut out = [[Interval::ZERO; 2]; 4];
+        b.iter(|| {
+            let mut acc = 0.0;
+            for &s in &boxes {
+                for e in &enclosures {
+                    let _ = e.eval_interval(black_box(s), &mut out);
+                    acc += out[3][1].hi() + out[0][0].lo();
+                }
+            }
+            acc
+        })
+    });
+    group.bench_function("diamond_circle/family", |b| {
+        b.iter(|| {
+            let mut acc = 0.0;
+            for &s in &boxes {
+                family.eval_interval_all(black_box(s), 4, &mut all, &mut flags);
+                acc += all[4 * n - 1][1].hi() + all[0][0].lo();
+            }
+            acc
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_paths, bench_enclosures);
 criterion_main!(benches);

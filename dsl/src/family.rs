@@ -49,10 +49,12 @@ pub struct PathFamily {
 impl PathFamily {
     /// The family of the member codes `own` (each `[x⁽ᵏ⁾, y⁽ᵏ⁾]` per group, as a
     /// robot's path code) with their order-0 constants, compiled from `graph`.
-    /// `None` unless every code has the same number of groups (at least one).
+    /// `None` unless every code has the same number of groups (at least one), each
+    /// of two nodes.
     pub(crate) fn new(graph: &Graph, own: &[(&Code, [Option<Const>; 2])]) -> Option<PathFamily> {
         let groups = own.first()?.0.groups();
-        if groups == 0 || own.iter().any(|(c, _)| c.groups() != groups) {
+        let pairs = |c: &Code| c.groups() == groups && (0..groups).all(|g| c.group_nodes(g).len() == 2);
+        if groups == 0 || !own.iter().all(|(c, _)| pairs(c)) {
             return None;
         }
         let joint_groups: Vec<Vec<_>> =
