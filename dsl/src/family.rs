@@ -118,24 +118,19 @@ impl PathFamily {
     /// register is NaI, an earlier entire one that fails).
     fn flag(&self, member: &Member, x: Interval, group: usize, regs: &[Interval], nai: bool) -> Smoothness {
         let ops = &member.order[..member.prefix[group]];
-        let op = |j: u32| self.code.op(j as usize);
-        let mut first = ops
-            .iter()
-            .enumerate()
-            .filter(|(_, &j)| !op(j).is_entire())
-            .map(|(at, &j)| (at, op_smoothness(op(j), regs)))
-            .find(|(_, f)| !f.is_smooth());
+        // The first failure among `ops` of the entire primitives or of the others.
+        let first_of = |ops: &[u32], entire: bool| {
+            ops.iter()
+                .enumerate()
+                .map(|(at, &j)| (at, self.code.op(j as usize)))
+                .filter(|(_, op)| op.is_entire() == entire)
+                .map(|(at, op)| (at, op_smoothness(op, regs)))
+                .find(|(_, f)| !f.is_smooth())
+        };
+        let mut first = first_of(ops, false);
         if nai {
             let end = first.map_or(ops.len(), |(k, _)| k);
-            if let Some(found) = ops[..end]
-                .iter()
-                .enumerate()
-                .filter(|(_, &j)| op(j).is_entire())
-                .map(|(at, &j)| (at, op_smoothness(op(j), regs)))
-                .find(|(_, f)| !f.is_smooth())
-            {
-                first = Some(found);
-            }
+            first = first_of(&ops[..end], true).or(first);
         }
         first.map_or(Smoothness::Smooth, |(_, f)| f).and(smoothness::entire(&[x]))
     }

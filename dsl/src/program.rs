@@ -192,7 +192,7 @@ impl Program {
                     continue;
                 };
                 for k in 0..robots.len() {
-                    f.of_robot[chunk * MAX_MEMBERS + k] = Some((f.list.len(), k));
+                    f.of_robot[first + k] = Some((f.list.len(), k));
                 }
                 f.list.push(Arc::new(family));
             }
